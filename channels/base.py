@@ -1,0 +1,84 @@
+"""Channel model interfaces: range, latency and loss.
+
+A channel is the composition of three independent, pluggable models, each
+registered by name. Every method is vectorised over the receivers of one
+transmission; randomness comes from the run's ``channel`` stream only.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from duavnet.config import ChannelConfig
+
+
+class RangeModel(ABC):
+    """Decides whether a receiver at distance ``d`` hears a transmission.
+
+    Args:
+        cfg: Channel configuration.
+        rng: The run's channel stream.
+
+    Attributes:
+        max_range: Beyond this distance (u) nothing is ever received; the
+            network uses it to find candidate receivers.
+    """
+
+    name: ClassVar[str] = ""
+    max_range: float
+
+    def __init__(self, cfg: ChannelConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.rng = rng
+
+    @abstractmethod
+    def received(self, d: np.ndarray) -> np.ndarray:
+        """Boolean mask: which receivers at distances ``d`` (u) hear the message."""
+
+
+class LatencyModel(ABC):
+    """Per-message delay.
+
+    Attributes:
+        constant: True if the delay never depends on distance or chance; the
+            network then delivers a broadcast to all receivers with one event.
+    """
+
+    name: ClassVar[str] = ""
+    constant: bool = False
+
+    def __init__(self, cfg: ChannelConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.rng = rng
+
+    @abstractmethod
+    def delay(self, d: np.ndarray) -> np.ndarray:
+        """Delays (tick) for receivers at distances ``d`` (u); all >= 0."""
+
+
+class LossModel(ABC):
+    """Random message loss per directed link."""
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, cfg: ChannelConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.rng = rng
+
+    @abstractmethod
+    def lost(self, src: int, dst: np.ndarray, t: float) -> np.ndarray:
+        """Boolean mask: which of the links ``src -> dst[i]`` lose this message at ``t``."""
+
+
+@dataclass
+class Channel:
+    """A range, a latency and a loss model, used together by the network."""
+
+    range: RangeModel
+    latency: LatencyModel
+    loss: LossModel

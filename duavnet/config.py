@@ -1,0 +1,569 @@
+"""Run configuration: frozen dataclasses with the paper's defaults.
+
+Public keys are dotted ``section.field`` names (``swarm.n_branches``). A
+configuration is built from defaults, then a TOML file, then ``--set`` overrides;
+every value is type-checked and range-checked at this public edge, so the
+simulation trusts it inside. See ``docs/model.md`` for the reason of every
+default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import sys
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.registry import suggest
+
+
+def _check(key: str, value: Any, ok: bool, expected: str) -> None:
+    if not ok:
+        raise ConfigError(key, value, expected)
+
+
+def _positive(section: str, obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _check(f"{section}.{n}", v, math.isfinite(v) and v > 0, "a number > 0")
+
+
+def _non_negative(section: str, obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _check(f"{section}.{n}", v, math.isfinite(v) and v >= 0, "a number >= 0")
+
+
+def _probability(section: str, obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _check(f"{section}.{n}", v, 0.0 <= v <= 1.0, "a probability in [0, 1]")
+
+
+@dataclass(frozen=True)
+class ZoneConfig:
+    """Flight zone, the box ``[0,Lx]x[0,Ly]x[0,Lz]``.
+
+    Attributes:
+        size: Box edge lengths (u). A single number means a cube.
+    """
+
+    size: tuple[float, float, float] = (500.0, 500.0, 500.0)
+
+    def __post_init__(self) -> None:
+        _check("zone.size", self.size, len(self.size) == 3, "three lengths [Lx, Ly, Lz]")
+        _check("zone.size", self.size, all(s > 0 for s in self.size), "lengths > 0")
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    """The defense UAVs.
+
+    Attributes:
+        n_duavs: Number of dUAVs.
+        n_branches: n_B, maximum children of a cluster head.
+        eps_d: Collision threshold of a dUAV (u).
+        wobble_radius: dUAV wobble amplitude R (u).
+        wobble_frequency: Wobble noise frequency (1/tick).
+        speed: dUAV top speed (u/tick).
+        body_radius: UAV body radius for contact counting (u).
+        separation_c: Constant c added to separation forces (u).
+        deployment: Deployment name: ``side``, ``uniform``, ``ring`` or ``file``.
+        side_fraction: Slab depth of the ``side`` deployment as a fraction of Ly.
+        deployment_file: CSV/NPY file with one ``x,y,z`` row per dUAV (``file``).
+    """
+
+    n_duavs: int = 20
+    n_branches: int = 3
+    eps_d: float = 40.0
+    wobble_radius: float = 50.0
+    wobble_frequency: float = 0.005
+    speed: float = 0.8
+    body_radius: float = 10.0
+    separation_c: float = 0.0
+    deployment: str = "side"
+    side_fraction: float = 0.1
+    deployment_file: str = ""
+
+    def __post_init__(self) -> None:
+        _check("swarm.n_duavs", self.n_duavs, self.n_duavs >= 1, "an integer >= 1")
+        _check("swarm.n_branches", self.n_branches, self.n_branches >= 1, "an integer >= 1")
+        _positive("swarm", self, "eps_d", "speed", "wobble_frequency")
+        _non_negative("swarm", self, "wobble_radius", "body_radius", "separation_c")
+        _check(
+            "swarm.side_fraction", self.side_fraction, 0 < self.side_fraction <= 1,
+            "a fraction in (0, 1]",
+        )
+        choices = ["side", "uniform", "ring", "file"]
+        if self.deployment not in choices:
+            raise UnknownNameError(
+                "swarm.deployment", self.deployment, f"one of {choices}",
+                suggest(self.deployment, choices),
+            )
+        if self.deployment == "file" and not self.deployment_file:
+            raise ConfigError(
+                "swarm.deployment_file", self.deployment_file,
+                "a path when swarm.deployment = 'file'",
+            )
+
+
+@dataclass(frozen=True)
+class MuavConfig:
+    """The malicious UAV.
+
+    Attributes:
+        eps_m: Collision threshold of the mUAV (u).
+        wobble_radius: mUAV wobble amplitude (u).
+        wobble_frequency: Wobble noise frequency (1/tick).
+        speed: mUAV top speed (u/tick).
+        behaviour: Registered behaviour name (``drifter``, ``evader``, ``goal_seeker``).
+        sense_range: Distance at which ``evader`` notices dUAVs (u).
+        goal: Target point of ``goal_seeker``; empty means the zone centre (u).
+        goal_weight: Weight of the pull to ``goal`` (``goal_seeker``).
+        start: Start anchor; empty means the zone centre (u).
+    """
+
+    eps_m: float = 60.0
+    wobble_radius: float = 150.0
+    wobble_frequency: float = 0.005
+    speed: float = 0.75
+    behaviour: str = "drifter"
+    sense_range: float = 150.0
+    goal: tuple[float, ...] = ()
+    goal_weight: float = 0.5
+    start: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range")
+        _non_negative("muav", self, "wobble_radius", "goal_weight")
+        for name in ("goal", "start"):
+            v = getattr(self, name)
+            _check(f"muav.{name}", v, len(v) in (0, 3), "[] or three coordinates [x, y, z]")
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """Radio channel: range, latency and loss models, each chosen by name.
+
+    Attributes:
+        range: Communication range (u): the unit-disk radius, or the 50 % range
+            of ``log_distance``.
+        range_model: Registered range model name.
+        pathloss_exponent: Path-loss exponent of ``log_distance``.
+        shadowing_db: Log-normal shadowing standard deviation of ``log_distance`` (dB).
+        latency: Base latency of every message (tick).
+        latency_model: Registered latency model name.
+        propagation_speed: Distance term speed (u/tick); 0 disables the term.
+        jitter: Jitter distribution: ``none``, ``uniform``, ``exponential``, ``normal``.
+        jitter_scale: Jitter scale (tick): width, mean or standard deviation.
+        loss: Registered loss model name (``none``, ``bernoulli``, ``gilbert_elliott``).
+        loss_p: Loss probability of ``bernoulli``.
+        ge_p_good_to_bad: Gilbert-Elliott transition probability good -> bad per message.
+        ge_p_bad_to_good: Gilbert-Elliott transition probability bad -> good per message.
+        ge_loss_good: Loss probability in the good state.
+        ge_loss_bad: Loss probability in the bad state.
+    """
+
+    range: float = 100.0
+    range_model: str = "unit_disk"
+    pathloss_exponent: float = 3.0
+    shadowing_db: float = 4.0
+    latency: float = 0.05
+    latency_model: str = "fixed"
+    propagation_speed: float = 0.0
+    jitter: str = "none"
+    jitter_scale: float = 0.0
+    loss: str = "none"
+    loss_p: float = 0.0
+    ge_p_good_to_bad: float = 0.01
+    ge_p_bad_to_good: float = 0.2
+    ge_loss_good: float = 0.0
+    ge_loss_bad: float = 1.0
+
+    def __post_init__(self) -> None:
+        _positive("channel", self, "range", "pathloss_exponent")
+        _non_negative("channel", self, "latency", "propagation_speed", "jitter_scale",
+                      "shadowing_db")
+        _probability("channel", self, "loss_p", "ge_p_good_to_bad", "ge_p_bad_to_good",
+                     "ge_loss_good", "ge_loss_bad")
+        choices = ["none", "uniform", "exponential", "normal"]
+        if self.jitter not in choices:
+            raise UnknownNameError("channel.jitter", self.jitter, f"one of {choices}",
+                                   suggest(self.jitter, choices))
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """Clustering protocol (KHOPCA + balanced clustering).
+
+    Attributes:
+        name: Registered protocol name (``balanced``; ``khopca`` is the baseline).
+        khopca_max: KHOPCA MAX weight; 0 means ``2 * swarm.n_duavs``.
+        beacon_interval: Beacon and protocol update period (tick).
+        neighbor_timeout: Neighbour expiry, in beacon intervals.
+        join_timeout: Wait for a JOIN answer before retrying (tick).
+        rebalance: Run the CH's re-balancing (Algorithm 5); off for ablation.
+    """
+
+    name: str = "balanced"
+    khopca_max: int = 0
+    beacon_interval: float = 1.0
+    neighbor_timeout: float = 3.0
+    join_timeout: float = 2.0
+    rebalance: bool = True
+
+    def __post_init__(self) -> None:
+        _check("protocol.khopca_max", self.khopca_max, self.khopca_max >= 0,
+               "an integer >= 0 (0 = 2 * n_duavs)")
+        _positive("protocol", self, "beacon_interval", "neighbor_timeout", "join_timeout")
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Formation, chase and escort (paper sections 6-8).
+
+    Attributes:
+        beta: Enclosing angle during chase (rad).
+        beta_escort: Enclosing angle during escort (rad).
+        formation_interval: Period of the CH's ROTATION messages (tick).
+        formation_timeout: Age after which a member without ROTATION follows its
+            parent (tick).
+        prediction: Use mUAV movement prediction in the chase (Algorithm 6).
+        prediction_factor: Extrapolation factor of the two-sample prediction.
+        w0: Weight of the prediction force ``v_p``.
+        w1: Weight of the heading force ``n``.
+        escort_push: s, the CH steers to ``mUAV - e * s * eps_m`` in escort.
+    """
+
+    beta: float = math.pi / 2
+    beta_escort: float = 3 * math.pi / 4
+    formation_interval: float = 1.0
+    formation_timeout: float = 5.0
+    prediction: bool = True
+    prediction_factor: float = 20.0
+    w0: float = 1.0
+    w1: float = 1.0
+    escort_push: float = 0.7
+
+    def __post_init__(self) -> None:
+        for n in ("beta", "beta_escort"):
+            v = getattr(self, n)
+            _check(f"mission.{n}", v, 0 < v <= math.pi, "an angle in (0, pi]")
+        _positive("mission", self, "formation_interval", "formation_timeout")
+        _non_negative("mission", self, "prediction_factor", "w0", "w1", "escort_push")
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Monitoring system feeding every dUAV the mUAV position.
+
+    Attributes:
+        interval: Period of monitor samples (tick).
+        noise: Standard deviation of Gaussian position noise per axis (u).
+        delay: Age of the position reported (tick).
+    """
+
+    interval: float = 1.0
+    noise: float = 0.0
+    delay: float = 0.0
+
+    def __post_init__(self) -> None:
+        _positive("monitor", self, "interval")
+        _non_negative("monitor", self, "noise", "delay")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation control.
+
+    Attributes:
+        dt: Mobility step (tick).
+        max_time: Time limit; reaching it means failure (tick).
+        seed: Root seed of the run.
+        stable_window: Time a cluster must be stable to count as converged (tick).
+        trace_every: Trace sampling period, in mobility steps.
+    """
+
+    dt: float = 1.0
+    max_time: float = 20000.0
+    seed: int = 0
+    stable_window: float = 50.0
+    trace_every: int = 1
+
+    def __post_init__(self) -> None:
+        _positive("sim", self, "dt", "max_time", "stable_window")
+        _check("sim.seed", self.seed, self.seed >= 0, "an integer >= 0")
+        _check("sim.trace_every", self.trace_every, self.trace_every >= 1, "an integer >= 1")
+
+
+SECTIONS: dict[str, type] = {
+    "zone": ZoneConfig,
+    "swarm": SwarmConfig,
+    "muav": MuavConfig,
+    "channel": ChannelConfig,
+    "protocol": ProtocolConfig,
+    "mission": MissionConfig,
+    "monitor": MonitorConfig,
+    "sim": SimConfig,
+}
+
+
+@dataclass(frozen=True)
+class Config:
+    """A complete, validated run configuration."""
+
+    zone: ZoneConfig = field(default_factory=ZoneConfig)
+    swarm: SwarmConfig = field(default_factory=SwarmConfig)
+    muav: MuavConfig = field(default_factory=MuavConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    faults: tuple[Any, ...] = ()
+
+    def __post_init__(self) -> None:
+        _validate_names(self)
+
+    @property
+    def khopca_max(self) -> int:
+        """Effective KHOPCA MAX (``protocol.khopca_max`` or ``2 * n_duavs``)."""
+        return self.protocol.khopca_max or 2 * self.swarm.n_duavs
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (tuples as lists), suitable for JSON/TOML."""
+        d = dataclasses.asdict(self)
+        return json.loads(json.dumps(d))
+
+    def config_hash(self) -> str:
+        """Stable 16-hex-digit hash of everything except ``sim.seed``.
+
+        Runs of one parameter point with different seeds share the hash.
+        """
+        d = self.to_dict()
+        d["sim"].pop("seed", None)
+        blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def replace(self, **overrides: Any) -> Config:
+        """Return a copy with dotted-key overrides applied (validated)."""
+        return build_config(self.to_dict(), overrides.items())
+
+    def get(self, key: str) -> Any:
+        """Value of a dotted key, e.g. ``cfg.get("swarm.n_duavs")``."""
+        section, name = _split_key(key)
+        return getattr(getattr(self, section), name)
+
+
+def _validate_names(cfg: Config) -> None:
+    """Check plugin names against their registries (imports lazily)."""
+    from duavnet.channels import LATENCY_MODELS, LOSS_MODELS, RANGE_MODELS
+    from duavnet.muav import BEHAVIOURS
+    from duavnet.protocols import PROTOCOLS
+
+    PROTOCOLS.get(cfg.protocol.name)
+    BEHAVIOURS.get(cfg.muav.behaviour)
+    RANGE_MODELS.get(cfg.channel.range_model)
+    LATENCY_MODELS.get(cfg.channel.latency_model)
+    LOSS_MODELS.get(cfg.channel.loss)
+
+
+def all_keys() -> list[str]:
+    """Every public dotted configuration key."""
+    return [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls)]
+
+
+def _split_key(key: str) -> tuple[str, str]:
+    if "." not in key:
+        raise UnknownNameError(key, key, "a dotted key section.name", suggest(key, all_keys()))
+    section, name = key.split(".", 1)
+    if section not in SECTIONS:
+        raise UnknownNameError(key, key, f"a key in one of {sorted(SECTIONS)}",
+                               suggest(key, all_keys()))
+    names = [f.name for f in fields(SECTIONS[section])]
+    if name not in names:
+        raise UnknownNameError(key, key, f"a key of [{section}]", suggest(key, all_keys()))
+    return section, name
+
+
+def _coerce(key: str, value: Any, default: Any) -> Any:
+    """Coerce ``value`` to the type of ``default``, or raise ConfigError."""
+    if isinstance(default, bool):
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(key, value, "true or false")
+    if isinstance(default, int):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        raise ConfigError(key, value, "an integer")
+    if isinstance(default, float):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            v = float(value)
+            if not math.isfinite(v):
+                raise ConfigError(key, value, "a finite number")
+            return v
+        raise ConfigError(key, value, "a number")
+    if isinstance(default, str):
+        if isinstance(value, str):
+            return value
+        raise ConfigError(key, value, "a string")
+    if isinstance(default, tuple):
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and len(default) == 3:
+            return (float(value),) * 3
+        if isinstance(value, (list, tuple)) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+        ):
+            return tuple(float(v) for v in value)
+        raise ConfigError(key, value, "a list of numbers")
+    raise ConfigError(key, value, f"a value like {default!r}")  # pragma: no cover
+
+
+def parse_value(text: str) -> Any:
+    """Parse a ``--set`` value: a TOML literal if it is one, else a bare string.
+
+    Args:
+        text: The text right of ``=``.
+
+    Returns:
+        The parsed value (int, float, bool, list or str).
+    """
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """Split ``key=value`` into the key and its parsed value."""
+    if "=" not in item:
+        raise ConfigError("--set", item, "key=value, e.g. swarm.n_duavs=30")
+    key, text = item.split("=", 1)
+    return key.strip(), parse_value(text.strip())
+
+
+def build_config(
+    data: Mapping[str, Any] | None = None,
+    overrides: Iterable[tuple[str, Any]] = (),
+) -> Config:
+    """Build a validated :class:`Config` from nested data plus dotted overrides.
+
+    Args:
+        data: Nested mapping as read from TOML (``{"swarm": {"n_duavs": 30}}``)
+            with an optional ``faults`` array of tables.
+        overrides: ``(dotted_key, value)`` pairs applied after ``data``.
+
+    Returns:
+        The configuration.
+
+    Raises:
+        ConfigError: Unknown key, wrong type or value out of range.
+    """
+    from duavnet.faults import parse_faults
+
+    data = dict(data or {})
+    raw_faults = data.pop("faults", [])
+    values: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
+    for section, content in data.items():
+        if section not in SECTIONS:
+            raise UnknownNameError(section, section, f"a section in {sorted(SECTIONS)}",
+                                   suggest(section, sorted(SECTIONS)))
+        if not isinstance(content, Mapping):
+            raise ConfigError(section, content, "a table of keys")
+        for name, value in content.items():
+            values[section][name] = value
+    for key, value in overrides:
+        if key == "faults":
+            raw_faults = value
+            continue
+        section, name = _split_key(key)
+        values[section][name] = value
+    sections: dict[str, Any] = {}
+    for section, cls in SECTIONS.items():
+        defaults = cls()
+        kwargs: dict[str, Any] = {}
+        for name, value in values[section].items():
+            _split_key(f"{section}.{name}")
+            kwargs[name] = _coerce(f"{section}.{name}", value, getattr(defaults, name))
+        sections[section] = cls(**kwargs)
+    if not isinstance(raw_faults, (list, tuple)):
+        raise ConfigError("faults", raw_faults, "an array of tables [[faults]]")
+    faults = parse_faults(list(raw_faults), sections["swarm"].n_duavs)
+    return Config(**sections, faults=faults)
+
+
+def load_config(
+    path: str | Path | None = None,
+    overrides: Iterable[str] = (),
+    seed: int | None = None,
+) -> Config:
+    """Load a configuration from an optional TOML file and ``key=value`` overrides.
+
+    Args:
+        path: TOML file, or None for the defaults.
+        overrides: ``key=value`` strings, applied in order.
+        seed: If given, overrides ``sim.seed``.
+
+    Returns:
+        The validated configuration.
+
+    Raises:
+        ConfigError: On any invalid input, including a malformed or missing file.
+    """
+    data: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as e:
+            raise ConfigError("--config", str(path), "a readable TOML file",
+                              e.strerror or "") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError("--config", str(path), "valid TOML", str(e)) from None
+    pairs = [parse_override(o) for o in overrides]
+    if seed is not None:
+        pairs.append(("sim.seed", seed))
+    return build_config(data, pairs)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(v)  # pragma: no cover
+
+
+def to_toml(cfg: Config) -> str:
+    """Render the full effective configuration as TOML (round-trips via load)."""
+    d = cfg.to_dict()
+    out: list[str] = [f"# duavnet configuration, hash {cfg.config_hash()}"]
+    for section in SECTIONS:
+        out.append(f"\n[{section}]")
+        for k, v in d[section].items():
+            out.append(f"{k} = {_toml_value(v)}")
+    for fault in d["faults"]:
+        out.append("\n[[faults]]")
+        for k, v in fault.items():
+            if v is None or v == [] or v == ():
+                continue
+            out.append(f"{k} = {_toml_value(v)}")
+    return "\n".join(out) + "\n"

@@ -1,0 +1,51 @@
+"""Exception hierarchy of duavnet.
+
+Every error a user can provoke with bad input derives from :class:`DuavnetError`;
+the command line turns it into a one-line message and exit status 2.
+"""
+
+from __future__ import annotations
+
+
+class DuavnetError(Exception):
+    """Base class of every error raised deliberately by duavnet."""
+
+
+class ConfigError(DuavnetError, ValueError):
+    """A configuration key, type or value is invalid.
+
+    Args:
+        key: Dotted configuration key, e.g. ``"swarm.n_branches"``.
+        value: The offending value as given by the user.
+        expected: What would have been accepted.
+        hint: Optional extra text, e.g. a "did you mean" suggestion.
+    """
+
+    def __init__(self, key: str, value: object, expected: str, hint: str = "") -> None:
+        self.key = key
+        self.value = value
+        self.expected = expected
+        self.hint = hint
+        msg = f"{key}: got {value!r}, expected {expected}"
+        if hint:
+            msg += f" ({hint})"
+        super().__init__(msg)
+
+
+class UnknownNameError(ConfigError, KeyError):
+    """A plugin or key name is not registered; carries a suggestion."""
+
+    def __str__(self) -> str:  # KeyError would repr() the message otherwise
+        return Exception.__str__(self)
+
+
+class SimulationError(DuavnetError, RuntimeError):
+    """The simulation reached an inconsistent state (a bug, not bad input)."""
+
+
+class StudyError(DuavnetError):
+    """A study definition or results directory is invalid."""
+
+
+class TraceError(DuavnetError):
+    """A trace file is missing, unreadable or not a duavnet trace."""

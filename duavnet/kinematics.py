@@ -1,0 +1,192 @@
+"""Vectorised kinematics of all UAVs (paper section "Implementation", SPEC 3).
+
+Every UAV ``i`` has an anchor ``p_i`` that it controls and a wobble offset
+``o_i(t) = R_i * n_i(t)`` from coherent noise; its position is ``x_i = p_i + o_i``.
+Each step sums the weighted behaviour forces with the separation forces, caps
+the magnitude at the UAV's top speed and moves the anchor: ``p += v_sum * dt``.
+Positions are held constant between steps (sample and hold), so range checks at
+message times use the latest step's positions.
+
+Index convention: dUAVs are ``0..N-1``, the mUAV is ``N``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from duavnet.noise import PerlinField
+
+#: Above this many UAVs, spatial queries use a k-d tree instead of a dense matrix.
+DENSE_LIMIT = 128
+
+
+class Kinematics:
+    """State and stepping of every UAV.
+
+    Args:
+        positions: Initial positions, shape ``(M, 3)`` (u).
+        eps: Collision threshold of each UAV, shape ``(M,)`` (u).
+        vmax: Top speed of each UAV, shape ``(M,)`` (u/tick).
+        wobble_radius: Wobble amplitude of each UAV, shape ``(M,)`` (u).
+        wobble_frequency: Noise frequency of each UAV, shape ``(M,)`` (1/tick).
+        body_radius: Body radius (u); pairs closer than twice it collide.
+        separation_c: Constant added to separation magnitudes (u).
+        horizon: Last time that will be simulated (tick).
+        rng: The run's wobble stream.
+    """
+
+    def __init__(
+        self,
+        positions: np.ndarray,
+        eps: np.ndarray,
+        vmax: np.ndarray,
+        wobble_radius: np.ndarray,
+        wobble_frequency: np.ndarray,
+        body_radius: float,
+        separation_c: float,
+        horizon: float,
+        rng: np.random.Generator,
+    ) -> None:
+        m = positions.shape[0]
+        self.m = m
+        self.eps = np.asarray(eps, dtype=float)
+        self.vmax = np.asarray(vmax, dtype=float)
+        self.radius = np.asarray(wobble_radius, dtype=float)
+        self.body_radius = float(body_radius)
+        self.c = float(separation_c)
+        self.alive = np.ones(m, dtype=bool)
+        self.noise = PerlinField(3 * m, np.repeat(wobble_frequency, 3), horizon + 1.0, rng)
+        self.t = 0.0
+        self.offset = self._wobble(0.0)
+        self.anchor = np.asarray(positions, dtype=float) - self.offset
+        self.pos = self.anchor + self.offset
+        self.velocity = np.zeros((m, 3))
+        self._contacts: np.ndarray = np.empty(0, dtype=np.int64)
+        self.collisions = 0
+        self._tree: cKDTree | None = None
+        self._dense: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ stepping
+    def _wobble(self, t: float) -> np.ndarray:
+        return self.radius[:, None] * self.noise(t).reshape(self.m, 3)
+
+    def step(self, t_new: float, dt: float, desired: np.ndarray) -> None:
+        """Advance every live UAV by one mobility step.
+
+        Args:
+            t_new: Time at the end of the step (tick).
+            dt: Step length (tick).
+            desired: Weighted sum of behaviour forces, shape ``(M, 3)`` (u/tick).
+        """
+        v = desired + self.separation()
+        speed = np.linalg.norm(v, axis=1)
+        over = speed > self.vmax
+        v[over] *= (self.vmax[over] / speed[over])[:, None]
+        v[~self.alive] = 0.0
+        self.velocity = v
+        self.anchor += v * dt
+        self.offset = self._wobble(t_new)
+        moving = self.alive
+        self.pos[moving] = self.anchor[moving] + self.offset[moving]
+        self.t = t_new
+        self._tree = None
+        self._dense = None
+        self._count_collisions()
+
+    def separation(self) -> np.ndarray:
+        """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``."""
+        f = np.zeros((self.m, 3))
+        i, j, d = self.pairs_within(float(self.eps.max()))
+        if len(i) == 0:
+            return f
+        # each unordered pair contributes to both ends, each at its own threshold
+        ii = np.concatenate([i, j])
+        jj = np.concatenate([j, i])
+        dd = np.concatenate([d, d])
+        hit = dd < self.eps[ii]
+        ii, jj, dd = ii[hit], jj[hit], dd[hit]
+        dd_safe = np.maximum(dd, 1e-9)
+        unit = (self.pos[ii] - self.pos[jj]) / dd_safe[:, None]
+        mag = self.eps[ii] - dd + self.c
+        np.add.at(f, ii, unit * mag[:, None])
+        return f
+
+    def _count_collisions(self) -> None:
+        i, j, _ = self.pairs_within(2.0 * self.body_radius, strict=True)
+        keys = np.sort(i.astype(np.int64) * self.m + j)
+        new = np.setdiff1d(keys, self._contacts, assume_unique=True)
+        self.collisions += int(len(new))
+        self._contacts = keys
+
+    # ------------------------------------------------------------------ queries
+    def _dense_d(self) -> np.ndarray:
+        if self._dense is None:
+            diff = self.pos[:, None, :] - self.pos[None, :, :]
+            self._dense = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+        return self._dense
+
+    def _kdtree(self) -> cKDTree:
+        if self._tree is None:
+            self._tree = cKDTree(self.pos)
+        return self._tree
+
+    def pairs_within(self, r: float, strict: bool = False) -> tuple[np.ndarray, ...]:
+        """Unordered pairs ``i < j`` of live UAVs closer than ``r``.
+
+        Args:
+            r: Distance (u).
+            strict: Use ``d < r`` instead of ``d <= r``.
+
+        Returns:
+            Arrays ``(i, j, d)``.
+        """
+        if self.m <= DENSE_LIMIT:
+            dm = self._dense_d()
+            iu, ju = np.triu_indices(self.m, 1)
+            d = dm[iu, ju]
+            ok = (d < r) if strict else (d <= r)
+            ok &= self.alive[iu] & self.alive[ju]
+            return iu[ok], ju[ok], d[ok]
+        pairs = self._kdtree().query_pairs(r, output_type="ndarray")
+        if len(pairs) == 0:
+            e = np.empty(0, dtype=np.int64)
+            return e, e, np.empty(0)
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = np.linalg.norm(self.pos[i] - self.pos[j], axis=1)
+        ok = self.alive[i] & self.alive[j]
+        if strict:
+            ok &= d < r
+        return i[ok], j[ok], d[ok]
+
+    def within(self, i: int, r: float, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Live UAVs other than ``i`` within ``r`` of UAV ``i``, with their distances.
+
+        Args:
+            i: UAV index.
+            r: Radius (u).
+            limit: Only indices below ``limit`` (e.g. dUAVs only).
+
+        Returns:
+            ``(indices, distances)``, indices ascending.
+        """
+        if self.m <= DENSE_LIMIT:
+            d = self._dense_d()[i]
+            idx = np.flatnonzero(d <= r)
+        else:
+            idx = np.asarray(sorted(self._kdtree().query_ball_point(self.pos[i], r)), dtype=np.int64)
+            d = None
+        if limit is not None:
+            idx = idx[idx < limit]
+        idx = idx[(idx != i) & self.alive[idx]]
+        dist = self._dense_d()[i, idx] if d is not None else np.linalg.norm(
+            self.pos[idx] - self.pos[i], axis=1)
+        return idx, dist
+
+    def distance(self, i: int, j: int) -> float:
+        """Current distance between UAVs ``i`` and ``j`` (u)."""
+        return float(np.linalg.norm(self.pos[i] - self.pos[j]))
+
+    def distances_from(self, i: int, idx: np.ndarray) -> np.ndarray:
+        """Current distances from UAV ``i`` to UAVs ``idx`` (u)."""
+        return np.linalg.norm(self.pos[idx] - self.pos[i], axis=1)

@@ -1,0 +1,87 @@
+"""Messages: kinds, sizes and the message record carried by the network.
+
+Sizes are nominal on-air sizes in bytes: a 16-byte header (type, source,
+destination, sequence number) plus the payload fields at 4 bytes per number
+(3 numbers for a position or vector). They feed the byte counters only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+BROADCAST = -1
+HEADER_BYTES = 16
+
+#: Nominal size in bytes of each message kind.
+MESSAGE_SIZES: dict[str, int] = {
+    # id, position (3), w_K, role, cluster, w_B, accept
+    "BEACON": HEADER_BYTES + 4 * 9,
+    "JOIN_REQ": HEADER_BYTES + 4,
+    "JOIN_ACK": HEADER_BYTES + 12,
+    "JOIN_NACK": HEADER_BYTES + 4,
+    "CM": HEADER_BYTES + 12,
+    "BM_A": HEADER_BYTES + 4,
+    "BM_D": HEADER_BYTES + 8,
+    "LEAVE": HEADER_BYTES + 4,
+    # beta/max, k (3), v_i (3), r_F, CH position (3), phase, time
+    "ROTATION": HEADER_BYTES + 4 * 13,
+}
+DEFAULT_SIZE = HEADER_BYTES + 16
+
+
+def register_kind(kind: str, size: int) -> None:
+    """Declare a message kind and its nominal size (bytes)."""
+    MESSAGE_SIZES[kind] = size
+
+
+def size_of(kind: str) -> int:
+    """Nominal size of a message kind (bytes)."""
+    return MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
+
+
+@dataclass(slots=True)
+class Message:
+    """One transmission.
+
+    Attributes:
+        kind: Message type, e.g. ``"BEACON"`` or ``"CM"``.
+        src: Sender id.
+        dst: Receiver id, or :data:`BROADCAST`.
+        data: Payload fields.
+        sent_at: Send time (tick).
+        size: Nominal size (bytes).
+    """
+
+    kind: str
+    src: int
+    dst: int
+    data: dict[str, Any] = field(default_factory=dict)
+    sent_at: float = 0.0
+    size: int = DEFAULT_SIZE
+
+
+class Beacon(NamedTuple):
+    """What a neighbour table stores about a neighbour (the BEACON payload).
+
+    Attributes:
+        id: Sender id.
+        pos: Sender position at send time (u).
+        w_k: KHOPCA weight.
+        role: ``"UAV"``, ``"DUAV"`` or ``"CH"``.
+        cluster: CH id of the sender's cluster, or -1.
+        w_b: Balanced-clustering weight (depth on the branch).
+        accept: Whether the sender accepts a child.
+        heard_at: Reception time (tick).
+    """
+
+    id: int
+    pos: np.ndarray
+    w_k: int
+    role: str
+    cluster: int
+    w_b: int
+    accept: bool
+    heard_at: float

@@ -1,0 +1,43 @@
+"""Neighbour tables fed by lossy beacons (SPEC 5).
+
+The neighbour set N of a dUAV is every UAV whose BEACON it heard within the
+last ``neighbor_timeout`` ticks. This is the paper's "periodic scanning", and it
+is as lossy as every other message.
+"""
+
+from __future__ import annotations
+
+from duavnet.messages import Beacon
+
+
+class NeighborTable:
+    """Last beacon heard from each neighbour, with expiry.
+
+    Args:
+        timeout: Age (tick) after which an entry no longer counts.
+    """
+
+    __slots__ = ("timeout", "_entries")
+
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        self._entries: dict[int, Beacon] = {}
+
+    def heard(self, beacon: Beacon) -> None:
+        """Store a received beacon (replaces the sender's previous one)."""
+        self._entries[beacon.id] = beacon
+
+    def current(self, now: float) -> dict[int, Beacon]:
+        """Neighbours heard within the timeout, by id (expired entries are pruned)."""
+        limit = now - self.timeout
+        stale = [k for k, b in self._entries.items() if b.heard_at < limit]
+        for k in stale:
+            del self._entries[k]
+        return dict(self._entries)
+
+    def forget(self, node_id: int) -> None:
+        """Drop a neighbour at once (e.g. a link known to be broken)."""
+        self._entries.pop(node_id, None)
+
+    def __len__(self) -> int:
+        return len(self._entries)

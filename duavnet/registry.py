@@ -1,0 +1,98 @@
+"""Named plugin registries with "did you mean" errors.
+
+Protocols, channel models and mUAV behaviours are registered by name and chosen
+by name in the configuration, in the manner of Gymnasium's environment registry.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Callable, Iterator
+from typing import Generic, TypeVar
+
+from duavnet.errors import UnknownNameError
+
+T = TypeVar("T")
+
+
+def suggest(name: str, choices: list[str] | tuple[str, ...]) -> str:
+    """Return a "did you mean" hint for a misspelt ``name``, or ``""``.
+
+    Args:
+        name: What the user wrote.
+        choices: The valid names.
+
+    Returns:
+        ``"did you mean 'x'?"`` for the closest match, else an empty string.
+    """
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f"did you mean {close[0]!r}?" if close else ""
+
+
+class Registry(Generic[T]):
+    """A mapping from names to plugin factories.
+
+    Args:
+        kind: Human-readable plugin kind, used in error messages.
+        key: The configuration key that selects a plugin of this kind.
+    """
+
+    def __init__(self, kind: str, key: str) -> None:
+        self.kind = kind
+        self.key = key
+        self._entries: dict[str, T] = {}
+
+    def register(self, name: str) -> Callable[[T], T]:
+        """Decorator registering ``obj`` under ``name``.
+
+        Args:
+            name: The name users write in the configuration.
+
+        Returns:
+            A decorator that stores the object and returns it unchanged.
+        """
+
+        def deco(obj: T) -> T:
+            if name in self._entries:
+                raise ValueError(f"{self.kind} {name!r} is registered twice")
+            self._entries[name] = obj
+            return obj
+
+        return deco
+
+    def add(self, name: str, obj: T) -> None:
+        """Register ``obj`` under ``name`` (non-decorator form)."""
+        self.register(name)(obj)
+
+    def get(self, name: str) -> T:
+        """Look up a plugin, raising a helpful error for unknown names.
+
+        Args:
+            name: Registered name.
+
+        Returns:
+            The registered object.
+
+        Raises:
+            UnknownNameError: ``name`` is not registered.
+        """
+        try:
+            return self._entries[name]
+        except KeyError:
+            names = sorted(self._entries)
+            raise UnknownNameError(
+                self.key, name, f"one of {names}", suggest(name, names)
+            ) from None
+
+    def names(self) -> list[str]:
+        """Sorted list of registered names."""
+        return sorted(self._entries)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def __len__(self) -> int:
+        return len(self._entries)
