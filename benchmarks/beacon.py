@@ -1,0 +1,225 @@
+"""Beacon-only workload, written three ways (duavnet, wsnsimpy 1.0.1, minimal SimPy).
+
+Workload: ``n`` nodes uniform in a square of side ``sqrt(n * pi * r^2 / degree)``
+(z = 0), unit-disk range ``r`` = 100, so the mean degree is about ``degree`` = 12
+(a little less, because of the border). Every node sends one beacon per tick
+for ``ticks`` ticks, starting at a random phase in [0, 1) tick drawn from a
+seeded numpy Generator. Every reception stores a :class:`duavnet.messages.Beacon`
+record under the sender's id in the receiver's neighbour table.
+
+All three implementations use one SimPy process per node for the sending side
+(a loop ``timeout(phase)``, then ``broadcast; timeout(1)``), the same positions,
+phases and payload, and count deliveries the same way: one increment of a
+shared counter in the reception callback. Every delivery succeeds (no loss, no
+faults, static positions), so every implementation must count exactly
+``ticks * sum(degree)``, which :func:`expected_deliveries` computes independently
+from a k-d tree.
+
+Each ``run_*`` function returns ``(setup_s, run_s, deliveries)``: wall time to
+build the simulation, wall time of the event loop, and the delivery count.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import simpy
+from scipy.spatial import cKDTree
+
+from duavnet.messages import Beacon
+
+RANGE = 100.0
+#: Latency of a beacon in duavnet and the SimPy baseline (tick); wsnsimpy uses
+#: its own hard-wired propagation delay ``dist / 1e6``.
+LATENCY = 0.05
+
+
+@dataclass(frozen=True)
+class Workload:
+    """Positions and phases of one beacon workload.
+
+    Attributes:
+        n: Number of nodes.
+        ticks: Beacons per node.
+        side: Square side (u).
+        pos: Positions, shape ``(n, 3)`` (u), z = 0.
+        phase: First beacon time of each node (tick).
+        seed: Seed of the Generator that drew them.
+    """
+
+    n: int
+    ticks: int
+    side: float
+    pos: np.ndarray
+    phase: np.ndarray
+    seed: int
+
+
+def make_workload(n: int, seed: int = 1, ticks: int = 10, degree: float = 12.0) -> Workload:
+    """Draw the node positions and beacon phases."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    side = math.sqrt(n * math.pi * RANGE**2 / degree)
+    xy = rng.uniform(0.0, side, (n, 2))
+    pos = np.column_stack([xy, np.zeros(n)])
+    phase = rng.uniform(0.0, 1.0, n)
+    return Workload(n, ticks, side, pos, phase, seed)
+
+
+def neighbour_lists(w: Workload) -> list[list[int]]:
+    """Ids within ``RANGE`` of each node (ascending, self excluded)."""
+    tree = cKDTree(w.pos)
+    out = []
+    for i, lst in enumerate(tree.query_ball_point(w.pos, RANGE)):
+        out.append(sorted(j for j in lst if j != i))
+    return out
+
+
+def expected_deliveries(w: Workload) -> tuple[int, float]:
+    """Deliveries every implementation must count, and the mean degree."""
+    pairs = cKDTree(w.pos).query_pairs(RANGE, output_type="ndarray")
+    return 2 * len(pairs) * w.ticks, 2 * len(pairs) / w.n
+
+
+def _payload(i: int, pos: np.ndarray) -> dict:
+    # the fields a duavnet BEACON carries (protocols/base.py beacon_fields + position)
+    return {"pos": pos, "w_k": 0, "role": "UAV", "cluster": -1, "w_b": 0, "accept": False}
+
+
+# --------------------------------------------------------------------- duavnet
+def run_duavnet(w: Workload) -> tuple[float, float, int]:
+    """duavnet: Kinematics + make_channel + Network + one NeighborTable per node."""
+    from duavnet.channels import make_channel
+    from duavnet.config import ChannelConfig
+    from duavnet.kinematics import Kinematics
+    from duavnet.network import Network
+    from duavnet.neighbors import NeighborTable
+    from duavnet.rng import RunRandom
+
+    t0 = time.perf_counter()
+    n = w.n
+    rr = RunRandom(w.seed)
+    env = simpy.Environment()
+    kin = Kinematics(
+        positions=w.pos, eps=np.full(n, 40.0), vmax=np.full(n, 0.8),
+        wobble_radius=np.zeros(n), wobble_frequency=np.full(n, 0.005),
+        body_radius=0.0, separation_c=0.0, horizon=float(w.ticks + 1), rng=rr.wobble,
+    )
+    channel = make_channel(ChannelConfig(range=RANGE, latency=LATENCY), rr.channel)
+    net = Network(env, kin, channel, n)
+    tables = [NeighborTable(3.0) for _ in range(n)]
+    count = [0]
+
+    def make_handler(table: NeighborTable):
+        heard = table.heard
+
+        def handler(msg) -> None:
+            d = msg.data
+            heard(Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"],
+                         d["accept"], env.now))
+            count[0] += 1
+        return handler
+
+    for i in range(n):
+        net.attach(i, make_handler(tables[i]))
+
+    ticks = w.ticks
+    pos = kin.pos
+
+    def sender(i: int, phase: float):
+        yield env.timeout(phase)
+        for k in range(ticks):
+            net.broadcast(i, "BEACON", _payload(i, pos[i].copy()))
+            if k < ticks - 1:
+                yield env.timeout(1.0)
+
+    for i in range(n):
+        env.process(sender(i, float(w.phase[i])))
+    t1 = time.perf_counter()
+    env.run()
+    t2 = time.perf_counter()
+    assert net.counters.delivered["BEACON"] == count[0], "network counter disagrees"
+    assert not net.counters.dropped, f"unexpected drops {net.counters.dropped}"
+    return t1 - t0, t2 - t1, count[0]
+
+
+# -------------------------------------------------------------------- wsnsimpy
+def run_wsnsimpy(w: Workload) -> tuple[float, float, int]:
+    """wsnsimpy 1.0.1: ``Simulator`` (timescale 0), ``Node`` subclass, ``send(BROADCAST_ADDR)``.
+
+    The plain :class:`wsnsimpy.Node` is used (not ``LayeredNode``): its ``send``
+    delivers to every node within ``tx_range`` after the propagation delay, with
+    no MAC, collisions or bit errors, which is the loss-free workload.
+    """
+    import wsnsimpy.wsnsimpy as wsp
+
+    t0 = time.perf_counter()
+    count = [0]
+    ticks = w.ticks
+
+    class BeaconNode(wsp.Node):
+        tx_range = RANGE
+
+        def init(self) -> None:
+            self.table: dict[int, Beacon] = {}
+
+        def run(self):
+            yield self.timeout(self.phase)
+            for k in range(ticks):
+                self.send(wsp.BROADCAST_ADDR, **_payload(self.id, np.array(self.pos + (0.0,))))
+                if k < ticks - 1:
+                    yield self.timeout(1.0)
+
+        def on_receive(self, sender, pos, w_k, role, cluster, w_b, accept) -> None:
+            self.table[sender] = Beacon(sender, pos, w_k, role, cluster, w_b, accept, self.now)
+            count[0] += 1
+
+    sim = wsp.Simulator(until=w.ticks + 1, timescale=0, seed=w.seed)
+    for i in range(w.n):
+        node = sim.add_node(BeaconNode, (float(w.pos[i, 0]), float(w.pos[i, 1])))
+        node.logging = False
+        node.phase = float(w.phase[i])
+    t1 = time.perf_counter()
+    sim.run()
+    t2 = time.perf_counter()
+    return t1 - t0, t2 - t1, count[0]
+
+
+# -------------------------------------------------------------- minimal SimPy
+def run_simpy(w: Workload) -> tuple[float, float, int]:
+    """Minimal SimPy: precomputed neighbour lists, one timeout + one callback per delivery."""
+    t0 = time.perf_counter()
+    env = simpy.Environment()
+    nbrs = neighbour_lists(w)
+    tables: list[dict[int, Beacon]] = [{} for _ in range(w.n)]
+    count = [0]
+    ticks = w.ticks
+    pos = w.pos
+
+    def receive(dst: int, src: int, d: dict) -> None:
+        tables[dst][src] = Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"],
+                                  d["accept"], env.now)
+        count[0] += 1
+
+    def sender(i: int, phase: float):
+        yield env.timeout(phase)
+        mine = nbrs[i]
+        for k in range(ticks):
+            d = _payload(i, pos[i].copy())
+            for j in mine:
+                ev = env.timeout(LATENCY)
+                ev.callbacks.append(lambda _e, j=j: receive(j, i, d))
+            if k < ticks - 1:
+                yield env.timeout(1.0)
+
+    for i in range(w.n):
+        env.process(sender(i, float(w.phase[i])))
+    t1 = time.perf_counter()
+    env.run()
+    t2 = time.perf_counter()
+    return t1 - t0, t2 - t1, count[0]
+
+
+IMPLEMENTATIONS = {"duavnet": run_duavnet, "wsnsimpy": run_wsnsimpy, "simpy": run_simpy}

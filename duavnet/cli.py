@@ -1,0 +1,137 @@
+"""Command line: ``duavnet run | config show | study | report | replay | snapshot``.
+
+Every user error (a :class:`~duavnet.errors.DuavnetError`) is printed as one
+line ``duavnet: error: ...`` and exits with status 2; there is no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from duavnet.errors import DuavnetError
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="TOML configuration file")
+    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
+                   help="override one key, e.g. --set swarm.n_duavs=30 (repeatable)")
+    p.add_argument("--seed", type=int, help="root seed (overrides sim.seed)")
+
+
+def _load(args: argparse.Namespace) -> Any:
+    from duavnet.config import load_config
+
+    return load_config(args.config, args.overrides, args.seed)
+
+
+def _fmt(v: Any, unit: str = "") -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.1f}{unit}"
+    return f"{v}{unit}"
+
+
+def summary(rec: dict[str, Any]) -> str:
+    """A readable multi-line summary of a run record."""
+    lines = [f"duavnet run  seed {rec['seed']}  config {rec['config_hash']}  "
+             f"{rec['n_duavs']} dUAVs"]
+    if rec["success"]:
+        lines.append(f"  result      SUCCESS: mUAV escorted out at t = {_fmt(rec['mission_time'])}")
+    else:
+        lines.append(f"  result      FAILED: mUAV still inside at t = {_fmt(rec['end_time'])}")
+    if "first_ch_time" in rec:
+        lines.append(
+            f"  clustering  first CH t = {_fmt(rec.get('first_ch_time'))}, converged t = "
+            f"{_fmt(rec.get('convergence_time'))}, clusters at end {_fmt(rec.get('clusters_end'))}, "
+            f"clusterless at end {_fmt(rec.get('clusterless_end'))}")
+    if "escort_start" in rec:
+        lines.append(f"  mission     escort from t = {_fmt(rec.get('escort_start'))}, "
+                     f"chase->escort {_fmt(rec.get('chase_to_escort'))}, "
+                     f"escort->chase {_fmt(rec.get('escort_to_chase'))}")
+    kinds = sorted(k[5:] for k in rec if k.startswith("sent_") and rec[k])
+    per = ", ".join(f"{k} {rec['sent_' + k]}" for k in kinds)
+    lines.append(f"  messages    sent {rec['messages']} ({per})")
+    from duavnet.network import DROP_CAUSES
+
+    drops = ", ".join(f"{c} {rec['dropped_' + c]}" for c in DROP_CAUSES if rec.get("dropped_" + c))
+    lines.append(f"              delivered {rec['messages_delivered']}, dropped "
+                 f"{rec['messages_dropped']}{' (' + drops + ')' if drops else ''}, "
+                 f"{rec['bytes_sent']} bytes")
+    lines.append(f"  physics     collisions {rec.get('collisions')}, min dUAV-mUAV distance "
+                 f"{_fmt(rec.get('min_distance_muav'), ' u')}")
+    lines.append(f"  cost        {rec['wall_time_s']:.2f} s wall, {rec['events']} events")
+    return "\n".join(lines)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``duavnet run``."""
+    from duavnet.record import jsonable
+    from duavnet.simulation import run
+
+    cfg = _load(args)
+    rec = run(cfg, trace=args.trace)
+    if args.json:
+        print(json.dumps(jsonable(rec), sort_keys=False))
+    else:
+        print(summary(rec))
+        if args.trace:
+            print(f"  trace       {args.trace}")
+    return 0
+
+
+def cmd_config_show(args: argparse.Namespace) -> int:
+    """``duavnet config show``."""
+    from duavnet.config import to_toml
+
+    print(to_toml(_load(args)), end="")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``duavnet`` command."""
+    parser = argparse.ArgumentParser(prog="duavnet", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="run one defense mission")
+    _add_config_args(p)
+    p.add_argument("--json", action="store_true", help="print the run record as one JSON object")
+    p.add_argument("--trace", metavar="OUT.parquet", help="write a Parquet trace")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("config", help="configuration tools")
+    csub = p.add_subparsers(dest="config_command", required=True)
+    ps = csub.add_parser("show", help="print the full effective configuration as TOML")
+    _add_config_args(ps)
+    ps.set_defaults(func=cmd_config_show)
+
+    for hook in EXTRA_COMMANDS:
+        hook(sub)
+    return parser
+
+
+#: Functions ``f(subparsers)`` adding further subcommands (study, report, replay, ...).
+EXTRA_COMMANDS: list[Callable[[Any], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``duavnet`` command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except DuavnetError as e:
+        print(f"duavnet: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("duavnet: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

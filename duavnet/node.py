@@ -1,0 +1,114 @@
+"""A dUAV as a network node: beacons, neighbour table, protocol and mission.
+
+The node is the glue the protocols see (:class:`duavnet.protocols.base.NodeAPI`).
+Its beacon process runs every ``protocol.beacon_interval`` ticks with a random
+phase: it runs the protocol update, then broadcasts its BEACON.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from duavnet.messages import Beacon, Message
+from duavnet.neighbors import NeighborTable
+
+if TYPE_CHECKING:
+    from duavnet.protocols.base import ClusteringProtocol, MissionBehaviour
+    from duavnet.simulation import Simulation
+
+
+class Node:
+    """One dUAV.
+
+    Args:
+        sim: The simulation it belongs to.
+        node_id: Its id (``0..n_duavs-1``).
+    """
+
+    def __init__(self, sim: Simulation, node_id: int) -> None:
+        from duavnet.protocols import MISSIONS, PROTOCOLS
+
+        self.sim = sim
+        self.id = node_id
+        self.env = sim.env
+        self.cfg = sim.cfg
+        self.rng = sim.random.protocol
+        self.alive = True
+        pc = sim.cfg.protocol
+        self.table = NeighborTable(pc.neighbor_timeout * pc.beacon_interval)
+        self.protocol: ClusteringProtocol = PROTOCOLS.get(pc.name)(self)
+        self.mission: MissionBehaviour = MISSIONS.get("paper")(self, self.protocol)
+        self._proto_kinds = self.protocol.kinds
+        self._mission_kinds = self.mission.kinds
+        sim.network.attach(node_id, self.receive)
+
+    # ------------------------------------------------------------------ NodeAPI
+    @property
+    def now(self) -> float:
+        """Current time (tick)."""
+        return self.env.now
+
+    @property
+    def position(self) -> np.ndarray:
+        """Own current position (u)."""
+        return self.sim.kin.pos[self.id]
+
+    def neighbors(self) -> Mapping[int, Beacon]:
+        """Neighbours heard within the timeout."""
+        return self.table.current(self.env.now)
+
+    def send(self, dst: int, kind: str, **data: Any) -> None:
+        """Unicast through the channel."""
+        if self.alive:
+            self.sim.network.unicast(self.id, dst, kind, data)
+
+    def broadcast(self, kind: str, **data: Any) -> None:
+        """Broadcast through the channel."""
+        if self.alive:
+            self.sim.network.broadcast(self.id, kind, data)
+
+    def event(self, kind: str, **detail: Any) -> None:
+        """Record a protocol event."""
+        self.sim.record_event(kind, {"node": self.id, **detail})
+
+    def muav_estimate(self) -> tuple[np.ndarray, np.ndarray | None, float]:
+        """Monitored mUAV position, the previous sample and their gap."""
+        return self.sim.monitor.estimate()
+
+    # ------------------------------------------------------------------ internals
+    def receive(self, msg: Message) -> None:
+        """Network delivery callback."""
+        if not self.alive:
+            return
+        kind = msg.kind
+        if kind == "BEACON":
+            d = msg.data
+            self.table.heard(Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
+                                    d["w_b"], d["accept"], self.env.now))
+        elif kind in self._proto_kinds:
+            self.protocol.on_message(msg)
+        elif kind in self._mission_kinds:
+            self.mission.on_message(msg)
+
+    def beacon_process(self):  # noqa: ANN201 - SimPy generator
+        """Update the protocol and beacon, every beacon interval (SimPy process)."""
+        interval = self.cfg.protocol.beacon_interval
+        yield self.env.timeout(float(self.rng.uniform(0.0, interval)))
+        while self.alive:
+            self.protocol.on_update(self.env.now, self.table.current(self.env.now))
+            if not self.alive:
+                break
+            fields = self.protocol.beacon_fields()
+            fields["pos"] = self.position.copy()
+            self.sim.network.broadcast(self.id, "BEACON", fields)
+            yield self.env.timeout(interval)
+
+    def kill(self) -> None:
+        """Stop sending, receiving and moving."""
+        if not self.alive:
+            return
+        self.alive = False
+        self.protocol.on_kill()

@@ -1,0 +1,59 @@
+"""Observers: god's-eye measurement processes that read, never change, the run.
+
+The simulation calls every observer's ``observe(now)`` after each mobility step
+and merges their ``record()`` dicts into the run record. Every observer must
+return the same keys on every run (NaN when undefined), so that study results
+have a stable schema.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from duavnet.simulation import Simulation
+
+
+class Observer:
+    """Base observer.
+
+    Args:
+        sim: The simulation observed.
+    """
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+
+    def observe(self, now: float) -> None:  # noqa: B027 - optional hook
+        """Called after each mobility step."""
+
+    def record(self) -> dict[str, Any]:
+        """Fields contributed to the run record."""
+        return {}
+
+
+class PhysicsObserver(Observer):
+    """Minimum dUAV-mUAV distance over the run (u)."""
+
+    def __init__(self, sim: Simulation) -> None:
+        super().__init__(sim)
+        self.min_distance = math.inf
+
+    def observe(self, now: float) -> None:
+        """Track the closest live dUAV to the mUAV."""
+        kin = self.sim.kin
+        n = self.sim.n
+        alive = kin.alive[:n]
+        if alive.any():
+            d = np.linalg.norm(kin.pos[:n][alive] - kin.pos[n], axis=1)
+            self.min_distance = min(self.min_distance, float(d.min()))
+
+    def record(self) -> dict[str, Any]:
+        """``collisions`` and ``min_distance_muav``."""
+        return {
+            "collisions": int(self.sim.kin.collisions),
+            "min_distance_muav": self.min_distance if math.isfinite(self.min_distance) else math.nan,
+        }

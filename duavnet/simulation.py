@@ -1,0 +1,199 @@
+"""One run of the defense mission: builds the world and runs the SimPy loop.
+
+The run owns its random streams (:class:`duavnet.rng.RunRandom`); its result
+is a flat record (see :mod:`duavnet.record`) and, optionally, a trace.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import simpy
+
+from duavnet.channels import make_channel
+from duavnet.config import Config
+from duavnet.deployment import deploy
+from duavnet.kinematics import Kinematics
+from duavnet.monitor import Monitor
+from duavnet.muav import BEHAVIOURS
+from duavnet.network import Network
+from duavnet.node import Node
+from duavnet.observers import Observer, PhysicsObserver
+from duavnet.rng import RunRandom
+
+
+class CountingEnvironment(simpy.Environment):
+    """A SimPy environment that counts processed events."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.events_processed = 0
+
+    def step(self) -> None:
+        """Process the next event and count it."""
+        self.events_processed += 1
+        super().step()
+
+
+def _observer_classes() -> list[type[Observer]]:
+    classes: list[type[Observer]] = [PhysicsObserver]
+    try:
+        from duavnet.clusters import ClusterObserver
+    except ImportError:
+        pass
+    else:
+        classes.append(ClusterObserver)
+    try:
+        from duavnet.protocols.mission import MissionObserver
+    except ImportError:
+        pass
+    else:
+        classes.append(MissionObserver)
+    return classes
+
+
+class Simulation:
+    """The world of one run.
+
+    Args:
+        cfg: Validated configuration.
+        trace: Record a trace (positions and roles every ``sim.trace_every`` steps).
+
+    Attributes:
+        n: Number of dUAVs; the mUAV has kinematics index ``n``.
+    """
+
+    def __init__(self, cfg: Config, trace: bool = False) -> None:
+        self.cfg = cfg
+        self.random = RunRandom(cfg.sim.seed)
+        self.env = CountingEnvironment()
+        n = cfg.swarm.n_duavs
+        self.n = n
+        self.zone = np.asarray(cfg.zone.size, dtype=float)
+        start = np.asarray(cfg.muav.start or tuple(self.zone / 2), dtype=float)
+        positions = np.vstack([deploy(cfg, self.random.deployment), start[None, :]])
+        sw, mu = cfg.swarm, cfg.muav
+        self.kin = Kinematics(
+            positions,
+            eps=np.r_[np.full(n, sw.eps_d), mu.eps_m],
+            vmax=np.r_[np.full(n, sw.speed), mu.speed],
+            wobble_radius=np.r_[np.full(n, sw.wobble_radius), mu.wobble_radius],
+            wobble_frequency=np.r_[np.full(n, sw.wobble_frequency), mu.wobble_frequency],
+            body_radius=sw.body_radius,
+            separation_c=sw.separation_c,
+            horizon=cfg.sim.max_time,
+            rng=self.random.wobble,
+        )
+        self.events: list[tuple[float, str, int, dict[str, Any]]] = []
+        self.fault_schedule = None
+        if cfg.faults:
+            from duavnet.faults import FaultSchedule
+
+            self.fault_schedule = FaultSchedule(self.env, cfg.faults, kill=self.kill,
+                                                event=self.record_event)
+        self.network = Network(self.env, self.kin, make_channel(cfg.channel, self.random.channel),
+                               n, self.fault_schedule)
+        self.monitor = Monitor(self.env, cfg.monitor, self.kin, n, self.random.monitor)
+        self.muav = BEHAVIOURS.get(mu.behaviour)(cfg, self.random.muav)
+        self.nodes = [Node(self, i) for i in range(n)]
+        self.observers = [cls(self) for cls in _observer_classes()]
+        self.tracer = None
+        if trace:
+            from duavnet.trace import TraceRecorder
+
+            self.tracer = TraceRecorder(self)
+        self.success = False
+        self.mission_time = float("nan")
+        self._done = self.env.event()
+        self.wall_time_s = 0.0
+
+    # ------------------------------------------------------------------ actions
+    def kill(self, node_id: int) -> None:
+        """Kill a dUAV: it stops sending, receiving and moving."""
+        node = self.nodes[node_id]
+        if node.alive:
+            node.kill()
+            self.kin.alive[node_id] = False
+            self.record_event("killed", {"node": node_id})
+
+    def record_event(self, kind: str, detail: dict[str, Any]) -> None:
+        """Append a protocol or fault event (time, kind, node, detail)."""
+        self.events.append((self.env.now, kind, int(detail.get("node", -1)), detail))
+
+    def outside_zone(self) -> bool:
+        """Whether the mUAV's position is outside the flight zone."""
+        x = self.kin.pos[self.n]
+        return bool((x < 0).any() or (x > self.zone).any())
+
+    # ------------------------------------------------------------------ processes
+    def _mobility(self):  # noqa: ANN202 - SimPy generator
+        env, kin, n = self.env, self.kin, self.n
+        dt = self.cfg.sim.dt
+        desired = np.zeros((n + 1, 3))
+        nodes = self.nodes
+        while True:
+            yield env.timeout(dt)
+            now = env.now
+            desired.fill(0.0)
+            for node in nodes:
+                if node.alive:
+                    desired[node.id] = node.mission.force(now)
+            desired[n] = self.muav.force(now, kin, n)
+            kin.step(now, dt, desired)
+            for obs in self.observers:
+                obs.observe(now)
+            if self.tracer is not None:
+                self.tracer.sample(now)
+            if self.outside_zone():
+                self.success = True
+                self.mission_time = now
+                self._done.succeed()
+                return
+
+    def run(self) -> dict[str, Any]:
+        """Run until the mUAV leaves the zone or ``sim.max_time``; return the record."""
+        from duavnet.record import build_record
+
+        env = self.env
+        t0 = time.perf_counter()
+        if self.tracer is not None:
+            self.tracer.sample(0.0)
+        if self.fault_schedule is not None:
+            self.fault_schedule.start()
+        env.process(self.monitor.process())
+        for node in self.nodes:
+            env.process(node.beacon_process())
+            proc = node.mission.process()
+            if proc is not None:
+                env.process(proc)
+        env.process(self._mobility())
+        limit = env.timeout(self.cfg.sim.max_time)
+        env.run(until=env.any_of([self._done, limit]))
+        self.wall_time_s = time.perf_counter() - t0
+        return build_record(self)
+
+    def write_trace(self, path: str | Path, record: dict[str, Any]) -> Path:
+        """Write the trace recorded during :meth:`run` to Parquet."""
+        if self.tracer is None:
+            raise ValueError("this simulation was created without trace=True")
+        return self.tracer.write(Path(path), record)
+
+
+def run(cfg: Config, trace: str | Path | None = None) -> dict[str, Any]:
+    """Run one mission and return its flat record.
+
+    Args:
+        cfg: Validated configuration.
+        trace: Optional Parquet path for the trace.
+
+    Returns:
+        The run record (see :func:`duavnet.record.build_record`).
+    """
+    sim = Simulation(cfg, trace=trace is not None)
+    record = sim.run()
+    if trace is not None:
+        sim.write_trace(trace, record)
+    return record

@@ -1,0 +1,128 @@
+"""Run traces: positions, roles and phases every K steps, and every event, as Parquet.
+
+``OUT.parquet`` holds one row per UAV per sampled step; ``OUT.events.parquet``
+holds the protocol and fault events. The schema metadata key ``duavnet`` holds
+the configuration, its hash, the seed, the zone and the run record as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from duavnet.record import jsonable
+
+if TYPE_CHECKING:
+    from duavnet.simulation import Simulation
+
+TRACE_VERSION = 1
+
+
+def events_path(path: Path) -> Path:
+    """Path of the events table beside a trace file."""
+    return path.with_name(path.stem + ".events.parquet")
+
+
+class TraceRecorder:
+    """Samples the world every ``sim.trace_every`` mobility steps.
+
+    Args:
+        sim: The simulation to record.
+    """
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        self.every = sim.cfg.sim.trace_every
+        self._count = 0
+        self._chunks: list[dict[str, np.ndarray]] = []
+
+    def sample(self, now: float) -> None:
+        """Record one frame (called after each step, and at t = 0)."""
+        if self._count % self.every:
+            self._count += 1
+            return
+        self._count += 1
+        sim = self.sim
+        n = sim.n
+        m = n + 1
+        role = []
+        cluster = np.full(m, -1, dtype=np.int32)
+        parent = np.full(m, -1, dtype=np.int32)
+        w_b = np.zeros(m, dtype=np.int16)
+        w_k = np.zeros(m, dtype=np.int32)
+        phase = []
+        for node in sim.nodes:
+            p = node.protocol
+            role.append(p.role if node.alive else "DEAD")
+            cluster[node.id] = p.cluster
+            parent[node.id] = -1 if p.parent is None else p.parent
+            w_b[node.id] = p.w_b
+            w_k[node.id] = p.w_k
+            phase.append(node.mission.phase)
+        role.append("MUAV")
+        phase.append("")
+        pos = sim.kin.pos.astype(np.float32)
+        self._chunks.append({
+            "t": np.full(m, now, dtype=np.float64),
+            "id": np.arange(m, dtype=np.int32),
+            "kind": np.array(["duav"] * n + ["muav"]),
+            "x": pos[:, 0].copy(), "y": pos[:, 1].copy(), "z": pos[:, 2].copy(),
+            "role": np.array(role), "cluster": cluster, "parent": parent,
+            "w_b": w_b, "w_k": w_k, "phase": np.array(phase),
+        })
+
+    def write(self, path: Path, record: dict[str, Any]) -> Path:
+        """Write frames and events to ``path`` and its events file."""
+        sim = self.sim
+        cols = {k: np.concatenate([c[k] for c in self._chunks]) for k in self._chunks[0]}
+        meta = {
+            "version": TRACE_VERSION,
+            "config": sim.cfg.to_dict(),
+            "config_hash": sim.cfg.config_hash(),
+            "seed": sim.cfg.sim.seed,
+            "zone": list(map(float, sim.zone)),
+            "n_duavs": sim.n,
+            "record": jsonable(record),
+        }
+        table = pa.table(cols).replace_schema_metadata({"duavnet": json.dumps(meta)})
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(table, path)
+        ev = sim.events
+        ev_table = pa.table({
+            "t": pa.array([e[0] for e in ev], pa.float64()),
+            "kind": pa.array([e[1] for e in ev], pa.string()),
+            "node": pa.array([e[2] for e in ev], pa.int32()),
+            "detail": pa.array([json.dumps(e[3], default=_json_default) for e in ev], pa.string()),
+        }).replace_schema_metadata({"duavnet": json.dumps(meta)})
+        pq.write_table(ev_table, events_path(path))
+        return path
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)
+
+
+def read_trace(path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """Read a trace as a pandas DataFrame and its metadata dict."""
+    from duavnet.errors import TraceError
+
+    p = Path(path)
+    if not p.exists():
+        raise TraceError(f"trace {str(p)!r} does not exist")
+    try:
+        table = pq.read_table(p)
+    except (OSError, pa.ArrowInvalid) as e:
+        raise TraceError(f"trace {str(p)!r} is not a Parquet file: {e}") from None
+    raw = (table.schema.metadata or {}).get(b"duavnet")
+    if raw is None:
+        raise TraceError(f"{str(p)!r} is a Parquet file but not a duavnet trace")
+    return table.to_pandas(), json.loads(raw)
