@@ -42,14 +42,16 @@ def summary(rec: dict[str, Any]) -> str:
     lines = [f"duavnet run  seed {rec['seed']}  config {rec['config_hash']}  "
              f"{rec['n_duavs']} dUAVs"]
     if rec["success"]:
-        lines.append(f"  result      SUCCESS: mUAV escorted out at t = {_fmt(rec['mission_time'])}")
+        t = _fmt(rec["mission_time"])
+        lines.append(f"  result      SUCCESS: mUAV escorted out at t = {t}")
     else:
         lines.append(f"  result      FAILED: mUAV still inside at t = {_fmt(rec['end_time'])}")
     if "first_ch_time" in rec:
         lines.append(
             f"  clustering  first CH t = {_fmt(rec.get('first_ch_time'))}, converged t = "
-            f"{_fmt(rec.get('convergence_time'))}, clusters at end {_fmt(rec.get('clusters_end'))}, "
-            f"clusterless at end {_fmt(rec.get('clusterless_end'))}")
+            f"{_fmt(rec.get('convergence_time'))}, clusters at end "
+            f"{_fmt(rec.get('clusters_end'))}, clusterless at end "
+            f"{_fmt(rec.get('clusterless_end'))}")
     if "escort_start" in rec:
         lines.append(f"  mission     escort from t = {_fmt(rec.get('escort_start'))}, "
                      f"chase->escort {_fmt(rec.get('chase_to_escort'))}, "

@@ -174,7 +174,8 @@ class Kinematics:
             d = self._dense_d()[i]
             idx = np.flatnonzero(d <= r)
         else:
-            idx = np.asarray(sorted(self._kdtree().query_ball_point(self.pos[i], r)), dtype=np.int64)
+            hits = self._kdtree().query_ball_point(self.pos[i], r)
+            idx = np.asarray(sorted(hits), dtype=np.int64)
             d = None
         if limit is not None:
             idx = idx[idx < limit]

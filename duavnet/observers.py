@@ -55,5 +55,7 @@ class PhysicsObserver(Observer):
         """``collisions`` and ``min_distance_muav``."""
         return {
             "collisions": int(self.sim.kin.collisions),
-            "min_distance_muav": self.min_distance if math.isfinite(self.min_distance) else math.nan,
+            "min_distance_muav": (
+                self.min_distance if math.isfinite(self.min_distance) else math.nan
+            ),
         }

@@ -38,7 +38,7 @@ class RunRandom:
         children = self.seed_seq.spawn(len(STREAMS))
         self._streams = {
             name: np.random.Generator(np.random.PCG64(ss))
-            for name, ss in zip(STREAMS, children)
+            for name, ss in zip(STREAMS, children, strict=True)
         }
 
     def __getitem__(self, name: str) -> np.random.Generator:
@@ -76,7 +76,7 @@ class RunRandom:
 
     @property
     def muav(self) -> np.random.Generator:
-        """mUAV behaviour draws."""
+        """MUAV behaviour draws."""
         return self._streams["muav"]
 
 

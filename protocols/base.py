@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol as TypingProtocol
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import Protocol as TypingProtocol
 
 import numpy as np
 
