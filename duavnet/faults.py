@@ -8,12 +8,19 @@ Faults are given in the configuration as a TOML array of tables
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from collections import Counter
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.network import Blocker
 from duavnet.registry import suggest
+
+if TYPE_CHECKING:
+    import simpy
 
 FAULT_KINDS = ("kill", "cut_link", "jam")
 _FIELDS = {
@@ -50,10 +57,20 @@ class Fault:
         return self.at <= t < self.until
 
 
+_DEFAULTS = {f.name: f.default for f in fields(Fault) if f.name not in ("kind", "at")}
+
+
 def _num(key: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ConfigError(key, v, "a finite number")
     return float(v)
+
+
+def _until(key: str, v: Any) -> float:
+    """An end time: a finite number or ``inf`` (open-ended)."""
+    if v == math.inf and not isinstance(v, bool):
+        return math.inf
+    return _num(key, v)
 
 
 def _node(key: str, v: Any, n_duavs: int) -> int:
@@ -62,6 +79,22 @@ def _node(key: str, v: Any, n_duavs: int) -> int:
     if not 0 <= v < n_duavs:
         raise ConfigError(key, v, f"a dUAV id in 0..{n_duavs - 1}")
     return v
+
+
+def _is_default(name: str, v: Any) -> bool:
+    """Whether ``v`` is the :class:`Fault` default of field ``name``.
+
+    ``Config.to_dict`` writes every field of every fault; a field foreign to a
+    kind is accepted only with its default value, so configurations round-trip.
+    """
+    if name not in _DEFAULTS:
+        return False
+    d = _DEFAULTS[name]
+    if isinstance(d, tuple):
+        return isinstance(v, (list, tuple)) and len(v) == 0
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    return v == d
 
 
 def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
@@ -88,7 +121,7 @@ def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
                                    suggest(str(kind), FAULT_KINDS))
         allowed = _FIELDS[kind]
         for name in item:
-            if name not in allowed:
+            if name not in allowed and not _is_default(name, item[name]):
                 raise UnknownNameError(f"{key}.{name}", name,
                                        f"a field of a {kind} fault: {sorted(allowed)}",
                                        suggest(str(name), sorted(allowed)))
@@ -97,7 +130,7 @@ def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
         at = _num(f"{key}.at", item["at"])
         if at < 0:
             raise ConfigError(f"{key}.at", at, "a time >= 0")
-        until = _num(f"{key}.until", item["until"]) if "until" in item else math.inf
+        until = _until(f"{key}.until", item["until"]) if "until" in item else math.inf
         if until < at:
             raise ConfigError(f"{key}.until", until, f"a time >= at ({at})")
         if kind == "kill":
@@ -124,3 +157,146 @@ def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
                 raise ConfigError(f"{key}.radius", r, "a jamming radius > 0")
             out.append(Fault(kind, at, until, center=c, radius=r))
     return tuple(out)
+
+
+def _detail(index: int, f: Fault) -> dict[str, Any]:
+    """Trace payload of a fault transition."""
+    d: dict[str, Any] = {"fault": f.kind, "index": index, "at": f.at}
+    if f.kind == "kill":
+        d["node"] = f.node
+    elif f.kind == "cut_link":
+        d["nodes"] = list(f.nodes)
+        d["until"] = f.until
+    else:
+        d["center"] = list(f.center)
+        d["radius"] = f.radius
+        d["until"] = f.until
+    return d
+
+
+class FaultSchedule(Blocker):
+    """Applies the configured faults during a run.
+
+    Every transition is a SimPy timeout scheduled by :meth:`start`: a ``kill``
+    calls ``kill(node)`` at ``at``; a ``cut_link`` or ``jam`` joins the active
+    set at ``at`` and leaves it at ``until``. Every start and end is reported
+    through ``event("fault_start" | "fault_end", detail)`` with
+    ``detail["fault"]`` the fault kind, ``detail["index"]`` its position in the
+    configuration, and its parameters (``node``, ``nodes``, ``center``,
+    ``radius``).
+
+    All transitions are scheduled at once, before the run creates any other
+    event, so at equal times they are processed before any message delivery:
+    a fault is in force for deliveries at ``at <= t < until``, as
+    :meth:`Fault.active` says. :meth:`blocked` only reads the active sets kept
+    up to date by the transitions.
+
+    Args:
+        env: The SimPy environment.
+        faults: The validated faults (``cfg.faults``).
+        kill: Called with the dUAV id of each ``kill`` fault at its time.
+        event: Called with ``(kind, detail)`` for each fault start and end.
+    """
+
+    def __init__(
+        self,
+        env: simpy.Environment,
+        faults: tuple[Fault, ...] | list[Fault],
+        kill: Callable[[int], None],
+        event: Callable[[str, dict[str, Any]], None],
+    ) -> None:
+        self.env = env
+        self.faults = tuple(faults)
+        self._kill = kill
+        self._event = event
+        self._cuts: Counter[tuple[int, int]] = Counter()
+        self._jams: list[int] = []
+        self._centers = np.zeros((0, 3))
+        self._r2 = np.zeros(0)
+        self._started = False
+
+    # ------------------------------------------------------------------ schedule
+    def start(self) -> None:
+        """Schedule every fault transition (call once, before the run starts)."""
+        if self._started:
+            raise RuntimeError("FaultSchedule.start() called twice")
+        self._started = True
+        now = self.env.now
+        for i, f in enumerate(self.faults):
+            self._at(max(f.at - now, 0.0), self._begin, i)
+            if f.kind != "kill" and math.isfinite(f.until):
+                self._at(max(f.until - now, 0.0), self._end, i)
+
+    def _at(self, delay: float, action: Callable[[int], None], i: int) -> None:
+        ev = self.env.timeout(delay)
+        ev.callbacks.append(lambda _e: action(i))
+
+    def _begin(self, i: int) -> None:
+        f = self.faults[i]
+        self._event("fault_start", _detail(i, f))
+        if f.kind == "kill":
+            self._kill(f.node)
+        elif f.kind == "cut_link":
+            self._cuts[_pair(*f.nodes)] += 1
+        else:
+            self._jams.append(i)
+            self._update_jams()
+
+    def _end(self, i: int) -> None:
+        f = self.faults[i]
+        if f.kind == "cut_link":
+            key = _pair(*f.nodes)
+            self._cuts[key] -= 1
+            if self._cuts[key] <= 0:
+                del self._cuts[key]
+        else:
+            self._jams.remove(i)
+            self._update_jams()
+        self._event("fault_end", _detail(i, f))
+
+    def _update_jams(self) -> None:
+        jams = [self.faults[i] for i in self._jams]
+        self._centers = np.array([f.center for f in jams], dtype=float).reshape(-1, 3)
+        self._r2 = np.array([f.radius**2 for f in jams], dtype=float)
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def active_cuts(self) -> frozenset[tuple[int, int]]:
+        """Currently cut links as ``(min id, max id)`` pairs."""
+        return frozenset(self._cuts)
+
+    @property
+    def active_jams(self) -> tuple[Fault, ...]:
+        """Currently active jamming faults."""
+        return tuple(self.faults[i] for i in self._jams)
+
+    def blocked(self, src: int, dst: int, t: float, src_pos: np.ndarray,
+                dst_pos: np.ndarray) -> str | None:
+        """Whether the active faults drop the reception ``src -> dst`` now.
+
+        Args:
+            src: Sender id.
+            dst: Receiver id.
+            t: Delivery time (tick); the active sets already reflect it.
+            src_pos: Sender position at delivery (u).
+            dst_pos: Receiver position at delivery (u).
+
+        Returns:
+            ``"cut"`` if an active ``cut_link`` joins the pair (either
+            direction), ``"jammed"`` if an active jamming sphere (closed ball)
+            contains the sender or the receiver, else None.
+        """
+        if self._cuts and (min(src, dst), max(src, dst)) in self._cuts:
+            return "cut"
+        if len(self._r2):
+            c = self._centers
+            ds = c - src_pos
+            dd = c - dst_pos
+            r2 = self._r2
+            if ((ds * ds).sum(axis=1) <= r2).any() or ((dd * dd).sum(axis=1) <= r2).any():
+                return "jammed"
+        return None
+
+
+def _pair(a: int, b: int) -> tuple[int, int]:
+    return (a, b) if a <= b else (b, a)
