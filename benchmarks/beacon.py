@@ -94,8 +94,8 @@ def run_duavnet(w: Workload) -> tuple[float, float, int]:
     from duavnet.channels import make_channel
     from duavnet.config import ChannelConfig
     from duavnet.kinematics import Kinematics
-    from duavnet.network import Network
     from duavnet.neighbors import NeighborTable
+    from duavnet.network import Network
     from duavnet.rng import RunRandom
 
     t0 = time.perf_counter()
@@ -146,12 +146,21 @@ def run_duavnet(w: Workload) -> tuple[float, float, int]:
 
 
 # -------------------------------------------------------------------- wsnsimpy
-def run_wsnsimpy(w: Workload) -> tuple[float, float, int]:
+def run_wsnsimpy(w: Workload, setup: str = "add_node") -> tuple[float, float, int]:
     """wsnsimpy 1.0.1: ``Simulator`` (timescale 0), ``Node`` subclass, ``send(BROADCAST_ADDR)``.
 
     The plain :class:`wsnsimpy.Node` is used (not ``LayeredNode``): its ``send``
     delivers to every node within ``tx_range`` after the propagation delay, with
     no MAC, collisions or bit errors, which is the loss-free workload.
+
+    Args:
+        w: The workload.
+        setup: ``"add_node"`` builds the network with ``Simulator.add_node``, as
+            wsnsimpy intends; it keeps every node's full list of (distance, node)
+            sorted with a linear search per insertion, O(N^3) in all (about a
+            minute at N = 1000). ``"direct"`` builds the very same lists with one
+            sort per node (see :func:`direct_neighbor_lists`), so that repeats of
+            the event loop, the figure compared, do not each pay that minute.
     """
     import wsnsimpy.wsnsimpy as wsp
 
@@ -178,13 +187,53 @@ def run_wsnsimpy(w: Workload) -> tuple[float, float, int]:
 
     sim = wsp.Simulator(until=w.ticks + 1, timescale=0, seed=w.seed)
     for i in range(w.n):
-        node = sim.add_node(BeaconNode, (float(w.pos[i, 0]), float(w.pos[i, 1])))
+        xy = (float(w.pos[i, 0]), float(w.pos[i, 1]))
+        if setup == "add_node":
+            node = sim.add_node(BeaconNode, xy)
+        else:
+            node = BeaconNode(sim, len(sim.nodes), xy)
+            sim.nodes.append(node)
         node.logging = False
         node.phase = float(w.phase[i])
+    if setup != "add_node":
+        direct_neighbor_lists(sim)
     t1 = time.perf_counter()
     sim.run()
     t2 = time.perf_counter()
     return t1 - t0, t2 - t1, count[0]
+
+
+def direct_neighbor_lists(sim) -> None:
+    """Give every wsnsimpy node the list ``Simulator.add_node`` would have built.
+
+    That list is ``sorted((distance(n.pos, me.pos), n) for n in others)`` with
+    wsnsimpy's own ``distance``; building it once per node gives the same list.
+    """
+    import wsnsimpy.wsnsimpy as wsp
+
+    nodes = sim.nodes
+    for me in nodes:
+        lst = [(wsp.distance(n.pos, me.pos), n) for n in nodes if n is not me]
+        lst.sort()
+        me.neighbor_distance_list = lst
+
+
+def check_direct_setup(w: Workload) -> bool:
+    """True if :func:`direct_neighbor_lists` equals ``add_node``'s lists on ``w``."""
+    import wsnsimpy.wsnsimpy as wsp
+
+    a = wsp.Simulator(until=1, timescale=0)
+    b = wsp.Simulator(until=1, timescale=0)
+    for i in range(w.n):
+        xy = (float(w.pos[i, 0]), float(w.pos[i, 1]))
+        a.add_node(wsp.Node, xy)
+        b.nodes.append(wsp.Node(b, i, xy))
+    direct_neighbor_lists(b)
+    return all(
+        [(d, n.id) for d, n in p.neighbor_distance_list]
+        == [(d, n.id) for d, n in q.neighbor_distance_list]
+        for p, q in zip(a.nodes, b.nodes, strict=True)
+    )
 
 
 # -------------------------------------------------------------- minimal SimPy
@@ -210,7 +259,7 @@ def run_simpy(w: Workload) -> tuple[float, float, int]:
             d = _payload(i, pos[i].copy())
             for j in mine:
                 ev = env.timeout(LATENCY)
-                ev.callbacks.append(lambda _e, j=j: receive(j, i, d))
+                ev.callbacks.append(lambda _e, j=j, d=d: receive(j, i, d))
             if k < ticks - 1:
                 yield env.timeout(1.0)
 

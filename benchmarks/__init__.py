@@ -1,0 +1,1 @@
+"""duavnet benchmarks (issue 9). Run ``python -m benchmarks.run``."""

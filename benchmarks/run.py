@@ -1,0 +1,262 @@
+"""Run every duavnet benchmark and print one table (issue 9).
+
+Usage::
+
+    .venv/bin/python -m benchmarks.run            # everything
+    .venv/bin/python -m benchmarks.run --quick    # fewer repeats and seeds
+    .venv/bin/python -m benchmarks.run --only beacon
+    python benchmarks/run.py --only beacon --markdown benchmarks/RESULTS.md
+
+Every measurement runs in a fresh interpreter (``--worker``), so peak memory
+(``ru_maxrss``) belongs to that measurement alone and no run warms the caches
+of another. All figures of the table come from the same invocation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
+    sys.path.insert(0, str(ROOT))
+
+SECTIONS = ("beacon", "mission", "scaling", "large")
+
+
+# ============================================================== worker side
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _worker_beacon(spec: dict) -> dict:
+    from benchmarks import beacon
+
+    w = beacon.make_workload(spec["n"], seed=spec["seed"], ticks=spec["ticks"])
+    expected, degree = beacon.expected_deliveries(w)
+    fn = beacon.IMPLEMENTATIONS[spec["impl"]]
+    kwargs = {}
+    runs = []
+    rss0 = _rss_mb()
+    for r in range(spec["repeat"]):
+        if spec["impl"] == "wsnsimpy":
+            kwargs = {"setup": "add_node" if (r == 0 and spec["wsn_add_node"]) else "direct"}
+        setup_s, run_s, count = fn(w, **kwargs)
+        runs.append({"setup_s": setup_s, "run_s": run_s, "deliveries": count,
+                     "setup": kwargs.get("setup", "")})
+    out = {}
+    if spec["impl"] == "wsnsimpy" and spec["n"] <= 300:
+        out["direct_setup_identical"] = beacon.check_direct_setup(w)
+    return {**out, "expected": expected, "degree": degree, "side": w.side, "runs": runs,
+            "rss_import_mb": rss0, "rss_peak_mb": _rss_mb()}
+
+
+def _worker_mission(spec: dict) -> dict:
+    from benchmarks import mission
+
+    rss0 = _rss_mb()
+    rec = mission.run_one(spec)
+    rec["rss_import_mb"] = rss0
+    rec["rss_peak_mb"] = _rss_mb()
+    return rec
+
+
+def worker(spec: dict) -> dict:
+    """Run one measurement in this process and return its figures."""
+    if spec["kind"] == "beacon":
+        return _worker_beacon(spec)
+    return _worker_mission(spec)
+
+
+# ============================================================== parent side
+def measure(spec: dict) -> dict:
+    """Run ``worker(spec)`` in a fresh interpreter."""
+    cmd = [sys.executable, "-m", "benchmarks.run", "--worker", json.dumps(spec)]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"benchmark worker failed for {spec}:\n{p.stderr[-4000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def machine() -> dict:
+    """The machine and software the table was measured on."""
+    import numpy
+    import scipy
+    import simpy
+
+    cpu = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        mem_gb = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError):
+        mem_gb = float("nan")
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip()
+    except OSError:
+        commit = "?"
+    return {
+        "cpu": cpu, "cores": os.cpu_count(), "mem_gb": round(mem_gb, 1),
+        "os": platform.platform(), "python": platform.python_version(),
+        "numpy": numpy.__version__, "scipy": scipy.__version__, "simpy": simpy.__version__,
+        "commit": commit, "date": time.strftime("%Y-%m-%d %H:%M"),
+    }
+
+
+class Table:
+    """Rows of (benchmark, figure, value, target, verdict)."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[str, str, str, str, str]] = []
+
+    def add(self, bench: str, figure: str, value: str, target: str = "",
+            ok: bool | None = None) -> None:
+        verdict = "" if ok is None else ("PASS" if ok else "FAIL")
+        self.rows.append((bench, figure, value, target, verdict))
+
+    def text(self) -> str:
+        head = ("benchmark", "figure", "value", "target", "")
+        rows = [head, *self.rows]
+        widths = [max(len(r[k]) for r in rows) for k in range(5)]
+        out = []
+        for n, r in enumerate(rows):
+            out.append("  ".join(c.ljust(wd) if k < 2 else c.rjust(wd) if k == 2 else c.ljust(wd)
+                                 for k, (c, wd) in enumerate(zip(r, widths, strict=True))).rstrip())
+            if n == 0:
+                out.append("  ".join("-" * wd for wd in widths))
+        return "\n".join(out)
+
+    def markdown(self) -> str:
+        out = ["| benchmark | figure | value | target | |", "|---|---|--:|---|---|"]
+        out += ["| " + " | ".join(r) + " |" for r in self.rows]
+        return "\n".join(out)
+
+
+def fmt_rate(x: float) -> str:
+    return f"{x:,.0f}"
+
+
+# -------------------------------------------------------------- beacon rows
+def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
+    ns = (200, 1000)
+    impls = ("duavnet", "wsnsimpy", "simpy")
+    rate: dict[tuple[str, int], float] = {}
+    for n in ns:
+        expected = None
+        for impl in impls:
+            spec = {"kind": "beacon", "impl": impl, "n": n, "seed": args.seed, "ticks": 10,
+                    "repeat": args.repeat, "wsn_add_node": not args.quick}
+            res = measure(spec)
+            raw[f"beacon/{impl}/{n}"] = res
+            expected = res["expected"]
+            counts = {r["deliveries"] for r in res["runs"]}
+            if counts != {expected}:
+                raise RuntimeError(f"{impl} N={n}: counted {counts}, expected {expected}")
+            run_s = statistics.median(r["run_s"] for r in res["runs"])
+            rate[(impl, n)] = expected / run_s
+            name = f"beacon N={n} {impl}"
+            t.add(name, "deliveries/s (median)", fmt_rate(expected / run_s))
+            t.add(name, "event-loop wall time (median)", f"{run_s:.3f} s")
+            if "direct_setup_identical" in res:
+                t.add(name, "direct setup == add_node lists", str(res["direct_setup_identical"]),
+                      "True", res["direct_setup_identical"])
+            setups = [r for r in res["runs"] if r["setup"] != "direct"]
+            if setups:
+                t.add(name, "setup wall time" + (" (add_node)" if impl == "wsnsimpy" else ""),
+                      f"{statistics.median(r['setup_s'] for r in setups):.3f} s")
+            t.add(name, "peak RSS of the measurement process", f"{res['rss_peak_mb']:.0f} MB")
+        t.add(f"beacon N={n}", "deliveries (all three agree)", f"{expected:,}",
+              f"= 10 x sum(degree), mean degree {res['degree']:.2f}", True)
+    for n in ns:
+        r_w = rate[("duavnet", n)] / rate[("wsnsimpy", n)]
+        r_s = rate[("duavnet", n)] / rate[("simpy", n)]
+        gated = n == 1000
+        t.add(f"beacon N={n} ratio", "duavnet / wsnsimpy deliveries/s", f"{r_w:.2f}x",
+              ">= 5x" if gated else "", (r_w >= 5.0) if gated else None)
+        t.add(f"beacon N={n} ratio", "duavnet / minimal SimPy deliveries/s", f"{r_s:.2f}x",
+              ">= 0.5x" if gated else "", (r_s >= 0.5) if gated else None)
+
+
+def bench_missions(t: Table, args: argparse.Namespace, raw: dict, which: set[str]) -> None:
+    try:
+        from benchmarks import mission
+    except ImportError as e:  # pragma: no cover - until duavnet.simulation lands
+        t.add("mission", "skipped", str(e))
+        return
+    mission.add_rows(t, args, raw, which, measure)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="benchmarks.run", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="1 repeat, fewer seeds, wsnsimpy without its O(N^3) add_node setup")
+    ap.add_argument("--only", default="",
+                    help=f"comma-separated subset of {','.join(SECTIONS)}")
+    ap.add_argument("--repeat", type=int, default=None, help="repeats per beacon measurement")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds of the default mission")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the beacon workload")
+    ap.add_argument("--ticks", type=int, default=300,
+                    help="simulated ticks of the scaling missions (sim.max_time)")
+    ap.add_argument("--json", default="", help="also write the raw figures to this file")
+    ap.add_argument("--markdown", default="", help="also write the table as Markdown here")
+    ap.add_argument("--worker", default="", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+
+    if args.worker:
+        print(json.dumps(worker(json.loads(args.worker))))
+        return 0
+
+    which = set(filter(None, args.only.split(","))) or set(SECTIONS)
+    unknown = which - set(SECTIONS)
+    if unknown:
+        ap.error(f"unknown section(s) {sorted(unknown)}; choose from {list(SECTIONS)}")
+    if args.repeat is None:
+        args.repeat = 1 if args.quick else 3
+    if args.seeds is None:
+        args.seeds = 3 if args.quick else 7
+
+    m = machine()
+    t = Table()
+    raw: dict = {"machine": m}
+    t0 = time.perf_counter()
+    if "beacon" in which:
+        bench_beacon(t, args, raw)
+    if which & {"mission", "scaling", "large"}:
+        bench_missions(t, args, raw, which)
+    elapsed = time.perf_counter() - t0
+
+    header = (f"duavnet benchmarks, commit {m['commit']}, {m['date']}\n"
+              f"machine: {m['cpu']}, {m['cores']} cores, {m['mem_gb']} GB, {m['os']}\n"
+              f"python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, "
+              f"simpy {m['simpy']}; whole run {elapsed:.0f} s")
+    print(header)
+    print()
+    print(t.text())
+    if args.json:
+        Path(args.json).write_text(json.dumps(raw, indent=1))
+    if args.markdown:
+        Path(args.markdown).write_text(
+            "# duavnet benchmark results\n\n"
+            "Measured with `.venv/bin/python -m benchmarks.run"
+            + (f" --only {args.only}" if args.only else "")
+            + (" --quick" if args.quick else "") + "`.\n\n"
+            + "```\n" + header + "\n```\n\n" + t.markdown() + "\n")
+    return 0 if all(r[4] != "FAIL" for r in t.rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
