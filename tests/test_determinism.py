@@ -1,0 +1,70 @@
+"""Same seed and configuration -> identical record and trace, also across processes."""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+
+import pandas as pd
+import pyarrow.parquet as pq
+
+from duavnet.config import load_config
+from duavnet.record import jsonable
+from duavnet.simulation import run
+
+OVR = ["sim.max_time=80", "channel.loss=bernoulli", "channel.loss_p=0.2"]
+
+
+def _strip(rec):
+    rec = jsonable(rec)  # NaN -> None, so that equal records compare equal
+    rec.pop("wall_time_s")
+    return rec
+
+
+def test_same_seed_identical_record_in_process():
+    a = run(load_config(overrides=OVR, seed=4))
+    b = run(load_config(overrides=OVR, seed=4))
+    assert _strip(a) == _strip(b)
+
+
+def test_trace_identical_across_processes(tmp_path):
+    paths = []
+    for k in range(2):
+        out = tmp_path / f"t{k}.parquet"
+        cmd = [sys.executable, "-m", "duavnet.cli", "run", "--seed", "4", "--trace", str(out)]
+        for o in OVR:
+            cmd += ["--set", o]
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+        paths.append(out)
+    a, b = (pq.read_table(p).to_pandas() for p in paths)
+    pd.testing.assert_frame_equal(a, b)
+    ea, eb = (pq.read_table(p.with_name(p.stem + ".events.parquet")).to_pandas() for p in paths)
+    pd.testing.assert_frame_equal(ea, eb)
+    digest = [hashlib.sha256(pd.util.hash_pandas_object(x).values.tobytes()).hexdigest()
+              for x in (a, b)]
+    assert digest[0] == digest[1]
+
+
+def test_streams_are_independent():
+    """Changing the loss draws must not move the deployment or the wobble."""
+    from duavnet.simulation import Simulation
+
+    a = Simulation(load_config(overrides=["channel.loss=none"], seed=3))
+    b = Simulation(load_config(overrides=["channel.loss=bernoulli", "channel.loss_p=0.5"], seed=3))
+    assert (a.kin.pos == b.kin.pos).all()
+    assert (a.kin.noise.gradients == b.kin.noise.gradients).all()
+
+
+def test_trace_content(tmp_path):
+    out = tmp_path / "t.parquet"
+    cfg = load_config(overrides=["sim.max_time=30"], seed=2)
+    rec = run(cfg, trace=out)
+    df = pq.read_table(out).to_pandas()
+    n = cfg.swarm.n_duavs
+    assert set(df.columns) >= {"t", "id", "kind", "x", "y", "z", "role", "cluster", "parent",
+                               "phase"}
+    assert df["t"].nunique() == int(rec["end_time"]) + 1  # t = 0 and every tick
+    assert (df.groupby("t").size() == n + 1).all()
+    assert (df.loc[df.kind == "muav", "role"] == "MUAV").all()
