@@ -1,0 +1,1 @@
+"""Study definitions shipped with duavnet (TOML files beside this module)."""
