@@ -1,0 +1,83 @@
+"""Conformance of every registered plugin (protocols, missions, mUAV behaviours).
+
+Parametrised over the registries, so a newly registered plugin is checked
+automatically, in the manner of Gymnasium's env checker: it runs, it keeps its
+public state well-formed, and it is deterministic for a fixed seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from duavnet.config import load_config
+from duavnet.errors import UnknownNameError
+from duavnet.muav import BEHAVIOURS
+from duavnet.protocols import PROTOCOLS
+from duavnet.record import jsonable
+from duavnet.simulation import Simulation
+
+SHORT = ["sim.max_time=120", "swarm.n_duavs=12"]
+
+
+def _run(overrides, seed=5):
+    sim = Simulation(load_config(overrides=SHORT + overrides, seed=seed), trace=False)
+    rec = sim.run()
+    rec.pop("wall_time_s")
+    return sim, jsonable(rec)
+
+
+@pytest.mark.parametrize("name", PROTOCOLS.names())
+def test_protocol_conformance(name):
+    sim, rec = _run([f"protocol.name={name}"])
+    n = sim.n
+    for node in sim.nodes:
+        p = node.protocol
+        assert p.role in ("UAV", "DUAV", "CH")
+        assert p.parent is None or 0 <= p.parent < n
+        assert p.child is None or 0 <= p.child < n
+        assert isinstance(p.w_k, (int, np.integer))
+        assert 0 <= p.w_k <= sim.cfg.khopca_max
+        if p.role == "CH":
+            assert p.parent is None and p.cluster == node.id
+        if p.role == "UAV":
+            assert p.parent is None
+        if p.role == "DUAV":
+            assert p.parent is not None
+        fields = p.beacon_fields()
+        assert set(fields) >= {"w_k", "role", "cluster", "w_b", "accept"}
+    assert rec["messages"] > 0
+    _, again = _run([f"protocol.name={name}"])
+    assert rec == again
+
+
+def test_unknown_protocol_suggests():
+    with pytest.raises(UnknownNameError) as e:
+        load_config(overrides=["protocol.name=balancd"])
+    assert "balanced" in str(e.value)
+
+
+@pytest.mark.parametrize("name", BEHAVIOURS.names())
+def test_muav_behaviour_conformance(name):
+    sim, rec = _run([f"muav.behaviour={name}"])
+    cfg = sim.cfg
+    beh = BEHAVIOURS.get(name)(cfg, np.random.default_rng(0))
+    kin = sim.kin
+    f = beh.force(sim.env.now, kin, sim.n)
+    assert f.shape == (3,) and np.isfinite(f).all()
+    assert np.linalg.norm(f) <= cfg.muav.speed * (1 + cfg.muav.goal_weight) + 1e-9
+    # never pushes itself out through the border: put it at a face, dUAVs inside
+    kin.pos[sim.n] = [1.0, 250.0, 250.0]
+    kin.pos[: sim.n] = [[1.0 + 30.0, 250.0, 250.0]] * sim.n
+    kin._dense = None
+    kin._tree = None
+    f = beh.force(0.0, kin, sim.n)
+    assert f[0] >= 0.0
+    _, again = _run([f"muav.behaviour={name}"])
+    assert rec == again
+
+
+def test_unknown_behaviour_suggests():
+    with pytest.raises(UnknownNameError) as e:
+        load_config(overrides=["muav.behaviour=driftr"])
+    assert "drifter" in str(e.value)
