@@ -161,26 +161,64 @@ class Network:
             handler(msg)
 
     def _deliver_many(self, msg: Message, idx: np.ndarray, lost: np.ndarray) -> None:
-        kin = self.kin
-        pos = kin.pos
+        pos = self.kin.pos
         alive = self.alive[idx]
-        d = np.linalg.norm(pos[idx] - pos[msg.src], axis=1)
+        diff = pos[idx] - pos[msg.src]
+        # == np.linalg.norm(diff, axis=1), without its per-call overhead
+        d = np.sqrt(np.add.reduce(diff * diff, axis=1))
         in_range = self.channel.range.received(d)
+        if type(self.blocker) is not Blocker:
+            self._deliver_many_blocked(msg, idx, lost, alive, in_range)
+            return
+        # No blocker: the outcome of every receiver is known before any handler
+        # runs, so classify them with array operations and loop only over the
+        # drops (counted in receiver order, as a per-receiver loop would) and
+        # over the handlers of the receivers that get the message.
+        ok = alive & in_range
+        ok &= ~np.asarray(lost, dtype=bool)
+        c = self.counters
+        kind = msg.kind
+        ok_list = ok.tolist()
+        n_ok = ok_list.count(True)
+        if n_ok < len(ok_list):
+            alive_l = alive.tolist()
+            range_l = in_range.tolist()
+            dropped = c.dropped
+            for k, good in enumerate(ok_list):
+                if good:
+                    continue
+                if not alive_l[k]:
+                    dropped[(kind, "dead")] += 1
+                elif not range_l[k]:
+                    dropped[(kind, "out_of_range")] += 1
+                else:
+                    dropped[(kind, "lost")] += 1
+        if n_ok == 0:
+            return
+        c.delivered[kind] += n_ok
+        handlers = self.handlers
+        for dst in (idx[ok] if n_ok < len(ok_list) else idx).tolist():
+            handler = handlers[dst]
+            if handler is not None:
+                handler(msg)
+
+    def _deliver_many_blocked(self, msg: Message, idx: np.ndarray, lost: np.ndarray,
+                              alive: np.ndarray, in_range: np.ndarray) -> None:
+        """Per-receiver delivery that asks the fault schedule about every link."""
+        pos = self.kin.pos
         now = self.env.now
         c = self.counters
         kind = msg.kind
         blocker = self.blocker
-        check_block = type(blocker) is not Blocker
         for k in range(len(idx)):
             dst = int(idx[k])
             if not alive[k]:
                 c.dropped[(kind, "dead")] += 1
                 continue
-            if check_block:
-                block = blocker.blocked(msg.src, dst, now, pos[msg.src], pos[dst])
-                if block is not None:
-                    c.dropped[(kind, block)] += 1
-                    continue
+            block = blocker.blocked(msg.src, dst, now, pos[msg.src], pos[dst])
+            if block is not None:
+                c.dropped[(kind, block)] += 1
+                continue
             if not in_range[k]:
                 c.dropped[(kind, "out_of_range")] += 1
                 continue
