@@ -211,8 +211,7 @@ class FaultSchedule(Blocker):
         self._event = event
         self._cuts: Counter[tuple[int, int]] = Counter()
         self._jams: list[int] = []
-        self._centers = np.zeros((0, 3))
-        self._r2 = np.zeros(0)
+        self._spheres: tuple[tuple[float, float, float, float], ...] = ()
         self._started = False
 
     # ------------------------------------------------------------------ schedule
@@ -255,9 +254,10 @@ class FaultSchedule(Blocker):
         self._event("fault_end", _detail(i, f))
 
     def _update_jams(self) -> None:
-        jams = [self.faults[i] for i in self._jams]
-        self._centers = np.array([f.center for f in jams], dtype=float).reshape(-1, 3)
-        self._r2 = np.array([f.radius**2 for f in jams], dtype=float)
+        # plain floats: for the few spheres of a schedule, a Python loop over
+        # tuples is several times faster per call than numpy on (k, 3) arrays
+        self._spheres = tuple((*self.faults[i].center, self.faults[i].radius ** 2)
+                              for i in self._jams)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -288,13 +288,13 @@ class FaultSchedule(Blocker):
         """
         if self._cuts and (min(src, dst), max(src, dst)) in self._cuts:
             return "cut"
-        if len(self._r2):
-            c = self._centers
-            ds = c - src_pos
-            dd = c - dst_pos
-            r2 = self._r2
-            if ((ds * ds).sum(axis=1) <= r2).any() or ((dd * dd).sum(axis=1) <= r2).any():
-                return "jammed"
+        if self._spheres:
+            sx, sy, sz = src_pos.tolist()
+            dx, dy, dz = dst_pos.tolist()
+            for cx, cy, cz, r2 in self._spheres:
+                if ((sx - cx) ** 2 + (sy - cy) ** 2 + (sz - cz) ** 2 <= r2
+                        or (dx - cx) ** 2 + (dy - cy) ** 2 + (dz - cz) ** 2 <= r2):
+                    return "jammed"
         return None
 
 
