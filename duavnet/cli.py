@@ -135,5 +135,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``duavnet replay``."""
+    from duavnet.replay import write_replay
+
+    out = write_replay(args.trace, args.out)
+    print(f"replay {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+def cmd_snapshot(args: argparse.Namespace) -> int:
+    """``duavnet snapshot``."""
+    from duavnet.snapshot import write_snapshot
+
+    print(f"snapshot {write_snapshot(args.trace, args.at, args.out)}")
+    return 0
+
+
+def _replay_commands(sub: Any) -> None:
+    p = sub.add_parser("replay", help="write a self-contained 3-D HTML replay of a trace")
+    p.add_argument("trace", metavar="TRACE.parquet", help="trace from duavnet run --trace")
+    p.add_argument("--out", required=True, metavar="FILE.html", help="HTML file to write")
+    p.set_defaults(func=cmd_replay)
+    p = sub.add_parser("snapshot", help="write a 3-D PNG picture of one moment of a trace")
+    p.add_argument("trace", metavar="TRACE.parquet", help="trace from duavnet run --trace")
+    p.add_argument("--at", required=True, metavar="TICK|PHASE",
+                   help="a tick, or clustering, formation, chase, escort")
+    p.add_argument("--out", required=True, metavar="FILE.png", help="PNG file to write")
+    p.set_defaults(func=cmd_snapshot)
+
+
+EXTRA_COMMANDS.append(_replay_commands)
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
