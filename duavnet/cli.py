@@ -121,6 +121,15 @@ def build_parser() -> argparse.ArgumentParser:
 EXTRA_COMMANDS: list[Callable[[Any], None]] = []
 
 
+def _study_commands(sub: Any) -> None:
+    from duavnet.study import add_commands
+
+    add_commands(sub)
+
+
+EXTRA_COMMANDS.append(_study_commands)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``duavnet`` command; returns the exit status."""
     parser = build_parser()

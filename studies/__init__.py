@@ -1,1 +1,1 @@
-"""Study definitions shipped with duavnet (TOML files beside this module)."""
+"""Shipped study definitions (``*.toml``), found by name by ``duavnet study NAME``."""
