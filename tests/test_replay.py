@@ -349,3 +349,23 @@ def test_replay_in_headless_chromium(scenario, tmp_path):
     if keep:
         Path(keep).mkdir(parents=True, exist_ok=True)
         shutil.copy(shot, Path(keep) / "replay-test.png")
+
+
+# ---------------------------------------------------------------- command line
+
+def test_cli_replay_and_snapshot(scenario, tmp_path, capsys):
+    from duavnet.cli import main
+
+    assert main(["replay", str(scenario), "--out", str(tmp_path / "r.html")]) == 0
+    assert (tmp_path / "r.html").stat().st_size > 10_000
+    assert main(["snapshot", str(scenario), "--at", "formation", "--out",
+                 str(tmp_path / "f.png")]) == 0
+    assert png_size(tmp_path / "f.png") == (864, 792)
+    capsys.readouterr()
+    assert main(["snapshot", str(scenario), "--at", "banana", "--out",
+                 str(tmp_path / "b.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("duavnet: error: --at 'banana': expected a tick number")
+    assert "Traceback" not in err
+    assert main(["replay", str(tmp_path / "none.parquet"), "--out", str(tmp_path / "n.html")]) == 2
+    assert "does not exist" in capsys.readouterr().err
