@@ -369,3 +369,29 @@ def test_cli_replay_and_snapshot(scenario, tmp_path, capsys):
     assert "Traceback" not in err
     assert main(["replay", str(tmp_path / "none.parquet"), "--out", str(tmp_path / "n.html")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- real traces
+
+def test_real_trace_from_the_simulator(tmp_path):
+    """The reader accepts what duavnet.trace writes, frame for frame."""
+    from duavnet import load_config, run
+
+    cfg = load_config(overrides=["sim.max_time=40", "swarm.n_duavs=6"], seed=3)
+    trace = tmp_path / "real.parquet"
+    run(cfg, trace=trace)
+    d = load_trace(trace)
+    rows = pq.read_table(trace)
+    assert d.n_duavs == 6
+    assert d.n_frames * 7 == rows.num_rows
+    assert d.ticks[0] == 0.0 and d.ticks[-1] <= 40.0
+    assert d.config_hash == cfg.config_hash() and d.seed == 3
+    ids = rows.column("id").to_numpy()
+    t = rows.column("t").to_numpy()
+    last = (t == d.ticks[-1]) & (ids == 6)
+    assert d.pos[-1, 6, 0] == rows.column("x").to_numpy()[last][0]
+    out = write_replay(trace, tmp_path / "real.html")
+    p = extract_payload(out.read_text())
+    assert p["frames"] == d.n_frames and p["configHash"] == cfg.config_hash()
+    snap = write_snapshot(trace, "20", tmp_path / "real.png")
+    assert png_size(snap) == (864, 792)
