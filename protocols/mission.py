@@ -1,15 +1,55 @@
-"""Mission behaviour (formation, chase, escort) — minimal version.
+"""The defense mission of one dUAV: formation, chase and escort (SPEC 8-10).
 
-Parent-less UAVs flock to the mean of N (Algorithm 1), CHs move to the mUAV,
-members follow their parent at eps_d.
+Roles come from the clustering protocol (read only):
+
+- A **CH** decides its cluster's phase. In ``chase`` it runs Algorithm 6 (head
+  for the mUAV, plus the component of the predicted position perpendicular to
+  that heading); in ``escort`` it steers to ``mUAV - e * s * eps_m`` so the
+  mUAV, which yields at ``eps_m``, is pushed along the escort direction ``e``.
+  Chase -> escort when ``|CH - mUAV| < r_F``, escort -> chase when
+  ``|CH - mUAV| > 2 r_F``. Every ``mission.formation_interval`` it sends a
+  ROTATION ``(beta / max, k, v_i, r_F, CH position, phase, time)`` to the root
+  of each branch. A CH without branches has no formation and chases alone.
+- A **member** (role ``DUAV``) that receives a ROTATION from its parent
+  computes its own target on the cap (depth ``w_B`` gives the polar angle),
+  forwards the message to its child (Algorithm 7) and steers to the target. A
+  lost ROTATION leaves it on its last target; after
+  ``mission.formation_timeout`` without one it follows its parent at ``eps_d``.
+- A **parent-less UAV** flocks to the mean position of its neighbours
+  (Algorithm 1) and hovers when it has none.
+
+:class:`MissionObserver` adds the mission fields to the run record.
 """
 
 from __future__ import annotations
 
+import math
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
+from duavnet.formation import (
+    formation_radius,
+    member_target,
+    nearest_face_normal,
+    predict,
+    reference_perpendicular,
+    rodrigues,
+    transport,
+    unit,
+)
+from duavnet.observers import Observer
 from duavnet.protocols import MISSIONS
 from duavnet.protocols.base import MissionBehaviour
+
+if TYPE_CHECKING:
+    from duavnet.messages import Message
+    from duavnet.protocols.base import ClusteringProtocol, NodeAPI
+    from duavnet.simulation import Simulation
+
+CHASE = "chase"
+ESCORT = "escort"
+CLUSTER = "cluster"
 
 
 def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
@@ -21,29 +61,342 @@ def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
     return d / n * min(vmax, n)
 
 
+def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: float,
+                w1: float) -> np.ndarray:
+    """Algorithm 6: ``w0 * v_p + w1 * n``.
+
+    ``n = mUAV - x``, ``v = predicted - x`` and ``v_p = v - n_hat (v . n_hat)``,
+    the part of ``v`` perpendicular to the heading ``n``.
+
+    Args:
+        x: Own position (u).
+        muav: Monitored mUAV position (u).
+        predicted: Predicted mUAV position (u).
+        w0: Weight of ``v_p``.
+        w1: Weight of ``n``.
+
+    Returns:
+        The weighted force before the speed cap (u/tick).
+    """
+    n = muav - x
+    v = predicted - x
+    nh = unit(n)
+    v_p = v - nh * float(np.dot(v, nh))
+    return w0 * v_p + w1 * n
+
+
 @MISSIONS.register("paper")
 class PaperMission(MissionBehaviour):
-    """Minimal behaviour until formation/chase/escort land."""
+    """Formation, chase and escort as in the paper (SPEC 8-10).
+
+    Attributes:
+        phase: ``"cluster"`` (not in a formation), ``"chase"`` or ``"escort"``;
+            a CH decides it, members learn it from ROTATION.
+        target: A member's current formation target (u), or None.
+        escort_dir: A CH's escort direction ``e`` while in escort, else None.
+        chase_to_escort: Number of chase -> escort transitions this node made as CH.
+        escort_to_chase: Number of escort -> chase transitions this node made as CH.
+    """
 
     name = "paper"
+    kinds = frozenset({"ROTATION"})
 
+    def __init__(self, node: NodeAPI, protocol: ClusteringProtocol) -> None:
+        super().__init__(node, protocol)
+        cfg = node.cfg
+        self.mc = cfg.mission
+        self.eps_d = cfg.swarm.eps_d
+        self.eps_m = cfg.muav.eps_m
+        self.vmax = cfg.swarm.speed
+        self.n_branches = cfg.swarm.n_branches
+        self.zone = np.asarray(cfg.zone.size, dtype=float)
+        # CH state
+        self.escort_dir: np.ndarray | None = None
+        self.chase_to_escort = 0
+        self.escort_to_chase = 0
+        self._k: np.ndarray | None = None
+        self._v: np.ndarray | None = None
+        self._slots: dict[int, int] = {}
+        # member state
+        self.target: np.ndarray | None = None
+        self._rot_time = -math.inf
+        self._rot_parent: int | None = None
+        self._rot: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ helpers
+    def max_branch(self) -> int:
+        """Length of the CH's longest recorded branch (0 without branches)."""
+        return max(self.protocol.branches.values(), default=0)
+
+    def radius(self) -> float:
+        """The CH's formation radius r_F (u); NaN without branches."""
+        return formation_radius(self.eps_d, self.max_branch())
+
+    def has_target(self, now: float) -> bool:
+        """Whether a member holds a ROTATION target fresher than the timeout."""
+        return (
+            self.target is not None
+            and self.protocol.role == "DUAV"
+            and self.protocol.parent == self._rot_parent
+            and now - self._rot_time <= self.mc.formation_timeout
+        )
+
+    def _set_phase(self, new: str, now: float, muav: np.ndarray) -> None:
+        old = self.phase
+        if new == old:
+            return
+        if old == CHASE and new == ESCORT:
+            self.chase_to_escort += 1
+            self.escort_dir = nearest_face_normal(muav, self.zone)
+        elif old == ESCORT:
+            self.escort_to_chase += 1
+            self.escort_dir = None
+        self.phase = new
+        detail: dict[str, Any] = {"phase": new, "from": old}
+        if self.escort_dir is not None:
+            detail["escort_dir"] = self.escort_dir.tolist()
+        self.node.event("phase", **detail)
+
+    # ------------------------------------------------------------------ forces
     def force(self, now: float) -> np.ndarray:
-        """Flock, chase or follow depending on the role."""
+        """Weighted force of this dUAV for the next step, by role (u/tick)."""
+        role = self.protocol.role
+        if role == "CH":
+            return self._ch_force(now)
+        self._forget_ch_state(now)
+        if role == "DUAV":
+            return self._member_force(now)
+        self.phase = CLUSTER
+        self.target = None
+        return self._flock()
+
+    def _forget_ch_state(self, now: float) -> None:
+        """Leave the CH role: drop the decision state (counts stay)."""
+        if self._k is not None or self.escort_dir is not None:
+            self._k = None
+            self._v = None
+            self._slots.clear()
+            self.escort_dir = None
+
+    def _ch_force(self, now: float) -> np.ndarray:
         node = self.node
-        proto = self.protocol
         x = node.position
-        vmax = node.cfg.swarm.speed
-        if proto.role == "CH":
-            m, _, _ = node.muav_estimate()
-            self.phase = "chase"
-            return move_to(x, m, vmax)
+        m, prev, gap = node.muav_estimate()
+        self.target = None
+        if self.phase == CLUSTER:
+            self.phase = CHASE
+        d = float(np.linalg.norm(m - x))
+        r_f = self.radius()
+        if math.isnan(r_f):
+            self._set_phase(CHASE, now, m)  # no branches: chase alone
+        elif self.phase == CHASE and d < r_f:
+            self._set_phase(ESCORT, now, m)
+        elif self.phase == ESCORT and d > 2.0 * r_f:
+            self._set_phase(CHASE, now, m)
+        if self.phase == ESCORT and self.escort_dir is not None:
+            goal = m - self.escort_dir * (self.mc.escort_push * self.eps_m)
+            return move_to(x, goal, self.vmax)
+        predicted = predict(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction else m
+        return chase_force(x, m, predicted, self.mc.w0, self.mc.w1)
+
+    def _member_force(self, now: float) -> np.ndarray:
+        node = self.node
+        x = node.position
+        if self.has_target(now):
+            return move_to(x, self.target, self.vmax)
+        self.target = None
         nbrs = node.neighbors()
-        if proto.role == "DUAV" and proto.parent in nbrs:
-            p = nbrs[proto.parent].pos
-            d = x - p
-            n = float(np.linalg.norm(d)) or 1.0
-            return move_to(x, p + d / n * node.cfg.swarm.eps_d, vmax)
+        parent = self.protocol.parent
+        if parent is not None and parent in nbrs:
+            p = nbrs[parent].pos
+            away = unit(x - p)
+            if not away.any():
+                return np.zeros(3)
+            return move_to(x, p + away * self.eps_d, self.vmax)
+        return self._flock()
+
+    def _flock(self) -> np.ndarray:
+        """Algorithm 1: move to the mean position of N; hover when N is empty."""
+        nbrs = self.node.neighbors()
         if not nbrs:
             return np.zeros(3)
         mean = np.mean([b.pos for b in nbrs.values()], axis=0)
-        return move_to(x, mean, vmax)
+        return move_to(self.node.position, mean, self.vmax)
+
+    # ------------------------------------------------------------------ ROTATION
+    def process(self):  # noqa: ANN201 - SimPy generator
+        """The CH's ROTATION loop, every ``mission.formation_interval`` (SimPy process).
+
+        The first update is half an interval in, so ROTATIONs fall between
+        mobility steps at the default ``dt = formation_interval = 1``.
+        """
+        env = self.node.env
+        interval = self.mc.formation_interval
+        yield env.timeout(0.5 * interval)
+        while self.node.alive:
+            if self.protocol.role == "CH" and self.protocol.branches:
+                self.send_rotation(env.now)
+            yield env.timeout(interval)
+
+    def _branch_slots(self) -> dict[int, int]:
+        """Stable slot (meridian index) of every branch root; new roots take a free slot."""
+        roots = self.protocol.branches
+        for r in [r for r in self._slots if r not in roots]:
+            del self._slots[r]
+        for r in sorted(roots):
+            if r not in self._slots:
+                used = set(self._slots.values())
+                free = [s for s in range(max(self.n_branches, len(roots))) if s not in used]
+                self._slots[r] = free[0]
+        return self._slots
+
+    def axis(self, x: np.ndarray, muav: np.ndarray) -> np.ndarray:
+        """The formation axis k = unit(mUAV - CH) (kept when the two coincide)."""
+        k = unit(muav - x)
+        if not k.any():
+            k = self._k if self._k is not None else np.array([0.0, 1.0, 0.0])
+        return k
+
+    def send_rotation(self, now: float) -> None:
+        """Send one ROTATION to the root of every branch (CH only)."""
+        node = self.node
+        x = node.position.copy()
+        m, _, _ = node.muav_estimate()
+        k = self.axis(x, m)
+        if self._v is None or self._k is None:
+            v = reference_perpendicular(k)
+        else:
+            v = transport(self._v, self._k, k)
+        self._k, self._v = k, v
+        max_len = self.max_branch()
+        r_f = formation_radius(self.eps_d, max_len)
+        beta = self.mc.beta_escort if self.phase == ESCORT else self.mc.beta
+        n_slots = max(self.n_branches, len(self.protocol.branches))
+        for root, slot in self._branch_slots().items():
+            v_i = rodrigues(v, k, 2.0 * math.pi * slot / n_slots)
+            node.send(root, "ROTATION", frac=beta / max_len, k=k, v=v_i, r_f=r_f, ch_pos=x,
+                      phase=self.phase, time=now, ch=node.id)
+
+    def on_message(self, msg: Message) -> None:
+        """ROTATION from the parent: compute own target, then forward to the child."""
+        if msg.kind != "ROTATION":
+            return
+        proto = self.protocol
+        if proto.role != "DUAV" or msg.src != proto.parent:
+            return  # stale: not (or no longer) on this chain
+        d = msg.data
+        self._rot = d
+        self._rot_time = self.node.now
+        self._rot_parent = proto.parent
+        self.phase = d["phase"]
+        self.target = member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
+                                    d["frac"] * proto.w_b)
+        if proto.child is not None:
+            self.node.send(proto.child, "ROTATION", **d)
+
+
+class MissionObserver(Observer):
+    """Mission fields of the run record (stable keys, NaN when undefined).
+
+    Fields:
+        escort_start: First time the main cluster's CH is in escort (tick); also
+            published as ``sim.escort_start`` for other observers.
+        time_chase / time_escort: Time the main cluster's CH spent in chase /
+            escort (tick). The main cluster is the one with most live members
+            at each step (ties: lower CH id).
+        chase_to_escort / escort_to_chase: Phase transitions made by all CHs.
+        formation_error: Mean distance of the main cluster's members with a
+            fresh ROTATION target to that target, over steps (u).
+        formation_members: Mean number of such members per step.
+        escort_axis: Escort direction of the main CH at the end (``"+y"`` ...),
+            or ``""`` if it was not escorting.
+        main_cluster_size_end: Live dUAVs in the main cluster at the end.
+    """
+
+    def __init__(self, sim: Simulation) -> None:
+        super().__init__(sim)
+        self.escort_start = math.nan
+        self.time_chase = 0.0
+        self.time_escort = 0.0
+        self._last = 0.0
+        self._err_sum = 0.0
+        self._err_steps = 0
+        self._members_sum = 0
+        self._main: int | None = None
+        self._main_size = 0
+
+    def main_cluster(self) -> tuple[int | None, int]:
+        """Id and size of the live cluster with most members (CH included)."""
+        counts: dict[int, int] = {}
+        heads = set()
+        for node in self.sim.nodes:
+            if not node.alive:
+                continue
+            p = node.protocol
+            if p.role == "CH":
+                heads.add(node.id)
+            if p.cluster >= 0:
+                counts[p.cluster] = counts.get(p.cluster, 0) + 1
+        best: int | None = None
+        size = 0
+        for ch in sorted(heads):
+            c = counts.get(ch, 1)
+            if c > size:
+                best, size = ch, c
+        return best, size
+
+    def observe(self, now: float) -> None:
+        """Accumulate phase times and formation error of the main cluster."""
+        dt = now - self._last
+        self._last = now
+        main, size = self.main_cluster()
+        self._main, self._main_size = main, size
+        if main is None:
+            return
+        sim = self.sim
+        mission = sim.nodes[main].mission
+        if mission.phase == CHASE:
+            self.time_chase += dt
+        elif mission.phase == ESCORT:
+            self.time_escort += dt
+            if math.isnan(self.escort_start):
+                self.escort_start = now
+                sim.escort_start = now
+        errs = []
+        for node in sim.nodes:
+            if node.alive and node.protocol.cluster == main and node.id != main:
+                mi = node.mission
+                if isinstance(mi, PaperMission) and mi.has_target(now):
+                    errs.append(float(np.linalg.norm(node.position - mi.target)))
+        if errs:
+            self._err_sum += sum(errs) / len(errs)
+            self._err_steps += 1
+            self._members_sum += len(errs)
+
+    def record(self) -> dict[str, Any]:
+        """The mission fields (see the class docstring)."""
+        c2e = e2c = 0
+        for node in self.sim.nodes:
+            mi = node.mission
+            if isinstance(mi, PaperMission):
+                c2e += mi.chase_to_escort
+                e2c += mi.escort_to_chase
+        axis = ""
+        if self._main is not None:
+            mi = self.sim.nodes[self._main].mission
+            e = getattr(mi, "escort_dir", None)
+            if e is not None:
+                i = int(np.argmax(np.abs(e)))
+                axis = ("+" if e[i] > 0 else "-") + "xyz"[i]
+        steps = self._err_steps
+        return {
+            "escort_start": self.escort_start,
+            "time_chase": self.time_chase,
+            "time_escort": self.time_escort,
+            "chase_to_escort": c2e,
+            "escort_to_chase": e2c,
+            "formation_error": self._err_sum / steps if steps else math.nan,
+            "formation_members": self._members_sum / steps if steps else math.nan,
+            "escort_axis": axis,
+            "main_cluster_size_end": self._main_size,
+        }

@@ -1,0 +1,196 @@
+"""Formation geometry (paper section "Formation Phase", SPEC 8): pure functions.
+
+The formation of a cluster is a spherical cap of radius ``r_F`` whose pole is
+the cluster head (CH). With ``k = unit(mUAV - CH)`` the sphere's centre is
+``C = CH + k r_F``. Branch ``i`` (0-based slot here, the paper's ``i - 1``)
+lies on the meridian of direction ``v_i = Rodrigues(v, k, 2 pi i / n_B)``,
+where ``v`` is a unit vector perpendicular to ``k``. The member at depth ``j``
+has polar angle ``a_j = j * beta / max`` and target
+``C - k r_F cos(a_j) + v_i r_F sin(a_j)``.
+
+``v`` must change continuously with ``k``. No continuous unit tangent field
+exists on the whole sphere (hairy-ball theorem), so a fixed rule ``v = f(k)``
+always has a singular direction. duavnet therefore carries ``v`` along with
+``k`` by parallel transport (:func:`transport`): each update rotates the
+previous ``v`` by the minimal rotation that takes the previous ``k`` to the new
+one. A CH starts from :func:`reference_perpendicular` (the zone's z axis
+projected on the plane normal to ``k``, or its x axis when ``k`` is nearly
+vertical).
+
+All lengths are in the abstract unit u; angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Below this norm a vector is treated as zero.
+TINY = 1e-12
+#: ``|k x z|`` below which the reference perpendicular switches from z to x.
+NEAR_PARALLEL = 0.1
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """``v / |v|``, or the zero vector when ``|v|`` is (almost) zero."""
+    n = float(np.linalg.norm(v))
+    if n < TINY:
+        return np.zeros(3)
+    return np.asarray(v, dtype=float) / n
+
+
+def formation_radius(eps_d: float, max_len: int) -> float:
+    """``r_F = eps_d / (2 sin(pi / (4 max)))``: consecutive members ``eps_d`` apart.
+
+    Args:
+        eps_d: dUAV collision threshold (u).
+        max_len: Length of the CH's longest branch.
+
+    Returns:
+        The formation radius (u), or NaN when ``max_len`` is 0 (no formation).
+    """
+    if max_len <= 0:
+        return math.nan
+    return eps_d / (2.0 * math.sin(math.pi / (4.0 * max_len)))
+
+
+def rodrigues(v: np.ndarray, k: np.ndarray, theta: float) -> np.ndarray:
+    """Rotate ``v`` by ``theta`` around the unit axis ``k`` (right-hand rule).
+
+    ``v cos t + (k x v) sin t + k (k . v)(1 - cos t)``.
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    return v * c + np.cross(k, v) * s + k * float(np.dot(k, v)) * (1.0 - c)
+
+
+def reference_perpendicular(k: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to the unit vector ``k`` from a fixed reference axis.
+
+    The z axis projected on the plane normal to ``k``; the x axis when ``k`` is
+    within about 6 degrees of vertical. Used only to start parallel transport.
+    """
+    ref = np.array([0.0, 0.0, 1.0])
+    if float(np.linalg.norm(np.cross(k, ref))) < NEAR_PARALLEL:
+        ref = np.array([1.0, 0.0, 0.0])
+    return unit(ref - k * float(np.dot(k, ref)))
+
+
+def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray:
+    """Parallel-transport the perpendicular ``v`` from axis ``k_old`` to ``k_new``.
+
+    Applies the minimal rotation taking ``k_old`` to ``k_new`` (axis
+    ``k_old x k_new``) to ``v``, then re-orthonormalises against ``k_new``.
+    The result is continuous in ``k_new`` and equals ``v`` when the axis does
+    not change. For an exact reversal (no unique minimal rotation) ``v`` is kept,
+    which is still perpendicular to ``-k_old``.
+
+    Args:
+        v: Unit vector perpendicular to ``k_old``.
+        k_old: Previous unit axis.
+        k_new: New unit axis.
+
+    Returns:
+        A unit vector perpendicular to ``k_new``.
+    """
+    axis = np.cross(k_old, k_new)
+    s = float(np.linalg.norm(axis))
+    c = float(np.dot(k_old, k_new))
+    if s > TINY:
+        v = rodrigues(v, axis / s, math.atan2(s, c))
+    w = v - k_new * float(np.dot(k_new, v))
+    if float(np.linalg.norm(w)) < 1e-6:
+        return reference_perpendicular(k_new)
+    return unit(w)
+
+
+def branch_directions(v: np.ndarray, k: np.ndarray, n_branches: int) -> np.ndarray:
+    """Meridian directions ``v_i = Rodrigues(v, k, 2 pi i / n_B)``, ``i = 0..n_B-1``.
+
+    Returns:
+        Array of shape ``(n_branches, 3)``.
+    """
+    return np.array([rodrigues(v, k, 2.0 * math.pi * i / n_branches)
+                     for i in range(n_branches)])
+
+
+def member_target(ch: np.ndarray, k: np.ndarray, v_i: np.ndarray, r_f: float,
+                  alpha: float) -> np.ndarray:
+    """Target of a member at polar angle ``alpha`` on meridian ``v_i``.
+
+    ``C - k r_F cos(alpha) + v_i r_F sin(alpha)`` with ``C = ch + k r_F``.
+
+    Args:
+        ch: CH position (the cap's pole) (u).
+        k: Unit axis towards the mUAV.
+        v_i: Unit meridian direction, perpendicular to ``k``.
+        r_f: Formation radius (u).
+        alpha: Polar angle ``depth * beta / max`` (rad).
+
+    Returns:
+        The target position (u).
+    """
+    centre = ch + k * r_f
+    return centre - k * (r_f * math.cos(alpha)) + v_i * (r_f * math.sin(alpha))
+
+
+def formation_targets(ch: np.ndarray, k: np.ndarray, v: np.ndarray, r_f: float,
+                      beta: float, lengths: list[int], n_branches: int) -> list[np.ndarray]:
+    """Targets of every member of a frozen formation (for tests and plots).
+
+    Args:
+        ch: CH position (u).
+        k: Unit axis towards the mUAV.
+        v: Unit reference perpendicular (branch slot 0).
+        r_f: Formation radius (u).
+        beta: Enclosing angle (rad).
+        lengths: Length of the branch in each slot (``len <= n_branches``).
+        n_branches: n_B, the number of slots around the axis.
+
+    Returns:
+        One ``(length, 3)`` array per branch, depth 1 first.
+    """
+    max_len = max(lengths) if lengths else 0
+    dirs = branch_directions(v, k, n_branches)
+    out = []
+    for slot, length in enumerate(lengths):
+        rows = [member_target(ch, k, dirs[slot], r_f, j * beta / max_len)
+                for j in range(1, length + 1)]
+        out.append(np.array(rows).reshape(-1, 3))
+    return out
+
+
+def nearest_face_normal(x: np.ndarray, zone: np.ndarray) -> np.ndarray:
+    """Outward unit normal of the zone face nearest to ``x``.
+
+    The zone is the box ``[0, L]``; faces are checked in the order
+    ``-x, +x, -y, +y, -z, +z`` and the first of equally near faces wins.
+    """
+    d = np.concatenate([x, zone - x])  # distances to the low faces, then the high faces
+    f = int(np.argmin(np.r_[d[0], d[3], d[1], d[4], d[2], d[5]]))
+    axis, high = f // 2, f % 2
+    e = np.zeros(3)
+    e[axis] = 1.0 if high else -1.0
+    return e
+
+
+def predict(latest: np.ndarray, previous: np.ndarray | None, gap: float,
+            factor: float) -> np.ndarray:
+    """Two-sample linear prediction of the mUAV position.
+
+    ``latest + factor * (latest - previous) / gap``: ``factor`` ticks ahead at
+    the velocity of the last two monitor samples (with the default 1-tick
+    monitor interval this is the paper's "movement vector times a factor").
+
+    Args:
+        latest: Latest monitored position (u).
+        previous: The sample before, or None (no prediction possible).
+        gap: Time between the two samples (tick).
+        factor: Look-ahead (tick).
+
+    Returns:
+        The predicted position (u).
+    """
+    if previous is None or gap <= 0:
+        return np.asarray(latest, dtype=float)
+    return latest + factor * (latest - previous) / gap
