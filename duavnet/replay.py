@@ -611,7 +611,7 @@ _JS = r"""
   const follow = document.getElementById("follow"), shadows = document.getElementById("shadows");
   const Z = D.zone, centre = [Z[0] / 2, Z[1] / 2, Z[2] / 2];
   const big = Math.max(Z[0], Z[1], Z[2]);
-  const cam = { yaw: -0.95, pitch: 0.38, dist: 2.3 * big, fov: 45 * Math.PI / 180,
+  const cam = { yaw: -0.95, pitch: 0.38, dist: 2.0 * big, fov: 45 * Math.PI / 180,
     target: centre.slice() };
   let frame = 0, playing = false, simTick = ticks[0], lastT = null, dirty = true;
   let W = 1, H = 1, dpr = 1;
@@ -843,7 +843,7 @@ _JS = r"""
     dirty = true;
   }, { passive: false });
   view.addEventListener("dblclick", () => {
-    cam.yaw = -0.95; cam.pitch = 0.38; cam.dist = 2.3 * big; dirty = true; });
+    cam.yaw = -0.95; cam.pitch = 0.38; cam.dist = 2.0 * big; dirty = true; });
   window.addEventListener("keydown", (e) => {
     if (e.target && e.target.tagName === "SELECT") return;
     if (e.code === "Space") { e.preventDefault(); playing ? pause() : play(); }
@@ -868,6 +868,7 @@ _JS = r"""
     frame: () => frame,
     phase: () => D.phaseNames[dispPhase[frame]],
     play: play, pause: pause, seek: (i) => { seek(i); draw(); },
+    seekTick: (t) => { seek(frameOf(t)); draw(); },
     isPlaying: () => playing,
     pixelStats: pixelStats,
     camera: cam,
