@@ -26,7 +26,7 @@ FAULT_KINDS = ("kill", "cut_link", "jam")
 _FIELDS = {
     "kill": {"kind", "at", "node"},
     "cut_link": {"kind", "at", "until", "nodes"},
-    "jam": {"kind", "at", "until", "center", "radius"},
+    "jam": {"kind", "at", "until", "center", "radius", "crossing"},
 }
 
 
@@ -42,6 +42,10 @@ class Fault:
         nodes: The two dUAV ids of a cut link (``cut_link``).
         center: Jamming sphere centre (u) (``jam``).
         radius: Jamming sphere radius (u) (``jam``).
+        crossing: ``jam`` only: also drop a message whose straight path between
+            sender and receiver passes through the sphere (default True, the
+            SPEC's "every message crossing it"); False drops only messages
+            sent or received inside it.
     """
 
     kind: str
@@ -51,6 +55,7 @@ class Fault:
     nodes: tuple[int, ...] = ()
     center: tuple[float, ...] = ()
     radius: float = 0.0
+    crossing: bool = True
 
     def active(self, t: float) -> bool:
         """Whether the fault is in force at time ``t`` (``at <= t < until``)."""
@@ -92,6 +97,8 @@ def _is_default(name: str, v: Any) -> bool:
     d = _DEFAULTS[name]
     if isinstance(d, tuple):
         return isinstance(v, (list, tuple)) and len(v) == 0
+    if isinstance(d, bool):
+        return v is d
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         return False
     return v == d
@@ -155,7 +162,10 @@ def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
             r = _num(f"{key}.radius", item["radius"])
             if r <= 0:
                 raise ConfigError(f"{key}.radius", r, "a jamming radius > 0")
-            out.append(Fault(kind, at, until, center=c, radius=r))
+            crossing = item.get("crossing", True)
+            if not isinstance(crossing, bool):
+                raise ConfigError(f"{key}.crossing", crossing, "true or false")
+            out.append(Fault(kind, at, until, center=c, radius=r, crossing=crossing))
     return tuple(out)
 
 
@@ -256,8 +266,8 @@ class FaultSchedule(Blocker):
     def _update_jams(self) -> None:
         # plain floats: for the few spheres of a schedule, a Python loop over
         # tuples is several times faster per call than numpy on (k, 3) arrays
-        self._spheres = tuple((*self.faults[i].center, self.faults[i].radius ** 2)
-                              for i in self._jams)
+        self._spheres = tuple((*self.faults[i].center, self.faults[i].radius ** 2,
+                               self.faults[i].crossing) for i in self._jams)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -284,17 +294,27 @@ class FaultSchedule(Blocker):
         Returns:
             ``"cut"`` if an active ``cut_link`` joins the pair (either
             direction), ``"jammed"`` if an active jamming sphere (closed ball)
-            contains the sender or the receiver, else None.
+            contains the sender or the receiver or, for a ``crossing`` jam,
+            meets the straight segment between them; else None.
         """
         if self._cuts and (min(src, dst), max(src, dst)) in self._cuts:
             return "cut"
         if self._spheres:
             sx, sy, sz = src_pos.tolist()
             dx, dy, dz = dst_pos.tolist()
-            for cx, cy, cz, r2 in self._spheres:
+            ux, uy, uz = dx - sx, dy - sy, dz - sz
+            uu = ux * ux + uy * uy + uz * uz
+            for cx, cy, cz, r2, crossing in self._spheres:
                 if ((sx - cx) ** 2 + (sy - cy) ** 2 + (sz - cz) ** 2 <= r2
                         or (dx - cx) ** 2 + (dy - cy) ** 2 + (dz - cz) ** 2 <= r2):
                     return "jammed"
+                if crossing and uu > 0.0:
+                    # closest point of the segment sender -> receiver to the centre
+                    s = ((cx - sx) * ux + (cy - sy) * uy + (cz - sz) * uz) / uu
+                    s = min(1.0, max(0.0, s))
+                    px, py, pz = sx + s * ux - cx, sy + s * uy - cy, sz + s * uz - cz
+                    if px * px + py * py + pz * pz <= r2:
+                        return "jammed"
         return None
 
 

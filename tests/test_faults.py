@@ -192,7 +192,15 @@ def test_jam_blocks_inside_sphere_and_flow_resumes():
     assert w.events[0][2]["center"] == [50.0, 0.0, 0.0] and w.events[0][2]["radius"] == 10.0
 
 
-def test_no_message_crosses_an_active_sphere_random():
+def _segment_hits(a, b, c, r):
+    u = b - a
+    uu = float(u @ u)
+    s = 0.0 if uu == 0 else min(1.0, max(0.0, float((c - a) @ u) / uu))
+    return np.linalg.norm(a + s * u - c) <= r
+
+
+@pytest.mark.parametrize("crossing", [False, True])
+def test_no_message_crosses_an_active_sphere_random(crossing):
     rng = np.random.default_rng(5)
     n, box = 12, 150.0
     jams = []
@@ -200,7 +208,7 @@ def test_no_message_crosses_an_active_sphere_random():
         at = float(rng.uniform(0, 30))
         jams.append({"kind": "jam", "at": at, "until": at + float(rng.uniform(2, 15)),
                      "center": rng.uniform(0, box, 3).tolist(),
-                     "radius": float(rng.uniform(20, 50))})
+                     "radius": float(rng.uniform(20, 50)), "crossing": crossing})
     faults = parse_faults(jams, n)
     w = World(rng.uniform(0, box, (n, 3)), jams)
     positions: dict[int, np.ndarray] = {}
@@ -230,7 +238,9 @@ def test_no_message_crosses_an_active_sphere_random():
 
     def jammed(t, a, b):
         return any(f.active(t) and (np.linalg.norm(a - np.array(f.center)) <= f.radius
-                                    or np.linalg.norm(b - np.array(f.center)) <= f.radius)
+                                    or np.linalg.norm(b - np.array(f.center)) <= f.radius
+                                    or (crossing and _segment_hits(a, b, np.array(f.center),
+                                                                   f.radius)))
                    for f in faults)
 
     for t, _, _, _, _, ps, pd in w.log:  # nothing delivered across an active sphere
@@ -479,3 +489,41 @@ radius = 60.0
     assert main(["run", "--config", str(f)]) == 0
     out = capsys.readouterr().out
     assert "jammed" in out and "dead" in out and "cut" in out
+
+
+def _blocker_with_jam(crossing):
+    import simpy as _simpy
+
+    from duavnet.faults import FaultSchedule as _FS
+    from duavnet.faults import parse_faults as _pf
+
+    env = _simpy.Environment()
+    faults = _pf([{"kind": "jam", "at": 0.0, "center": [0.0, 0.0, 0.0], "radius": 10.0,
+                   "crossing": crossing}], 4)
+    fs = _FS(env, faults, kill=lambda i: None, event=lambda k, d: None)
+    fs.start()
+    env.run(until=0.5)
+    return fs
+
+
+def test_crossing_jam_blocks_a_path_through_the_sphere():
+    import numpy as _np
+
+    a, b = _np.array([-50.0, 1.0, 0.0]), _np.array([50.0, 1.0, 0.0])  # both outside
+    assert _blocker_with_jam(True).blocked(0, 1, 0.5, a, b) == "jammed"
+    assert _blocker_with_jam(False).blocked(0, 1, 0.5, a, b) is None
+    # a path that passes beside the sphere is not jammed either way
+    c, d = _np.array([-50.0, 11.0, 0.0]), _np.array([50.0, 11.0, 0.0])
+    assert _blocker_with_jam(True).blocked(0, 1, 0.5, c, d) is None
+    # a segment that points at the sphere but ends before it is not jammed
+    e, f = _np.array([-50.0, 0.0, 0.0]), _np.array([-20.0, 0.0, 0.0])
+    assert _blocker_with_jam(True).blocked(0, 1, 0.5, e, f) is None
+
+
+def test_crossing_must_be_bool():
+    from duavnet.errors import ConfigError as _CE
+    from duavnet.faults import parse_faults as _pf
+
+    with pytest.raises(_CE) as e:
+        _pf([{"kind": "jam", "at": 0.0, "center": [0, 0, 0], "radius": 5.0, "crossing": 1}], 3)
+    assert "crossing" in str(e.value)
