@@ -12,6 +12,8 @@ Index convention: dUAVs are ``0..N-1``, the mUAV is ``N``.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -19,6 +21,9 @@ from duavnet.noise import PerlinField
 
 #: Above this many UAVs, spatial queries use a k-d tree instead of a dense matrix.
 DENSE_LIMIT = 128
+#: After this many single :meth:`Kinematics.within` queries of one radius
+#: between two steps, the k-d tree answers them for every UAV at once.
+BULK_AFTER = 8
 
 
 class Kinematics:
@@ -66,6 +71,9 @@ class Kinematics:
         self.collisions = 0
         self._tree: cKDTree | None = None
         self._dense: np.ndarray | None = None
+        # radius -> (row starts, flat sorted neighbour ids, positions they were computed at)
+        self._ball: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._ball_calls: dict[float, int] = {}
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -92,6 +100,8 @@ class Kinematics:
         self.t = t_new
         self._tree = None
         self._dense = None
+        self._ball = {}
+        self._ball_calls = {}
         self._count_collisions()
 
     def separation(self) -> np.ndarray:
@@ -130,6 +140,31 @@ class Kinematics:
         if self._tree is None:
             self._tree = cKDTree(self.pos)
         return self._tree
+
+    def _ball_lists(self, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Every UAV's ``query_ball_point`` result for radius ``r``, or None (not worth it yet).
+
+        The lists are the tree's answers for the current positions, so a row is
+        exactly what a single query would return as long as the positions are
+        unchanged; if they changed without a :meth:`step`, the cache is dropped.
+        """
+        ent = self._ball.get(r)
+        if ent is not None:
+            if np.array_equal(ent[2], self.pos):
+                return ent
+            del self._ball[r]
+        calls = self._ball_calls.get(r, 0) + 1
+        self._ball_calls[r] = calls
+        if calls < BULK_AFTER:
+            return None
+        lists = self._kdtree().query_ball_point(self.pos, r, return_sorted=True)
+        indptr = np.zeros(self.m + 1, dtype=np.int64)
+        np.cumsum(np.fromiter(map(len, lists), dtype=np.int64, count=self.m), out=indptr[1:])
+        flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
+                           count=int(indptr[-1]))
+        ent = (indptr, flat, self.pos.copy())
+        self._ball[r] = ent
+        return ent
 
     def pairs_within(self, r: float, strict: bool = False) -> tuple[np.ndarray, ...]:
         """Unordered pairs ``i < j`` of live UAVs closer than ``r``.
@@ -174,15 +209,21 @@ class Kinematics:
             d = self._dense_d()[i]
             idx = np.flatnonzero(d <= r)
         else:
-            hits = self._kdtree().query_ball_point(self.pos[i], r)
-            idx = np.asarray(sorted(hits), dtype=np.int64)
+            ent = self._ball_lists(r)
+            if ent is not None:
+                idx = ent[1][ent[0][i]:ent[0][i + 1]]
+            else:
+                hits = self._kdtree().query_ball_point(self.pos[i], r)
+                idx = np.asarray(sorted(hits), dtype=np.int64)
             d = None
         if limit is not None:
             idx = idx[idx < limit]
         idx = idx[(idx != i) & self.alive[idx]]
-        dist = self._dense_d()[i, idx] if d is not None else np.linalg.norm(
-            self.pos[idx] - self.pos[i], axis=1)
-        return idx, dist
+        if d is not None:
+            return idx, self._dense_d()[i, idx]
+        diff = self.pos[idx] - self.pos[i]
+        # == np.linalg.norm(diff, axis=1), without its per-call overhead
+        return idx, np.sqrt(np.add.reduce(diff * diff, axis=1))
 
     def distance(self, i: int, j: int) -> float:
         """Current distance between UAVs ``i`` and ``j`` (u)."""
