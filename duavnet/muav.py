@@ -1,10 +1,18 @@
 """Behaviours of the malicious UAV, chosen by ``muav.behaviour``.
 
 A behaviour returns the mUAV's own force for the next step. Separation from
-dUAVs and wobble are added by the kinematics for every behaviour. The mUAV never
-crosses the zone border of its own will: outward components of its own force
-are removed within ``eps_m`` of a face (separation and wobble can still push it
-out; that is how it is escorted).
+dUAVs and wobble are added by the kinematics for every behaviour (SPEC 11).
+
+Border rule: the mUAV never crosses the zone border of its own will. Along
+each axis, the outward component of its own force is removed when its
+position *or* its anchor is within ``muav.eps_m`` of that face (or beyond it).
+Checking the anchor too matters because the position is ``anchor + wobble``:
+with the position alone, wind can carry the position inward while the mUAV's
+own force walks the anchor out, and the next gust would then carry it across
+"by its own will". A step is at most ``muav.speed`` (0.75 u) long, far less
+than the margin, so the own force alone can never take the anchor or the
+position across a face. Only separation from dUAVs (being escorted) and wobble
+(the environment) can push it out.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from duavnet.errors import ConfigError
 from duavnet.registry import Registry
 
 if TYPE_CHECKING:
@@ -45,13 +54,31 @@ class MuavBehaviour:
         f = self.own_force(t, kin, me)
         if not f.any():
             return f
-        x = kin.pos[me]
-        margin = self.cfg.muav.eps_m
-        low = (x < margin) & (f < 0)
-        high = (x > self.zone - margin) & (f > 0)
-        f = f.copy()
-        f[low | high] = 0.0
+        return border_rule(f, kin.pos[me], kin.anchor[me], self.zone, self.cfg.muav.eps_m)
+
+
+def border_rule(f: np.ndarray, pos: np.ndarray, anchor: np.ndarray, zone: np.ndarray,
+                margin: float) -> np.ndarray:
+    """Remove the outward components of the mUAV's own force near the border.
+
+    Args:
+        f: Own force (u/tick).
+        pos: Current position (u).
+        anchor: Current anchor (u).
+        zone: Zone edge lengths (u).
+        margin: Distance from a face within which outward motion is refused (u).
+
+    Returns:
+        The force with every component pointing out through a near face zeroed.
+    """
+    near_low = (pos < margin) | (anchor < margin)
+    near_high = (pos > zone - margin) | (anchor > zone - margin)
+    out = (near_low & (f < 0)) | (near_high & (f > 0))
+    if not out.any():
         return f
+    f = f.copy()
+    f[out] = 0.0
+    return f
 
 
 BEHAVIOURS: Registry[type[MuavBehaviour]] = Registry("mUAV behaviour", "muav.behaviour")
@@ -93,10 +120,16 @@ class GoalSeeker(Evader):
 
     name = "goal_seeker"
 
+    def __init__(self, cfg: Config, rng: np.random.Generator) -> None:
+        super().__init__(cfg, rng)
+        self.goal = np.asarray(cfg.muav.goal or tuple(self.zone / 2), dtype=float)
+        if (self.goal < 0).any() or (self.goal > self.zone).any():
+            raise ConfigError("muav.goal", list(cfg.muav.goal), "a point inside the flight zone",
+                              f"zone.size is {list(cfg.zone.size)}")
+
     def own_force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:
         """Evasion plus ``goal_weight`` times move-to(goal)."""
-        goal = np.asarray(self.cfg.muav.goal or tuple(self.zone / 2), dtype=float)
-        d = goal - kin.pos[me]
+        d = self.goal - kin.pos[me]
         n = float(np.linalg.norm(d))
         pull = d / n * min(self.vmax, n) if n > 1e-12 else np.zeros(3)
         return super().own_force(t, kin, me) + self.cfg.muav.goal_weight * pull
