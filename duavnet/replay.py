@@ -546,7 +546,9 @@ canvas { display: block; width: 100%; height: 100%; }
 #bar { position: absolute; left: 0; right: 0; bottom: 0; height: 52px; background: #fff;
   border-top: 1px solid #ddd; display: flex; align-items: center; gap: 10px; padding: 0 12px; }
 #bar button { width: 78px; height: 30px; font-size: 13px; cursor: pointer; }
-#slider { flex: 1; }
+#track { flex: 1; display: flex; flex-direction: column; gap: 2px; }
+#slider { width: 100%; margin: 0; }
+#strip { width: 100%; height: 5px; border-radius: 2px; }
 #tick { min-width: 120px; font-variant-numeric: tabular-nums; text-align: right; }
 </style>
 </head>
@@ -569,7 +571,8 @@ canvas { display: block; width: 100%; height: 100%; }
 <div id="bar">
 <button id="play" type="button">&#9654; play</button>
 <select id="speed" title="playback speed (ticks per second)"></select>
-<input id="slider" type="range" min="0" max="0" value="0" step="1">
+<div id="track"><input id="slider" type="range" min="0" max="0" value="0" step="1">
+<canvas id="strip" title="phase: grey cluster, blue chase, green escort"></canvas></div>
 <span id="tick">tick 0</span>
 </div>
 """
@@ -611,8 +614,13 @@ _JS = r"""
   const follow = document.getElementById("follow"), shadows = document.getElementById("shadows");
   const Z = D.zone, centre = [Z[0] / 2, Z[1] / 2, Z[2] / 2];
   const big = Math.max(Z[0], Z[1], Z[2]);
-  const cam = { yaw: -0.95, pitch: 0.38, dist: 2.0 * big, fov: 45 * Math.PI / 180,
+  const cam = { yaw: -0.95, pitch: 0.38, dist: 2.3 * big, fov: 45 * Math.PI / 180,
     target: centre.slice() };
+  function fitDist() {  // whole zone box (its bounding sphere) in view
+    const r = 0.5 * Math.hypot(Z[0], Z[1], Z[2]);
+    const half = Math.min(cam.fov / 2, Math.atan(Math.tan(cam.fov / 2) * W / H));
+    return 1.02 * r / Math.sin(half);
+  }
   let frame = 0, playing = false, simTick = ticks[0], lastT = null, dirty = true;
   let W = 1, H = 1, dpr = 1;
 
@@ -818,6 +826,17 @@ _JS = r"""
     if (s === best) o.selected = true;
     speedSel.appendChild(o);
   }
+  function drawStrip() {  // the shown phase along the time axis
+    const st = document.getElementById("strip"), w = Math.max(1, st.clientWidth);
+    st.width = w; st.height = 5;
+    const sc = st.getContext("2d");
+    const cols = { cluster: "#c8ccd4", chase: "#2f6fd6", escort: "#2ca02c" };
+    for (let x = 0; x < w; x++) {
+      const f = Math.min(F - 1, Math.floor(x * F / w));
+      sc.fillStyle = cols[D.phaseNames[dispPhase[f]]] || "#999";
+      sc.fillRect(x, 0, 1, 5);
+    }
+  }
   slider.max = F - 1;
   slider.addEventListener("input", () => { seek(+slider.value); });
   playBtn.addEventListener("click", () => { playing ? pause() : play(); });
@@ -843,14 +862,14 @@ _JS = r"""
     dirty = true;
   }, { passive: false });
   view.addEventListener("dblclick", () => {
-    cam.yaw = -0.95; cam.pitch = 0.38; cam.dist = 2.0 * big; dirty = true; });
+    cam.yaw = -0.95; cam.pitch = 0.38; cam.dist = fitDist(); dirty = true; });
   window.addEventListener("keydown", (e) => {
     if (e.target && e.target.tagName === "SELECT") return;
     if (e.code === "Space") { e.preventDefault(); playing ? pause() : play(); }
     else if (e.code === "ArrowRight") { pause(); seek(frame + 1); }
     else if (e.code === "ArrowLeft") { pause(); seek(frame - 1); }
   });
-  window.addEventListener("resize", resize);
+  window.addEventListener("resize", () => { resize(); drawStrip(); });
   function pixelStats() {  // for tests: counts of non-background, red and dark pixels
     const img = ctx.getImageData(0, 0, canvas.width, canvas.height).data;
     let painted = 0, red = 0, dark = 0;
@@ -874,6 +893,8 @@ _JS = r"""
     camera: cam,
   };
   resize();
+  cam.dist = fitDist();
+  drawStrip();
   draw();
   requestAnimationFrame(loop);
 })();
