@@ -71,9 +71,10 @@ class Kinematics:
         self.collisions = 0
         self._tree: cKDTree | None = None
         self._dense: np.ndarray | None = None
-        # radius -> (row starts, flat sorted neighbour ids, positions they were computed at)
-        self._ball: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._ball_calls: dict[float, int] = {}
+        # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
+        self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray,
+                                                          bytes]] = {}
+        self._ball_calls: dict[tuple[float, int | None], int] = {}
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -141,30 +142,47 @@ class Kinematics:
             self._tree = cKDTree(self.pos)
         return self._tree
 
-    def _ball_lists(self, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """Every UAV's ``query_ball_point`` result for radius ``r``, or None (not worth it yet).
+    def _ball_rows(self, r: float, limit: int | None) -> tuple[list[int], np.ndarray,
+                                                                np.ndarray] | None:
+        """Every UAV's neighbours within ``r`` in one k-d tree query, or None (not worth it yet).
 
-        The lists are the tree's answers for the current positions, so a row is
-        exactly what a single query would return as long as the positions are
-        unchanged; if they changed without a :meth:`step`, the cache is dropped.
+        Row ``i`` holds, ascending, the ids ``j != i`` (``j < limit``) that
+        ``query_ball_point(pos[i], r)`` returns, with their distances computed
+        exactly as :meth:`within` computes them; it is what a single query
+        gives as long as the positions are unchanged. If they changed without a
+        :meth:`step`, the rows are dropped and computed again.
+
+        Returns:
+            ``(row starts, ids, distances)``, or None.
         """
-        ent = self._ball.get(r)
+        key = (r, limit)
+        ent = self._ball.get(key)
+        pos = self.pos
         if ent is not None:
-            if np.array_equal(ent[2], self.pos):
-                return ent
-            del self._ball[r]
-        calls = self._ball_calls.get(r, 0) + 1
-        self._ball_calls[r] = calls
+            if ent[3] == pos.tobytes():
+                return ent[0], ent[1], ent[2]
+            del self._ball[key]
+        calls = self._ball_calls.get(key, 0) + 1
+        self._ball_calls[key] = calls
         if calls < BULK_AFTER:
             return None
-        lists = self._kdtree().query_ball_point(self.pos, r, return_sorted=True)
-        indptr = np.zeros(self.m + 1, dtype=np.int64)
-        np.cumsum(np.fromiter(map(len, lists), dtype=np.int64, count=self.m), out=indptr[1:])
+        m = self.m
+        lists = self._kdtree().query_ball_point(pos, r, return_sorted=True)
+        counts = np.fromiter(map(len, lists), dtype=np.int64, count=m)
         flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
-                           count=int(indptr[-1]))
-        ent = (indptr, flat, self.pos.copy())
-        self._ball[r] = ent
-        return ent
+                           count=int(counts.sum()))
+        rows = np.repeat(np.arange(m), counts)
+        keep = flat != rows
+        if limit is not None:
+            keep &= flat < limit
+        flat, rows = flat[keep], rows[keep]
+        starts = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+        diff = pos[flat] - pos[rows]
+        dist = np.sqrt(np.add.reduce(diff * diff, axis=1))
+        ent = (starts.tolist(), flat, dist, pos.tobytes())
+        self._ball[key] = ent
+        return ent[0], ent[1], ent[2]
 
     def pairs_within(self, r: float, strict: bool = False) -> tuple[np.ndarray, ...]:
         """Unordered pairs ``i < j`` of live UAVs closer than ``r``.
@@ -209,12 +227,15 @@ class Kinematics:
             d = self._dense_d()[i]
             idx = np.flatnonzero(d <= r)
         else:
-            ent = self._ball_lists(r)
-            if ent is not None:
-                idx = ent[1][ent[0][i]:ent[0][i + 1]]
-            else:
-                hits = self._kdtree().query_ball_point(self.pos[i], r)
-                idx = np.asarray(sorted(hits), dtype=np.int64)
+            rows = self._ball_rows(r, limit) if 0 <= i < self.m else None
+            if rows is not None:
+                starts, ids, dists = rows
+                a, b = starts[i], starts[i + 1]
+                idx = ids[a:b]
+                live = self.alive[idx]
+                return idx[live], dists[a:b][live]
+            hits = self._kdtree().query_ball_point(self.pos[i], r)
+            idx = np.asarray(sorted(hits), dtype=np.int64)
             d = None
         if limit is not None:
             idx = idx[idx < limit]
