@@ -214,6 +214,10 @@ class ProtocolConfig:
         neighbor_timeout: Neighbour expiry, in beacon intervals.
         join_timeout: Wait for a JOIN answer before retrying (tick).
         rebalance: Run the CH's re-balancing (Algorithm 5); off for ablation.
+        retransmit_interval: Hop-by-hop ARQ of the tree's control messages
+            (JOIN_ACK, CM, BM_A, BM_D, LEAVE): an unacknowledged message is
+            re-sent every this many ticks, for at most ``(neighbor_timeout + 1)
+            * beacon_interval`` ticks; 0 turns ARQ (and its ARQ_ACKs) off (tick).
     """
 
     name: str = "balanced"
@@ -222,11 +226,15 @@ class ProtocolConfig:
     neighbor_timeout: float = 3.0
     join_timeout: float = 2.0
     rebalance: bool = True
+    retransmit_interval: float = 0.5
 
     def __post_init__(self) -> None:
         _check("protocol.khopca_max", self.khopca_max, self.khopca_max >= 0,
                "an integer >= 0 (0 = 2 * n_duavs)")
+        _check("protocol.khopca_max", self.khopca_max, self.khopca_max != 1,
+               "0 (= 2 * n_duavs) or an integer >= 2 (MAX must exceed MIN + 1)")
         _positive("protocol", self, "beacon_interval", "neighbor_timeout", "join_timeout")
+        _non_negative("protocol", self, "retransmit_interval")
 
 
 @dataclass(frozen=True)
@@ -244,6 +252,10 @@ class MissionConfig:
         w0: Weight of the prediction force ``v_p``.
         w1: Weight of the heading force ``n``.
         escort_push: s, the CH steers to ``mUAV - e * s * eps_m`` in escort.
+        escort_detour: An escorting CH still in front of the mUAV goes round it
+            (at ``eps_m + eps_d``) instead of pushing it the wrong way.
+        escort_axis: Formation axis k during escort: ``muav`` (``unit(mUAV - CH)``,
+            as in chase) or ``escort`` (the fixed escort direction e, a rigid net).
     """
 
     beta: float = math.pi / 2
@@ -255,8 +267,14 @@ class MissionConfig:
     w0: float = 1.0
     w1: float = 1.0
     escort_push: float = 0.7
+    escort_detour: bool = True
+    escort_axis: str = "muav"
 
     def __post_init__(self) -> None:
+        choices = ["muav", "escort"]
+        if self.escort_axis not in choices:
+            raise UnknownNameError("mission.escort_axis", self.escort_axis, f"one of {choices}",
+                                   suggest(self.escort_axis, choices))
         for n in ("beta", "beta_escort"):
             v = getattr(self, n)
             _check(f"mission.{n}", v, 0 < v <= math.pi, "an angle in (0, pi]")

@@ -50,6 +50,8 @@ if TYPE_CHECKING:
 CHASE = "chase"
 ESCORT = "escort"
 CLUSTER = "cluster"
+#: Angle (rad) by which a detouring escort CH aims further round the mUAV.
+DETOUR_ANGLE = math.pi / 4
 
 
 def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
@@ -110,6 +112,7 @@ class PaperMission(MissionBehaviour):
         self.vmax = cfg.swarm.speed
         self.n_branches = cfg.swarm.n_branches
         self.zone = np.asarray(cfg.zone.size, dtype=float)
+        self.detour_radius = self.eps_m + self.eps_d
         # CH state
         self.escort_dir: np.ndarray | None = None
         self.chase_to_escort = 0
@@ -194,10 +197,42 @@ class PaperMission(MissionBehaviour):
         elif self.phase == ESCORT and d > 2.0 * r_f:
             self._set_phase(CHASE, now, m)
         if self.phase == ESCORT and self.escort_dir is not None:
-            goal = m - self.escort_dir * (self.mc.escort_push * self.eps_m)
-            return move_to(x, goal, self.vmax)
+            return move_to(x, self.escort_goal(x, m), self.vmax)
         predicted = predict(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction else m
         return chase_force(x, m, predicted, self.mc.w0, self.mc.w1)
+
+    def escort_goal(self, x: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """Where an escorting CH steers: the push point, or a detour waypoint.
+
+        The push point is ``m - e * s * eps_m``. A CH that is not yet behind the
+        mUAV (its bearing from the mUAV more than ``DETOUR_ANGLE`` away from
+        ``-e``) and closer than ``detour_radius`` would push the mUAV the wrong
+        way on the straight path; with ``mission.escort_detour`` it instead
+        heads for the point at ``detour_radius`` from the mUAV that is
+        ``DETOUR_ANGLE`` further round towards ``-e`` (it orbits to the back).
+        """
+        e = self.escort_dir
+        goal = m - e * (self.mc.escort_push * self.eps_m)
+        if not self.mc.escort_detour:
+            return goal
+        rel = x - m
+        dist = float(np.linalg.norm(rel))
+        radius = self.detour_radius
+        if dist < 1e-9 or dist > radius * 1.5:
+            return goal
+        r_hat = rel / dist
+        back = -e
+        cos_b = float(np.dot(r_hat, back))
+        if cos_b >= math.cos(DETOUR_ANGLE):
+            return goal
+        tangent = back - r_hat * cos_b
+        tn = float(np.linalg.norm(tangent))
+        if tn < 1e-9:  # exactly in front: go round on any side
+            tangent = reference_perpendicular(r_hat)
+        else:
+            tangent /= tn
+        way = r_hat * math.cos(DETOUR_ANGLE) + tangent * math.sin(DETOUR_ANGLE)
+        return m + way * radius
 
     def _member_force(self, now: float) -> np.ndarray:
         node = self.node
@@ -263,6 +298,8 @@ class PaperMission(MissionBehaviour):
         x = node.position.copy()
         m, _, _ = node.muav_estimate()
         k = self.axis(x, m)
+        if self.mc.escort_axis == "escort" and self.phase == ESCORT and self.escort_dir is not None:
+            k = self.escort_dir.copy()
         if self._v is None or self._k is None:
             v = reference_perpendicular(k)
         else:
