@@ -41,8 +41,8 @@ from duavnet.registry import suggest
 STUDY_KEYS = ("name", "description", "kind", "seed", "runs", "max_time", "fields",
               "include_base", "note")
 #: Keys allowed in one ``[[sweeps]]`` table.
-SWEEP_KEYS = ("name", "label", "unit", "key", "values", "points", "set", "paper", "verdict",
-              "log_x", "note")
+SWEEP_KEYS = ("name", "label", "unit", "key", "values", "points", "set", "baseline_x", "paper",
+              "verdict", "log_x", "note")
 #: Keys allowed in one ``[[sweeps.points]]`` table.
 POINT_KEYS = ("x", "label", "set")
 #: Study kinds; the kind selects the report's extra sections.
@@ -429,6 +429,11 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
                 label = str(pt.get("label", f"{sname}={_label_value(x)}"))
                 pids.append(add_point(pw, label, [*common, *_flatten(pw, pt.get("set", {}))]))
                 xs.append(x)
+        if "baseline_x" in sw:
+            if not base_point:
+                raise StudyError(f"{where}: baseline_x needs the base point (include_base = true)")
+            xs.insert(0, sw["baseline_x"])
+            pids.insert(0, base_point)
         paper = sw.get("paper", {})
         if not isinstance(paper, Mapping):
             raise StudyError(f"{where}: 'paper' must be a table (claim, figure, checks)")
@@ -516,6 +521,13 @@ def execute_run(task: RunTask) -> dict[str, Any]:
         where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
         row.update(status="error", error=f"{type(e).__name__}: {e}{where}", success=False,
                    config_hash=task.point, wall_time_s=time.perf_counter() - t0)
+        return row
+    if rec.get("config_hash", task.point) != task.point:
+        row.update(status="error", success=False, config_hash=task.point,
+                   wall_time_s=time.perf_counter() - t0,
+                   error=f"StudyError: the worker's configuration hash {rec['config_hash']} "
+                         f"differs from the planner's {task.point} (different duavnet "
+                         f"version on the worker?)")
         return row
     row.update(status="ok", error="")
     for k, v in rec.items():
@@ -737,7 +749,7 @@ def _dask_client(address: str) -> Any:
         raise StudyError("--scheduler needs dask.distributed, which is not installed "
                          "(pip install 'duavnet[distributed]')") from None
     try:
-        return Client(address, timeout="10s")
+        return Client(address, timeout="5s")
     except (OSError, TimeoutError, ValueError) as e:
         raise StudyError(f"cannot connect to the Dask scheduler {address!r}: {e}") from None
 
