@@ -1,0 +1,246 @@
+"""Report: statistics against independent pandas/scipy computations, rules, valid figures."""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from duavnet.cli import main
+from duavnet.report import (
+    anderson_normal,
+    check_trend,
+    mean_ci,
+    resilience_verdict,
+    slope_test,
+    sweep_rows,
+    sweep_table,
+    wilson,
+    write_report,
+)
+from duavnet.study import MANIFEST, RUNS_DIR, load_results, parse_study, write_row
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+DEF = {
+    "study": {"name": "synth", "kind": "paper", "seed": 1, "runs": 12, "max_time": 500.0,
+              "fields": ["success", "mission_time", "clusterless_end", "not_a_field"]},
+    "sweeps": [
+        {"name": "n", "label": "number of dUAVs", "key": "swarm.n_duavs",
+         "values": [10, 20, 30, 40],
+         "paper": {"figure": "F", "claim": "time grows with n",
+                   "checks": [{"metric": "mission_time", "expect": "increasing"},
+                              {"metric": "clusterless_end", "expect": "flat"}]}},
+        {"name": "eps", "label": "dUAV collision threshold", "unit": "u", "key": "swarm.eps_d",
+         "values": [30, 40, 50, 70],
+         "paper": {"figure": "G", "claim": "fails above 60",
+                   "checks": [{"metric": "success", "expect": "fails_above", "at": 60}]}},
+    ],
+}
+
+
+def synth_results(tmp_path: Path) -> tuple[Path, pd.DataFrame]:
+    """A results directory with synthetic rows written by the real storage code."""
+    study = parse_study(DEF, "synth.toml")
+    out = tmp_path / "res"
+    (out / RUNS_DIR).mkdir(parents=True)
+    (out / MANIFEST).write_text(json.dumps({
+        "format": 1, "study": study.to_dict(), "sessions": [{"wall_s": 12.5, "workers": 2}],
+        "cpu_count": 2}))
+    rng = np.random.default_rng(5)
+    rows = []
+    for p in study.points:
+        cfg = study.config(p)
+        n, eps = cfg.swarm.n_duavs, cfg.swarm.eps_d
+        p_succ = 0.05 if eps > 60 else 0.9
+        for r in range(study.runs):
+            if r == 11 and p.index == 1:
+                row = {"point": p.id, "point_index": p.index, "point_label": p.label,
+                       "run_index": r, "seed": r, "status": "error", "error": "Boom: x",
+                       "success": False, "config_hash": p.id, "wall_time_s": 0.1}
+            else:
+                ok = bool(rng.random() < p_succ)
+                row = {"point": p.id, "point_index": p.index, "point_label": p.label,
+                       "run_index": r, "seed": r, "status": "ok", "error": "",
+                       "config_hash": p.id, "n_duavs": n, "success": ok,
+                       "mission_time": float(300 + 5 * n + rng.normal(0, 20)) if ok else math.nan,
+                       "clusterless_end": float(rng.integers(0, 3)),
+                       "messages": int(100 * n + rng.integers(0, 50)),
+                       "sent_BEACON": int(80 * n), "sent_CM": int(rng.integers(0, 40)),
+                       "sent_JOIN_REQ": 0, "dropped_lost": int(rng.integers(0, 9)),
+                       "wall_time_s": 0.5}
+            rows.append(row)
+            write_row(out / RUNS_DIR, row)
+    return out, pd.DataFrame(rows)
+
+
+def expected_stats(raw: pd.DataFrame, pid: str) -> dict[str, float]:
+    """Independent pandas/scipy computation of one point's numbers."""
+    g = raw[(raw["point"] == pid) & (raw["status"] == "ok")]
+    mt = g.loc[g["success"], "mission_time"]
+    n = len(mt)
+    half = stats.t.ppf(0.975, n - 1) * mt.sem() if n > 1 else math.nan
+    return {"runs": len(g), "success_rate": g["success"].mean(), "mt_mean": mt.mean(),
+            "mt_lo": mt.mean() - half, "mt_hi": mt.mean() + half, "mt_median": mt.median(),
+            "clusterless_mean": g["clusterless_end"].mean(),
+            "messages_per_duav": (g["messages"] / g["n_duavs"]).mean()}
+
+
+def test_sweep_table_matches_pandas(tmp_path):
+    out, raw = synth_results(tmp_path)
+    manifest = json.loads((out / MANIFEST).read_text())
+    df = load_results(out)
+    assert len(df) == len(raw)
+    for sw in manifest["study"]["sweeps"]:
+        t = sweep_table(df, sw)
+        assert list(t["x"]) == sw["xs"]
+        for _, row in t.iterrows():
+            exp = expected_stats(raw, row["point"])
+            for k, v in exp.items():
+                if isinstance(v, float) and math.isnan(v):
+                    assert math.isnan(row[k]), k
+                else:
+                    assert row[k] == pytest.approx(v, rel=1e-12), k
+        assert (t["failed_runs"] == [int(((raw["point"] == p) & (raw["status"] == "error")).sum())
+                                     for p in t["point"]]).all()
+
+
+def test_report_files_figures_and_numbers(tmp_path):
+    out, raw = synth_results(tmp_path)
+    rep = tmp_path / "rep"
+    paths = write_report(out, rep)
+    md = (rep / "report.md").read_text()
+    page = (rep / "report.html").read_text()
+    figs = sorted((rep / "figures").glob("*.png"))
+    assert len(figs) == paths["figures"] == 3  # default point + 2 sweeps
+    for f in figs:
+        assert f.read_bytes()[:8] == PNG
+        assert f"figures/{f.name}" in md
+    embedded = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
+    assert len(embedded) == len(figs)
+    assert all(base64.b64decode(e)[:8] == PNG for e in embedded)
+    assert "<img" in page and 'src="figures/' not in page  # self-contained
+    # the numbers in the table rows are the independently computed ones
+    study = json.loads((out / MANIFEST).read_text())["study"]
+    sw = study["sweeps"][0]
+    for x, pid in zip(sw["xs"], sw["point_ids"], strict=True):
+        e = expected_stats(raw, pid)
+        cells = (f"| {x} | {e['runs']} | ",
+                 f"| {e['mt_mean']:.1f} | [{e['mt_lo']:.1f}, {e['mt_hi']:.1f}] | "
+                 f"{e['mt_median']:.1f} |",
+                 f" {100 * e['success_rate']:.0f} % [")
+        line = next(ln for ln in md.splitlines() if ln.startswith(cells[0]))
+        assert cells[1] in line and cells[2] in line, line
+    # summary.csv holds the same numbers
+    csv = pd.read_csv(rep / "summary.csv")
+    first = csv[csv["sweep"] == "n"].iloc[0]
+    assert first["mt_mean"] == pytest.approx(expected_stats(raw, sw["point_ids"][0])["mt_mean"])
+    # labels: runs, hash, units; config table; failed run listed; missing field named
+    assert "Runs per point: 12 (study definition: 12)" in md
+    assert study["base_config_hash"] in md
+    assert "| swarm.n_duavs | 20 |" in md
+    assert "Boom: x" in md
+    assert "not_a_field" in md
+    assert "Anderson-Darling" in md and "0.247" in md
+    # generated paper-trend sentences: time grows with n (built in), eps fails above 60
+    trends = dict((t[0], t[1]) for t in paths["trends"])
+    assert trends["dUAV collision threshold"] == "appears"
+    assert "(1)" in md and "Verdict: the stated trend" in md
+
+
+def test_cli_report_default_out(tmp_path, monkeypatch, capsys):
+    out, _ = synth_results(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", str(out)]) == 0
+    assert (tmp_path / "reports" / "synth" / "report.html").exists()
+    assert main(["report", str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err
+    assert "not a study results directory" in err and len(err.strip().splitlines()) == 1
+
+
+def test_mean_ci_and_wilson_reference_values():
+    x = np.array([1.0, 2.0, 4.0, 7.0, np.nan])
+    m, lo, hi, n = mean_ci(x)
+    ref = stats.t.interval(0.95, 3, loc=np.mean(x[:4]), scale=stats.sem(x[:4]))
+    assert n == 4 and m == pytest.approx(3.5)
+    assert (lo, hi) == pytest.approx(ref)
+    assert math.isnan(mean_ci([3.0])[1])
+    # textbook Wilson intervals
+    assert wilson(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+
+
+def test_slope_and_trend_rules():
+    rng = np.random.default_rng(0)
+    x = np.repeat([1.0, 2.0, 3.0, 4.0, 5.0], 20)
+    s = slope_test(x, 10 * x + rng.normal(0, 1, x.size))
+    ref = stats.linregress(x, 10 * x + rng.normal(0, 1, x.size))
+    assert s.sign == 1 and s.low < 10 < s.high and abs(s.slope - ref.slope) < 0.5
+    assert slope_test(x, rng.normal(0, 1, x.size)).sign == 0
+
+    sweep = {"name": "s", "label": "L", "unit": "u", "xs": [1, 2, 3, 4, 5]}
+    y = 100 + 30 * x + rng.normal(0, 5, x.size)
+    rows = pd.DataFrame({"x": x, "status": "ok", "success": True, "mission_time": y})
+    table = pd.DataFrame({"x": [1, 2, 3, 4, 5], "success_rate": [1.0, 1.0, 0.9, 0.2, 0.0]})
+    assert check_trend({"metric": "mission_time", "expect": "increasing"}, sweep, table,
+                       rows)[0] == "appears"
+    assert check_trend({"metric": "mission_time", "expect": "decreasing"}, sweep, table,
+                       rows)[0] == "does not appear"
+    assert check_trend({"metric": "mission_time", "expect": "flat"}, sweep, table,
+                       rows)[0] == "does not appear"
+    assert check_trend({"metric": "success", "expect": "fails_above", "at": 3}, sweep, table,
+                       rows)[0] == "appears"
+    assert check_trend({"metric": "success", "expect": "fails_above", "at": 2}, sweep, table,
+                       rows)[0] == "partly"
+    assert check_trend({"metric": "success", "expect": "fails_below", "at": 2}, sweep, table,
+                       rows)[0] == "partly"
+    # saturating decrease: steep then flat
+    ys = np.where(x <= 3, 500 - 100 * x, 200) + rng.normal(0, 5, x.size)
+    rs = rows.assign(mission_time=ys)
+    out, text = check_trend({"metric": "mission_time", "expect": "decreasing_saturating"},
+                            sweep, table, rs)
+    assert out == "appears" and "diminishing returns" in text
+    # flat from x >= 3
+    yf = np.where(x < 3, 900.0, 300.0) + rng.normal(0, 5, x.size)
+    assert check_trend({"metric": "mission_time", "expect": "flat", "from": 3}, sweep, table,
+                       rows.assign(mission_time=yf))[0] == "appears"
+
+
+def test_resilience_verdict_rule():
+    sweep = {"name": "b", "label": "loss", "unit": "", "xs": [0, 0.1, 0.2, 0.3]}
+    t = pd.DataFrame({"x": [0.0, 0.1, 0.2, 0.3], "runs": 20,
+                      "success_rate": [1.0, 0.95, 0.85, 0.5],
+                      "mt_mean": [400.0, 450.0, 500.0, 700.0],
+                      "messages_per_duav": [100.0, 100.0, 100.0, 100.0]})
+    status, text = resilience_verdict(sweep, t)
+    assert status == "breaks" and "holds up to 0.1" in text and "breaks at 0.2" in text
+    t2 = t.assign(success_rate=[1.0, 1.0, 1.0, 1.0], mt_mean=[400.0, 450.0, 610.0, 650.0])
+    status, text = resilience_verdict(sweep, t2)
+    assert status == "breaks" and "breaks at 0.2" in text and "+50 %" in text
+    t3 = t.assign(success_rate=[1.0, 1.0, 0.95, 0.9], mt_mean=[400.0, 410.0, 420.0, 590.0])
+    assert resilience_verdict(sweep, t3)[0] == "holds"
+
+
+def test_anderson_darling_against_scipy():
+    rng = np.random.default_rng(3)
+    x = rng.normal(500, 50, 100)
+    ad = anderson_normal(x)
+    assert ad["statistic"] == pytest.approx(stats.anderson(x, dist="norm",
+                                                           method="interpolate").statistic)
+    assert 0.05 < ad["pvalue"] <= 1.0
+    assert anderson_normal(rng.exponential(100, 200))["pvalue"] < 0.01
+    assert math.isnan(anderson_normal([1.0, 2.0])["pvalue"])
+
+
+def test_sweep_rows_repeat_shared_points():
+    df = pd.DataFrame({"point": ["a", "a", "b"], "run_index": [0, 1, 0], "status": "ok"})
+    sw = {"xs": [1, 2, 3], "point_ids": ["a", "b", "a"]}
+    r = sweep_rows(df, sw)
+    assert list(r["x"]) == [1, 1, 2, 3, 3]
