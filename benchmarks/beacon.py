@@ -15,8 +15,9 @@ faults, static positions), so every implementation must count exactly
 ``ticks * sum(degree)``, which :func:`expected_deliveries` computes independently
 from a k-d tree.
 
-Each ``run_*`` function returns ``(setup_s, run_s, deliveries)``: wall time to
-build the simulation, wall time of the event loop, and the delivery count.
+Each ``run_*`` function returns ``(setup_s, run_s, run_cpu_s, deliveries)``:
+wall time to build the simulation, wall and CPU time of the event loop, and
+the delivery count.
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ def _payload(i: int, pos: np.ndarray) -> dict:
 
 
 # --------------------------------------------------------------------- duavnet
-def run_duavnet(w: Workload) -> tuple[float, float, int]:
+def run_duavnet(w: Workload) -> tuple[float, float, float, int]:
     """duavnet: Kinematics + make_channel + Network + one NeighborTable per node."""
     from duavnet.channels import make_channel
     from duavnet.config import ChannelConfig
@@ -138,15 +139,17 @@ def run_duavnet(w: Workload) -> tuple[float, float, int]:
     for i in range(n):
         env.process(sender(i, float(w.phase[i])))
     t1 = time.perf_counter()
+    c1 = time.process_time()
     env.run()
+    c2 = time.process_time()
     t2 = time.perf_counter()
     assert net.counters.delivered["BEACON"] == count[0], "network counter disagrees"
     assert not net.counters.dropped, f"unexpected drops {net.counters.dropped}"
-    return t1 - t0, t2 - t1, count[0]
+    return t1 - t0, t2 - t1, c2 - c1, count[0]
 
 
 # -------------------------------------------------------------------- wsnsimpy
-def run_wsnsimpy(w: Workload, setup: str = "add_node") -> tuple[float, float, int]:
+def run_wsnsimpy(w: Workload, setup: str = "add_node") -> tuple[float, float, float, int]:
     """wsnsimpy 1.0.1: ``Simulator`` (timescale 0), ``Node`` subclass, ``send(BROADCAST_ADDR)``.
 
     The plain :class:`wsnsimpy.Node` is used (not ``LayeredNode``): its ``send``
@@ -198,9 +201,11 @@ def run_wsnsimpy(w: Workload, setup: str = "add_node") -> tuple[float, float, in
     if setup != "add_node":
         direct_neighbor_lists(sim)
     t1 = time.perf_counter()
+    c1 = time.process_time()
     sim.run()
+    c2 = time.process_time()
     t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, count[0]
+    return t1 - t0, t2 - t1, c2 - c1, count[0]
 
 
 def direct_neighbor_lists(sim) -> None:
@@ -237,7 +242,7 @@ def check_direct_setup(w: Workload) -> bool:
 
 
 # -------------------------------------------------------------- minimal SimPy
-def run_simpy(w: Workload) -> tuple[float, float, int]:
+def run_simpy(w: Workload) -> tuple[float, float, float, int]:
     """Minimal SimPy: precomputed neighbour lists, one timeout + one callback per delivery."""
     t0 = time.perf_counter()
     env = simpy.Environment()
@@ -266,9 +271,11 @@ def run_simpy(w: Workload) -> tuple[float, float, int]:
     for i in range(w.n):
         env.process(sender(i, float(w.phase[i])))
     t1 = time.perf_counter()
+    c1 = time.process_time()
     env.run()
+    c2 = time.process_time()
     t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, count[0]
+    return t1 - t0, t2 - t1, c2 - c1, count[0]
 
 
 IMPLEMENTATIONS = {"duavnet": run_duavnet, "wsnsimpy": run_wsnsimpy, "simpy": run_simpy}

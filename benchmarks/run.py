@@ -43,20 +43,17 @@ def _worker_beacon(spec: dict) -> dict:
     w = beacon.make_workload(spec["n"], seed=spec["seed"], ticks=spec["ticks"])
     expected, degree = beacon.expected_deliveries(w)
     fn = beacon.IMPLEMENTATIONS[spec["impl"]]
+    out: dict = {}
     kwargs = {}
-    runs = []
+    if spec["impl"] == "wsnsimpy":
+        kwargs = {"setup": spec["setup"]}
+        if spec.get("check_setup"):
+            out["direct_setup_identical"] = beacon.check_direct_setup(w)
     rss0 = _rss_mb()
-    for r in range(spec["repeat"]):
-        if spec["impl"] == "wsnsimpy":
-            kwargs = {"setup": "add_node" if (r == 0 and spec["wsn_add_node"]) else "direct"}
-        setup_s, run_s, count = fn(w, **kwargs)
-        runs.append({"setup_s": setup_s, "run_s": run_s, "deliveries": count,
-                     "setup": kwargs.get("setup", "")})
-    out = {}
-    if spec["impl"] == "wsnsimpy" and spec["n"] <= 300:
-        out["direct_setup_identical"] = beacon.check_direct_setup(w)
-    return {**out, "expected": expected, "degree": degree, "side": w.side, "runs": runs,
-            "rss_import_mb": rss0, "rss_peak_mb": _rss_mb()}
+    setup_s, run_s, cpu_s, count = fn(w, **kwargs)
+    return {**out, "expected": expected, "degree": degree, "side": w.side,
+            "setup_s": setup_s, "run_s": run_s, "cpu_s": cpu_s, "deliveries": count,
+            "setup": kwargs.get("setup", ""), "rss_import_mb": rss0, "rss_peak_mb": _rss_mb()}
 
 
 def _worker_mission(spec: dict) -> dict:
@@ -152,43 +149,63 @@ def fmt_rate(x: float) -> str:
 
 # -------------------------------------------------------------- beacon rows
 def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
+    """Beacon workload: the three implementations in rounds, one fresh process each.
+
+    Rounds interleave the implementations so that a change of machine load hits
+    them alike. wsnsimpy builds its network with ``add_node`` in the first round
+    (timed and reported) and with the identical direct construction after.
+    """
     ns = (200, 1000)
     impls = ("duavnet", "wsnsimpy", "simpy")
     rate: dict[tuple[str, int], float] = {}
+    cpu_rate: dict[tuple[str, int], float] = {}
     for n in ns:
-        expected = None
+        res: dict[str, list[dict]] = {impl: [] for impl in impls}
+        for rnd in range(args.repeat):
+            for impl in impls:
+                spec = {"kind": "beacon", "impl": impl, "n": n, "seed": args.seed, "ticks": 10,
+                        "setup": "add_node" if rnd == 0 and not args.quick else "direct",
+                        "check_setup": rnd == 0 and n <= 300}
+                res[impl].append(measure(spec))
+        raw[f"beacon/{n}"] = res
+        expected = res["duavnet"][0]["expected"]
+        degree = res["duavnet"][0]["degree"]
         for impl in impls:
-            spec = {"kind": "beacon", "impl": impl, "n": n, "seed": args.seed, "ticks": 10,
-                    "repeat": args.repeat, "wsn_add_node": not args.quick}
-            res = measure(spec)
-            raw[f"beacon/{impl}/{n}"] = res
-            expected = res["expected"]
-            counts = {r["deliveries"] for r in res["runs"]}
+            runs = res[impl]
+            counts = {r["deliveries"] for r in runs}
             if counts != {expected}:
                 raise RuntimeError(f"{impl} N={n}: counted {counts}, expected {expected}")
-            run_s = statistics.median(r["run_s"] for r in res["runs"])
+            run_s = statistics.median(r["run_s"] for r in runs)
+            cpu_s = statistics.median(r["cpu_s"] for r in runs)
             rate[(impl, n)] = expected / run_s
+            cpu_rate[(impl, n)] = expected / cpu_s
             name = f"beacon N={n} {impl}"
-            t.add(name, "deliveries/s (median)", fmt_rate(expected / run_s))
+            t.add(name, f"deliveries/s (wall, median of {len(runs)})", fmt_rate(expected / run_s))
+            t.add(name, f"deliveries/s (CPU, median of {len(runs)})", fmt_rate(expected / cpu_s))
             t.add(name, "event-loop wall time (median)", f"{run_s:.3f} s")
-            if "direct_setup_identical" in res:
-                t.add(name, "direct setup == add_node lists", str(res["direct_setup_identical"]),
-                      "True", res["direct_setup_identical"])
-            setups = [r for r in res["runs"] if r["setup"] != "direct"]
-            if setups:
-                t.add(name, "setup wall time" + (" (add_node)" if impl == "wsnsimpy" else ""),
-                      f"{statistics.median(r['setup_s'] for r in setups):.3f} s")
-            t.add(name, "peak RSS of the measurement process", f"{res['rss_peak_mb']:.0f} MB")
-        t.add(f"beacon N={n}", "deliveries (all three agree)", f"{expected:,}",
-              f"= 10 x sum(degree), mean degree {res['degree']:.2f}", True)
+            if impl == "wsnsimpy":
+                chk = [r["direct_setup_identical"] for r in runs if "direct_setup_identical" in r]
+                if chk:
+                    t.add(name, "direct setup == add_node lists", str(chk[0]), "True", chk[0])
+                adds = [r["setup_s"] for r in runs if r["setup"] == "add_node"]
+                if adds:
+                    t.add(name, "setup wall time (add_node)", f"{adds[0]:.2f} s")
+            else:
+                t.add(name, "setup wall time (median)",
+                      f"{statistics.median(r['setup_s'] for r in runs):.3f} s")
+            t.add(name, "peak RSS of the measurement process",
+                  f"{max(r['rss_peak_mb'] for r in runs):.0f} MB")
+        t.add(f"beacon N={n}", "deliveries, every run of all three", f"{expected:,}",
+              f"= 10 x sum(degree), mean degree {degree:.2f}", True)
     for n in ns:
-        r_w = rate[("duavnet", n)] / rate[("wsnsimpy", n)]
-        r_s = rate[("duavnet", n)] / rate[("simpy", n)]
         gated = n == 1000
-        t.add(f"beacon N={n} ratio", "duavnet / wsnsimpy deliveries/s", f"{r_w:.2f}x",
-              ">= 5x" if gated else "", (r_w >= 5.0) if gated else None)
-        t.add(f"beacon N={n} ratio", "duavnet / minimal SimPy deliveries/s", f"{r_s:.2f}x",
-              ">= 0.5x" if gated else "", (r_s >= 0.5) if gated else None)
+        for clock, rt in (("wall", rate), ("CPU", cpu_rate)):
+            r_w = rt[("duavnet", n)] / rt[("wsnsimpy", n)]
+            r_s = rt[("duavnet", n)] / rt[("simpy", n)]
+            t.add(f"beacon N={n} ratio", f"duavnet / wsnsimpy deliveries/s ({clock})",
+                  f"{r_w:.2f}x", ">= 5x" if gated else "", (r_w >= 5.0) if gated else None)
+            t.add(f"beacon N={n} ratio", f"duavnet / minimal SimPy deliveries/s ({clock})",
+                  f"{r_s:.2f}x", ">= 0.5x" if gated else "", (r_s >= 0.5) if gated else None)
 
 
 def bench_missions(t: Table, args: argparse.Namespace, raw: dict, which: set[str]) -> None:
@@ -225,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown section(s) {sorted(unknown)}; choose from {list(SECTIONS)}")
     if args.repeat is None:
-        args.repeat = 1 if args.quick else 3
+        args.repeat = 1 if args.quick else 5
     if args.seeds is None:
         args.seeds = 3 if args.quick else 7
 

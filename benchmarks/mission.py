@@ -1,0 +1,123 @@
+"""Mission benchmarks: the default mission, scaling with the swarm size, a 1000-dUAV run.
+
+Every mission is one call of the public API, ``duavnet.simulation.run(cfg)``
+with ``cfg = duavnet.config.build_config({}, overrides)``, timed around that
+call (building the world included, imports and configuration excluded) in a
+fresh interpreter per mission, so that ``ru_maxrss`` is that mission's peak.
+
+Scaled missions keep the default density: the default zone is a 500 u cube for
+20 dUAVs, so a swarm of N gets a cube of side ``500 (N / 20)^(1/3)``; the
+``side`` deployment slab (a fixed fraction of the zone depth) then scales with
+it, and so do the mean degree and the separation work per dUAV.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Callable
+
+DEFAULT_N = 20
+DEFAULT_SIDE = 500.0
+SCALING_NS = (100, 300, 1000)
+
+
+def zone_side(n: int) -> float:
+    """Cube side (u) that keeps the default dUAV density for ``n`` dUAVs."""
+    return DEFAULT_SIDE * (n / DEFAULT_N) ** (1.0 / 3.0)
+
+
+def scaled_overrides(n: int, seed: int, max_time: float | None) -> list[list]:
+    """Overrides of a mission with ``n`` dUAVs at the default density."""
+    ov: list[list] = [["swarm.n_duavs", n], ["zone.size", [zone_side(n)] * 3], ["sim.seed", seed]]
+    if max_time is not None:
+        ov.append(["sim.max_time", float(max_time)])
+    return ov
+
+
+def run_one(spec: dict) -> dict:
+    """Run one mission (worker side) and return its figures."""
+    from duavnet.config import build_config
+    from duavnet.simulation import run
+
+    cfg = build_config({}, [tuple(o) for o in spec["overrides"]])
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    rec = run(cfg)
+    cpu = time.process_time() - c0
+    wall = time.perf_counter() - t0
+    keep = ("success", "mission_time", "end_time", "events", "messages", "messages_delivered",
+            "wall_time_s")
+    return {"wall_s": wall, "cpu_s": cpu, **{k: rec.get(k) for k in keep}}
+
+
+def _median(runs: list[dict], key: str) -> float:
+    return statistics.median(r[key] for r in runs)
+
+
+def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict]) -> None:
+    """Measure the mission sections in ``which`` and add their rows to table ``t``."""
+    if "mission" in which:
+        runs = [measure({"kind": "mission", "overrides": [["sim.seed", s]]})
+                for s in range(args.seeds)]
+        raw["mission/default"] = runs
+        name = f"default mission ({DEFAULT_N} dUAVs)"
+        wall = _median(runs, "wall_s")
+        cpu = _median(runs, "cpu_s")
+        t.add(name, f"wall time (median of {len(runs)} seeds)", f"{wall:.3f} s", "< 0.5 s",
+              wall < 0.5)
+        t.add(name, f"CPU time (median of {len(runs)} seeds)", f"{cpu:.3f} s", "< 0.5 s",
+              cpu < 0.5)
+        t.add(name, "wall time min / max", f"{min(r['wall_s'] for r in runs):.3f} / "
+              f"{max(r['wall_s'] for r in runs):.3f} s")
+        t.add(name, "simulated ticks (median)", f"{_median(runs, 'end_time'):.0f}",
+              f"{sum(bool(r['success']) for r in runs)}/{len(runs)} succeeded")
+        t.add(name, "events (median)", f"{_median(runs, 'events'):,.0f}")
+        t.add(name, "events/s (median)",
+              f"{statistics.median(r['events'] / r['wall_s'] for r in runs):,.0f}")
+        t.add(name, "simulated ticks per wall second (median)",
+              f"{statistics.median(r['end_time'] / r['wall_s'] for r in runs):,.0f}")
+        t.add(name, "messages (median)", f"{_median(runs, 'messages'):,.0f}")
+        t.add(name, "peak RSS (max over seeds)", f"{max(r['rss_peak_mb'] for r in runs):.0f} MB",
+              f"interpreter + imports {min(r['rss_import_mb'] for r in runs):.0f} MB")
+
+    if "scaling" in which:
+        ticks = args.ticks
+        n_seeds = 1 if args.quick else 3
+        per_tick: dict[int, float] = {}
+        per_tick_cpu: dict[int, float] = {}
+        for n in SCALING_NS:
+            runs = [measure({"kind": "mission", "overrides": scaled_overrides(n, s, ticks)})
+                    for s in range(n_seeds)]
+            raw[f"mission/scaling/{n}"] = runs
+            per_tick[n] = statistics.median(r["wall_s"] / r["end_time"] for r in runs)
+            per_tick_cpu[n] = statistics.median(r["cpu_s"] / r["end_time"] for r in runs)
+            name = f"mission {n} dUAVs, zone {zone_side(n):.0f} u, {ticks} ticks"
+            full = all(r["end_time"] == ticks for r in runs)
+            t.add(name, f"wall time per tick (median of {len(runs)})",
+                  f"{per_tick[n] * 1e3:.2f} ms", "" if full else "some runs ended early")
+            t.add(name, "CPU time per tick (median)", f"{per_tick_cpu[n] * 1e3:.2f} ms")
+            t.add(name, "events/s (median)",
+                  f"{statistics.median(r['events'] / r['wall_s'] for r in runs):,.0f}")
+            t.add(name, "peak RSS (max)", f"{max(r['rss_peak_mb'] for r in runs):.0f} MB")
+        base = SCALING_NS[0]
+        for n in SCALING_NS[1:]:
+            ref = n * math.log(n) / (base * math.log(base))
+            for clock, pt in (("wall", per_tick), ("CPU", per_tick_cpu)):
+                ratio = pt[n] / pt[base]
+                t.add(f"scaling {n} / {base} dUAVs", f"per-tick time ratio ({clock})",
+                      f"{ratio:.2f}x", f"<= N log N ratio {ref:.2f}x (linear {n / base:.0f}x)",
+                      ratio <= ref)
+
+    if "large" in which:
+        n = 1000
+        r = measure({"kind": "mission", "overrides": scaled_overrides(n, 0, None)})
+        raw["mission/large"] = r
+        name = f"full mission {n} dUAVs, zone {zone_side(n):.0f} u"
+        t.add(name, "completed", "yes", f"success={r['success']}, {r['end_time']:.0f} ticks", True)
+        t.add(name, "wall time", f"{r['wall_s']:.1f} s", f"CPU {r['cpu_s']:.1f} s")
+        t.add(name, "wall time per tick", f"{r['wall_s'] / r['end_time'] * 1e3:.1f} ms")
+        t.add(name, "events", f"{r['events']:,}", f"{r['events'] / r['wall_s']:,.0f} events/s")
+        t.add(name, "peak RSS", f"{r['rss_peak_mb']:.0f} MB",
+              f"interpreter + imports {r['rss_import_mb']:.0f} MB")
