@@ -375,7 +375,7 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
     s = slope_test(data["x"].astype(float), data[metric].astype(float))
     if not math.isfinite(s.slope):
         return "not measurable", f"too few runs with a {name}{scope} to fit a trend."
-    per = f"{munit} per {unit}" if unit else f"{munit} per step of 1"
+    per = f"{munit} per {unit}" if unit else f"{munit} per unit of {sweep['label']}"
     desc = (f"{name}{scope}: slope {_f(s.slope, 3)} {per} (95 % CI {_f(s.low, 3)} to "
             f"{_f(s.high, 3)}, {s.n} runs), a change of {_f(100 * s.relative_change, 0)} % of "
             f"the mean ({_f(s.mean)} {munit}) across the range")
