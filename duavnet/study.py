@@ -615,12 +615,19 @@ def load_results(out: str | Path) -> Any:
 
 
 def _git_commit() -> str:
+    """Short commit of the duavnet source tree, ``+N uncommitted`` if dirty, or ``""``."""
+    here = Path(__file__).resolve().parent
     try:
         p = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                           text=True, timeout=5, cwd=Path(__file__).resolve().parent)
+                           text=True, timeout=5, cwd=here)
+        if p.returncode != 0:
+            return ""
+        d = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True, timeout=5, cwd=here)
     except (OSError, subprocess.SubprocessError):
         return ""
-    return p.stdout.strip() if p.returncode == 0 else ""
+    dirty = len(d.stdout.splitlines()) if d.returncode == 0 else 0
+    return p.stdout.strip() + (f" +{dirty} uncommitted" if dirty else "")
 
 
 # --------------------------------------------------------------------------- progress
