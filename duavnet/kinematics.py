@@ -24,6 +24,8 @@ DENSE_LIMIT = 128
 #: After this many single :meth:`Kinematics.within` queries of one radius
 #: between two steps, the k-d tree answers them for every UAV at once.
 BULK_AFTER = 8
+#: The same for the dense distance matrix (small swarms), where it is cheaper.
+DENSE_BULK_AFTER = 2
 
 
 class Kinematics:
@@ -75,6 +77,8 @@ class Kinematics:
         self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray,
                                                           bytes]] = {}
         self._ball_calls: dict[tuple[float, int | None], int] = {}
+        self._dense_cache: dict[tuple[float, int | None], tuple[list[int], np.ndarray,
+                                                                np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -103,6 +107,7 @@ class Kinematics:
         self._dense = None
         self._ball = {}
         self._ball_calls = {}
+        self._dense_cache = {}
         self._count_collisions()
 
     def separation(self) -> np.ndarray:
@@ -184,6 +189,35 @@ class Kinematics:
         self._ball[key] = ent
         return ent[0], ent[1], ent[2]
 
+    def _dense_rows(self, r: float, limit: int | None) -> tuple[list[int], np.ndarray,
+                                                                 np.ndarray] | None:
+        """:meth:`_ball_rows` for small swarms: every row of the dense distance matrix at once.
+
+        Row ``i`` is what :meth:`within` computes from row ``i`` of the same
+        matrix (ids with ``d <= r``, ``j != i``, ``j < limit``, and ``d`` itself);
+        the rows live as long as that matrix (until the next :meth:`step`).
+        """
+        key = (r, limit)
+        dm = self._dense_d()
+        ent = self._dense_cache.get(key)
+        if ent is not None and ent[3] is dm:
+            return ent[0], ent[1], ent[2]
+        calls = self._ball_calls.get(key, 0) + 1
+        self._ball_calls[key] = calls
+        if calls < DENSE_BULK_AFTER:
+            return None
+        m = self.m
+        mask = dm <= r
+        mask[np.arange(m), np.arange(m)] = False
+        if limit is not None:
+            mask &= np.arange(m) < limit
+        rows, ids = np.nonzero(mask)
+        starts = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+        ent = (starts.tolist(), ids, dm[rows, ids], dm)
+        self._dense_cache[key] = ent
+        return ent[0], ent[1], ent[2]
+
     def pairs_within(self, r: float, strict: bool = False) -> tuple[np.ndarray, ...]:
         """Unordered pairs ``i < j`` of live UAVs closer than ``r``.
 
@@ -223,17 +257,19 @@ class Kinematics:
         Returns:
             ``(indices, distances)``, indices ascending.
         """
-        if self.m <= DENSE_LIMIT:
-            d = self._dense_d()[i]
-            idx = np.flatnonzero(d <= r)
-        else:
-            rows = self._ball_rows(r, limit) if 0 <= i < self.m else None
+        dense = self.m <= DENSE_LIMIT
+        if 0 <= i < self.m:
+            rows = self._dense_rows(r, limit) if dense else self._ball_rows(r, limit)
             if rows is not None:
                 starts, ids, dists = rows
                 a, b = starts[i], starts[i + 1]
                 idx = ids[a:b]
                 live = self.alive[idx]
                 return idx[live], dists[a:b][live]
+        if dense:
+            d = self._dense_d()[i]
+            idx = np.flatnonzero(d <= r)
+        else:
             hits = self._kdtree().query_ball_point(self.pos[i], r)
             idx = np.asarray(sorted(hits), dtype=np.int64)
             d = None
