@@ -597,7 +597,7 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
         (axs[1, 1], [f"sent_{k}_per_duav" for k in kinds], list(kinds),
          "messages sent per dUAV (messages)", "message overhead by type"),
         (axs[1, 2], [f"dropped_{c}_per_duav" for c in causes], list(causes),
-         "dropped receptions per dUAV", "drops by cause"),
+         "dropped receptions per dUAV (receptions)", "drops by cause"),
     ):
         bottom = np.zeros(len(xp))
         for c, nm in zip(cols, names, strict=True):
@@ -619,6 +619,39 @@ def _bar_width(xp: list[float]) -> float:
     if len(xp) < 2:
         return 0.6
     return 0.6 * float(np.min(np.diff(sorted(xp))))
+
+
+def verdict_figure(sweeps: Sequence[dict[str, Any]], tables: Sequence[pd.DataFrame],
+                   title: str, path: Path) -> Path:
+    """Per condition: success rate and mission time relative to baseline, with the rule's lines."""
+    fig = _figure(len(sweeps), 2, 11, 3.0 * len(sweeps) + 0.6)
+    axs = np.asarray(fig.subplots(len(sweeps), 2)).reshape(len(sweeps), 2)
+    for (a1, a2), sw, t in zip(axs, sweeps, tables, strict=True):
+        xp = _xaxis(a1, sw, list(t["x"]))
+        _xaxis(a2, sw, list(t["x"]))
+        b_s, b_t = float(t["success_rate"].iloc[0]), float(t["mt_mean"].iloc[0])
+        _ci_plot(a1, xp, 100 * t["success_rate"], 100 * t["success_lo"], 100 * t["success_hi"],
+                 "success, 95 % Wilson CI")
+        a1.axhline(100 * b_s - VERDICT_SUCCESS_POINTS, ls="--", c="r",
+                   label=f"baseline - {_f(VERDICT_SUCCESS_POINTS, 0)} points")
+        a1.set_ylim(-5, 105)
+        a1.set_ylabel("success rate (%)")
+        a1.set_title(sw["label"], fontsize=9)
+        a1.legend(fontsize=7)
+        if math.isfinite(b_t) and b_t:
+            rel = [100 * (t[c] / b_t - 1) for c in ("mt_mean", "mt_lo", "mt_hi")]
+            _ci_plot(a2, xp, *rel, "mean mission time, 95 % CI")
+            a2.axhline(100 * VERDICT_TIME_FACTOR, ls="--", c="r",
+                       label=f"+{_f(100 * VERDICT_TIME_FACTOR, 0)} % rule")
+            a2.axhline(0, c="0.6", lw=0.8)
+            a2.legend(fontsize=7)
+        else:
+            a2.text(0.5, 0.5, "no successful baseline run", ha="center", va="center",
+                    transform=a2.transAxes)
+        a2.set_ylabel("mission time vs baseline (%)")
+        a2.set_title(sw["label"], fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
 
 
 def distribution_figure(mt: pd.Series, ad: dict[str, Any], title: str, path: Path) -> Path:
@@ -869,6 +902,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     # ---------------------------------------------------------------- sweeps
     verdicts: list[tuple[str, str, str]] = []
     trends: list[tuple[str, str, str]] = []
+    verdict_inputs: list[tuple[dict[str, Any], pd.DataFrame]] = []
     for sw in study["sweeps"]:
         table = sweep_table(df, sw)
         rows = sweep_rows(df, sw)
@@ -921,6 +955,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         if sw.get("verdict"):
             status, text = resilience_verdict(sw, table)
             doc.p(text)
+            verdict_inputs.append((sw, table))
             verdicts.append((sw["label"], status, text))
         if kind == "ablation":
             for s in ablation_sentences(sw, table, rows):
@@ -938,6 +973,15 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
               f"baseline mean; it breaks at the first point that violates either.")
         doc.table(pd.DataFrame({"condition": [v[0] for v in verdicts],
                                 "verdict": [v[1] for v in verdicts]}))
+        path = verdict_figure([v[0] for v in verdict_inputs], [v[1] for v in verdict_inputs],
+                              f"{name}: every condition against its baseline - n = {n_str} runs "
+                              f"per point - base config {base_hash}",
+                              root / figdir / "verdicts.png")
+        n_fig += 1
+        doc.figure(path.relative_to(root),
+                   "Success rate (%) and mean mission time relative to the loss-free baseline "
+                   "(%) per condition, with the verdict rule's thresholds (dashed); "
+                   f"{n_str} runs per point, base config hash {base_hash}.")
 
     # ---------------------------------------------------------------- fields, errors, config
     fields_ = [f for f in study.get("fields", []) if f in ok]
@@ -989,8 +1033,10 @@ def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
     Raises:
         StudyError: ``results`` is not a results directory or holds no runs.
     """
-    import matplotlib
-
+    try:
+        import matplotlib
+    except ImportError:
+        raise StudyError("duavnet report needs matplotlib (pip install 'duavnet[plots]')") from None
     matplotlib.use("Agg")
     from duavnet.study import load_results, read_manifest
 

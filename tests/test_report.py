@@ -46,9 +46,20 @@ DEF = {
 }
 
 
-def synth_results(tmp_path: Path) -> tuple[Path, pd.DataFrame]:
+RES_DEF = {
+    "study": {"name": "rsynth", "kind": "resilience", "seed": 2, "runs": 10, "max_time": 500.0},
+    "sweeps": [
+        {"name": "bern", "label": "Bernoulli loss", "key": "channel.loss_p",
+         "values": [0.2, 0.4], "set": {"channel.loss": "bernoulli"}, "baseline_x": 0.0},
+        {"name": "kill", "label": "killed", "unit": "dUAVs", "baseline_x": 0,
+         "points": [{"x": 1, "set": {"faults": [{"kind": "kill", "at": 10.0, "node": 3}]}}]},
+    ],
+}
+
+
+def synth_results(tmp_path: Path, definition: dict | None = None) -> tuple[Path, pd.DataFrame]:
     """A results directory with synthetic rows written by the real storage code."""
-    study = parse_study(DEF, "synth.toml")
+    study = parse_study(definition or DEF, "synth.toml")
     out = tmp_path / "res"
     (out / RUNS_DIR).mkdir(parents=True)
     (out / MANIFEST).write_text(json.dumps({
@@ -59,7 +70,7 @@ def synth_results(tmp_path: Path) -> tuple[Path, pd.DataFrame]:
     for p in study.points:
         cfg = study.config(p)
         n, eps = cfg.swarm.n_duavs, cfg.swarm.eps_d
-        p_succ = 0.05 if eps > 60 else 0.9
+        p_succ = 0.05 if eps > 60 else 0.9 - 2 * cfg.channel.loss_p
         for r in range(study.runs):
             if r == 11 and p.index == 1:
                 row = {"point": p.id, "point_index": p.index, "point_label": p.label,
@@ -244,3 +255,25 @@ def test_sweep_rows_repeat_shared_points():
     sw = {"xs": [1, 2, 3], "point_ids": ["a", "b", "a"]}
     r = sweep_rows(df, sw)
     assert list(r["x"]) == [1, 1, 2, 3, 3]
+
+
+def test_resilience_report_has_verdicts_and_overview(tmp_path):
+    out, raw = synth_results(tmp_path, RES_DEF)
+    paths = write_report(out, tmp_path / "rep")
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert [v[0] for v in paths["verdicts"]] == ["Bernoulli loss", "killed"]
+    study = json.loads((out / MANIFEST).read_text())["study"]
+    # the verdict follows the rule applied to independently computed success rates
+    sw = study["sweeps"][0]
+    rates = [expected_stats(raw, p)["success_rate"] for p in sw["point_ids"]]
+    times = [expected_stats(raw, p)["mt_mean"] for p in sw["point_ids"]]
+    broken = next((x for x, r, t in zip(sw["xs"][1:], rates[1:], times[1:], strict=True)
+                   if r < rates[0] - 0.10 or t > 1.5 * times[0]), None)
+    status = paths["verdicts"][0][1]
+    assert status == ("holds" if broken is None else "breaks")
+    if broken is not None:
+        assert f"breaks at {broken}" in paths["verdicts"][0][2]
+    assert "Resilience verdicts" in md and "figures/verdicts.png" in md
+    figs = sorted((tmp_path / "rep" / "figures").glob("*.png"))
+    assert "verdicts.png" in [f.name for f in figs] and len(figs) == paths["figures"]
+    assert all(f.read_bytes()[:8] == PNG for f in figs)
