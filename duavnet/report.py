@@ -289,7 +289,7 @@ def _f(v: Any, digits: int = 1) -> str:
         return str(int(v))
     if isinstance(v, (float, np.floating)):
         v = float(v)
-        if v != 0 and abs(v) < 10 ** -digits:
+        if digits > 0 and v != 0 and abs(v) < 10 ** -digits:
             return f"{v:.2g}"
         return f"{v:.{digits}f}"
     return str(v)
@@ -435,11 +435,15 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame) -> tuple[str,
     b = table.iloc[0]
     bs, bt = float(b["success_rate"]), float(b["mt_mean"])
 
-    def describe(r: pd.Series) -> str:
+    def describe(r: pd.Series, base: bool = False) -> str:
         dt = r["mt_mean"] / bt - 1 if math.isfinite(bt) and bt else math.nan
-        t = (f"mean mission time {_f(r['mt_mean'], 0)} ticks ({'+' if dt >= 0 else ''}"
-             f"{_f(100 * dt, 0)} %)" if math.isfinite(r["mt_mean"]) and math.isfinite(dt)
-             else "no successful run")
+        if not math.isfinite(r["mt_mean"]):
+            t = "no successful run"
+        elif base or not math.isfinite(dt):
+            t = f"mean mission time {_f(r['mt_mean'], 0)} ticks"
+        else:
+            t = (f"mean mission time {_f(r['mt_mean'], 0)} ticks "
+                 f"({'+' if dt >= 0 else ''}{_f(100 * dt, 0)} %)")
         return f"success {_pct(r['success_rate'])}, {t}"
 
     broken = None
@@ -454,7 +458,7 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame) -> tuple[str,
         else:
             broken = r
             break
-    head = (f"{label}: baseline ({_x(b['x'], unit)}) {describe(b)}, over "
+    head = (f"{label}: baseline ({_x(b['x'], unit)}) {describe(b, base=True)}, over "
             f"{int(b['runs'])} runs.")
     if broken is None:
         worst = table.iloc[-1]
@@ -556,11 +560,13 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
                  causes: Sequence[str], title: str, path: Path) -> Path:
     """Six panels along one sweep: mission time, success, clusterless, restore, messages, drops."""
     fig = _figure(2, 3, 15, 8.5)
-    axs = fig.subplots(2, 3)
+    axs = fig.subplots(2, 3, sharex=True)
     xs = list(table["x"])
     xp = _xaxis(axs[0, 0], sweep, xs)
     for ax in axs.flat[1:]:
         _xaxis(ax, sweep, xs)
+    for ax in axs.flat:
+        ax.tick_params(labelbottom=True)
 
     ax = axs[0, 0]
     _ci_plot(ax, xp, table["mt_mean"], table["mt_lo"], table["mt_hi"], "mean, 95 % CI (t)")
@@ -627,6 +633,7 @@ def verdict_figure(sweeps: Sequence[dict[str, Any]], tables: Sequence[pd.DataFra
     fig = _figure(len(sweeps), 2, 11, 3.0 * len(sweeps) + 0.6)
     axs = np.asarray(fig.subplots(len(sweeps), 2)).reshape(len(sweeps), 2)
     for (a1, a2), sw, t in zip(axs, sweeps, tables, strict=True):
+        a2.sharex(a1)
         xp = _xaxis(a1, sw, list(t["x"]))
         _xaxis(a2, sw, list(t["x"]))
         b_s, b_t = float(t["success_rate"].iloc[0]), float(t["mt_mean"].iloc[0])
