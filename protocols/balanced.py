@@ -1,25 +1,421 @@
-"""Placeholder: every dUAV is its own cluster head (replaced by the balanced protocol)."""
+"""Balanced clustering (SPEC 7, paper "Clustering Phase", Algorithms 2-5) on top of KHOPCA.
+
+KHOPCA (:mod:`duavnet.protocols.khopca`) elects the cluster heads: a
+parent-less dUAV whose weight reaches MAX becomes a CH. Around each CH this
+protocol grows at most ``n_B`` branches, each a chain, kept balanced:
+
+- a parent-less UAV asks the nearest neighbour that beacons ``accept`` to
+  take it (JOIN_REQ); the parent answers JOIN_ACK (child gets
+  ``w_B = parent.w_B + 1``, parent stops accepting, a CM with the new branch
+  length goes up to the CH) or JOIN_NACK; an unanswered request times out
+  after ``protocol.join_timeout`` and the UAV asks again;
+- the CH accepts roots until it has ``n_B``; then, and on every CM, it sends
+  BM_A down every branch of minimal length, whose leaf starts accepting. BM_A
+  carries that length and a leaf accepts only if it is no deeper, so a
+  branch that grew while the BM_A travelled stays closed, and the CH closes a
+  leaf it opened (a BM_A with a smaller length) when its branch is no longer
+  minimal or the CH has dropped below ``n_B`` branches (then it takes new
+  roots itself, as Algorithm 3 does before it is full);
+- BM_D(k) removes a branch from depth ``k`` down; the node at ``k - 1``
+  becomes the leaf and reports its length with a CM;
+- connection loss: a dUAV whose parent left N (or whose parent's beacon no
+  longer matches its own cluster and depth) becomes a UAV and sends BM_D down
+  its chain; a node whose child left N (or no longer beacons as its child)
+  becomes the leaf, sends a CM with the new length and a BM_D to the lost
+  child in case it still thinks it is attached;
+- merge: a CH that loses MAX (rule 4) sends BM_D to all its branches; it and
+  its former members become UAVs and join the surviving cluster;
+- re-balancing (Algorithm 5) at every CH update: with ``min`` the shortest
+  branch, every branch longer than ``min + 1`` is cut at depth ``min + 2``.
+
+Every control message goes through the channel. JOIN_ACK, CM, BM_A, BM_D and
+LEAVE are protected by hop-by-hop ARQ (``protocol.retransmit_interval``);
+every message carries the time ``t`` of the decision it reports, so that a
+late copy never overrides a newer decision. See ``docs/model.md`` ("KHOPCA and
+balanced clustering") for the reasons.
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from duavnet.messages import Beacon, Message
 from duavnet.protocols import PROTOCOLS
-from duavnet.protocols.base import ClusteringProtocol
+from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol
+
+if TYPE_CHECKING:
+    from duavnet.protocols.base import NodeAPI
+
+CONTROL_KINDS = frozenset({"JOIN_REQ", "JOIN_ACK", "JOIN_NACK", "CM", "BM_A", "BM_D", "LEAVE"})
 
 
 @PROTOCOLS.register("balanced")
-class Balanced(ClusteringProtocol):
-    """Stand-in until the balanced clustering lands: isolated CHs."""
+class Balanced(KhopcaProtocol):
+    """The paper's balanced clustering (see the module docstring)."""
 
     name = "balanced"
+    kinds = CONTROL_KINDS | {ARQ_ACK}
+    reliable = frozenset({"JOIN_ACK", "CM", "BM_A", "BM_D", "LEAVE"})
 
-    def on_update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
-        """Elect self."""
+    def __init__(self, node: NodeAPI) -> None:
+        super().__init__(node)
+        cfg = node.cfg
+        pc = cfg.protocol
+        self.n_b = cfg.swarm.n_branches
+        self.do_rebalance = pc.rebalance
+        self.join_timeout = pc.join_timeout
+        self.max_hops = cfg.swarm.n_duavs + 1
+        bi = pc.beacon_interval
+        #: A parent's cluster and depth never change while it is a member, so
+        #: any of its beacons heard a little after the link formed is decisive.
+        self._grace_parent = 0.5 * bi
+        #: A new child's beacons say UAV until its JOIN_ACK (maybe re-sent)
+        #: arrives, so they are judged only after the ARQ budget.
+        self._grace_child = self.arq.budget + bi
+        #: How long beacons of the old cluster deeper than the old depth are
+        #: distrusted after leaving (they may be our own, dissolving, chain).
+        self._exclude_window = 2.0 * bi
+        self._token = 0
+        self._pending: tuple[int, int, float] | None = None  # target, token, deadline
+        self._refused: dict[int, float] = {}
+        self._link_t = -math.inf  # when the parent accepted us (its clock)
+        self._linked_at = -math.inf  # when we received that acceptance
+        self._child_t: dict[int, float] = {}  # child/root id -> when we accepted it
+        self._branch_t: dict[int, float] = {}  # CH: root -> time of its length info
+        self._open: set[int] = set()  # CH: roots sent an opening BM_A since their last CM
+        self._left: tuple[int, int, float] | None = None  # cluster, depth, time
+
+    # ================================================================ update
+    def _update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
+        self._check_links(now, neighbors)
+        w = self.khopca(neighbors)
+        if self.role == "DUAV" and w >= self.max_w:
+            w = self.max_w - 1  # a member never reaches MAX (SPEC 6 hazard)
+        self.w_k = w
+        if self.role == "CH" and w < self.max_w:
+            self._resign(now, neighbors)
+        elif self.role == "UAV" and w == self.max_w:
+            self._become_ch(now)
+        if self.role == "CH":
+            if self.do_rebalance:
+                self._rebalance(now)
+        elif self.role == "UAV":
+            self._try_join(now, neighbors)
+
+    def _check_links(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
+        """Connection-loss repair (SPEC 7) from N and the tree neighbours' beacons."""
+        if self.role == "DUAV":
+            p = neighbors.get(self.parent)  # type: ignore[arg-type]
+            if p is None:
+                self._lose_parent(now, "parent_lost")
+            elif p.heard_at > self._linked_at + self._grace_parent and not (
+                p.role != "UAV" and p.cluster == self.cluster and p.w_b == self.w_b - 1
+            ):
+                self._lose_parent(now, "parent_mismatch")
+        if self.role == "DUAV" and self.child is not None:
+            reason = self._child_gone(self.child, neighbors)
+            if reason:
+                self._lose_child(now, reason)
+        elif self.role == "CH":
+            for r in list(self.branches):
+                reason = self._child_gone(r, neighbors)
+                if reason:
+                    self._lose_root(now, r, reason)
+
+    def _child_gone(self, c: int, neighbors: Mapping[int, Beacon]) -> str:
+        b = neighbors.get(c)
+        if b is None:
+            return "child_lost"
+        if b.heard_at > self._child_t.get(c, -math.inf) + self._grace_child and not (
+            b.role == "DUAV" and b.cluster == self.cluster and b.w_b == self.w_b + 1
+        ):
+            return "child_mismatch"
+        return ""
+
+    # ================================================================ transitions
+    def _reset(self) -> None:
+        self.role = "UAV"
+        self.parent = None
+        self.child = None
+        self.branches = {}
+        self.accept = False
+        self.cluster = -1
+        self.w_b = 0
+        self._pending = None
+        self._child_t.clear()
+        self._branch_t.clear()
+        self._open.clear()
+        self._link_t = self._linked_at = -math.inf
+
+    def _become_ch(self, now: float) -> None:
+        self._reset()
         self.role = "CH"
         self.cluster = self.node.id
-        self.w_k = self.node.cfg.khopca_max
+        self.accept = self.n_b > 0
+        self.node.event("ch_elected", w_k=self.w_k)
 
-    def on_message(self, msg: Message) -> None:
-        """No messages."""
+    def _resign(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
+        """Merge: the CH lost MAX (rule 4); it dissolves its cluster (SPEC 6)."""
+        winner = min((j for j, b in neighbors.items() if b.w_k == self.max_w), default=-1)
+        for r in self.branches:
+            self.arq.send(r, "BM_D", depth=1, t=now)
+        self.node.event("merge", winner=winner, branches=dict(self.branches))
+        self._left = (self.node.id, 0, now)
+        self._reset()
+
+    def _lose_parent(self, now: float, reason: str) -> None:
+        old = self.parent
+        if self.child is not None:
+            self.arq.send(self.child, "BM_D", depth=self.w_b + 1, t=now)
+        if old is not None:
+            self.arq.send(old, "LEAVE", t=now)
+        self.node.event("leave", reason=reason, parent=old, w_b=self.w_b, ch=self.cluster)
+        self._left = (self.cluster, self.w_b, now)
+        self._reset()
+
+    def _lose_child(self, now: float, reason: str) -> None:
+        old = self.child
+        assert old is not None
+        self.arq.send(old, "BM_D", depth=self.w_b + 1, t=now)
+        self.child = None
+        self.accept = False
+        self._child_t.pop(old, None)
+        self.node.event("child_lost", reason=reason, child=old, w_b=self.w_b)
+        self._send_cm(now, self.w_b)
+
+    def _lose_root(self, now: float, r: int, reason: str) -> None:
+        self.arq.send(r, "BM_D", depth=1, t=now)
+        self._drop_root(r)
+        self.node.event("child_lost", reason=reason, child=r, w_b=0)
+
+    def _drop_root(self, r: int) -> None:
+        del self.branches[r]
+        self._branch_t.pop(r, None)
+        self._child_t.pop(r, None)
+        self._open.discard(r)
+        self.accept = len(self.branches) < self.n_b
+        self._steer_accepts(self.node.now)
+
+    def _send_cm(self, now: float, length: int) -> None:
+        """Report the branch length as this node sees it (SPEC 7 [choice])."""
+        if self.parent is not None:
+            self.arq.send(self.parent, "CM", length=length, t=now, hops=1)
+
+    # ================================================================ CH
+    def _steer_accepts(self, now: float, skip: int | None = None) -> None:
+        """Algorithms 3 and 4, plus closing the leaves that no longer should accept.
+
+        With ``n_B`` branches, BM_A(min) goes down every branch of minimal
+        length (``skip``: a new root told by its JOIN_ACK). A branch opened
+        earlier that is now longer than the minimum, or every opened branch
+        once the CH has fewer than ``n_B`` (it takes new roots itself again),
+        gets a closing BM_A whose length is below its leaf's depth.
+        """
+        if not self.branches:
+            self._open.clear()
+            return
+        full = len(self.branches) >= self.n_b
+        m = min(self.branches.values())
+        for r, length in self.branches.items():
+            if full and length == m:
+                if r != skip:
+                    self.arq.send(r, "BM_A", length=m, t=now)
+                self._open.add(r)
+            elif r in self._open:
+                self.arq.send(r, "BM_A", length=m if full else 0, t=now)
+                self._open.discard(r)
+
+    def _rebalance(self, now: float) -> None:
+        """Algorithm 5: cut every branch longer than ``min + 1`` at depth ``min + 2``."""
+        if not self.branches:
+            return
+        m = min(self.branches.values())
+        cut = {}
+        for r, length in self.branches.items():
+            if length > m + 1:
+                self.arq.send(r, "BM_D", depth=m + 2, t=now)
+                cut[r] = length
+                self.branches[r] = m + 1
+                self._branch_t[r] = now
+        if cut:
+            self.node.event("rebalance", min=m, cut=cut)
+
+    # ================================================================ UAV
+    def _try_join(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
+        """Algorithm 2: ask the nearest accepting neighbour to be our parent."""
+        if self._pending is not None:
+            target, _, deadline = self._pending
+            if now < deadline:
+                return
+            self._refused[target] = now
+            self._pending = None
+        left = self._left
+        best: tuple[float, int] | None = None
+        x = self.node.position
+        for j, b in neighbors.items():
+            if not b.accept or b.role == "UAV" or b.cluster < 0:
+                continue
+            r = self._refused.get(j)
+            if r is not None and b.heard_at <= r:
+                continue
+            if (left is not None and b.cluster == left[0] and b.w_b > left[1]
+                    and b.heard_at <= left[2] + self._exclude_window):
+                continue
+            d = float(np.linalg.norm(b.pos - x))
+            if best is None or (d, j) < best:
+                best = (d, j)
+        if best is None:
+            return
+        self._token += 1
+        j = best[1]
+        self._pending = (j, self._token, now + self.join_timeout)
+        self.node.send(j, "JOIN_REQ", token=self._token, t=now)
+
+    # ================================================================ messages
+    def _handle(self, msg: Message) -> None:
+        kind = msg.kind
+        if kind == "JOIN_REQ":
+            self._on_join_req(msg)
+        elif kind == "JOIN_ACK":
+            self._on_join_ack(msg)
+        elif kind == "JOIN_NACK":
+            p = self._pending
+            if p is not None and p[0] == msg.src and p[1] == msg.data["token"]:
+                self._refused[msg.src] = self.node.now
+                self._pending = None
+        elif kind == "CM":
+            self._on_cm(msg)
+        elif kind == "BM_A":
+            if self._from_parent(msg):
+                length = int(msg.data["length"])
+                if self.child is not None:
+                    self.accept = False
+                    self.arq.send(self.child, "BM_A", length=length, t=self.node.now)
+                else:
+                    # Only the leaf of the branch the CH saw as minimal: if the
+                    # branch grew meanwhile (its CM is on the way), stay closed.
+                    self.accept = self.w_b <= length
+        elif kind == "BM_D":
+            if self._from_parent(msg):
+                self._on_bm_d(int(msg.data["depth"]))
+        elif kind == "LEAVE":
+            self._on_leave(msg)
+
+    def _from_parent(self, msg: Message) -> bool:
+        """A message from the current parent, decided after it accepted us."""
+        return (self.role == "DUAV" and msg.src == self.parent
+                and float(msg.data["t"]) >= self._link_t)
+
+    def _on_join_req(self, msg: Message) -> None:
+        c, now, token = msg.src, self.node.now, msg.data["token"]
+        ok = False
+        open_root = False  # the new root must accept at once (it would miss a BM_A)
+        if c == self.parent:
+            pass  # our own parent, dissolving: taking it as a child would close a cycle
+        elif self.role == "CH":
+            if c in self.branches:
+                ok = True
+            elif len(self.branches) < self.n_b:
+                ok = True
+                self.branches[c] = 1
+                self._branch_t[c] = now
+                self.accept = len(self.branches) < self.n_b
+                self.node.event("accept_child", child=c, w_b=0)
+                open_root = not self.accept  # full now; a length-1 branch is minimal
+                if open_root:
+                    self._open.add(c)
+        elif self.role == "DUAV":
+            if self.child == c:
+                ok = True
+            elif self.accept and self.child is None:
+                ok = True
+                self.child = c
+                self.accept = False
+                self.node.event("accept_child", child=c, w_b=self.w_b)
+                self._send_cm(now, self.w_b + 1)
+        if ok:
+            self._child_t[c] = now  # later than any LEAVE c sent before asking
+            self.arq.send(c, "JOIN_ACK", token=token, w_b=self.w_b + 1,
+                          cluster=self.cluster, accept=open_root, t=now)
+            if open_root:
+                self._steer_accepts(now, skip=c)
+        else:
+            self.node.send(c, "JOIN_NACK", token=token)
+
+    def _on_join_ack(self, msg: Message) -> None:
+        p, now, d = msg.src, self.node.now, msg.data
+        if self.role == "DUAV" and self.parent == p:
+            self._link_t = max(self._link_t, float(d["t"]))
+            return
+        left = self._left
+        stale = (left is not None and d["cluster"] == left[0] and d["w_b"] > left[1] + 1
+                 and now <= left[2] + self._exclude_window)
+        if self.role != "UAV" or stale:
+            self.arq.send(p, "LEAVE", t=now)  # the slot is not wanted (any more)
+            return
+        if self._pending is not None and self._pending[0] != p:
+            # An older request was answered after we asked someone else; take
+            # this slot; the other answer will be declined with a LEAVE.
+            pass
+        self._pending = None
+        self.role = "DUAV"
+        self.parent = p
+        self.w_b = int(d["w_b"])
+        self.cluster = int(d["cluster"])
+        self.accept = bool(d["accept"])
+        self._link_t = float(d["t"])
+        self._linked_at = now
+        self.node.event("join", parent=p, w_b=self.w_b, ch=self.cluster)
+
+    def _on_cm(self, msg: Message) -> None:
+        s, d, now = msg.src, msg.data, self.node.now
+        if self.role == "DUAV" and s == self.child:
+            if d["hops"] < self.max_hops and self.parent is not None:
+                self.arq.send(self.parent, "CM", length=d["length"], t=d["t"],
+                              hops=d["hops"] + 1)
+        elif self.role == "CH" and s in self.branches:
+            t = float(d["t"])
+            if t >= self._branch_t.get(s, -math.inf):
+                self._branch_t[s] = t
+                self.branches[s] = int(d["length"])
+            self._open.discard(s)  # a CM means the branch's leaf does not accept now
+            self._steer_accepts(now)
+
+    def _on_bm_d(self, k: int) -> None:
+        now = self.node.now
+        if self.w_b >= k:
+            if self.child is not None:
+                self.arq.send(self.child, "BM_D", depth=k, t=now)
+            self.node.event("bm_d", depth=k, w_b=self.w_b, ch=self.cluster)
+            self._left = (self.cluster, self.w_b, now)
+            self._reset()
+            self.w_k = MIN_WEIGHT
+            return
+        if self.child is not None:
+            self.arq.send(self.child, "BM_D", depth=k, t=now)
+            if self.w_b == k - 1:
+                self._child_t.pop(self.child, None)
+                self.child = None
+                self.accept = False
+                self._send_cm(now, self.w_b)
+        else:
+            self._send_cm(now, self.w_b)  # shorter than the CH thought: correct it
+
+    def _on_leave(self, msg: Message) -> None:
+        s, t = msg.src, float(msg.data["t"])
+        if t < self._child_t.get(s, math.inf):
+            return  # sent before we (re)accepted s, or s is no child of ours
+        now = self.node.now
+        if self.role == "DUAV" and s == self.child:
+            self.child = None
+            self.accept = False
+            self._child_t.pop(s, None)
+            self.node.event("child_lost", reason="leave", child=s, w_b=self.w_b)
+            self._send_cm(now, self.w_b)
+        elif self.role == "CH" and s in self.branches:
+            self._drop_root(s)
+            self.node.event("child_lost", reason="leave", child=s, w_b=0)

@@ -1,0 +1,514 @@
+"""Clusters as they really are: structure, invariants (SPEC 7) and the cluster metrics.
+
+The pure functions here read only the protocols' public state
+(:class:`NodeState`) and compute what the protocol itself cannot know: the
+true tree, its clusters, the true branch lengths, and every violation of the
+SPEC 7 invariants. :class:`ClusterObserver` applies them during a run (only
+when some protocol state changed) and contributes the cluster fields of the
+run record.
+
+Definitions used throughout (also in ``docs/model.md``, "Metrics"):
+
+- A *tree link* ``c -> p`` exists when both are alive, ``c.parent == p`` and
+  ``p`` lists ``c`` as a child (a CH: as a branch root). One-sided pointers
+  are not links.
+- A node *is in the cluster of* CH ``h`` when following tree links up from it
+  reaches ``h`` (``h`` itself included). Nodes whose links end elsewhere, or
+  loop, are in no cluster.
+- A *cluster* is a CH with at least one member besides itself (two or more
+  dUAVs). *Clusterless*: an alive dUAV in no cluster of two or more.
+- The *true length* of a branch is the number of nodes on the longest downward
+  path of tree links from its root (the root counts 1); for a chain, its size.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+from duavnet.observers import Observer
+
+if TYPE_CHECKING:
+    from duavnet.simulation import Simulation
+
+
+class NodeState(NamedTuple):
+    """The public clustering state of one dUAV.
+
+    Attributes:
+        id: Node id.
+        alive: Whether it is alive.
+        role: ``"UAV"``, ``"DUAV"`` or ``"CH"``.
+        parent: Parent id or None.
+        children: Ids it regards as children (a CH: its branch roots).
+        branches: CH only: branch root -> recorded length.
+        w_b: Depth on the branch.
+        w_k: KHOPCA weight.
+        cluster: CH id it believes it belongs to, or -1.
+        accept: Whether it accepts a child.
+    """
+
+    id: int
+    alive: bool
+    role: str
+    parent: int | None
+    children: tuple[int, ...]
+    branches: Mapping[int, int]
+    w_b: int
+    w_k: int
+    cluster: int
+    accept: bool
+
+
+def state_of(node_id: int, alive: bool, proto: Any) -> NodeState:
+    """Read one protocol instance's public state.
+
+    Args:
+        node_id: The node's id.
+        alive: Whether the node is alive.
+        proto: A :class:`duavnet.protocols.base.ClusteringProtocol`.
+
+    Returns:
+        Its :class:`NodeState`. ``children`` comes from the protocol's
+        ``children`` attribute if it has one, else from ``branches`` (CH) or
+        ``child``.
+    """
+    kids = getattr(proto, "children", None)
+    if kids is None:
+        if proto.role == "CH":
+            kids = tuple(proto.branches)
+        else:
+            kids = () if proto.child is None else (proto.child,)
+    return NodeState(node_id, bool(alive), proto.role, proto.parent, tuple(kids),
+                     dict(proto.branches), int(proto.w_b), int(proto.w_k), int(proto.cluster),
+                     bool(proto.accept))
+
+
+def node_states(sim: Simulation) -> list[NodeState]:
+    """Public clustering state of every dUAV of a simulation, indexed by id."""
+    return [state_of(node.id, node.alive, node.protocol) for node in sim.nodes]
+
+
+@dataclass
+class Structure:
+    """The true cluster structure derived from the public states.
+
+    Attributes:
+        links: Tree links, child -> parent.
+        kids: Parent -> its linked children (sorted).
+        head: Node -> the CH of its cluster, for every node in a cluster
+            (CHs map to themselves).
+        members: CH -> sorted ids of its cluster (CH included), for every alive CH.
+        true_branches: CH -> branch root -> true length, over linked roots.
+        cyclic: Nodes whose parent pointers (followed through links) loop.
+    """
+
+    links: dict[int, int] = field(default_factory=dict)
+    kids: dict[int, list[int]] = field(default_factory=dict)
+    head: dict[int, int] = field(default_factory=dict)
+    members: dict[int, list[int]] = field(default_factory=dict)
+    true_branches: dict[int, dict[int, int]] = field(default_factory=dict)
+    cyclic: set[int] = field(default_factory=set)
+
+
+def structure(states: Sequence[NodeState]) -> Structure:
+    """Compute tree links, clusters and true branch lengths (O(n)).
+
+    Args:
+        states: Node states indexed by id.
+
+    Returns:
+        The :class:`Structure`.
+    """
+    st = Structure()
+    n = len(states)
+    for s in states:
+        p = s.parent
+        if s.alive and p is not None and 0 <= p < n:
+            ps = states[p]
+            if ps.alive and s.id in ps.children:
+                st.links[s.id] = p
+                st.kids.setdefault(p, []).append(s.id)
+    for v in st.kids.values():
+        v.sort()
+    # head of every node: walk up links, memoised; a walk that revisits a node loops.
+    resolved: dict[int, int] = {}  # node -> CH id, or -1 (no cluster)
+    for s in states:
+        if not s.alive or s.id in resolved:
+            continue
+        path: list[int] = []
+        on_path: set[int] = set()
+        x = s.id
+        result = -1
+        while True:
+            if x in resolved:
+                result = resolved[x]
+                break
+            if x in on_path:
+                st.cyclic.update(path[path.index(x):])
+                result = -1
+                break
+            path.append(x)
+            on_path.add(x)
+            up = st.links.get(x)
+            if up is None:
+                xs = states[x]
+                result = x if xs.role == "CH" and xs.parent is None else -1
+                break
+            x = up
+        for y in path:
+            resolved[y] = result
+    for s in states:
+        if s.alive and s.role == "CH":
+            st.members[s.id] = []
+    for x, h in resolved.items():
+        if h >= 0:
+            st.head[x] = h
+            st.members[h].append(x)
+    for v in st.members.values():
+        v.sort()
+    # true heights (post-order over linked subtrees of clustered nodes)
+    height: dict[int, int] = {}
+
+    def h_of(v: int) -> int:
+        stack = [(v, False)]
+        while stack:
+            u, done = stack.pop()
+            if done:
+                height[u] = 1 + max((height[c] for c in st.kids.get(u, ())), default=0)
+                continue
+            if u in height:
+                continue
+            stack.append((u, True))
+            stack.extend((c, False) for c in st.kids.get(u, ()) if c not in height)
+        return height[v]
+
+    for h in st.members:
+        st.true_branches[h] = {r: h_of(r) for r in st.kids.get(h, ())}
+    return st
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Cluster metrics of one instant.
+
+    Attributes:
+        n_clusters: Clusters of two or more dUAVs.
+        clusterless: Alive dUAVs in no cluster of two or more.
+        largest: Size of the largest cluster (1 if only singletons, 0 if none alive).
+        balance_violated: Some CH's true branch lengths differ by more than 1.
+        max_branch_len: Longest true branch of any CH (0 if none).
+        cluster_mask: Bit mask of the dUAVs in clusters of two or more.
+        main_mask: Bit mask of the largest cluster's members if it is the only
+            cluster of two or more, else 0.
+        alive_mask: Bit mask of the alive dUAVs.
+        n_ch: Alive CHs (with or without members).
+    """
+
+    n_clusters: int
+    clusterless: int
+    largest: int
+    balance_violated: bool
+    max_branch_len: int
+    cluster_mask: int
+    main_mask: int
+    alive_mask: int
+    n_ch: int
+
+
+def summarize(states: Sequence[NodeState], st: Structure | None = None) -> Summary:
+    """Cluster metrics of one instant.
+
+    Args:
+        states: Node states indexed by id.
+        st: Their structure, if already computed.
+
+    Returns:
+        The :class:`Summary`.
+    """
+    if st is None:
+        st = structure(states)
+    alive_mask = 0
+    n_alive = 0
+    for s in states:
+        if s.alive:
+            alive_mask |= 1 << s.id
+            n_alive += 1
+    big = [m for m in st.members.values() if len(m) >= 2]
+    cluster_mask = 0
+    for m in big:
+        for x in m:
+            cluster_mask |= 1 << x
+    main_mask = 0
+    if len(big) == 1:
+        main_mask = cluster_mask
+    violated = False
+    longest = 0
+    for lengths in st.true_branches.values():
+        if lengths:
+            lo, hi = min(lengths.values()), max(lengths.values())
+            longest = max(longest, hi)
+            if hi - lo > 1:
+                violated = True
+    largest = max((len(m) for m in st.members.values()), default=0)
+    if largest == 0 and n_alive:
+        largest = 1
+    in_big = sum(len(m) for m in big)
+    return Summary(len(big), n_alive - in_big, largest, violated, longest, cluster_mask,
+                   main_mask, alive_mask, len(st.members))
+
+
+def check_invariants(
+    states: Sequence[NodeState],
+    n_branches: int | None = None,
+    max_w: int | None = None,
+    chains: bool = True,
+) -> list[str]:
+    """Every violation of the SPEC 7 invariants (meant for quiescence).
+
+    Checked for alive nodes: roles and their fields; every dUAV's parent is
+    alive, lists it as a child, has depth ``w_b - 1`` and the same cluster id;
+    every chain of parents ends at a CH with no cycle; a CH has no parent,
+    ``w_b = 0``, its own id as cluster and at most ``n_branches`` roots, each
+    linked; with ``chains`` every dUAV has at most one child, linked, and
+    ``accept`` only as a leaf; the CH's recorded branch lengths equal the true
+    lengths; with ``chains`` the true lengths of a CH's branches differ by at
+    most 1; with ``max_w`` a CH has ``w_k = max_w`` and every other node less.
+
+    Args:
+        states: Node states indexed by id.
+        n_branches: n_B, or None to skip the degree bound.
+        max_w: KHOPCA MAX, or None to skip the weight checks.
+        chains: Check the balanced tree's chain shape and balance (False for
+            the plain-KHOPCA baseline, whose clusters are arbitrary trees).
+
+    Returns:
+        Human-readable violations; empty when every invariant holds.
+    """
+    st = structure(states)
+    bad: list[str] = []
+    n = len(states)
+    for s in states:
+        if not s.alive:
+            continue
+        i = s.id
+        if max_w is not None:
+            if s.role == "CH" and s.w_k != max_w:
+                bad.append(f"CH {i} has w_k {s.w_k} != MAX {max_w}")
+            if s.role != "CH" and s.w_k >= max_w:
+                bad.append(f"non-CH {i} ({s.role}) has w_k {s.w_k} >= MAX {max_w}")
+        if s.role == "UAV":
+            if s.parent is not None or s.children or s.branches:
+                bad.append(f"UAV {i} has tree pointers (parent {s.parent}, children "
+                           f"{s.children})")
+            if s.cluster != -1:
+                bad.append(f"UAV {i} has cluster {s.cluster}")
+            if s.accept and chains:
+                bad.append(f"UAV {i} accepts children")
+            continue
+        if s.role == "CH":
+            if s.parent is not None:
+                bad.append(f"CH {i} has parent {s.parent}")
+            if s.w_b != 0 or s.cluster != i:
+                bad.append(f"CH {i} has w_b {s.w_b}, cluster {s.cluster}")
+            if n_branches is not None and len(s.branches) > n_branches:
+                bad.append(f"CH {i} has {len(s.branches)} branches > n_B {n_branches}")
+            if set(s.branches) != set(s.children):
+                bad.append(f"CH {i} branches {sorted(s.branches)} != children "
+                           f"{sorted(s.children)}")
+            if n_branches is not None and chains and s.accept != (len(s.branches) < n_branches):
+                bad.append(f"CH {i} accept={s.accept} with {len(s.branches)} branches")
+        elif s.role == "DUAV":
+            p = s.parent
+            if p is None or not 0 <= p < n:
+                bad.append(f"dUAV {i} has no valid parent ({p})")
+                continue
+            ps = states[p]
+            if not ps.alive:
+                bad.append(f"dUAV {i} has dead parent {p}")
+            elif i not in ps.children:
+                bad.append(f"dUAV {i}'s parent {p} does not list it as a child")
+            if ps.role == "UAV":
+                bad.append(f"dUAV {i}'s parent {p} is a UAV")
+            if s.w_b != ps.w_b + 1:
+                bad.append(f"dUAV {i} w_b {s.w_b} != parent {p} w_b {ps.w_b} + 1")
+            if s.cluster != ps.cluster:
+                bad.append(f"dUAV {i} cluster {s.cluster} != parent {p} cluster {ps.cluster}")
+            if i not in st.head:
+                bad.append(f"dUAV {i}'s chain of parents does not end at a CH"
+                           + (" (cycle)" if i in st.cyclic else ""))
+            elif st.head[i] != s.cluster:
+                bad.append(f"dUAV {i} believes cluster {s.cluster}, is in {st.head[i]}")
+            if chains:
+                if len(s.children) > 1:
+                    bad.append(f"dUAV {i} has {len(s.children)} children")
+                if s.accept and s.children:
+                    bad.append(f"dUAV {i} accepts although it has a child")
+        else:
+            bad.append(f"node {i} has unknown role {s.role!r}")
+        for c in s.children:
+            if not 0 <= c < n or not states[c].alive:
+                bad.append(f"node {i} lists dead or invalid child {c}")
+            elif states[c].parent != i:
+                bad.append(f"node {i} lists child {c} whose parent is {states[c].parent}")
+    for h, true in st.true_branches.items():
+        rec = dict(states[h].branches)
+        linked = {r: rec[r] for r in true if r in rec}
+        if linked != true:
+            bad.append(f"CH {h} records {dict(sorted(rec.items()))}, true lengths "
+                       f"{dict(sorted(true.items()))}")
+        if chains and true and max(true.values()) - min(true.values()) > 1:
+            bad.append(f"CH {h} unbalanced: {dict(sorted(true.items()))}")
+    return bad
+
+
+class _Segment(NamedTuple):
+    t: float
+    summary: Summary
+
+
+class ClusterObserver(Observer):
+    """Cluster metrics of a run (recomputed only when some protocol state changed).
+
+    Record fields (every run has all of them; NaN when undefined):
+
+    - ``first_ch_time``: time of the first ``ch_elected`` event (tick); if the
+      protocol records none, the first step at which a CH exists.
+    - ``convergence_time``: the first observed step ``t`` from which, for at
+      least ``sim.stable_window`` ticks, exactly one cluster of two or more
+      exists and it holds every alive dUAV that is in a cluster of two or more
+      at some observed step of the run ("every dUAV that will ever join").
+      NaN if no such stretch exists (including runs that end too early and
+      runs in which no cluster of two ever forms).
+    - ``clusters_end`` / ``clusterless_end``: clusters of two or more, and alive
+      dUAVs in none, at the end of the run.
+    - ``clusters_at_escort`` / ``clusterless_at_escort``: the same at
+      ``sim.escort_start`` (published by the mission), NaN without an escort.
+    - ``largest_cluster_end``: dUAVs in the largest cluster at the end.
+    - ``balance_violation_time``: total time during which some CH's true branch
+      lengths differ by more than 1 (tick); ``balance_violations``: number of
+      such episodes; ``restore_time_mean`` / ``restore_time_max``: duration of
+      the episodes that ended before the run did (tick).
+    - ``rebalance_events``: number of ``rebalance`` events (CH updates of
+      Algorithm 5 that cut at least one branch).
+    - ``max_branch_len``: longest true branch observed during the run.
+
+    All state-based quantities are sampled after each mobility step, so their
+    time resolution is ``sim.dt``.
+
+    Args:
+        sim: The simulation observed.
+    """
+
+    def __init__(self, sim: Simulation) -> None:
+        super().__init__(sim)
+        self._protos = [node.protocol for node in sim.nodes]
+        self._versioned = all(hasattr(p, "state_version") for p in self._protos)
+        self._fp: tuple[int, int] | None = None
+        self._ev_idx = 0
+        self.first_ch_event = math.nan
+        self.first_ch_seen = math.nan
+        self.rebalance_events = 0
+        self.history: list[_Segment] = []
+        self.ever_mask = 0
+        self.max_branch_len = 0
+        self._viol_start: float | None = None
+        self.episodes: list[tuple[float, float]] = []
+
+    def _scan_events(self) -> None:
+        events = self.sim.events
+        for k in range(self._ev_idx, len(events)):
+            t, kind, _, _ = events[k]
+            if kind == "ch_elected":
+                if math.isnan(self.first_ch_event):
+                    self.first_ch_event = t
+            elif kind == "rebalance":
+                self.rebalance_events += 1
+        self._ev_idx = len(events)
+
+    def observe(self, now: float) -> None:
+        """Record the cluster summary if some protocol state changed since the last step."""
+        self._scan_events()
+        if self._versioned:
+            fp = (sum(p.state_version for p in self._protos),
+                  int(self.sim.kin.alive[: self.sim.n].sum()))
+            if fp == self._fp:
+                return
+            self._fp = fp
+        s = summarize(node_states(self.sim))
+        if self.history and self.history[-1].summary == s:
+            return
+        self.history.append(_Segment(now, s))
+        self.ever_mask |= s.cluster_mask
+        self.max_branch_len = max(self.max_branch_len, s.max_branch_len)
+        if s.n_ch and math.isnan(self.first_ch_seen):
+            self.first_ch_seen = now
+        if s.balance_violated and self._viol_start is None:
+            self._viol_start = now
+        elif not s.balance_violated and self._viol_start is not None:
+            self.episodes.append((self._viol_start, now))
+            self._viol_start = None
+
+    # ------------------------------------------------------------------ record
+    def convergence_time(self, end: float) -> float:
+        """First start of a converged stretch of at least ``sim.stable_window`` (tick)."""
+        window = self.sim.cfg.sim.stable_window
+        ever = self.ever_mask
+        if not ever:
+            return math.nan
+        start: float | None = None
+        for seg in self.history:
+            s = seg.summary
+            ok = s.n_clusters == 1 and (ever & s.alive_mask & ~s.main_mask) == 0
+            if ok and start is None:
+                start = seg.t
+            elif not ok and start is not None:
+                if seg.t - start >= window:
+                    return start
+                start = None
+        if start is not None and end - start >= window:
+            return start
+        return math.nan
+
+    def at(self, t: float) -> Summary | None:
+        """The summary in force at time ``t`` (the last one observed at or before it)."""
+        found = None
+        for seg in self.history:
+            if seg.t <= t + 1e-9:
+                found = seg.summary
+            else:
+                break
+        if found is None and self.history:
+            found = self.history[0].summary
+        return found
+
+    def record(self) -> dict[str, Any]:
+        """The cluster fields of the run record (see the class docstring)."""
+        self._scan_events()
+        end = float(self.sim.env.now)
+        nan = math.nan
+        last = self.history[-1].summary if self.history else None
+        escort = getattr(self.sim, "escort_start", nan)
+        esc = self.at(escort) if escort is not None and math.isfinite(escort) else None
+        durations = [b - a for a, b in self.episodes]
+        total = sum(durations) + (end - self._viol_start if self._viol_start is not None else 0)
+        first_ch = self.first_ch_event
+        if math.isnan(first_ch):
+            first_ch = self.first_ch_seen
+        return {
+            "first_ch_time": float(first_ch),
+            "convergence_time": float(self.convergence_time(end)),
+            "clusters_end": last.n_clusters if last else nan,
+            "clusterless_end": last.clusterless if last else nan,
+            "largest_cluster_end": last.largest if last else nan,
+            "clusters_at_escort": esc.n_clusters if esc else nan,
+            "clusterless_at_escort": esc.clusterless if esc else nan,
+            "balance_violation_time": float(total),
+            "balance_violations": len(self.episodes) + int(self._viol_start is not None),
+            "rebalance_events": int(self.rebalance_events),
+            "restore_time_mean": float(sum(durations) / len(durations)) if durations else nan,
+            "restore_time_max": float(max(durations)) if durations else nan,
+            "max_branch_len": int(self.max_branch_len),
+        }

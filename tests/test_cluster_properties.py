@@ -1,0 +1,95 @@
+"""Property tests: at quiescence every SPEC 7 invariant holds, whatever happened before.
+
+Random static deployments (cliques and multi-hop), seeds, n_B 1-6, swarm sizes
+1-60, random link cuts and dUAV kills. After the last fault the run continues
+until no protocol state changed for a while and no control message awaits its
+ARQ acknowledgement; then the invariants are checked against the true tree,
+and KHOPCA's weights against its fixed point on the true graph.
+"""
+
+from __future__ import annotations
+
+import networkx as nx
+from cluster_helpers import StaticRun, khopca_expected, static_config
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+
+@st.composite
+def scenarios(draw):
+    n = draw(st.integers(1, 60))
+    size = draw(st.sampled_from([50.0, 50.0, 120.0, 200.0, 300.0]))
+    n_branches = draw(st.integers(1, 6))
+    seed = draw(st.integers(0, 2**20))
+    khopca_max = draw(st.sampled_from([0, 0, 0, 6, 10]))
+    faults = []
+    if n >= 2:
+        for _ in range(draw(st.integers(0, 4))):
+            a = draw(st.integers(0, n - 1))
+            b = draw(st.integers(0, n - 1).filter(lambda x, a=a: x != a))
+            at = draw(st.floats(2.0, 60.0))
+            dur = draw(st.floats(0.5, 30.0))
+            faults.append({"kind": "cut_link", "at": at, "until": at + dur, "nodes": [a, b]})
+        for _ in range(draw(st.integers(0, min(3, n - 1)))):
+            faults.append({"kind": "kill", "at": draw(st.floats(2.0, 60.0)),
+                           "node": draw(st.integers(0, n - 1))})
+    return dict(n=n, size=size, n_branches=n_branches, seed=seed, khopca_max=khopca_max,
+                faults=faults)
+
+
+def _run(sc):
+    cfg = static_config(sc["n"], size=sc["size"], n_branches=sc["n_branches"], seed=sc["seed"],
+                        protocol={"khopca_max": sc["khopca_max"]}, faults=sc["faults"])
+    run = StaticRun(cfg)
+    last_fault = max((f.until if f.kind == "cut_link" else f.at for f in cfg.faults),
+                     default=0.0)
+    quiet = 3 * cfg.protocol.neighbor_timeout * cfg.protocol.beacon_interval + 10
+    limit = last_fault + 6 * cfg.khopca_max + 300
+    run.run_to_quiescence(last_fault + 1.0, quiet=quiet, limit=limit)
+    return cfg, run
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_invariants_hold_at_quiescence(sc):
+    cfg, run = _run(sc)
+    bad = run.invariants()
+    assert not bad, bad
+    # KHOPCA: no two neighbouring CHs, and its weights are at their fixed point
+    g = run.graph()
+    states = run.states()
+    heads = {s.id for s in states if s.alive and s.role == "CH"}
+    for a, b in g.edges:
+        assert not (a in heads and b in heads), f"neighbouring CHs {a}, {b}"
+    want = khopca_expected(g, heads, cfg.khopca_max)
+    got = {s.id: s.w_k for s in states if s.alive}
+    assert got == want
+    # every alive dUAV is within MAX hops of a CH (KHOPCA never leaves a node orphaned)
+    if heads:
+        dist = nx.multi_source_dijkstra_path_length(g, heads)
+        assert set(dist) == set(g.nodes)
+    else:
+        assert g.number_of_nodes() == 0
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_cliques_end_in_one_cluster_after_faults(sc):
+    """In a clique (everyone in range) every survivor ends in one single balanced cluster."""
+    sc = dict(sc, size=50.0)
+    cfg, run = _run(sc)
+    assert not run.invariants()
+    states = [s for s in run.states() if s.alive]
+    heads = [s for s in states if s.role == "CH"]
+    assert len(heads) == 1
+    h = heads[0].id
+    assert all(s.cluster == h for s in states)
+    # at most n_B chains, balanced within 1, holding the n - 1 members. (Fewer than
+    # n_B branches is legal: a lost root's chain may rejoin a leaf before the CH
+    # notices the loss, see docs/model.md.)
+    lengths = sorted(heads[0].branches.values())
+    members = len(states) - 1
+    assert sum(lengths) == members
+    assert len(lengths) <= cfg.swarm.n_branches
+    if lengths:
+        assert lengths[-1] - lengths[0] <= 1
