@@ -380,10 +380,14 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
             f"{_f(s.high, 3)}, {s.n} runs), a change of {_f(100 * s.relative_change, 0)} % of "
             f"the mean ({_f(s.mean)} {munit}) across the range")
     if expect == "flat":
-        flat = s.sign == 0 or abs(s.relative_change) < FLAT_FRACTION
-        return ("appears" if flat else "does not appear"), desc + (
-            " - flat by the rule (CI contains 0 or change < "
-            f"{_f(100 * FLAT_FRACTION, 0)} %)." if flat else " - not flat.")
+        small = abs(s.relative_change) < FLAT_FRACTION
+        if s.sign == 0 or small:
+            why = " and ".join(w for w, c in (("the CI contains 0", s.sign == 0),
+                                              (f"the change is below {_f(100 * FLAT_FRACTION, 0)}"
+                                               " %", small)) if c)
+            return "appears", f"{desc} - flat by the rule ({why})."
+        return "does not appear", (f"{desc} - not flat (significant, and the change exceeds "
+                                   f"{_f(100 * FLAT_FRACTION, 0)} %).")
     if expect in ("increasing", "decreasing", "decreasing_saturating"):
         want = 1 if expect == "increasing" else -1
         if s.sign == want:
