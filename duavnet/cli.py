@@ -142,6 +142,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("duavnet: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `duavnet run | head`: the reader left, not an error
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
