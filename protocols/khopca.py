@@ -306,6 +306,8 @@ class PlainKhopca(KhopcaProtocol):
         self.w_k = self.khopca(neighbors)
         old_parent = self.parent
         if self.w_k == self.max_w:
+            if self.role != "CH":
+                node.event("ch_elected", w_k=self.w_k)
             self.role, self.parent, self.cluster, self.w_b = "CH", None, node.id, 0
         else:
             best: Beacon | None = None

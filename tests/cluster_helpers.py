@@ -83,11 +83,13 @@ class StaticRun:
                           chunk: float = 5.0) -> float:
         """Run until no public state changed for ``quiet`` ticks and no ARQ is pending.
 
-        Returns the time reached; raises AssertionError if ``limit`` is hit first.
+        The quiet stretch counts from ``start`` at the earliest (a fault just
+        before ``start`` takes a neighbour timeout to be noticed). Returns the
+        time reached; raises AssertionError if ``limit`` is hit first.
         """
         self.run_until(start)
         while True:
-            if self.now - self.last_change() >= quiet and not self.busy():
+            if self.now - max(self.last_change(), start) >= quiet and not self.busy():
                 return self.now
             if self.now >= limit:
                 raise AssertionError(
@@ -184,7 +186,8 @@ def beacon(node_id: int, *, pos=(0.0, 0.0, 0.0), w_k: int = 0, role: str = "UAV"
                   heard_at)
 
 
-def message(kind: str, src: int, dst: int, t: float = 0.0, **data: Any):
+def message(kind: str, src: int, dst: int, **data: Any):
+    """A received message; ``data`` is its payload (``t`` included, as the protocols send it)."""
     from duavnet.messages import Message
 
-    return Message(kind, src, dst, data, t, 0)
+    return Message(kind, src, dst, data, float(data.get("t", 0.0)), 0)
