@@ -163,9 +163,12 @@ class Network:
     def _deliver_many(self, msg: Message, idx: np.ndarray, lost: np.ndarray) -> None:
         pos = self.kin.pos
         alive = self.alive[idx]
-        diff = pos[idx] - pos[msg.src]
-        # == np.linalg.norm(diff, axis=1), without its per-call overhead
-        d = np.sqrt(np.add.reduce(diff * diff, axis=1))
+        # d == np.linalg.norm(pos[idx] - pos[src], axis=1) bit for bit, in fewer temporaries
+        diff = pos.take(idx, axis=0)
+        diff -= pos[msg.src]
+        diff *= diff
+        d = np.add.reduce(diff, axis=1)
+        np.sqrt(d, out=d)
         in_range = self.channel.range.received(d)
         if type(self.blocker) is not Blocker:
             self._deliver_many_blocked(msg, idx, lost, alive, in_range)
