@@ -602,7 +602,7 @@ _JS = r"""
   const head = dec(D.head, Int16Array), headSize = dec(D.headSize, Uint16Array);
   const nClusters = dec(D.nClusters, Uint16Array);
   const ROLE = { UAV: 1, DUAV: 2, CH: 3, DEAD: 4, MUAV: 5 };
-  const BG = [244, 245, 247];
+  const BG = [244, 245, 247], TRAIL = 500;
   const PALETTE = ["#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
     "#bcbd22", "#ff7f0e", "#7f7f7f", "#393b79", "#637939", "#8c6d31"];
   const canvas = document.getElementById("c"), ctx = canvas.getContext("2d");
@@ -713,10 +713,10 @@ _JS = r"""
           2 * Math.PI); ctx.fill(); }
       }
     }
-    // mUAV trail: every earlier frame, thinned to at most 400 points
-    const step = Math.max(1, Math.floor(f / 400));
+    // mUAV trail over the last TRAIL ticks, thinned to at most 300 points
+    const g0 = frameOf(ticks[f] - TRAIL), step = Math.max(1, Math.floor((f - g0) / 300));
     let prev = null;
-    for (let g = 0; g <= f; g += step) {
+    for (let g = g0; g <= f; g += step) {
       const p = P(g, D.n);
       if (p && prev) line(prev, p, "rgba(224,32,32,0.35)", 1.2);
       if (p) prev = p;

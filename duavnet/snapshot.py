@@ -2,8 +2,8 @@
 
 :func:`write_snapshot` draws one trace frame with matplotlib (Agg, no display):
 cluster heads black, members coloured by cluster, parent-less UAVs hollow, dead
-dUAVs grey crosses, the mUAV as a red sphere with its track so far, branch links
-child -> parent and the flight-zone box. The title names the tick, the phase,
+dUAVs grey crosses, the mUAV as a red sphere with its last 500 ticks of track,
+branch links child -> parent and the flight-zone box. The title names the tick, the phase,
 the configuration hash and the seed.
 
 The moment is a tick number or a phase name, resolved by :func:`resolve_at`
@@ -43,6 +43,9 @@ PHASE_ALIASES: dict[str, str] = {
 #: The membership of the largest cluster must be unchanged this long for the
 #: "chase" snapshot to count the formation as settled (tick).
 SETTLE_TICKS = 100.0
+
+#: Length of the mUAV track drawn behind it (tick).
+TRAIL_TICKS = 500.0
 
 _TITLES = {
     "clustering": "Clustering", "formation": "Formation", "chase": "Chasing",
@@ -292,8 +295,9 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     if segs:
         ax.add_collection3d(Line3DCollection(segs, colors=seg_cols, linewidths=1.4))
 
-    # mUAV track up to this frame
-    track = data.pos[: f + 1, n]
+    # mUAV track over the last TRAIL_TICKS
+    g0 = int(np.searchsorted(data.ticks, data.ticks[f] - TRAIL_TICKS))
+    track = data.pos[g0 : f + 1, n]
     track = track[np.isfinite(track).all(axis=1)]
     if track.shape[0] > 1:
         ax.plot(track[:, 0], track[:, 1], track[:, 2], color="#e02020", lw=0.8, ls="--",
