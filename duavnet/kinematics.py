@@ -73,6 +73,7 @@ class Kinematics:
         self.collisions = 0
         self._tree: cKDTree | None = None
         self._dense: np.ndarray | None = None
+        self._triu: tuple[np.ndarray, np.ndarray] | None = None
         # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
         self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray,
                                                           bytes]] = {}
@@ -230,7 +231,9 @@ class Kinematics:
         """
         if self.m <= DENSE_LIMIT:
             dm = self._dense_d()
-            iu, ju = np.triu_indices(self.m, 1)
+            if self._triu is None:
+                self._triu = np.triu_indices(self.m, 1)
+            iu, ju = self._triu
             d = dm[iu, ju]
             ok = (d < r) if strict else (d <= r)
             ok &= self.alive[iu] & self.alive[ju]
