@@ -32,6 +32,13 @@ TINY = 1e-12
 NEAR_PARALLEL = 0.1
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, bit for bit, without its per-call overhead."""
+    a0, a1, a2 = np.asarray(a).tolist()
+    b0, b1, b2 = np.asarray(b).tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def unit(v: np.ndarray) -> np.ndarray:
     """``v / |v|``, or the zero vector when ``|v|`` is (almost) zero."""
     n = float(np.linalg.norm(v))
@@ -61,7 +68,7 @@ def rodrigues(v: np.ndarray, k: np.ndarray, theta: float) -> np.ndarray:
     ``v cos t + (k x v) sin t + k (k . v)(1 - cos t)``.
     """
     c, s = math.cos(theta), math.sin(theta)
-    return v * c + np.cross(k, v) * s + k * float(np.dot(k, v)) * (1.0 - c)
+    return v * c + _cross(k, v) * s + k * float(np.dot(k, v)) * (1.0 - c)
 
 
 def reference_perpendicular(k: np.ndarray) -> np.ndarray:
@@ -71,7 +78,7 @@ def reference_perpendicular(k: np.ndarray) -> np.ndarray:
     within about 6 degrees of vertical. Used only to start parallel transport.
     """
     ref = np.array([0.0, 0.0, 1.0])
-    if float(np.linalg.norm(np.cross(k, ref))) < NEAR_PARALLEL:
+    if float(np.linalg.norm(_cross(k, ref))) < NEAR_PARALLEL:
         ref = np.array([1.0, 0.0, 0.0])
     return unit(ref - k * float(np.dot(k, ref)))
 
@@ -93,7 +100,7 @@ def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray
     Returns:
         A unit vector perpendicular to ``k_new``.
     """
-    axis = np.cross(k_old, k_new)
+    axis = _cross(k_old, k_new)
     s = float(np.linalg.norm(axis))
     c = float(np.dot(k_old, k_new))
     if s > TINY:
