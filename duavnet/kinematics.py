@@ -13,6 +13,7 @@ Index convention: dUAVs are ``0..N-1``, the mUAV is ``N``.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -287,7 +288,9 @@ class Kinematics:
 
     def distance(self, i: int, j: int) -> float:
         """Current distance between UAVs ``i`` and ``j`` (u)."""
-        return float(np.linalg.norm(self.pos[i] - self.pos[j]))
+        d = self.pos[i] - self.pos[j]
+        # == float(np.linalg.norm(d)) bit for bit (norm is sqrt(d.dot(d)) for a 1-D vector)
+        return math.sqrt(float(d.dot(d)))
 
     def distances_from(self, i: int, idx: np.ndarray) -> np.ndarray:
         """Current distances from UAV ``i`` to UAVs ``idx`` (u)."""
