@@ -11,6 +11,7 @@ reception that fails is counted by kind and cause.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -143,7 +144,9 @@ class Network:
         block = self.blocker.blocked(msg.src, dst, self.env.now, pos[msg.src], pos[dst])
         if block is not None:
             return block
-        d = np.array([np.linalg.norm(pos[dst] - pos[msg.src])])
+        diff = pos[dst] - pos[msg.src]
+        # == np.linalg.norm(diff) bit for bit (sqrt(diff.dot(diff)) for a 1-D vector)
+        d = np.array([math.sqrt(float(diff.dot(diff)))])
         if not self.channel.range.received(d)[0]:
             return "out_of_range"
         if lost:
