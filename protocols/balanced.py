@@ -87,6 +87,11 @@ class Balanced(KhopcaProtocol):
         self._child_t: dict[int, float] = {}  # child/root id -> when we accepted it
         self._branch_t: dict[int, float] = {}  # CH: root -> time of its length info
         self._open: set[int] = set()  # CH: roots sent an opening BM_A since their last CM
+        self._refresh_t = -math.inf  # CH: last time it (re)opened its minimal branches
+        #: A full CH that sees a UAV waiting re-opens its minimal branches at most this often.
+        self._refresh_every = 4.0 * self.arq.budget
+        self._bma_t = -math.inf  # decision time of the last BM_A applied
+        self._early: list[Message] = []  # UAV: BM_A/BM_D that overtook their JOIN_ACK
         self._left: tuple[int, int, float] | None = None  # cluster, depth, time
 
     # ================================================================ update
@@ -103,6 +108,9 @@ class Balanced(KhopcaProtocol):
         if self.role == "CH":
             if self.do_rebalance:
                 self._rebalance(now)
+            if (len(self.branches) >= self.n_b and now - self._refresh_t >= self._refresh_every
+                    and any(b.role == "UAV" for b in neighbors.values())):
+                self._steer_accepts(now)  # safety net: an opening BM_A may have been lost
         elif self.role == "UAV":
             self._try_join(now, neighbors)
 
@@ -149,6 +157,8 @@ class Balanced(KhopcaProtocol):
         self._child_t.clear()
         self._branch_t.clear()
         self._open.clear()
+        self._early.clear()
+        self._bma_t = -math.inf
         self._link_t = self._linked_at = -math.inf
 
     def _become_ch(self, now: float) -> None:
@@ -220,6 +230,8 @@ class Balanced(KhopcaProtocol):
             return
         full = len(self.branches) >= self.n_b
         m = min(self.branches.values())
+        if full:
+            self._refresh_t = now
         for r, length in self.branches.items():
             if full and length == m:
                 if r != skip:
@@ -289,19 +301,12 @@ class Balanced(KhopcaProtocol):
                 self._pending = None
         elif kind == "CM":
             self._on_cm(msg)
-        elif kind == "BM_A":
+        elif kind in ("BM_A", "BM_D"):
             if self._from_parent(msg):
-                length = int(msg.data["length"])
-                if self.child is not None:
-                    self.accept = False
-                    self.arq.send(self.child, "BM_A", length=length, t=self.node.now)
-                else:
-                    # Only the leaf of the branch the CH saw as minimal: if the
-                    # branch grew meanwhile (its CM is on the way), stay closed.
-                    self.accept = self.w_b <= length
-        elif kind == "BM_D":
-            if self._from_parent(msg):
-                self._on_bm_d(int(msg.data["depth"]))
+                self._on_bm(msg)
+            elif self.role == "UAV":
+                self._early.append(msg)  # maybe our JOIN_ACK from its sender is late
+                del self._early[:-8]
         elif kind == "LEAVE":
             self._on_leave(msg)
 
@@ -367,9 +372,13 @@ class Balanced(KhopcaProtocol):
         self.w_b = int(d["w_b"])
         self.cluster = int(d["cluster"])
         self.accept = bool(d["accept"])
-        self._link_t = float(d["t"])
+        self._link_t = self._bma_t = float(d["t"])
         self._linked_at = now
         self.node.event("join", parent=p, w_b=self.w_b, ch=self.cluster)
+        early, self._early = self._early, []
+        for m in sorted((m for m in early if m.src == p), key=lambda m: float(m.data["t"])):
+            if self._from_parent(m):
+                self._on_bm(m)
 
     def _on_cm(self, msg: Message) -> None:
         s, d, now = msg.src, msg.data, self.node.now
@@ -384,6 +393,21 @@ class Balanced(KhopcaProtocol):
                 self.branches[s] = int(d["length"])
             self._open.discard(s)  # a CM means the branch's leaf does not accept now
             self._steer_accepts(now)
+
+    def _on_bm(self, msg: Message) -> None:
+        if msg.kind == "BM_D":
+            self._on_bm_d(int(msg.data["depth"]))
+            return
+        t, length = float(msg.data["t"]), int(msg.data["length"])
+        if self.child is not None:
+            self.accept = False
+            self.arq.send(self.child, "BM_A", length=length, t=t)  # the CH's decision time
+        elif t >= self._bma_t:
+            # Only the leaf of the branch the CH saw as minimal: if the branch
+            # grew meanwhile (its CM is on the way), it stays closed. A re-sent
+            # older BM_A never overrides a newer one.
+            self._bma_t = t
+            self.accept = self.w_b <= length
 
     def _on_bm_d(self, k: int) -> None:
         now = self.node.now

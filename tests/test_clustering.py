@@ -61,9 +61,9 @@ def test_static_connected_swarm_converges_to_one_balanced_cluster(n, n_b, seed):
     assert rec["first_ch_time"] < 1.0
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_converges_under_loss_0_2(seed):
-    """p = 0.2 Bernoulli loss on every message (beacons included).
+@pytest.mark.parametrize("loss,seed", [(0.2, 0), (0.2, 1), (0.2, 2), (0.1, 9), (0.1, 3)])
+def test_converges_under_loss(loss, seed):
+    """Bernoulli loss on every message (beacons included), up to p = 0.2.
 
     With the SPEC default neighbour timeout (3 beacons) a tree link is declared
     lost whenever 3 beacons in a row are lost (p^3 = 0.008 per link and beacon),
@@ -72,7 +72,7 @@ def test_converges_under_loss_0_2(seed):
     beacons (p^6 = 6.4e-5) it converges.
     """
     cfg = static_config(20, seed=seed, protocol={"neighbor_timeout": 6.0},
-                        channel={"loss": "bernoulli", "loss_p": 0.2})
+                        channel={"loss": "bernoulli", "loss_p": loss})
     run = StaticRun(cfg)
     run.run_until(400.0)
     rec = run.record()
@@ -317,6 +317,32 @@ def test_ch_closes_opened_leaves_when_it_drops_below_n_b():
     ch.on_message(message("LEAVE", 6, 0, t=1.0))
     assert ch.branches == {5: 1} and ch.accept
     assert [(m[0], m[2]["length"]) for m in node.take("BM_A")] == [(5, 0)]
+
+
+def test_bm_a_that_overtakes_its_join_ack_is_applied_on_joining():
+    node, u = _proto(3)
+    u._pending = (1, 1, 5.0)
+    u.on_message(message("BM_A", 1, 3, length=2, t=1.0, seq=4))  # JOIN_ACK was lost, re-sent
+    assert u.role == "UAV" and not u.accept
+    u.on_message(message("JOIN_ACK", 1, 3, token=1, w_b=2, cluster=0, accept=False, t=0.9,
+                         seq=3))
+    assert u.role == "DUAV" and u.accept  # the leaf the CH opened
+
+
+def test_bm_d_that_overtakes_its_join_ack_still_removes_the_joiner():
+    node, u = _proto(3)
+    u._pending = (1, 1, 5.0)
+    u.on_message(message("BM_D", 1, 3, depth=2, t=1.0, seq=5))
+    u.on_message(message("JOIN_ACK", 1, 3, token=1, w_b=2, cluster=0, accept=False, t=0.9,
+                         seq=3))
+    assert u.role == "UAV" and u.parent is None  # its parent had already cut it
+
+
+def test_an_older_bm_a_never_overrides_a_newer_one():
+    node, leaf = _proto(4, role="DUAV", parent=2, cluster=0, w_b=2)
+    leaf.on_message(message("BM_A", 2, 4, length=2, t=2.0))
+    leaf.on_message(message("BM_A", 2, 4, length=1, t=1.5))  # a late re-send
+    assert leaf.accept
 
 
 # ---------------------------------------------------------------- ARQ
