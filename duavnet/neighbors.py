@@ -7,6 +7,8 @@ is as lossy as every other message.
 
 from __future__ import annotations
 
+import math
+
 from duavnet.messages import Beacon
 
 
@@ -17,22 +19,29 @@ class NeighborTable:
         timeout: Age (tick) after which an entry no longer counts.
     """
 
-    __slots__ = ("timeout", "_entries")
+    __slots__ = ("timeout", "_entries", "_oldest")
 
     def __init__(self, timeout: float) -> None:
         self.timeout = timeout
         self._entries: dict[int, Beacon] = {}
+        # a lower bound of the entries' heard_at: no entry can be stale while it is >= the limit
+        self._oldest = math.inf
 
     def heard(self, beacon: Beacon) -> None:
         """Store a received beacon (replaces the sender's previous one)."""
         self._entries[beacon.id] = beacon
+        if beacon.heard_at < self._oldest:
+            self._oldest = beacon.heard_at
 
     def current(self, now: float) -> dict[int, Beacon]:
         """Neighbours heard within the timeout, by id (expired entries are pruned)."""
         limit = now - self.timeout
-        stale = [k for k, b in self._entries.items() if b.heard_at < limit]
-        for k in stale:
-            del self._entries[k]
+        if not self._oldest >= limit:
+            entries = self._entries
+            stale = [k for k, b in entries.items() if b.heard_at < limit]
+            for k in stale:
+                del entries[k]
+            self._oldest = min((b.heard_at for b in entries.values()), default=math.inf)
         return dict(self._entries)
 
     def forget(self, node_id: int) -> None:
