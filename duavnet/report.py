@@ -346,20 +346,21 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         rates = list(zip(table["x"], table["success_rate"], strict=True))
         beyond = [(x, r) for x, r in rates if (x > at if expect == "fails_above" else x < at)]
         inside = [(x, r) for x, r in rates if not (x > at if expect == "fails_above" else x < at)]
+        side = "above" if expect == "fails_above" else "below"
         fail_beyond = [x for x, r in beyond if r < FAIL_RATE]
         fail_inside = [x for x, r in inside if r < FAIL_RATE]
         desc = ", ".join(f"{_x(x, unit)}: {_pct(r)}" for x, r in rates)
         measured = f"success rate by {sweep['label']}: {desc}"
         if not beyond:
-            return "not measurable", f"{measured}; no point beyond {_x(at, unit)} was run."
+            return "not measurable", f"{measured}; no point {side} {_x(at, unit)} was run."
         if len(fail_beyond) == len(beyond) and not fail_inside:
-            return "appears", f"{measured}; every point beyond {_x(at, unit)} fails " \
+            return "appears", f"{measured}; every point {side} {_x(at, unit)} fails " \
                               f"(< {_pct(FAIL_RATE)}) and none of the others does."
         if fail_beyond or fail_inside:
             parts = []
             if len(fail_beyond) < len(beyond):
                 ok = [_x(x, unit) for x, r in beyond if r >= FAIL_RATE]
-                parts.append(f"beyond {_x(at, unit)} the mission still succeeds at "
+                parts.append(f"{side} {_x(at, unit)} the mission still succeeds at "
                              f"{', '.join(ok)}")
             if fail_inside:
                 parts.append(f"it also fails at {', '.join(_x(x, unit) for x in fail_inside)}")
@@ -842,10 +843,17 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     if "status" not in df:
         df = df.assign(status="ok")
     ok = df[df["status"] == "ok"]
-    runs_per_point = df.groupby("point").size() if len(df) else pd.Series(dtype=int)
+    # Sweeps use the first `runs` runs of every point, so all points weigh alike; the
+    # default point's section uses all its runs (`base_runs`).
+    bp = study.get("base_point")
+    per_point = int(study["runs"])
+    sdf = df[df["run_index"] < per_point]
+    runs_per_point = sdf.groupby("point").size() if len(sdf) else pd.Series(dtype=int)
     n_min = int(runs_per_point.min()) if len(runs_per_point) else 0
     n_max = int(runs_per_point.max()) if len(runs_per_point) else 0
     n_str = str(n_min) if n_min == n_max else f"{n_min}-{n_max}"
+    n_base = int((df["point"] == bp).sum()) if bp else 0
+    base_note = f" (default point: {n_base})" if bp and n_base > n_max else ""
     sessions = manifest.get("sessions", [])
     wall = sum(float(s.get("wall_s", 0)) for s in sessions)
     workers = sorted({s.get("scheduler") or f"{s.get('workers')} local workers"
@@ -855,7 +863,8 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     if study.get("description"):
         doc.p(study["description"])
     doc.items([
-        f"Runs per point: {n_str} (study definition: {study['runs']}); "
+        f"Runs per point: {n_str}{base_note} (study definition: {study['runs']}"
+        f"{', base point ' + str(study.get('base_runs')) if base_note else ''}); "
         f"{len(df)} runs stored over {len(study['points'])} points, "
         f"{int((df['status'] != 'ok').sum())} failed runs (raised an error).",
         f"Per-run time limit sim.max_time = {_x(study.get('max_time') or '-')} ticks: a run "
@@ -864,11 +873,13 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         "index]), independent of worker count and order.",
         f"Wall time of the study: {_f(wall, 1)} s over {len(sessions)} session(s) on "
         f"{', '.join(workers) or '-'} ({manifest.get('cpu_count')} CPUs, "
-        f"{manifest.get('platform', '')}); CPU time in runs {_f(df['wall_time_s'].sum(), 1)} s."
+        f"mean load {_f(_mean_load(sessions), 1)}, "
+        f"{manifest.get('platform', '')}); run wall times summed "
+        f"{_f(df['wall_time_s'].sum(), 1)} s."
         if "wall_time_s" in df else f"Wall time of the study: {_f(wall, 1)} s.",
         f"duavnet {manifest.get('duavnet_version', '?')}, commit "
         f"{manifest.get('git_commit') or 'unknown'}, base configuration hash {base_hash}; "
-        f"generated from {study.get('source', '')}.",
+        f"generated from {_rel(study.get('source', ''))}.",
         "Mission time statistics use the successful runs of a point; success rates use every "
         "run that completed. Every sentence below is generated from the numbers.",
     ])
@@ -881,7 +892,6 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     n_fig = 0
 
     # ---------------------------------------------------------------- default point
-    bp = study.get("base_point")
     if bp and len(df):
         rows = df[df["point"] == bp]
         st = point_stats(rows, kinds, causes)
@@ -915,8 +925,8 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     trends: list[tuple[str, str, str]] = []
     verdict_inputs: list[tuple[dict[str, Any], pd.DataFrame]] = []
     for sw in study["sweeps"]:
-        table = sweep_table(df, sw)
-        rows = sweep_rows(df, sw)
+        table = sweep_table(sdf, sw)
+        rows = sweep_rows(sdf, sw)
         summaries.append(table.assign(sweep=sw["name"]))
         unit = sw.get("unit", "")
         has = {k: f"{k}_mean" in table and table[f"{k}_mean"].notna().any()
@@ -1022,6 +1032,21 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     doc.blocks.append(("meta", {"figures": n_fig, "summaries": summaries, "trends": trends,
                                 "verdicts": verdicts}))
     return doc
+
+
+def _rel(path: str) -> str:
+    import os
+
+    try:
+        r = os.path.relpath(path)
+    except ValueError:
+        return path
+    return path if r.startswith("..") else r
+
+
+def _mean_load(sessions: Sequence[dict[str, Any]]) -> float:
+    loads = [s["load_avg"] for s in sessions if isinstance(s.get("load_avg"), (int, float))]
+    return float(np.mean(loads)) if loads else math.nan
 
 
 def _point(study: dict[str, Any], pid: str) -> dict[str, Any]:

@@ -38,8 +38,8 @@ from duavnet.errors import ConfigError, StudyError
 from duavnet.registry import suggest
 
 #: Keys allowed in a study file's ``[study]`` table.
-STUDY_KEYS = ("name", "description", "kind", "seed", "runs", "max_time", "fields",
-              "include_base", "note")
+STUDY_KEYS = ("name", "description", "kind", "seed", "runs", "base_runs", "max_time",
+              "fields", "include_base", "note")
 #: Keys allowed in one ``[[sweeps]]`` table.
 SWEEP_KEYS = ("name", "label", "unit", "key", "values", "points", "set", "baseline_x", "paper",
               "verdict", "log_x", "note")
@@ -112,6 +112,7 @@ class Study:
         source: Where the definition came from (file path).
         seed: Study seed; every run seed derives from it.
         runs: Runs per point.
+        base_runs: Runs of the base point (at least ``runs``), for its distribution.
         max_time: Per-run ``sim.max_time`` (tick), or None to keep the base value.
         fields: Record fields of interest (report tables).
         base: Base configuration data (nested, as in a config file).
@@ -134,6 +135,16 @@ class Study:
     points: tuple[Point, ...]
     sweeps: tuple[Sweep, ...]
     note: str = ""
+    base_runs: int = 0
+
+    def runs_of(self, point_id: str) -> int:
+        """Runs planned for a point: ``runs``, or ``max(runs, base_runs)`` for the base."""
+        return max(self.runs, self.base_runs) if point_id == self.base_point else self.runs
+
+    @property
+    def total_runs(self) -> int:
+        """Runs in the whole plan."""
+        return sum(self.runs_of(p.id) for p in self.points)
 
     def point(self, point_id: str) -> Point:
         """The point with this id."""
@@ -158,8 +169,10 @@ class Study:
     def tasks(self) -> Iterator[RunTask]:
         """Every (point, run) of the plan, run-major so partial studies stay balanced."""
         base_pairs = self.base_pairs()
-        for r in range(self.runs):
+        for r in range(max(self.runs, self.base_runs)):
             for p in self.points:
+                if r >= self.runs_of(p.id):
+                    continue
                 yield RunTask(self.name, p.id, p.index, p.label, r,
                               run_seed(self.seed, p.id, r), self.base,
                               tuple([*base_pairs, *p.overrides]))
@@ -172,6 +185,7 @@ class Study:
         return {
             "name": self.name, "description": self.description, "kind": self.kind,
             "source": self.source, "seed": self.seed, "runs": self.runs,
+            "base_runs": self.runs_of(self.base_point) if self.base_point else 0,
             "max_time": self.max_time, "fields": list(self.fields), "note": self.note,
             "base": self.base, "base_point": self.base_point,
             "base_config": base_cfg.to_dict(), "base_config_hash": base_cfg.config_hash(),
@@ -322,7 +336,8 @@ def _int(where: str, v: Any, lo: int) -> int:
 
 
 def parse_study(data: Mapping[str, Any], source: str = "<study>",
-                runs: int | None = None, max_time: float | None = None) -> Study:
+                runs: int | None = None, max_time: float | None = None,
+                base_runs: int | None = None) -> Study:
     """Validate a study definition and build its plan.
 
     Every point's configuration is built (and so validated) here, before any
@@ -333,6 +348,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         source: File name for messages.
         runs: Override of ``study.runs`` (``--runs``).
         max_time: Override of ``study.max_time`` (``--max-time``, tick).
+        base_runs: Override of ``study.base_runs`` (``--base-runs``).
 
     Returns:
         The study.
@@ -356,6 +372,8 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     seed = _int(f"{source} [study] seed", meta.get("seed", 0), 0)
     n_runs = _int("--runs" if runs is not None else f"{source} [study] runs",
                   runs if runs is not None else meta.get("runs", 10), 1)
+    n_base = _int("--base-runs" if base_runs is not None else f"{source} [study] base_runs",
+                  base_runs if base_runs is not None else meta.get("base_runs", 0), 0)
     mt = max_time if max_time is not None else meta.get("max_time")
     if mt is not None and (isinstance(mt, bool) or not isinstance(mt, (int, float))
                            or not math.isfinite(mt) or mt <= 0):
@@ -450,17 +468,19 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         seed=seed, runs=n_runs, max_time=None if mt is None else float(mt),
         fields=tuple(fields_), base=base, base_point=base_point,
         points=tuple(points.values()), sweeps=tuple(sweeps), note=str(meta.get("note", "")),
+        base_runs=n_base if base_point else 0,
     )
 
 
 def load_study(name_or_file: str, runs: int | None = None,
-               max_time: float | None = None) -> Study:
+               max_time: float | None = None, base_runs: int | None = None) -> Study:
     """Load and validate a study by shipped name or file path.
 
     Args:
         name_or_file: ``paper``, ``resilience``, ``ablation`` or a TOML path.
         runs: Override of the runs per point.
         max_time: Override of the per-run time limit (tick).
+        base_runs: Override of the runs of the base point.
 
     Returns:
         The study.
@@ -475,7 +495,8 @@ def load_study(name_or_file: str, runs: int | None = None,
         raise StudyError(f"cannot read study file {str(path)!r}: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"study file {str(path)!r} is not valid TOML: {e}") from None
-    return parse_study(data, source=str(path), runs=runs, max_time=max_time)
+    return parse_study(data, source=str(path), runs=runs, max_time=max_time,
+                       base_runs=base_runs)
 
 
 # --------------------------------------------------------------------------- one run
@@ -897,10 +918,13 @@ def run_study(
     prog = Progress(study.name, len(all_tasks), done_before, progress)
     t0 = time.monotonic()
     errors = 0
+    loads: list[float] = []
 
     def sink(row: dict[str, Any]) -> None:
         nonlocal errors
         write_row(runs_dir, row)
+        if hasattr(os, "getloadavg"):
+            loads.append(os.getloadavg()[0])
         errors += row.get("status") == "error"
         session["runs_done"] += 1
         session["errors"] = errors
@@ -920,6 +944,8 @@ def run_study(
     finally:
         prog.close()
         session["wall_s"] = round(time.monotonic() - t0, 3)
+        if loads:
+            session["load_avg"] = round(sum(loads) / len(loads), 2)
         session["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         session["complete"] = session["runs_done"] == len(todo)
         save_manifest()
@@ -954,12 +980,15 @@ def cmd_study(args: Any) -> int:
         for name, path in shipped_studies().items():
             print(f"{name:12s} {path}")
         return 0
-    study = load_study(args.study, runs=args.runs, max_time=args.max_time)
+    study = load_study(args.study, runs=args.runs, max_time=args.max_time,
+                       base_runs=args.base_runs)
     out = Path(args.out) if args.out else Path("results") / study.name
-    n_runs = len(study.points) * study.runs
+    n_runs = study.total_runs
+    extra = (f" (base point {study.runs_of(study.base_point)})"
+             if study.base_point and study.runs_of(study.base_point) > study.runs else "")
     if args.dry_run:
         print(f"study {study.name} ({study.kind}) from {study.source}: {len(study.points)} points "
-              f"x {study.runs} runs = {n_runs} runs, per-run max_time "
+              f"x {study.runs} runs{extra} = {n_runs} runs, per-run max_time "
               f"{study.max_time if study.max_time is not None else 'from base'}")
         for s in study.sweeps:
             xs = ", ".join(_label_value(x) for x in s.xs)
@@ -967,7 +996,8 @@ def cmd_study(args: Any) -> int:
         return 0
     where = args.scheduler or (f"{args.workers} local worker processes" if args.workers > 1
                                else "this process")
-    print(f"study {study.name}: {len(study.points)} points x {study.runs} runs = {n_runs} runs "
+    print(f"study {study.name}: {len(study.points)} points x {study.runs} runs{extra} = "
+          f"{n_runs} runs "
           f"on {where} -> {out}", file=sys.stderr)
     res = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
                     resume=args.resume, retry_failed=args.retry_failed,
@@ -1007,6 +1037,8 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--resume", action="store_true", help="continue a study, skip stored runs")
     p.add_argument("--retry-failed", action="store_true",
                    help="with --resume, run again the runs stored as failed")
+    p.add_argument("--base-runs", type=int, metavar="N",
+                   help="runs of the base (default) point, at least --runs (overrides the study)")
     p.add_argument("--max-time", type=float, metavar="TICKS",
                    help="per-run sim.max_time (overrides the study)")
     p.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")

@@ -71,7 +71,7 @@ def synth_results(tmp_path: Path, definition: dict | None = None) -> tuple[Path,
         cfg = study.config(p)
         n, eps = cfg.swarm.n_duavs, cfg.swarm.eps_d
         p_succ = 0.05 if eps > 60 else 0.9 - 2 * cfg.channel.loss_p
-        for r in range(study.runs):
+        for r in range(study.runs_of(p.id)):
             if r == 11 and p.index == 1:
                 row = {"point": p.id, "point_index": p.index, "point_label": p.label,
                        "run_index": r, "seed": r, "status": "error", "error": "Boom: x",
@@ -277,3 +277,19 @@ def test_resilience_report_has_verdicts_and_overview(tmp_path):
     figs = sorted((tmp_path / "rep" / "figures").glob("*.png"))
     assert "verdicts.png" in [f.name for f in figs] and len(figs) == paths["figures"]
     assert all(f.read_bytes()[:8] == PNG for f in figs)
+
+
+def test_base_runs_feed_the_default_point_not_the_sweeps(tmp_path):
+    d = json.loads(json.dumps(DEF))
+    d["study"]["base_runs"] = 20
+    out, raw = synth_results(tmp_path, d)
+    paths = write_report(out, tmp_path / "rep")
+    md = (tmp_path / "rep" / "report.md").read_text()
+    study = json.loads((out / MANIFEST).read_text())["study"]
+    bp = study["base_point"]
+    assert (raw["point"] == bp).sum() == 20
+    assert "Runs per point: 12 (default point: 20)" in md
+    n_ok = int(((raw["point"] == bp) & (raw["status"] == "ok")).sum())
+    assert f"(hash {bp}), {n_ok} runs" in md
+    csv = pd.read_csv(paths["csv"])
+    assert (csv.loc[csv["point"] == bp, "runs"] == 12).all()

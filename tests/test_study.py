@@ -99,6 +99,20 @@ def test_plan_shares_the_default_point_and_validates(tmp_path):
         assert st.config(p).sim.max_time == 40.0
 
 
+def test_base_runs_add_runs_to_the_default_point_only(tmp_path):
+    st = load_study(str(tiny_file(tmp_path, runs=2)), base_runs=5)
+    tasks = list(st.tasks())
+    assert len(tasks) == st.total_runs == 2 * 2 + 5
+    base = sorted(t.run_index for t in tasks if t.point == st.base_point)
+    assert base == [0, 1, 2, 3, 4]
+    assert all(t.run_index < 2 for t in tasks if t.point != st.base_point)
+    # the first runs of the base point keep their seeds
+    plain = {(t.point, t.run_index): t.seed for t in load_study(str(tiny_file(tmp_path, runs=2)))
+             .tasks()}
+    assert all(plain[(t.point, t.run_index)] == t.seed for t in tasks if t.run_index < 2)
+    assert load_study(str(tiny_file(tmp_path, runs=6)), base_runs=5).total_runs == 3 * 6
+
+
 @pytest.mark.parametrize("text, needle", [
     ('[study]\nrnus = 3\n', "did you mean 'runs'"),
     ('[[sweeps]]\nkey = "channel.rnage"\nvalues = [1]\n', "did you mean 'channel.range'"),
