@@ -922,7 +922,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
 
     # ---------------------------------------------------------------- sweeps
     verdicts: list[tuple[str, str, str]] = []
-    trends: list[tuple[str, str, str]] = []
+    trends: list[tuple[str, str, str, str]] = []
     verdict_inputs: list[tuple[dict[str, Any], pd.DataFrame]] = []
     for sw in study["sweeps"]:
         table = sweep_table(sdf, sw)
@@ -972,7 +972,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
                     f"Measured: " + " ".join(f"({i + 1}) {s}" for i, (_, s) in enumerate(results))
                     + f" Verdict: the stated trend {overall}.")
             doc.p(text)
-            trends.append((sw["label"], overall, text))
+            trends.append((sw["label"], overall, text, paper["claim"]))
         if sw.get("verdict"):
             status, text = resilience_verdict(sw, table)
             doc.p(text)
@@ -985,6 +985,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     if trends:
         doc.h(2, "Paper trends: summary")
         doc.table(pd.DataFrame({"sweep": [t[0] for t in trends],
+                                "paper's claim (paraphrase)": [t[3] for t in trends],
                                 "stated trend": [t[1] for t in trends]}))
     if verdicts:
         doc.h(2, "Resilience verdicts: summary")
