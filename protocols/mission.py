@@ -125,6 +125,7 @@ class PaperMission(MissionBehaviour):
         self._rot_time = -math.inf
         self._rot_parent: int | None = None
         self._rot: dict[str, Any] | None = None
+        self._role = protocol.role
 
     # ------------------------------------------------------------------ helpers
     def max_branch(self) -> int:
@@ -163,7 +164,7 @@ class PaperMission(MissionBehaviour):
     # ------------------------------------------------------------------ forces
     def force(self, now: float) -> np.ndarray:
         """Weighted force of this dUAV for the next step, by role (u/tick)."""
-        role = self.protocol.role
+        role = self._sync_role()
         if role == "CH":
             return self._ch_force(now)
         self._forget_ch_state(now)
@@ -172,6 +173,20 @@ class PaperMission(MissionBehaviour):
         self.phase = CLUSTER
         self.target = None
         return self._flock()
+
+    def _sync_role(self) -> str:
+        """The current role; a changed role starts from scratch.
+
+        A former CH's own phase decision or a former member's formation data
+        say nothing about the new position, so phase and target are reset.
+        """
+        role = self.protocol.role
+        if role != self._role:
+            self._role = role
+            self.phase = CLUSTER
+            self.target = None
+            self._rot_time = -math.inf
+        return role
 
     def _forget_ch_state(self, now: float) -> None:
         """Leave the CH role: drop the decision state (counts stay)."""
@@ -319,7 +334,7 @@ class PaperMission(MissionBehaviour):
         if msg.kind != "ROTATION":
             return
         proto = self.protocol
-        if proto.role != "DUAV" or msg.src != proto.parent:
+        if self._sync_role() != "DUAV" or msg.src != proto.parent:
             return  # stale: not (or no longer) on this chain
         d = msg.data
         self._rot = d

@@ -264,6 +264,21 @@ def test_escort_force_steers_behind_the_muav(detour):
     assert ch.escort_goal(side, m) == pytest.approx(goal)
 
 
+def test_role_change_resets_phase_and_target():
+    sim, protos = _sim()
+    _chain(protos, 0, [1, 2, 3])
+    _place(sim, 0, [250.0, 200.0, 250.0])
+    _set_muav(sim, [250.0, 250.0, 250.0])
+    ch = sim.nodes[0].mission
+    ch.force(1.0)
+    assert ch.phase == ESCORT
+    # the CH merges into another cluster and becomes a member of node 3's chain
+    protos[0].role, protos[0].parent, protos[0].branches, protos[0].w_b = "DUAV", 3, {}, 4
+    ch.force(2.0)
+    assert ch.phase == CLUSTER and ch.target is None and ch.escort_dir is None
+    assert ch.chase_to_escort == 1  # counts are kept
+
+
 def test_ch_without_branches_only_chases():
     sim, protos = _sim()
     protos[0].role, protos[0].cluster = "CH", 0
