@@ -10,6 +10,7 @@ and KHOPCA's weights against its fixed point on the true graph.
 from __future__ import annotations
 
 import networkx as nx
+import pytest
 from cluster_helpers import StaticRun, khopca_expected, static_config
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -49,6 +50,7 @@ def _run(sc):
     return cfg, run
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_invariants_hold_at_quiescence(sc):
@@ -72,6 +74,7 @@ def test_invariants_hold_at_quiescence(sc):
         assert g.number_of_nodes() == 0
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_cliques_end_in_one_cluster_after_faults(sc):
