@@ -490,9 +490,12 @@ def load_study(name_or_file: str, runs: int | None = None,
     """
     path = resolve_study(name_or_file)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as e:
         raise StudyError(f"cannot read study file {str(path)!r}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise StudyError(f"study file {str(path)!r} is not UTF-8 text (byte offset "
+                         f"{e.start})") from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"study file {str(path)!r} is not valid TOML: {e}") from None
     return parse_study(data, source=str(path), runs=runs, max_time=max_time,

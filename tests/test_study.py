@@ -148,6 +148,9 @@ def test_missing_study_file_and_bad_toml(tmp_path, capsys):
     f.write_text("[study\n")
     assert main(["study", str(f)]) == 2
     assert "not valid TOML" in capsys.readouterr().err
+    f.write_bytes(b"[study]\nname = '\xff'\n")
+    assert main(["study", str(f)]) == 2
+    assert "not UTF-8" in capsys.readouterr().err
 
 
 def test_shipped_definitions():
