@@ -544,10 +544,14 @@ def load_config(
     if path is not None:
         p = Path(path)
         try:
-            text = p.read_text()
+            text = p.read_text(encoding="utf-8-sig")
         except OSError as e:
             raise ConfigError("--config", str(path), "a readable TOML file",
                               e.strerror or "") from None
+        except UnicodeDecodeError as e:
+            raise ConfigError("--config", str(path), "a UTF-8 encoded TOML file",
+                              f"byte {e.object[e.start]:#04x} at offset {e.start} "
+                              "is not UTF-8") from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:

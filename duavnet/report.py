@@ -489,6 +489,10 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame) -> tuple[str,
         text += f" Mean time to restore balance (ticks): {rs}."
     else:
         text += " Time to restore balance is not in the records of this version."
+    if "clusterless_mean" in table and table["clusterless_mean"].notna().any():
+        c0, c1 = table["clusterless_mean"].iloc[0], table["clusterless_mean"].iloc[-1]
+        text += (f" Clusterless dUAVs at the end: {_f(c0, 1)} at the baseline, {_f(c1, 1)} at "
+                 f"{_x(table['x'].iloc[-1], unit)}.")
     if "messages_per_duav" in table:
         m0, m1 = table["messages_per_duav"].iloc[0], table["messages_per_duav"].iloc[-1]
         if m0:
@@ -763,7 +767,8 @@ class Doc:
                 body.append(f'<figure><img alt="{e(cap)}" src="data:image/png;base64,{data}">'
                             f"<figcaption>{e(cap)}</figcaption></figure>")
         css = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;"
-               "line-height:1.45}table{border-collapse:collapse;margin:1em 0;font-size:0.85em}"
+               "line-height:1.45}table{border-collapse:collapse;margin:1em 0;font-size:0.85em;"
+               "display:block;overflow-x:auto;max-width:100%}"
                "td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}"
                "th{background:#eee}img{max-width:100%}figcaption{font-size:0.85em;color:#444}"
                "figure{margin:1em 0}")

@@ -1030,7 +1030,7 @@ def add_commands(sub: Any) -> None:
     """Add ``study`` and ``report`` to the ``duavnet`` subcommand parsers."""
     p = sub.add_parser("study", help="run a parameter study (sweeps x runs) and store results")
     p.add_argument("study", nargs="?", metavar="NAME_OR_FILE",
-                   help="shipped study name (paper, resilience, ablation) or a TOML file")
+                   help="shipped study name (see --list) or a TOML file")
     p.add_argument("--runs", type=int, metavar="N", help="runs per point (overrides the study)")
     p.add_argument("--workers", type=int, metavar="N", default=_default_workers(),
                    help="local worker processes (default: CPU count; 1 = in this process)")
