@@ -43,7 +43,8 @@ def test_public_keys_exist(key):
 
 def test_overrides_are_typed():
     cfg = load_config(overrides=["swarm.n_duavs=7", "channel.loss=bernoulli",
-                                 "channel.loss_p=0.25", "zone.size=300", "protocol.rebalance=false"])
+                                 "channel.loss_p=0.25", "zone.size=300",
+                                 "protocol.rebalance=false"])
     assert cfg.swarm.n_duavs == 7
     assert cfg.channel.loss == "bernoulli"
     assert cfg.channel.loss_p == 0.25
