@@ -397,22 +397,37 @@ def _validate_names(cfg: Config) -> None:
     LOSS_MODELS.get(cfg.channel.loss)
 
 
+_NO_VALUE = object()
+
+
 def all_keys() -> list[str]:
     """Every public dotted configuration key."""
     return [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls)]
 
 
-def _split_key(key: str) -> tuple[str, str]:
+def _split_key(key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
+    """Split a dotted key; an unknown one raises with the value it was given."""
+    shown = key if value is _NO_VALUE else _UnknownKey(key, value)
     if "." not in key:
-        raise UnknownNameError(key, key, "a dotted key section.name", suggest(key, all_keys()))
+        raise UnknownNameError(key, shown, "a dotted key section.name", suggest(key, all_keys()))
     section, name = key.split(".", 1)
     if section not in SECTIONS:
-        raise UnknownNameError(key, key, f"a key in one of {sorted(SECTIONS)}",
+        raise UnknownNameError(key, shown, f"a key in one of {sorted(SECTIONS)}",
                                suggest(key, all_keys()))
     names = [f.name for f in fields(SECTIONS[section])]
     if name not in names:
-        raise UnknownNameError(key, key, f"a key of [{section}]", suggest(key, all_keys()))
+        raise UnknownNameError(key, shown, f"a key of [{section}]", suggest(key, all_keys()))
     return section, name
+
+
+class _UnknownKey:
+    """How an unknown key and its value show in an error: ``unknown key (= 3)``."""
+
+    def __init__(self, key: str, value: Any) -> None:
+        self.key, self.value = key, value
+
+    def __repr__(self) -> str:
+        return f"unknown key ({self.key} = {self.value!r})"
 
 
 def _coerce(key: str, value: Any, default: Any) -> Any:
@@ -506,14 +521,14 @@ def build_config(
         if key == "faults":
             raw_faults = value
             continue
-        section, name = _split_key(key)
+        section, name = _split_key(key, value)
         values[section][name] = value
     sections: dict[str, Any] = {}
     for section, cls in SECTIONS.items():
         defaults = cls()
         kwargs: dict[str, Any] = {}
         for name, value in values[section].items():
-            _split_key(f"{section}.{name}")
+            _split_key(f"{section}.{name}", value)
             kwargs[name] = _coerce(f"{section}.{name}", value, getattr(defaults, name))
         sections[section] = cls(**kwargs)
     if not isinstance(raw_faults, (list, tuple)):
