@@ -176,8 +176,7 @@ def test_shipped_definitions():
 def test_shipped_ablation():
     from duavnet.protocols import PROTOCOLS
 
-    if "khopca" not in PROTOCOLS:
-        pytest.skip("protocol 'khopca' not registered yet (clustering work in progress)")
+    assert "khopca" in PROTOCOLS
     st = load_study("ablation")
     assert [s.key for s in st.sweeps] == ["protocol.name", "protocol.rebalance",
                                           "mission.prediction"]
