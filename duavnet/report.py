@@ -246,6 +246,8 @@ def point_stats(rows: pd.DataFrame, kinds: Sequence[str] = (),
         nd = ok["n_duavs"].astype(float)
         if "messages" in ok:
             out["messages_per_duav"] = float((ok["messages"] / nd).mean())
+        if "messages_delivered" in ok:
+            out["delivered_per_duav"] = float((ok["messages_delivered"] / nd).mean())
         for kind in kinds:
             out[f"sent_{kind}_per_duav"] = float((ok[f"sent_{kind}"].fillna(0) / nd).mean())
         for cause in causes:
@@ -499,7 +501,34 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame) -> tuple[str,
             text += (f" Messages sent per dUAV: {_f(m0, 0)} at the baseline, {_f(m1, 0)} at "
                      f"{_x(table['x'].iloc[-1], unit)} ({'+' if m1 >= m0 else ''}"
                      f"{_f(100 * (m1 / m0 - 1), 0)} %).")
+    text += _no_network_sentence(table, unit)
     return status, text
+
+
+def _no_network_sentence(table: pd.DataFrame, unit: str) -> str:
+    """A control point where no message was delivered at all, and what it shows.
+
+    Where the runs of a point delivered nothing (``messages_delivered == 0``),
+    whatever succeeded there did not need the network; if that success rate
+    is as high as the baseline's, success alone cannot test the claim.
+    """
+    if "delivered_per_duav" not in table or len(table) < 2:
+        return ""
+    dead = table[(table["delivered_per_duav"] == 0) & (table["runs"] > 0)]
+    if dead.empty:
+        return ""
+    r = dead.iloc[0]
+    bs = float(table["success_rate"].iloc[0])
+    text = (f" At {_x(r['x'], unit)} no message was delivered in any run, and the success rate "
+            f"was {_pct(r['success_rate'])}")
+    if r["success_rate"] >= bs - VERDICT_SUCCESS_POINTS / 100:
+        text += (" - within the rule's margin of the baseline: in this model the mission "
+                 "succeeds without the network (the mUAV position comes from the out-of-band "
+                 "monitoring feed), so the success rate alone does not test the claim; the "
+                 "network shows in the clustering figures (clusterless dUAVs, restore time).")
+    else:
+        text += f", against {_pct(bs)} at the baseline: the mission needs the network."
+    return text
 
 
 def ablation_sentences(sweep: dict[str, Any], table: pd.DataFrame,

@@ -237,6 +237,18 @@ def test_resilience_verdict_rule():
     assert status == "breaks" and "breaks at 0.2" in text and "+50 %" in text
     t3 = t.assign(success_rate=[1.0, 1.0, 0.95, 0.9], mt_mean=[400.0, 410.0, 420.0, 590.0])
     assert resilience_verdict(sweep, t3)[0] == "holds"
+    assert "no message was delivered" not in resilience_verdict(sweep, t3)[1]
+
+
+def test_resilience_verdict_names_a_point_without_any_delivery():
+    sweep = {"name": "b", "label": "loss", "unit": "", "xs": [0, 0.5, 1.0]}
+    t = pd.DataFrame({"x": [0.0, 0.5, 1.0], "runs": 20, "success_rate": [1.0, 1.0, 0.95],
+                      "mt_mean": [400.0, 420.0, 430.0],
+                      "delivered_per_duav": [900.0, 300.0, 0.0]})
+    text = resilience_verdict(sweep, t)[1]
+    assert "At 1 no message was delivered" in text and "succeeds without the network" in text
+    text = resilience_verdict(sweep, t.assign(success_rate=[1.0, 1.0, 0.2]))[1]
+    assert "the mission needs the network" in text and "without the network" not in text
 
 
 def test_anderson_darling_against_scipy():
