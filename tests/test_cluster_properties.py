@@ -51,7 +51,7 @@ def _run(sc):
 
 
 @pytest.mark.slow
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_invariants_hold_at_quiescence(sc):
     cfg, run = _run(sc)
@@ -75,7 +75,7 @@ def test_invariants_hold_at_quiescence(sc):
 
 
 @pytest.mark.slow
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_cliques_end_in_one_cluster_after_faults(sc):
     """In a clique (everyone in range) every survivor ends in one single balanced cluster."""
