@@ -27,10 +27,14 @@ class RangeModel(ABC):
     Attributes:
         max_range: Beyond this distance (u) nothing is ever received; the
             network uses it to find candidate receivers.
+        deterministic: True if :meth:`received` depends on ``d`` only (no
+            random draw); the network may then reuse its answers while the
+            positions do not change.
     """
 
     name: ClassVar[str] = ""
     max_range: float
+    deterministic: bool = False
 
     def __init__(self, cfg: ChannelConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
@@ -39,6 +43,10 @@ class RangeModel(ABC):
     @abstractmethod
     def received(self, d: np.ndarray) -> np.ndarray:
         """Boolean mask: which receivers at distances ``d`` (u) hear the message."""
+
+    def received_one(self, d: float) -> bool:
+        """Whether one receiver at distance ``d`` (u) hears the message (as :meth:`received`)."""
+        return bool(self.received(np.array([d]))[0])
 
 
 class LatencyModel(ABC):
@@ -62,9 +70,15 @@ class LatencyModel(ABC):
 
 
 class LossModel(ABC):
-    """Random message loss per directed link."""
+    """Random message loss per directed link.
+
+    Attributes:
+        never: True if :meth:`lost` always answers all-False without a random
+            draw; the network then does not ask.
+    """
 
     name: ClassVar[str] = ""
+    never: bool = False
 
     def __init__(self, cfg: ChannelConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg

@@ -13,6 +13,7 @@ class NoLoss(LossModel):
     """A reliable channel (the paper's assumption)."""
 
     name = "none"
+    never = True
 
     def lost(self, src: int, dst: np.ndarray, t: float) -> np.ndarray:
         """Nothing is lost."""
@@ -24,6 +25,10 @@ class BernoulliLoss(LossModel):
     """Each message on each link is lost independently with ``channel.loss_p``."""
 
     name = "bernoulli"
+
+    def __init__(self, cfg, rng) -> None:  # noqa: D417
+        super().__init__(cfg, rng)
+        self.never = cfg.loss_p <= 0.0
 
     def lost(self, src: int, dst: np.ndarray, t: float) -> np.ndarray:
         """Independent Bernoulli(p) draws, one per receiver."""

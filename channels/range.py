@@ -14,6 +14,7 @@ class UnitDisk(RangeModel):
     """Unit disk: received iff ``d <= channel.range``."""
 
     name = "unit_disk"
+    deterministic = True
 
     def __init__(self, cfg, rng) -> None:  # noqa: D417
         super().__init__(cfg, rng)
@@ -22,6 +23,10 @@ class UnitDisk(RangeModel):
     def received(self, d: np.ndarray) -> np.ndarray:
         """Mask ``d <= range``."""
         return np.asarray(d) <= self.max_range
+
+    def received_one(self, d: float) -> bool:
+        """``d <= range``."""
+        return d <= float(self.max_range)
 
 
 #: Reception probability at ``max_range`` of :class:`LogDistance`.
@@ -59,6 +64,7 @@ class LogDistance(RangeModel):
             self.max_range = self.r50 * 10.0 ** (z * self.sigma / (10.0 * self.n))
         else:
             self.max_range = self.r50
+        self.deterministic = self.sigma <= 0
 
     def probability(self, d: np.ndarray) -> np.ndarray:
         """Reception probability at distances ``d`` (u); 0 beyond ``max_range``."""

@@ -81,6 +81,9 @@ class Kinematics:
         self._ball_calls: dict[tuple[float, int | None], int] = {}
         self._dense_cache: dict[tuple[float, int | None], tuple[list[int], np.ndarray,
                                                                 np.ndarray, np.ndarray]] = {}
+        # (radius, limit) -> (dense matrix, alive bytes, id list of every row)
+        self._id_rows: dict[tuple[float, int | None], tuple[np.ndarray, bytes,
+                                                            list[list[int]]]] = {}
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -285,6 +288,35 @@ class Kinematics:
         diff = self.pos[idx] - self.pos[i]
         # == np.linalg.norm(diff, axis=1), without its per-call overhead
         return idx, np.sqrt(np.add.reduce(diff * diff, axis=1))
+
+    def within_ids(self, i: int, r: float, limit: int | None = None) -> list[int]:
+        """The indices of :meth:`within` as a list, cheaper for small swarms.
+
+        For ``M <= DENSE_LIMIT`` every row of the dense distance matrix is
+        turned into an id list once per matrix (positions) and per liveness
+        pattern; each call then only looks its row up.
+        """
+        if self.m > DENSE_LIMIT or not 0 <= i < self.m:
+            return self.within(i, r, limit)[0].tolist()
+        dm = self._dense_d()
+        alive_key = self.alive.tobytes()
+        key = (r, limit)
+        ent = self._id_rows.get(key)
+        if ent is None or ent[0] is not dm or ent[1] != alive_key:
+            m = self.m
+            mask = dm <= r
+            mask[np.arange(m), np.arange(m)] = False
+            if limit is not None:
+                mask &= np.arange(m) < limit
+            mask &= self.alive[None, :]
+            rows, ids = np.nonzero(mask)
+            starts = np.zeros(m + 1, dtype=np.int64)
+            np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+            ids_l = ids.tolist()
+            st = starts.tolist()
+            ent = (dm, alive_key, [ids_l[st[k]:st[k + 1]] for k in range(m)])
+            self._id_rows[key] = ent
+        return ent[2][i]
 
     def distance(self, i: int, j: int) -> float:
         """Current distance between UAVs ``i`` and ``j`` (u)."""

@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import simpy
 
-from duavnet.messages import BROADCAST, Message, size_of
+from duavnet.kinematics import DENSE_LIMIT
+from duavnet.messages import BROADCAST, DEFAULT_SIZE, MESSAGE_SIZES, Beacon, Message
 
 if TYPE_CHECKING:
     from duavnet.channels.base import Channel
@@ -87,67 +88,144 @@ class Network:
         self.n = n_nodes
         self.blocker = blocker or Blocker()
         self.handlers: list[Callable[[Message], None] | None] = [None] * n_nodes
+        self.beacon_handlers: list[Callable[[Beacon], None] | None] = [None] * n_nodes
         self.counters = NetworkCounters()
         self.alive = kin.alive  # shared view: index < n_nodes are dUAVs
+        later = getattr(env, "call_later", None)
+        if later is None:  # a plain simpy.Environment
+            def later(delay: float, fn: Callable[[Any], None]) -> None:
+                env.timeout(delay).callbacks.append(fn)
+        self._later = later
+        self._const_delay: float | None = None
+        # per-position cache of the delivery-time distances (small swarms only)
+        self._dist_key: bytes | None = None
+        self._dist: np.ndarray | None = None
+        self._reach: list[list[bool]] | None = None
 
-    def attach(self, node_id: int, handler: Callable[[Message], None]) -> None:
-        """Register the receive callback of a node."""
+    @property
+    def blocker(self) -> Blocker:
+        """The fault schedule hook (settable)."""
+        return self._blocker
+
+    @blocker.setter
+    def blocker(self, value: Blocker) -> None:
+        self._blocker = value
+        self._unblocked = type(value) is Blocker  # the base class never blocks
+
+    def attach(self, node_id: int, handler: Callable[[Message], None],
+               beacon: Callable[[Beacon], None] | None = None) -> None:
+        """Register the receive callback of a node.
+
+        Args:
+            node_id: The node.
+            handler: Called with every message the node receives.
+            beacon: Optional fast path for BEACONs: called with the
+                :class:`~duavnet.messages.Beacon` record (payload and reception
+                time) instead of ``handler``; it must do what ``handler`` would.
+        """
         self.handlers[node_id] = handler
+        self.beacon_handlers[node_id] = beacon
 
     # ------------------------------------------------------------------ sending
+    def _constant_delay(self, dist: np.ndarray) -> float:
+        """The delay of a constant latency model (asked once, it never changes)."""
+        delay = self._const_delay
+        if delay is None:
+            delay = self._const_delay = float(self.channel.latency.delay(dist[:1])[0])
+        return delay
+
     def unicast(self, src: int, dst: int, kind: str, data: dict[str, Any]) -> None:
         """Send ``kind`` from ``src`` to ``dst``; delivered after the latency, or dropped."""
         if not self.alive[src]:
             return
         now = self.env.now
-        msg = Message(kind, src, dst, data, now, size_of(kind))
+        msg = Message(kind, src, dst, data, now, MESSAGE_SIZES.get(kind, DEFAULT_SIZE))
         c = self.counters
         c.sent[kind] += 1
         c.bytes_sent[kind] += msg.size
-        d = np.array([self.kin.distance(src, dst)])
-        lost = bool(self.channel.loss.lost(src, np.array([dst]), now)[0])
-        delay = float(self.channel.latency.delay(d)[0])
-        ev = self.env.timeout(delay)
-        ev.callbacks.append(lambda _e: self._deliver(msg, dst, lost))
+        channel = self.channel
+        loss = channel.loss
+        lost = False if loss.never else bool(loss.lost(src, np.array([dst]), now)[0])
+        lat = channel.latency
+        if lat.constant and self._const_delay is not None:
+            delay = self._const_delay
+        else:
+            d = np.array([self.kin.distance(src, dst)])
+            delay = self._constant_delay(d) if lat.constant else float(lat.delay(d)[0])
+        self._later(delay, lambda _e: self._deliver(msg, dst, lost))
 
     def broadcast(self, src: int, kind: str, data: dict[str, Any]) -> None:
         """Send ``kind`` from ``src`` to every node within range."""
         if not self.alive[src]:
             return
         now = self.env.now
-        msg = Message(kind, src, BROADCAST, data, now, size_of(kind))
+        msg = Message(kind, src, BROADCAST, data, now, MESSAGE_SIZES.get(kind, DEFAULT_SIZE))
         c = self.counters
         c.sent[kind] += 1
         c.bytes_sent[kind] += msg.size
-        idx, dist = self.kin.within(src, self.channel.range.max_range, limit=self.n)
+        channel = self.channel
+        lat = channel.latency
+        loss = channel.loss
+        if lat.constant and loss.never and self._const_delay is not None:
+            ids = self.kin.within_ids(src, channel.range.max_range, limit=self.n)
+            if ids:
+                self._later(self._const_delay,
+                            lambda _e: self._deliver_many(msg, None, ids, None))
+            return
+        idx, dist = self.kin.within(src, channel.range.max_range, limit=self.n)
         if len(idx) == 0:
             return
-        lost = self.channel.loss.lost(src, idx, now)
-        lat = self.channel.latency
+        lost = None if loss.never else loss.lost(src, idx, now)
         if lat.constant:
-            delay = float(lat.delay(dist[:1])[0])
-            ev = self.env.timeout(delay)
-            ev.callbacks.append(lambda _e: self._deliver_many(msg, idx, lost))
+            ids = idx.tolist()
+            self._later(self._constant_delay(dist),
+                        lambda _e: self._deliver_many(msg, idx, ids, lost))
         else:
+            if lost is None:
+                lost = np.zeros(len(idx), dtype=bool)
             delays = lat.delay(dist)
-            for k in range(len(idx)):
-                dst = int(idx[k])
-                lk = bool(lost[k])
-                ev = self.env.timeout(float(delays[k]))
-                ev.callbacks.append(lambda _e, dst=dst, lk=lk: self._deliver(msg, dst, lk))
+            for dst, lk, delay in zip(idx.tolist(), lost.tolist(), delays.tolist(), strict=True):
+                self._later(delay, lambda _e, dst=dst, lk=lk: self._deliver(msg, dst, lk))
 
     # ------------------------------------------------------------------ delivery
+    def _distance_rows(self) -> tuple[np.ndarray, list[list[bool]] | None] | None:
+        """Delivery-time distances between all UAVs, and who reaches whom, or None.
+
+        Only for small swarms (:data:`~duavnet.kinematics.DENSE_LIMIT`). Entry
+        ``[s, j]`` is ``sqrt(sum((pos[j] - pos[s])**2))`` summed in axis order,
+        the same float as a per-message computation; the reach rows are
+        ``range.received`` of them when the range model is deterministic (else
+        None). Recomputed whenever the positions changed.
+        """
+        pos = self.kin.pos
+        if len(pos) > DENSE_LIMIT:
+            return None
+        key = pos.tobytes()
+        if key != self._dist_key:
+            diff = pos[None, :, :] - pos[:, None, :]
+            diff *= diff
+            dist = np.add.reduce(diff, axis=2)
+            np.sqrt(dist, out=dist)
+            self._dist = dist
+            rng_model = self.channel.range
+            self._reach = (rng_model.received(dist).tolist()
+                           if getattr(rng_model, "deterministic", False) else None)
+            self._dist_key = key
+        return self._dist, self._reach
+
     def _cause(self, msg: Message, dst: int, lost: bool) -> str | None:
         if not self.alive[dst]:
             return "dead"
         pos = self.kin.pos
-        block = self.blocker.blocked(msg.src, dst, self.env.now, pos[msg.src], pos[dst])
-        if block is not None:
-            return block
-        diff = pos[dst] - pos[msg.src]
+        src = msg.src
+        if not self._unblocked:
+            block = self.blocker.blocked(src, dst, self.env.now, pos[src], pos[dst])
+            if block is not None:
+                return block
+        diff = pos[dst] - pos[src]
         # == np.linalg.norm(diff) bit for bit (sqrt(diff.dot(diff)) for a 1-D vector)
-        d = np.array([math.sqrt(float(diff.dot(diff)))])
-        if not self.channel.range.received(d)[0]:
+        d = math.sqrt(float(diff.dot(diff)))
+        if not self.channel.range.received_one(d):
             return "out_of_range"
         if lost:
             return "lost"
@@ -163,47 +241,84 @@ class Network:
         if handler is not None:
             handler(msg)
 
-    def _deliver_many(self, msg: Message, idx: np.ndarray, lost: np.ndarray) -> None:
-        pos = self.kin.pos
-        alive = self.alive[idx]
-        # d == np.linalg.norm(pos[idx] - pos[src], axis=1) bit for bit, in fewer temporaries
-        diff = pos.take(idx, axis=0)
-        diff -= pos[msg.src]
-        diff *= diff
-        d = np.add.reduce(diff, axis=1)
-        np.sqrt(d, out=d)
-        in_range = self.channel.range.received(d)
-        if type(self.blocker) is not Blocker:
-            self._deliver_many_blocked(msg, idx, lost, alive, in_range)
-            return
-        # No blocker: the outcome of every receiver is known before any handler
-        # runs, so classify them with array operations and loop only over the
-        # drops (counted in receiver order, as a per-receiver loop would) and
-        # over the handlers of the receivers that get the message.
-        ok = alive & in_range
-        ok &= ~np.asarray(lost, dtype=bool)
-        c = self.counters
-        kind = msg.kind
-        ok_list = ok.tolist()
-        n_ok = ok_list.count(True)
-        if n_ok < len(ok_list):
-            alive_l = alive.tolist()
+    def _deliver_many(self, msg: Message, idx: np.ndarray | None, ids: list[int],
+                      lost: np.ndarray | None) -> None:
+        src = msg.src
+        rows = self._distance_rows()
+        reach = None if rows is None else rows[1]
+        if reach is None or not self._unblocked:
+            if idx is None:
+                idx = np.array(ids, dtype=np.int64)
+            if rows is None:
+                pos = self.kin.pos
+                # d == np.linalg.norm(pos[idx] - pos[src], axis=1) bit for bit, in fewer temporaries
+                diff = pos.take(idx, axis=0)
+                diff -= pos[src]
+                diff *= diff
+                d = np.add.reduce(diff, axis=1)
+                np.sqrt(d, out=d)
+            else:
+                d = rows[0][src].take(idx)
+            if reach is None:
+                in_range = self.channel.range.received(d)
+            else:
+                row = reach[src]
+                in_range = np.array([row[j] for j in ids], dtype=bool)
+            if not self._unblocked:
+                if lost is None:
+                    lost = np.zeros(len(idx), dtype=bool)
+                self._deliver_many_blocked(msg, idx, lost, self.alive[idx], in_range)
+                return
             range_l = in_range.tolist()
-            dropped = c.dropped
-            for k, good in enumerate(ok_list):
-                if good:
-                    continue
-                if not alive_l[k]:
-                    dropped[(kind, "dead")] += 1
-                elif not range_l[k]:
-                    dropped[(kind, "out_of_range")] += 1
+        else:
+            range_l = None
+        # No blocker: the outcome of every receiver is known before any handler
+        # runs, so classify them first, counting the drops in receiver order,
+        # then run the handlers of the receivers that get the message.
+        kind = msg.kind
+        alive_l = self.alive.tolist()
+        if range_l is None and lost is None:
+            row = reach[src]
+            ok = [j for j in ids if alive_l[j] and row[j]]
+        else:
+            ok = None
+        if ok is None or len(ok) < len(ids):
+            lost_l = None if lost is None else lost.tolist()
+            ok = []
+            dropped = self.counters.dropped
+            row = reach[src] if reach is not None else None
+            for k, dst in enumerate(ids):
+                if not alive_l[dst]:
+                    cause = "dead"
+                elif not (row[dst] if row is not None else range_l[k]):
+                    cause = "out_of_range"
+                elif lost_l is not None and lost_l[k]:
+                    cause = "lost"
                 else:
-                    dropped[(kind, "lost")] += 1
-        if n_ok == 0:
+                    ok.append(dst)
+                    continue
+                dropped[(kind, cause)] += 1
+        if not ok:
             return
-        c.delivered[kind] += n_ok
+        self.counters.delivered[kind] += len(ok)
         handlers = self.handlers
-        for dst in (idx[ok] if n_ok < len(ok_list) else idx).tolist():
+        if kind == "BEACON":
+            beacon_handlers = self.beacon_handlers
+            beacon = None
+            for dst in ok:
+                bh = beacon_handlers[dst]
+                if bh is not None:
+                    if beacon is None:
+                        d = msg.data
+                        beacon = Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"],
+                                        d["w_b"], d["accept"], self.env.now)
+                    bh(beacon)
+                else:
+                    handler = handlers[dst]
+                    if handler is not None:
+                        handler(msg)
+            return
+        for dst in ok:
             handler = handlers[dst]
             if handler is not None:
                 handler(msg)

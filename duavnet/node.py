@@ -43,7 +43,8 @@ class Node:
         self.mission: MissionBehaviour = MISSIONS.get("paper")(self, self.protocol)
         self._proto_kinds = self.protocol.kinds
         self._mission_kinds = self.mission.kinds
-        sim.network.attach(node_id, self.receive)
+        # BEACONs go straight to the table while alive (kill() detaches it)
+        sim.network.attach(node_id, self.receive, beacon=self.table.heard)
 
     # ------------------------------------------------------------------ NodeAPI
     @property
@@ -93,6 +94,50 @@ class Node:
         elif kind in self._mission_kinds:
             self.mission.on_message(msg)
 
+    def start(self) -> None:
+        """Start the beacon loop and the mission's loop, as two SimPy processes would be.
+
+        Each loop is a chain of plain timed callbacks (no generator process):
+        the start callbacks run at the current time with process-start
+        priority, so the loops draw their random phases and schedule their
+        events in the same order as ``env.process(beacon_process())`` followed
+        by ``env.process(mission.process())``.
+        """
+        env = self.env
+        call_soon = getattr(env, "call_soon", None)
+        if call_soon is None:  # a plain simpy.Environment
+            env.process(self.beacon_process())
+            proc = self.mission.process()
+            if proc is not None:
+                env.process(proc)
+            return
+        call_soon(self._beacon_start)
+        starter = getattr(self.mission, "start_callbacks", None)
+        if starter is not None:
+            call_soon(lambda _e: starter())
+        else:
+            proc = self.mission.process()
+            if proc is not None:
+                env.process(proc)
+
+    def _beacon_start(self, _event: object) -> None:
+        interval = self.cfg.protocol.beacon_interval
+        self._interval = interval
+        self.env.call_later(float(self.rng.uniform(0.0, interval)), self._beacon_tick)
+
+    def _beacon_tick(self, _event: object) -> None:
+        """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
+        if not self.alive:
+            return
+        now = self.env.now
+        self.protocol.on_update(now, self.table.current(now))
+        if not self.alive:
+            return
+        fields = self.protocol.beacon_fields()
+        fields["pos"] = self.sim.kin.pos[self.id].copy()
+        self.sim.network.broadcast(self.id, "BEACON", fields)
+        self.env.call_later(self._interval, self._beacon_tick)
+
     def beacon_process(self):  # noqa: ANN201 - SimPy generator
         """Update the protocol and beacon, every beacon interval (SimPy process)."""
         interval = self.cfg.protocol.beacon_interval
@@ -111,4 +156,5 @@ class Node:
         if not self.alive:
             return
         self.alive = False
+        self.sim.network.beacon_handlers[self.id] = None  # receive() ignores them now
         self.protocol.on_kill()

@@ -7,11 +7,15 @@ is a flat record (see :mod:`duavnet.record`) and, optionally, a trace.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from heapq import heappop, heappush
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import simpy
+from simpy.core import NORMAL, URGENT, StopSimulation
+from simpy.events import EventPriority
 
 from duavnet.channels import make_channel
 from duavnet.config import Config
@@ -25,17 +29,92 @@ from duavnet.observers import Observer, PhysicsObserver
 from duavnet.rng import RunRandom
 
 
+class _Call:
+    """A lightweight timed event for :meth:`CountingEnvironment.call_later`.
+
+    It quacks like a processed :class:`simpy.Timeout` as far as the event loop
+    is concerned (``callbacks``, ``_ok``, ``_value``), without the cost of
+    building one.
+    """
+
+    __slots__ = ("callbacks", "_ok", "_value")
+
+    def __init__(self, fn: Callable[[Any], None]) -> None:
+        self.callbacks: list[Callable[[Any], None]] | None = [fn]
+        self._ok = True
+        self._value = None
+
+
 class CountingEnvironment(simpy.Environment):
-    """A SimPy environment that counts processed events."""
+    """A SimPy environment that counts processed events.
+
+    :meth:`run` processes the events in exactly the order of
+    :meth:`simpy.Environment.run` (time, priority, then scheduling order),
+    with the stepping inlined; :meth:`call_later` schedules a plain callback
+    in that same order, as ``env.timeout(delay)`` with one callback would.
+    """
 
     def __init__(self) -> None:
         super().__init__()
         self.events_processed = 0
 
+    def call_later(self, delay: float, fn: Callable[[Any], None]) -> None:
+        """Call ``fn(event)`` after ``delay`` ticks (a NORMAL-priority timed event)."""
+        if delay < 0:
+            raise ValueError(f"Negative delay {delay}")
+        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), _Call(fn)))
+
+    def call_soon(self, fn: Callable[[Any], None]) -> None:
+        """Call ``fn(event)`` now, before NORMAL events (as a process is initialised)."""
+        heappush(self._queue, (self._now, URGENT, next(self._eid), _Call(fn)))
+
     def step(self) -> None:
         """Process the next event and count it."""
         self.events_processed += 1
         super().step()
+
+    def run(self, until: Any = None) -> Any:
+        """Like :meth:`simpy.Environment.run`, with the event loop inlined."""
+        if until is not None:
+            if not isinstance(until, simpy.Event):
+                at = until if isinstance(until, int) else float(until)
+                if at <= self._now:
+                    raise ValueError(
+                        f"until ({at}) must be greater than the current simulation time")
+                until = simpy.Event(self)
+                until._ok = True
+                until._value = None
+                self.schedule(until, URGENT, at - self._now)
+            elif until.callbacks is None:
+                return until.value
+            until.callbacks.append(StopSimulation.callback)
+        queue = self._queue
+        pop = heappop
+        count = 0
+        try:
+            while queue:
+                self._now, _, _, event = pop(queue)
+                count += 1
+                callbacks, event.callbacks = event.callbacks, None
+                try:
+                    for callback in callbacks:
+                        callback(event)
+                except StopSimulation:
+                    event.callbacks = callbacks[callbacks.index(callback) + 1:]
+                    self.schedule(event, EventPriority(-1))  # resume first
+                    raise
+                if not event._ok and not hasattr(event, "_defused"):
+                    exc = type(event._value)(*event._value.args)
+                    exc.__cause__ = event._value
+                    raise exc
+        except StopSimulation as stop:
+            return stop.args[0]
+        finally:
+            self.events_processed += count
+        if until is not None:
+            raise RuntimeError(
+                f'No scheduled events left but "until" event was not triggered: {until}')
+        return None
 
 
 def _observer_classes() -> list[type[Observer]]:
@@ -165,10 +244,7 @@ class Simulation:
             self.fault_schedule.start()
         env.process(self.monitor.process())
         for node in self.nodes:
-            env.process(node.beacon_process())
-            proc = node.mission.process()
-            if proc is not None:
-                env.process(proc)
+            node.start()
         env.process(self._mobility())
         limit = env.timeout(self.cfg.sim.max_time)
         env.run(until=env.any_of([self._done, limit]))

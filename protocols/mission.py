@@ -288,6 +288,24 @@ class PaperMission(MissionBehaviour):
                 self.send_rotation(env.now)
             yield env.timeout(interval)
 
+    def start_callbacks(self) -> None:
+        """Start the loop of :meth:`process` as a chain of timed callbacks.
+
+        Same wake-up times and scheduling order as the generator, without a
+        SimPy process; needs the run's :class:`~duavnet.simulation.CountingEnvironment`.
+        """
+        env = self.node.env
+        self._interval = self.mc.formation_interval
+        env.call_later(0.5 * self._interval, self._rotation_tick)
+
+    def _rotation_tick(self, _event: object) -> None:
+        if not self.node.alive:
+            return
+        proto = self.protocol
+        if proto.role == "CH" and proto.branches:
+            self.send_rotation(self.node.env.now)
+        self.node.env.call_later(self._interval, self._rotation_tick)
+
     def _branch_slots(self) -> dict[int, int]:
         """Stable slot (meridian index) of every branch root; new roots take a free slot."""
         roots = self.protocol.branches

@@ -56,7 +56,7 @@ class StaticRun:
         env = sim.env
         env.process(sim.monitor.process())
         for node in sim.nodes:
-            env.process(node.beacon_process())
+            node.start()
         env.process(sim._mobility())
         self.observer = next(o for o in sim.observers if isinstance(o, ClusterObserver))
 
