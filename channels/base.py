@@ -30,11 +30,14 @@ class RangeModel(ABC):
         deterministic: True if :meth:`received` depends on ``d`` only (no
             random draw); the network may then reuse its answers while the
             positions do not change.
+        threshold: If not None, :meth:`received` is exactly ``d <= threshold``
+            (implies ``deterministic``).
     """
 
     name: ClassVar[str] = ""
     max_range: float
     deterministic: bool = False
+    threshold: float | None = None
 
     def __init__(self, cfg: ChannelConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg

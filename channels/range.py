@@ -28,6 +28,11 @@ class UnitDisk(RangeModel):
         """``d <= range``."""
         return d <= float(self.max_range)
 
+    @property
+    def threshold(self) -> float:  # type: ignore[override]
+        """The range: received iff ``d <= threshold``."""
+        return float(self.max_range)
+
 
 #: Reception probability at ``max_range`` of :class:`LogDistance`.
 LOG_DISTANCE_CUTOFF = 1e-3
@@ -65,6 +70,7 @@ class LogDistance(RangeModel):
         else:
             self.max_range = self.r50
         self.deterministic = self.sigma <= 0
+        self.threshold = float(self.r50) if self.sigma <= 0 else None
 
     def probability(self, d: np.ndarray) -> np.ndarray:
         """Reception probability at distances ``d`` (u); 0 beyond ``max_range``."""

@@ -32,6 +32,17 @@ TINY = 1e-12
 NEAR_PARALLEL = 0.1
 
 
+def norm3(v: np.ndarray) -> float:
+    """``float(np.linalg.norm(v))`` bit for bit, without its per-call overhead.
+
+    For a contiguous 1-D float64 array numpy's norm is ``sqrt(v.dot(v))``;
+    anything else goes through ``np.linalg.norm`` itself.
+    """
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1 and v.flags.c_contiguous:
+        return math.sqrt(float(v.dot(v)))
+    return float(np.linalg.norm(v))
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of two 3-vectors, bit for bit, without its per-call overhead."""
     a0, a1, a2 = np.asarray(a).tolist()
@@ -41,7 +52,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def unit(v: np.ndarray) -> np.ndarray:
     """``v / |v|``, or the zero vector when ``|v|`` is (almost) zero."""
-    n = float(np.linalg.norm(v))
+    n = norm3(v)
     if n < TINY:
         return np.zeros(3)
     return np.asarray(v, dtype=float) / n
@@ -78,7 +89,7 @@ def reference_perpendicular(k: np.ndarray) -> np.ndarray:
     within about 6 degrees of vertical. Used only to start parallel transport.
     """
     ref = np.array([0.0, 0.0, 1.0])
-    if float(np.linalg.norm(_cross(k, ref))) < NEAR_PARALLEL:
+    if norm3(_cross(k, ref)) < NEAR_PARALLEL:
         ref = np.array([1.0, 0.0, 0.0])
     return unit(ref - k * float(np.dot(k, ref)))
 
@@ -101,12 +112,12 @@ def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray
         A unit vector perpendicular to ``k_new``.
     """
     axis = _cross(k_old, k_new)
-    s = float(np.linalg.norm(axis))
+    s = norm3(axis)
     c = float(np.dot(k_old, k_new))
     if s > TINY:
         v = rodrigues(v, axis / s, math.atan2(s, c))
     w = v - k_new * float(np.dot(k_new, v))
-    if float(np.linalg.norm(w)) < 1e-6:
+    if norm3(w) < 1e-6:
         return reference_perpendicular(k_new)
     return unit(w)
 
@@ -137,8 +148,16 @@ def member_target(ch: np.ndarray, k: np.ndarray, v_i: np.ndarray, r_f: float,
     Returns:
         The target position (u).
     """
-    centre = ch + k * r_f
-    return centre - k * (r_f * math.cos(alpha)) + v_i * (r_f * math.sin(alpha))
+    # == (ch + k r_F) - k (r_F cos a) + v_i (r_F sin a) elementwise, bit for bit, in floats
+    c0, c1, c2 = np.asarray(ch, dtype=float).tolist()
+    k0, k1, k2 = np.asarray(k, dtype=float).tolist()
+    v0, v1, v2 = np.asarray(v_i, dtype=float).tolist()
+    r_f = float(r_f)
+    ca = r_f * math.cos(alpha)
+    sa = r_f * math.sin(alpha)
+    return np.array([(c0 + k0 * r_f) - k0 * ca + v0 * sa,
+                     (c1 + k1 * r_f) - k1 * ca + v1 * sa,
+                     (c2 + k2 * r_f) - k2 * ca + v2 * sa])
 
 
 def formation_targets(ch: np.ndarray, k: np.ndarray, v: np.ndarray, r_f: float,

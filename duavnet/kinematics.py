@@ -130,14 +130,20 @@ class Kinematics:
         dd_safe = np.maximum(dd, 1e-9)
         unit = (self.pos[ii] - self.pos[jj]) / dd_safe[:, None]
         mag = self.eps[ii] - dd + self.c
-        np.add.at(f, ii, unit * mag[:, None])
+        contrib = unit * mag[:, None]
+        # == np.add.at(f, ii, contrib): bincount also sums each row's terms in order
+        m = self.m
+        for c in range(3):
+            f[:, c] = np.bincount(ii, weights=contrib[:, c], minlength=m)
         return f
 
     def _count_collisions(self) -> None:
         i, j, _ = self.pairs_within(2.0 * self.body_radius, strict=True)
         keys = np.sort(i.astype(np.int64) * self.m + j)
-        new = np.setdiff1d(keys, self._contacts, assume_unique=True)
-        self.collisions += int(len(new))
+        if len(keys) and len(self._contacts):
+            self.collisions += int(len(np.setdiff1d(keys, self._contacts, assume_unique=True)))
+        else:
+            self.collisions += int(len(keys))
         self._contacts = keys
 
     # ------------------------------------------------------------------ queries

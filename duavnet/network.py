@@ -26,6 +26,10 @@ if TYPE_CHECKING:
     from duavnet.channels.base import Channel
     from duavnet.kinematics import Kinematics
 
+#: Relative margin around a range threshold within which a reception's
+#: distance is recomputed exactly (the cached and exact floats differ by ulps).
+THRESHOLD_MARGIN = 1e-9
+
 #: Drop causes, in the order they are checked at delivery.
 DROP_CAUSES = ("dead", "cut", "jammed", "out_of_range", "lost")
 
@@ -101,6 +105,7 @@ class Network:
         self._dist_key: bytes | None = None
         self._dist: np.ndarray | None = None
         self._reach: list[list[bool]] | None = None
+        self._dist_l: list[list[float]] | None = None
 
     @property
     def blocker(self) -> Blocker:
@@ -210,6 +215,8 @@ class Network:
             rng_model = self.channel.range
             self._reach = (rng_model.received(dist).tolist()
                            if getattr(rng_model, "deterministic", False) else None)
+            self._dist_l = dist.tolist() if getattr(rng_model, "threshold", None) is not None \
+                else None
             self._dist_key = key
         return self._dist, self._reach
 
@@ -222,10 +229,25 @@ class Network:
             block = self.blocker.blocked(src, dst, self.env.now, pos[src], pos[dst])
             if block is not None:
                 return block
-        diff = pos[dst] - pos[src]
-        # == np.linalg.norm(diff) bit for bit (sqrt(diff.dot(diff)) for a 1-D vector)
-        d = math.sqrt(float(diff.dot(diff)))
-        if not self.channel.range.received_one(d):
+        range_model = self.channel.range
+        thr = range_model.threshold
+        if thr is not None and self._distance_rows() is not None and self._dist_l is not None:
+            # The cached distance is summed in axis order, the exact one below by
+            # numpy's dot: they differ by a few ulps at most, so away from the
+            # threshold the cached one decides, and near it the exact one does.
+            ds = self._dist_l[src][dst]
+            if ds <= thr * (1.0 - THRESHOLD_MARGIN):
+                reached = True
+            elif ds > thr * (1.0 + THRESHOLD_MARGIN):
+                reached = False
+            else:
+                diff = pos[dst] - pos[src]
+                reached = math.sqrt(float(diff.dot(diff))) <= thr
+        else:
+            diff = pos[dst] - pos[src]
+            # == np.linalg.norm(diff) bit for bit (sqrt(diff.dot(diff)) for a 1-D vector)
+            reached = range_model.received_one(math.sqrt(float(diff.dot(diff))))
+        if not reached:
             return "out_of_range"
         if lost:
             return "lost"

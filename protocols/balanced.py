@@ -41,8 +41,7 @@ import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
-import numpy as np
-
+from duavnet.formation import norm3
 from duavnet.messages import Beacon, Message
 from duavnet.protocols import PROTOCOLS
 from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol
@@ -277,7 +276,7 @@ class Balanced(KhopcaProtocol):
             if (left is not None and b.cluster == left[0] and b.w_b > left[1]
                     and b.heard_at <= left[2] + self._exclude_window):
                 continue
-            d = float(np.linalg.norm(b.pos - x))
+            d = norm3(b.pos - x)
             if best is None or (d, j) < best:
                 best = (d, j)
         if best is None:

@@ -32,6 +32,7 @@ from duavnet.formation import (
     formation_radius,
     member_target,
     nearest_face_normal,
+    norm3,
     predict,
     reference_perpendicular,
     rodrigues,
@@ -57,7 +58,7 @@ DETOUR_ANGLE = math.pi / 4
 def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
     """Steering ``unit(t - x) * min(vmax, |t - x|)`` (u/tick)."""
     d = target - x
-    n = float(np.linalg.norm(d))
+    n = norm3(d)
     if n < 1e-12:
         return np.zeros(3)
     return d / n * min(vmax, n)
@@ -203,7 +204,7 @@ class PaperMission(MissionBehaviour):
         self.target = None
         if self.phase == CLUSTER:
             self.phase = CHASE
-        d = float(np.linalg.norm(m - x))
+        d = norm3(m - x)
         r_f = self.radius()
         if math.isnan(r_f):
             self._set_phase(CHASE, now, m)  # no branches: chase alone
@@ -231,7 +232,7 @@ class PaperMission(MissionBehaviour):
         if not self.mc.escort_detour:
             return goal
         rel = x - m
-        dist = float(np.linalg.norm(rel))
+        dist = norm3(rel)
         radius = self.detour_radius
         if dist < 1e-9 or dist > radius * 1.5:
             return goal
@@ -241,7 +242,7 @@ class PaperMission(MissionBehaviour):
         if cos_b >= math.cos(DETOUR_ANGLE):
             return goal
         tangent = back - r_hat * cos_b
-        tn = float(np.linalg.norm(tangent))
+        tn = norm3(tangent)
         if tn < 1e-9:  # exactly in front: go round on any side
             tangent = reference_perpendicular(r_hat)
         else:
@@ -437,7 +438,7 @@ class MissionObserver(Observer):
             if node.alive and node.protocol.cluster == main and node.id != main:
                 mi = node.mission
                 if isinstance(mi, PaperMission) and mi.has_target(now):
-                    errs.append(float(np.linalg.norm(node.position - mi.target)))
+                    errs.append(norm3(node.position - mi.target))
         if errs:
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
