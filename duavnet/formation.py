@@ -79,7 +79,14 @@ def rodrigues(v: np.ndarray, k: np.ndarray, theta: float) -> np.ndarray:
     ``v cos t + (k x v) sin t + k (k . v)(1 - cos t)``.
     """
     c, s = math.cos(theta), math.sin(theta)
-    return v * c + _cross(k, v) * s + k * float(np.dot(k, v)) * (1.0 - c)
+    kv = float(np.dot(k, v))
+    # == v * c + (k x v) * s + k * kv * (1 - c) elementwise, bit for bit, in floats
+    k0, k1, k2 = np.asarray(k).tolist()
+    v0, v1, v2 = np.asarray(v).tolist()
+    omc = 1.0 - c
+    return np.array([v0 * c + (k1 * v2 - k2 * v1) * s + k0 * kv * omc,
+                     v1 * c + (k2 * v0 - k0 * v2) * s + k1 * kv * omc,
+                     v2 * c + (k0 * v1 - k1 * v0) * s + k2 * kv * omc])
 
 
 def reference_perpendicular(k: np.ndarray) -> np.ndarray:

@@ -246,7 +246,11 @@ class Kinematics:
             iu, ju = self._triu
             d = dm[iu, ju]
             ok = (d < r) if strict else (d <= r)
-            ok &= self.alive[iu] & self.alive[ju]
+            if not ok.any():
+                return iu[:0], ju[:0], d[:0]
+            alive = self.alive
+            if not alive.all():
+                ok &= alive[iu] & alive[ju]
             return iu[ok], ju[ok], d[ok]
         pairs = self._kdtree().query_pairs(r, output_type="ndarray")
         if len(pairs) == 0:

@@ -37,6 +37,7 @@ class PerlinField:
         n_cells = int(np.ceil(horizon * float(self.frequency.max()) + 2)) + 2
         self.gradients = rng.uniform(-1.0, 1.0, (n_streams, n_cells))
         self._rows = np.arange(n_streams)
+        self._row_base = self._rows * n_cells
 
     def __call__(self, t: float) -> np.ndarray:
         """Noise values in [-1, 1] of every stream at time ``t`` (tick)."""
@@ -45,8 +46,12 @@ class PerlinField:
         x = np.mod(x, n_cells - 1)
         i0 = np.floor(x).astype(np.int64)
         f = x - i0
-        g0 = self.gradients[self._rows, i0]
-        g1 = self.gradients[self._rows, i0 + 1]
+        # == gradients[rows, i0] and [rows, i0 + 1], by flat index (cheaper)
+        flat_i = self._row_base + i0
+        flat = self.gradients.reshape(-1)
+        g0 = flat.take(flat_i)
+        flat_i += 1
+        g1 = flat.take(flat_i)
         u = _fade(f)
         v = (1.0 - u) * (g0 * f) + u * (g1 * (f - 1.0))
         return np.clip(2.0 * v, -1.0, 1.0)
