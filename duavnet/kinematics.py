@@ -98,15 +98,22 @@ class Kinematics:
             desired: Weighted sum of behaviour forces, shape ``(M, 3)`` (u/tick).
         """
         v = desired + self.separation()
-        speed = np.linalg.norm(v, axis=1)
+        # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
+        speed = np.sqrt(np.add.reduce(v * v, axis=1))
         over = speed > self.vmax
-        v[over] *= (self.vmax[over] / speed[over])[:, None]
-        v[~self.alive] = 0.0
+        if over.any():
+            v[over] *= (self.vmax[over] / speed[over])[:, None]
+        moving = self.alive
+        all_alive = bool(moving.all())
+        if not all_alive:
+            v[~moving] = 0.0
         self.velocity = v
         self.anchor += v * dt
         self.offset = self._wobble(t_new)
-        moving = self.alive
-        self.pos[moving] = self.anchor[moving] + self.offset[moving]
+        if all_alive:
+            np.add(self.anchor, self.offset, out=self.pos)
+        else:
+            self.pos[moving] = self.anchor[moving] + self.offset[moving]
         self.t = t_new
         self._tree = None
         self._dense = None
@@ -139,6 +146,9 @@ class Kinematics:
 
     def _count_collisions(self) -> None:
         i, j, _ = self.pairs_within(2.0 * self.body_radius, strict=True)
+        if len(i) == 0:
+            self._contacts = np.empty(0, dtype=np.int64)
+            return
         keys = np.sort(i.astype(np.int64) * self.m + j)
         if len(keys) and len(self._contacts):
             self.collisions += int(len(np.setdiff1d(keys, self._contacts, assume_unique=True)))

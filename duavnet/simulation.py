@@ -30,19 +30,28 @@ from duavnet.rng import RunRandom
 
 
 class _Call:
-    """A lightweight timed event for :meth:`CountingEnvironment.call_later`.
+    """A lightweight timed callback for :meth:`CountingEnvironment.call_later`.
 
-    It quacks like a processed :class:`simpy.Timeout` as far as the event loop
-    is concerned (``callbacks``, ``_ok``, ``_value``), without the cost of
-    building one.
+    :meth:`CountingEnvironment.run` calls ``fn(self)`` when it comes up; it
+    never fails and has no other callbacks, so none of an event's bookkeeping
+    is needed.
     """
 
-    __slots__ = ("callbacks", "_ok", "_value")
+    __slots__ = ("fn",)
 
     def __init__(self, fn: Callable[[Any], None]) -> None:
-        self.callbacks: list[Callable[[Any], None]] | None = [fn]
-        self._ok = True
-        self._value = None
+        self.fn = fn
+
+    @property
+    def callbacks(self) -> list[Callable[[Any], None]]:
+        """The callback, as an event's callback list (for :meth:`simpy.Environment.step`)."""
+        return [self.fn]
+
+    @callbacks.setter
+    def callbacks(self, value: Any) -> None:
+        pass
+
+    _ok = True
 
 
 class CountingEnvironment(simpy.Environment):
@@ -57,6 +66,8 @@ class CountingEnvironment(simpy.Environment):
     def __init__(self) -> None:
         super().__init__()
         self.events_processed = 0
+        #: Per-run state shared by periodic loops that batch their wake-ups.
+        self.shared: dict[Any, Any] = {}
 
     def call_later(self, delay: float, fn: Callable[[Any], None]) -> None:
         """Call ``fn(event)`` after ``delay`` ticks (a NORMAL-priority timed event)."""
@@ -95,6 +106,9 @@ class CountingEnvironment(simpy.Environment):
             while queue:
                 self._now, _, _, event = pop(queue)
                 count += 1
+                if type(event) is _Call:
+                    event.fn(event)
+                    continue
                 callbacks, event.callbacks = event.callbacks, None
                 try:
                     for callback in callbacks:

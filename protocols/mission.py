@@ -290,21 +290,60 @@ class PaperMission(MissionBehaviour):
             yield env.timeout(interval)
 
     def start_callbacks(self) -> None:
-        """Start the loop of :meth:`process` as a chain of timed callbacks.
+        """Start the loop of :meth:`process` as timed callbacks (no SimPy process).
 
-        Same wake-up times and scheduling order as the generator, without a
-        SimPy process; needs the run's :class:`~duavnet.simulation.CountingEnvironment`.
+        Same wake-up times and order as the generators. When it is provably
+        equivalent, the loops of all nodes share one event per interval that
+        wakes them in start order (see :class:`_RotationClock`); otherwise each
+        node has its own chain of callbacks. Needs the run's
+        :class:`~duavnet.simulation.CountingEnvironment`.
         """
         env = self.node.env
-        self._interval = self.mc.formation_interval
-        env.call_later(0.5 * self._interval, self._rotation_tick)
+        self._interval = interval = self.mc.formation_interval
+        if self._can_share_clock():
+            key = ("rotation_clock", interval)
+            clock = env.shared.get(key)
+            if clock is None or clock.started_at != env.now:
+                clock = env.shared[key] = _RotationClock(env, interval)
+            clock.members.append(self)
+            return
+        env.call_later(0.5 * interval, self._rotation_tick)
+
+    def _can_share_clock(self) -> bool:
+        """Whether one shared event can replace the per-node wake-ups exactly.
+
+        The wake-ups of all nodes at one time are consecutive events unless
+        something scheduled while they run lands exactly on the next wake-up
+        time. While they run only :meth:`send_rotation` schedules (the
+        ROTATION deliveries), so a constant latency clearly shorter than the
+        interval, and an unmodified wake-up, make the shared clock exact.
+        """
+        from duavnet.channels.latency import DistanceLatency, FixedLatency
+
+        cls = type(self)
+        if (cls._rotation_tick is not PaperMission._rotation_tick
+                or cls.send_rotation is not PaperMission.send_rotation
+                or cls.process is not PaperMission.process):
+            return False
+        env = self.node.env
+        sim = getattr(self.node, "sim", None)
+        if sim is None or not hasattr(env, "shared"):
+            return False
+        lat = sim.network.channel.latency
+        if not (type(lat) is FixedLatency or (type(lat) is DistanceLatency and lat.constant)):
+            return False
+        delay = float(self.node.cfg.channel.latency)
+        return 0.0 <= delay < self._interval * (1.0 - 1e-6)
+
+    def _rotation_step(self, now: float) -> None:
+        proto = self.protocol
+        if proto.role == "CH" and proto.branches:
+            self.send_rotation(now)
 
     def _rotation_tick(self, _event: object) -> None:
         if not self.node.alive:
             return
-        proto = self.protocol
-        if proto.role == "CH" and proto.branches:
-            self.send_rotation(self.node.env.now)
+        self._rotation_step(self.node.env.now)
         self.node.env.call_later(self._interval, self._rotation_tick)
 
     def _branch_slots(self) -> dict[int, int]:
@@ -364,6 +403,34 @@ class PaperMission(MissionBehaviour):
                                     d["frac"] * proto.w_b)
         if proto.child is not None:
             self.node.send(proto.child, "ROTATION", **d)
+
+
+class _RotationClock:
+    """One event per formation interval that wakes every node's ROTATION loop.
+
+    Members are woken in the order they started, as their separate wake-up
+    events would have been processed; a member whose node is dead at its
+    wake-up leaves the clock, as its own loop would have ended.
+    """
+
+    def __init__(self, env: Any, interval: float) -> None:
+        self.env = env
+        self.interval = interval
+        self.started_at = env.now
+        self.members: list[PaperMission] = []
+        env.call_later(0.5 * interval, self.tick)
+
+    def tick(self, _event: object) -> None:
+        """Wake every live member, then schedule the next wake-up."""
+        now = self.env.now
+        awake = []
+        for mi in self.members:
+            if mi.node.alive:
+                mi._rotation_step(now)
+                awake.append(mi)
+        self.members = awake
+        if awake:
+            self.env.call_later(self.interval, self.tick)
 
 
 class MissionObserver(Observer):
