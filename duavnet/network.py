@@ -298,7 +298,12 @@ class Network:
         # runs, so classify them first, counting the drops in receiver order,
         # then run the handlers of the receivers that get the message.
         kind = msg.kind
-        alive_l = self.alive.tolist()
+        if range_l is None:  # small swarm: liveness by id
+            alive_l = self.alive.tolist()
+            alive_k = None
+        else:  # liveness of the receivers only, by position in ids
+            alive_l = None
+            alive_k = self.alive[idx].tolist()
         if range_l is None and lost is None:
             row = reach[src]
             ok = [j for j in ids if alive_l[j] and row[j]]
@@ -310,7 +315,7 @@ class Network:
             dropped = self.counters.dropped
             row = reach[src] if reach is not None else None
             for k, dst in enumerate(ids):
-                if not alive_l[dst]:
+                if not (alive_l[dst] if alive_k is None else alive_k[k]):
                     cause = "dead"
                 elif not (row[dst] if row is not None else range_l[k]):
                     cause = "out_of_range"
