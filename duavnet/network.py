@@ -101,11 +101,13 @@ class Network:
                 env.timeout(delay).callbacks.append(fn)
         self._later = later
         self._const_delay: float | None = None
+        self._const_lat: Any = None  # the latency model _const_delay belongs to
         # per-position cache of the delivery-time distances (small swarms only)
         self._dist_key: bytes | None = None
         self._dist: np.ndarray | None = None
         self._reach: list[list[bool]] | None = None
         self._dist_l: list[list[float]] | None = None
+        self._dist_range: Any = None  # the range model _reach belongs to
 
     @property
     def blocker(self) -> Blocker:
@@ -133,11 +135,12 @@ class Network:
 
     # ------------------------------------------------------------------ sending
     def _constant_delay(self, dist: np.ndarray) -> float:
-        """The delay of a constant latency model (asked once, it never changes)."""
-        delay = self._const_delay
-        if delay is None:
-            delay = self._const_delay = float(self.channel.latency.delay(dist[:1])[0])
-        return delay
+        """The delay of a constant latency model (asked once per model, it never changes)."""
+        lat = self.channel.latency
+        if self._const_delay is None or self._const_lat is not lat:
+            self._const_delay = float(lat.delay(dist[:1])[0])
+            self._const_lat = lat
+        return self._const_delay
 
     def unicast(self, src: int, dst: int, kind: str, data: dict[str, Any]) -> None:
         """Send ``kind`` from ``src`` to ``dst``; delivered after the latency, or dropped."""
@@ -152,7 +155,7 @@ class Network:
         loss = channel.loss
         lost = False if loss.never else bool(loss.lost(src, np.array([dst]), now)[0])
         lat = channel.latency
-        if lat.constant and self._const_delay is not None:
+        if lat.constant and self._const_lat is lat:
             delay = self._const_delay
         else:
             d = np.array([self.kin.distance(src, dst)])
@@ -171,7 +174,7 @@ class Network:
         channel = self.channel
         lat = channel.latency
         loss = channel.loss
-        if lat.constant and loss.never and self._const_delay is not None:
+        if lat.constant and loss.never and self._const_lat is lat:
             ids = self.kin.within_ids(src, channel.range.max_range, limit=self.n)
             if ids:
                 self._later(self._const_delay,
@@ -206,7 +209,7 @@ class Network:
         if len(pos) > DENSE_LIMIT:
             return None
         key = pos.tobytes()
-        if key != self._dist_key:
+        if key != self._dist_key or self._dist_range is not self.channel.range:
             diff = pos[None, :, :] - pos[:, None, :]
             diff *= diff
             dist = np.add.reduce(diff, axis=2)
@@ -218,6 +221,7 @@ class Network:
             self._dist_l = dist.tolist() if getattr(rng_model, "threshold", None) is not None \
                 else None
             self._dist_key = key
+            self._dist_range = rng_model
         return self._dist, self._reach
 
     def _cause(self, msg: Message, dst: int, lost: bool) -> str | None:
