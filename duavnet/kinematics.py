@@ -81,6 +81,9 @@ class Kinematics:
         self._ball_calls: dict[tuple[float, int | None], int] = {}
         self._dense_cache: dict[tuple[float, int | None], tuple[list[int], np.ndarray,
                                                                 np.ndarray, np.ndarray]] = {}
+        # (radius, limit) -> (dense matrix, alive bytes, id list of every row)
+        self._id_rows: dict[tuple[float, int | None], tuple[np.ndarray, bytes,
+                                                            list[list[int]]]] = {}
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -95,15 +98,22 @@ class Kinematics:
             desired: Weighted sum of behaviour forces, shape ``(M, 3)`` (u/tick).
         """
         v = desired + self.separation()
-        speed = np.linalg.norm(v, axis=1)
+        # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
+        speed = np.sqrt(np.add.reduce(v * v, axis=1))
         over = speed > self.vmax
-        v[over] *= (self.vmax[over] / speed[over])[:, None]
-        v[~self.alive] = 0.0
+        if over.any():
+            v[over] *= (self.vmax[over] / speed[over])[:, None]
+        moving = self.alive
+        all_alive = bool(moving.all())
+        if not all_alive:
+            v[~moving] = 0.0
         self.velocity = v
         self.anchor += v * dt
         self.offset = self._wobble(t_new)
-        moving = self.alive
-        self.pos[moving] = self.anchor[moving] + self.offset[moving]
+        if all_alive:
+            np.add(self.anchor, self.offset, out=self.pos)
+        else:
+            self.pos[moving] = self.anchor[moving] + self.offset[moving]
         self.t = t_new
         self._tree = None
         self._dense = None
@@ -127,14 +137,23 @@ class Kinematics:
         dd_safe = np.maximum(dd, 1e-9)
         unit = (self.pos[ii] - self.pos[jj]) / dd_safe[:, None]
         mag = self.eps[ii] - dd + self.c
-        np.add.at(f, ii, unit * mag[:, None])
+        contrib = unit * mag[:, None]
+        # == np.add.at(f, ii, contrib): bincount also sums each row's terms in order
+        m = self.m
+        for c in range(3):
+            f[:, c] = np.bincount(ii, weights=contrib[:, c], minlength=m)
         return f
 
     def _count_collisions(self) -> None:
         i, j, _ = self.pairs_within(2.0 * self.body_radius, strict=True)
+        if len(i) == 0:
+            self._contacts = np.empty(0, dtype=np.int64)
+            return
         keys = np.sort(i.astype(np.int64) * self.m + j)
-        new = np.setdiff1d(keys, self._contacts, assume_unique=True)
-        self.collisions += int(len(new))
+        if len(keys) and len(self._contacts):
+            self.collisions += int(len(np.setdiff1d(keys, self._contacts, assume_unique=True)))
+        else:
+            self.collisions += int(len(keys))
         self._contacts = keys
 
     # ------------------------------------------------------------------ queries
@@ -237,7 +256,11 @@ class Kinematics:
             iu, ju = self._triu
             d = dm[iu, ju]
             ok = (d < r) if strict else (d <= r)
-            ok &= self.alive[iu] & self.alive[ju]
+            if not ok.any():
+                return iu[:0], ju[:0], d[:0]
+            alive = self.alive
+            if not alive.all():
+                ok &= alive[iu] & alive[ju]
             return iu[ok], ju[ok], d[ok]
         pairs = self._kdtree().query_pairs(r, output_type="ndarray")
         if len(pairs) == 0:
@@ -285,6 +308,35 @@ class Kinematics:
         diff = self.pos[idx] - self.pos[i]
         # == np.linalg.norm(diff, axis=1), without its per-call overhead
         return idx, np.sqrt(np.add.reduce(diff * diff, axis=1))
+
+    def within_ids(self, i: int, r: float, limit: int | None = None) -> list[int]:
+        """The indices of :meth:`within` as a list, cheaper for small swarms.
+
+        For ``M <= DENSE_LIMIT`` every row of the dense distance matrix is
+        turned into an id list once per matrix (positions) and per liveness
+        pattern; each call then only looks its row up.
+        """
+        if self.m > DENSE_LIMIT or not 0 <= i < self.m:
+            return self.within(i, r, limit)[0].tolist()
+        dm = self._dense_d()
+        alive_key = self.alive.tobytes()
+        key = (r, limit)
+        ent = self._id_rows.get(key)
+        if ent is None or ent[0] is not dm or ent[1] != alive_key:
+            m = self.m
+            mask = dm <= r
+            mask[np.arange(m), np.arange(m)] = False
+            if limit is not None:
+                mask &= np.arange(m) < limit
+            mask &= self.alive[None, :]
+            rows, ids = np.nonzero(mask)
+            starts = np.zeros(m + 1, dtype=np.int64)
+            np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+            ids_l = ids.tolist()
+            st = starts.tolist()
+            ent = (dm, alive_key, [ids_l[st[k]:st[k + 1]] for k in range(m)])
+            self._id_rows[key] = ent
+        return ent[2][i]
 
     def distance(self, i: int, j: int) -> float:
         """Current distance between UAVs ``i`` and ``j`` (u)."""

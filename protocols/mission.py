@@ -32,6 +32,7 @@ from duavnet.formation import (
     formation_radius,
     member_target,
     nearest_face_normal,
+    norm3,
     predict,
     reference_perpendicular,
     rodrigues,
@@ -57,7 +58,7 @@ DETOUR_ANGLE = math.pi / 4
 def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
     """Steering ``unit(t - x) * min(vmax, |t - x|)`` (u/tick)."""
     d = target - x
-    n = float(np.linalg.norm(d))
+    n = norm3(d)
     if n < 1e-12:
         return np.zeros(3)
     return d / n * min(vmax, n)
@@ -203,7 +204,7 @@ class PaperMission(MissionBehaviour):
         self.target = None
         if self.phase == CLUSTER:
             self.phase = CHASE
-        d = float(np.linalg.norm(m - x))
+        d = norm3(m - x)
         r_f = self.radius()
         if math.isnan(r_f):
             self._set_phase(CHASE, now, m)  # no branches: chase alone
@@ -231,7 +232,7 @@ class PaperMission(MissionBehaviour):
         if not self.mc.escort_detour:
             return goal
         rel = x - m
-        dist = float(np.linalg.norm(rel))
+        dist = norm3(rel)
         radius = self.detour_radius
         if dist < 1e-9 or dist > radius * 1.5:
             return goal
@@ -241,7 +242,7 @@ class PaperMission(MissionBehaviour):
         if cos_b >= math.cos(DETOUR_ANGLE):
             return goal
         tangent = back - r_hat * cos_b
-        tn = float(np.linalg.norm(tangent))
+        tn = norm3(tangent)
         if tn < 1e-9:  # exactly in front: go round on any side
             tangent = reference_perpendicular(r_hat)
         else:
@@ -287,6 +288,63 @@ class PaperMission(MissionBehaviour):
             if self.protocol.role == "CH" and self.protocol.branches:
                 self.send_rotation(env.now)
             yield env.timeout(interval)
+
+    def start_callbacks(self) -> None:
+        """Start the loop of :meth:`process` as timed callbacks (no SimPy process).
+
+        Same wake-up times and order as the generators. When it is provably
+        equivalent, the loops of all nodes share one event per interval that
+        wakes them in start order (see :class:`_RotationClock`); otherwise each
+        node has its own chain of callbacks. Needs the run's
+        :class:`~duavnet.simulation.CountingEnvironment`.
+        """
+        env = self.node.env
+        self._interval = interval = self.mc.formation_interval
+        if self._can_share_clock():
+            key = ("rotation_clock", interval)
+            clock = env.shared.get(key)
+            if clock is None or clock.started_at != env.now:
+                clock = env.shared[key] = _RotationClock(env, interval)
+            clock.members.append(self)
+            return
+        env.call_later(0.5 * interval, self._rotation_tick)
+
+    def _can_share_clock(self) -> bool:
+        """Whether one shared event can replace the per-node wake-ups exactly.
+
+        The wake-ups of all nodes at one time are consecutive events unless
+        something scheduled while they run lands exactly on the next wake-up
+        time. While they run only :meth:`send_rotation` schedules (the
+        ROTATION deliveries), so a constant latency clearly shorter than the
+        interval, and an unmodified wake-up, make the shared clock exact.
+        """
+        from duavnet.channels.latency import DistanceLatency, FixedLatency
+
+        cls = type(self)
+        if (cls._rotation_tick is not PaperMission._rotation_tick
+                or cls.send_rotation is not PaperMission.send_rotation
+                or cls.process is not PaperMission.process):
+            return False
+        env = self.node.env
+        sim = getattr(self.node, "sim", None)
+        if sim is None or not hasattr(env, "shared"):
+            return False
+        lat = sim.network.channel.latency
+        if not (type(lat) is FixedLatency or (type(lat) is DistanceLatency and lat.constant)):
+            return False
+        delay = float(self.node.cfg.channel.latency)
+        return 0.0 <= delay < self._interval * (1.0 - 1e-6)
+
+    def _rotation_step(self, now: float) -> None:
+        proto = self.protocol
+        if proto.role == "CH" and proto.branches:
+            self.send_rotation(now)
+
+    def _rotation_tick(self, _event: object) -> None:
+        if not self.node.alive:
+            return
+        self._rotation_step(self.node.env.now)
+        self.node.env.call_later(self._interval, self._rotation_tick)
 
     def _branch_slots(self) -> dict[int, int]:
         """Stable slot (meridian index) of every branch root; new roots take a free slot."""
@@ -345,6 +403,34 @@ class PaperMission(MissionBehaviour):
                                     d["frac"] * proto.w_b)
         if proto.child is not None:
             self.node.send(proto.child, "ROTATION", **d)
+
+
+class _RotationClock:
+    """One event per formation interval that wakes every node's ROTATION loop.
+
+    Members are woken in the order they started, as their separate wake-up
+    events would have been processed; a member whose node is dead at its
+    wake-up leaves the clock, as its own loop would have ended.
+    """
+
+    def __init__(self, env: Any, interval: float) -> None:
+        self.env = env
+        self.interval = interval
+        self.started_at = env.now
+        self.members: list[PaperMission] = []
+        env.call_later(0.5 * interval, self.tick)
+
+    def tick(self, _event: object) -> None:
+        """Wake every live member, then schedule the next wake-up."""
+        now = self.env.now
+        awake = []
+        for mi in self.members:
+            if mi.node.alive:
+                mi._rotation_step(now)
+                awake.append(mi)
+        self.members = awake
+        if awake:
+            self.env.call_later(self.interval, self.tick)
 
 
 class MissionObserver(Observer):
@@ -419,7 +505,7 @@ class MissionObserver(Observer):
             if node.alive and node.protocol.cluster == main and node.id != main:
                 mi = node.mission
                 if isinstance(mi, PaperMission) and mi.has_target(now):
-                    errs.append(float(np.linalg.norm(node.position - mi.target)))
+                    errs.append(norm3(node.position - mi.target))
         if errs:
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
