@@ -1,0 +1,133 @@
+"""CountingEnvironment processes events exactly as simpy.Environment does.
+
+duavnet's environment inlines SimPy's event loop and adds ``call_later`` /
+``call_soon`` callbacks (duavnet/simulation.py). These tests run random
+programs of processes, timeouts, conditions, shared events and callbacks on
+both environments and require the same order of actions, the same clock and
+the same results; the plain environment emulates ``call_later(d, f)`` by
+``env.timeout(d).callbacks.append(f)`` and ``call_soon`` by an URGENT event.
+"""
+
+from __future__ import annotations
+
+import simpy
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from simpy.core import URGENT
+
+from duavnet.simulation import CountingEnvironment
+
+DELAYS = st.sampled_from([0.0, 0.05, 0.5, 1.0, 1.0, 2.0, 3.5])
+
+
+def _later(env: simpy.Environment, delay: float, fn) -> None:
+    if isinstance(env, CountingEnvironment):
+        env.call_later(delay, fn)
+    else:
+        env.timeout(delay).callbacks.append(fn)
+
+
+def _soon(env: simpy.Environment, fn) -> None:
+    if isinstance(env, CountingEnvironment):
+        env.call_soon(fn)
+    else:
+        ev = simpy.Event(env)
+        ev._ok, ev._value = True, None
+        ev.callbacks.append(fn)
+        env.schedule(ev, URGENT)
+
+
+def _execute(env: simpy.Environment, program, untils) -> tuple[list, list]:
+    log: list = []
+    shared = env.event()
+
+    def proc(i, steps):
+        for k, (delay, kind) in enumerate(steps):
+            if kind == "timeout":
+                got = yield env.timeout(delay, value=(i, k))
+            elif kind == "any":
+                got = yield env.timeout(delay) | env.timeout(delay + 0.5)
+                got = len(got.todict())
+            elif kind == "shared":
+                if not shared.triggered:
+                    shared.succeed(i)
+                got = yield shared
+            else:  # "later": a callback chain of two steps, then go on
+                _later(env, delay, lambda ev, i=i, k=k: log.append((env.now, "cb", i, k)))
+                _soon(env, lambda ev, i=i, k=k: log.append((env.now, "soon", i, k)))
+                got = yield env.timeout(delay)
+            log.append((env.now, "proc", i, k, got))
+        return i
+
+    procs = [env.process(proc(i, steps)) for i, steps in enumerate(program)]
+    results = []
+    for u in untils:
+        if u > env.now:
+            results.append(env.run(until=u))
+            log.append((env.now, "until", u))
+    results.append(env.run())
+    results.append([p.value for p in procs])
+    return log, results
+
+
+STEP = st.tuples(DELAYS, st.sampled_from(["timeout", "timeout", "any", "shared", "later"]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(program=st.lists(st.lists(STEP, min_size=0, max_size=6), min_size=1, max_size=6),
+       untils=st.lists(st.sampled_from([0.5, 1.0, 2.5, 4.0, 7.0]), max_size=3))
+def test_same_order_clock_and_results_as_simpy(program, untils):
+    untils = sorted(untils)
+    plain = simpy.Environment()
+    counting = CountingEnvironment()
+    assert _execute(counting, program, untils) == _execute(plain, program, untils)
+    assert counting.now == plain.now
+
+
+def test_counts_every_processed_event():
+    env = CountingEnvironment()
+
+    def p():
+        for _ in range(5):
+            yield env.timeout(1)
+
+    env.process(p())
+    env.call_later(2.5, lambda ev: None)
+    env.run()
+    # Initialize + 5 timeouts + process end event + 1 callback
+    assert env.events_processed == 8
+    assert env.now == 5
+
+
+def test_failure_propagates_like_simpy():
+    for env in (simpy.Environment(), CountingEnvironment()):
+        def bad(env=env):
+            yield env.timeout(1)
+            raise KeyError("boom")
+
+        env.process(bad())
+        try:
+            env.run()
+        except KeyError as e:
+            assert e.args == ("boom",)
+        else:  # pragma: no cover - the failure must surface
+            raise AssertionError("the process failure was swallowed")
+
+
+def test_until_in_the_past_and_untriggered_event_raise():
+    env = CountingEnvironment()
+    env.run(until=2)
+    for bad in (1, 2):
+        try:
+            env.run(until=bad)
+        except ValueError:
+            pass
+        else:  # pragma: no cover
+            raise AssertionError(f"until={bad} accepted at now={env.now}")
+    never = env.event()
+    try:
+        env.run(until=never)
+    except RuntimeError as e:
+        assert "until" in str(e)
+    else:  # pragma: no cover
+        raise AssertionError("an untriggered until event with an empty queue must raise")
