@@ -9,11 +9,65 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from duavnet.errors import DuavnetError
+
+_TYPE_NAMES = {"int": "an integer", "float": "a number"}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line ``duavnet: error: ...``, exit 2.
+
+    Argparse's own message is reworded to the ``KEY: got VALUE, expected ...``
+    form where it names a value, and misspelt subcommands or options get a
+    "did you mean" hint.
+    """
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Print one line and exit with status 2 (argparse's usage-error status)."""
+        self.exit(2, f"duavnet: error: {self._reword(message)} (see {self.prog} --help)\n")
+
+    def _reword(self, message: str) -> str:
+        from duavnet.registry import suggest
+
+        m = re.fullmatch(r"argument (\S+): invalid (\w+) value: (.*)", message)
+        if m:
+            name, typ, value = m.groups()
+            return f"{name.split('/')[0]}: got {value}, expected {_TYPE_NAMES.get(typ, typ)}"
+        m = re.fullmatch(r"argument (\S+): invalid choice: '([^']*)' \(choose from (.*)\)",
+                         message)
+        if m:
+            name, value, choices = m.groups()
+            names = re.findall(r"'([^']*)'", choices)
+            hint = suggest(value, names)
+            what = "a subcommand" if name in ("command", "config_command") else name
+            return (f"{what}: got {value!r}, expected one of {', '.join(names)}"
+                    + (f" ({hint})" if hint else ""))
+        m = re.fullmatch(r"unrecognized arguments: (.*)", message)
+        if m:
+            first = m.group(1).split()[0]
+            options = [o for a in self._actions for o in a.option_strings]
+            hint = suggest(first.split("=")[0], options) if first.startswith("-") else ""
+            return (f"unrecognized argument(s): {m.group(1)}"
+                    + (f" ({hint})" if hint else ""))
+        m = re.fullmatch(r"the following arguments are required: (command|config_command)",
+                         message)
+        if m:
+            names = [n for a in self._actions if isinstance(a, argparse._SubParsersAction)
+                     for n in a.choices]
+            return f"a subcommand is required, expected one of {', '.join(names)}"
+        return re.sub(r"^argument (\S+): ", r"\1: ", message)
+
+    def subparser(self, name: str) -> OneLineParser | None:
+        """The parser of subcommand ``name``, if there is one."""
+        for a in self._actions:
+            if isinstance(a, argparse._SubParsersAction) and name in a.choices:
+                return a.choices[name]
+        return None
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -77,6 +131,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from duavnet.simulation import run
 
     cfg = _load(args)
+    if args.trace is not None:
+        from duavnet.trace import check_trace_out
+
+        check_trace_out(args.trace)  # fail before the run, not after it
     rec = run(cfg, trace=args.trace)
     if args.json:
         print(json.dumps(jsonable(rec), sort_keys=False))
@@ -97,8 +155,8 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``duavnet`` command."""
-    parser = argparse.ArgumentParser(prog="duavnet", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = OneLineParser(prog="duavnet", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
     p = sub.add_parser("run", help="run one defense mission")
     _add_config_args(p)
@@ -107,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("config", help="configuration tools")
-    csub = p.add_subparsers(dest="config_command", required=True)
+    csub = p.add_subparsers(dest="config_command", required=True, parser_class=OneLineParser)
     ps = csub.add_parser("show", help="print the full effective configuration as TOML")
     _add_config_args(ps)
     ps.set_defaults(func=cmd_config_show)
@@ -133,7 +191,12 @@ EXTRA_COMMANDS.append(_study_commands)
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``duavnet`` command; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # reported by the subcommand's parser, which knows its options
+        owner = parser.subparser(args.command) or parser
+        if getattr(args, "config_command", None):
+            owner = owner.subparser(args.config_command) or owner
+        owner.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return int(args.func(args) or 0)
     except DuavnetError as e:

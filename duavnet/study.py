@@ -281,6 +281,9 @@ def resolve_study(name_or_file: str) -> Path:
         StudyError: No such file or name (with a "did you mean" hint).
     """
     p = Path(name_or_file)
+    if p.is_dir():
+        raise StudyError(f"study: got {name_or_file!r}, expected a study name or a TOML file "
+                         "(it is a directory)")
     if p.suffix == ".toml" or os.sep in name_or_file or "/" in name_or_file:
         if not p.is_file():
             raise StudyError(f"study file {name_or_file!r} not found")
@@ -490,7 +493,7 @@ def load_study(name_or_file: str, runs: int | None = None,
     """
     path = resolve_study(name_or_file)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is tolerated
     except OSError as e:
         raise StudyError(f"cannot read study file {str(path)!r}: {e.strerror}") from None
     except UnicodeDecodeError as e:
@@ -602,13 +605,41 @@ def read_manifest(out: str | Path) -> dict[str, Any]:
         StudyError: The directory is not a study results directory.
     """
     path = Path(out) / MANIFEST
+    if Path(out).exists() and not Path(out).is_dir():
+        raise StudyError(f"{str(out)!r} is not a study results directory (it is a file)")
     try:
-        return json.loads(path.read_text())
+        manifest = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise StudyError(f"{str(out)!r} is not a study results directory "
                          f"(no {MANIFEST}; run 'duavnet study' first)") from None
-    except (OSError, json.JSONDecodeError) as e:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise StudyError(f"cannot read {str(path)!r}: {e}") from None
+    study = manifest.get("study") if isinstance(manifest, dict) else None
+    if not isinstance(study, dict) or not isinstance(study.get("name"), str):
+        raise StudyError(f"{str(path)!r} is not a duavnet study manifest "
+                         "(expected a JSON object with a 'study' table naming the study)")
+    return manifest
+
+
+def read_run(path: Path, columns: list[str] | None = None) -> Any:
+    """One stored run file as a pyarrow Table.
+
+    Raises:
+        StudyError: The file is not a readable Parquet file (it is left in place).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        return pq.read_table(path, columns=columns)
+    except (OSError, pa.ArrowException) as e:
+        raise _bad_run(path, e) from None
+
+
+def _bad_run(path: Path, e: Exception) -> StudyError:
+    reason = str(e).rsplit(": ", 1)[-1]  # pyarrow repeats the path before the reason
+    return StudyError(f"stored run {str(path)!r} is not a readable Parquet file ({reason}); "
+                      "move it away, then --resume runs it again")
 
 
 def load_results(out: str | Path) -> Any:
@@ -625,11 +656,10 @@ def load_results(out: str | Path) -> Any:
         The DataFrame (empty if no run is stored).
     """
     import pandas as pd
-    import pyarrow.parquet as pq
 
     manifest = read_manifest(out)
     files = sorted(stored_runs(out).values())
-    frames = [pq.read_table(f).to_pandas() for f in files]
+    frames = [read_run(f).to_pandas() for f in files]
     if not frames:
         return pd.DataFrame(columns=["point", "run_index", "status"])
     df = pd.concat(frames, ignore_index=True, sort=False)
@@ -843,6 +873,79 @@ class StudyOutcome:
     wall_s: float
 
 
+def _check_scheduler(address: str) -> None:
+    """Reject a ``--scheduler`` that cannot be a Dask address (before any output)."""
+    if "://" not in address and not re.search(r":\d+$", address):
+        raise StudyError(f"--scheduler: got {address!r}, expected an address like "
+                         "tcp://HOST:PORT")
+
+
+def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str | None = None,
+              resume: bool = False) -> dict[str, Any]:
+    """Check, before anything is written, that ``study`` may store its runs in ``out``.
+
+    Args:
+        study: The study about to run.
+        out: Its results directory.
+        workers: ``--workers``.
+        scheduler: ``--scheduler``.
+        resume: ``--resume``.
+
+    Returns:
+        The manifest already in ``out`` (empty if there is none).
+
+    Raises:
+        StudyError: Bad ``--workers`` or ``--scheduler``; ``out`` is a file, a
+            non-empty directory that is not a results directory, holds another
+            study (other name, other seed, or runs of points this study does not
+            have), or holds runs and ``resume`` is false. Nothing is changed.
+    """
+    if workers < 1:
+        raise StudyError(f"--workers: got {workers}, expected an integer >= 1")
+    if scheduler:
+        _check_scheduler(scheduler)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise StudyError(f"--out: got {str(out)!r}, expected a results directory (it is a file)")
+    old: dict[str, Any] = {}
+    if (out / MANIFEST).exists():
+        old = read_manifest(out)
+        prev = old["study"]
+        if prev["name"] != study.name:
+            raise StudyError(f"{str(out)!r} holds results of study {prev['name']!r}, not "
+                             f"{study.name!r}; choose another --out")
+        if "seed" in prev and prev["seed"] != study.seed:
+            raise StudyError(f"[study] seed: got {study.seed}, expected {prev['seed']} as stored "
+                             f"in {str(out)!r} (runs with another seed cannot be mixed); "
+                             "choose another --out")
+    elif out.is_dir():
+        others = sorted(e.name for e in out.iterdir() if e.name != RUNS_DIR)
+        if others:
+            raise StudyError(f"--out: got {str(out)!r}, expected a new or empty directory or a "
+                             f"study results directory (it holds {len(others)} other entries, "
+                             f"e.g. {others[0]!r}, and no {MANIFEST})")
+    stored = stored_runs(out)
+    if stored and not resume:
+        raise StudyError(f"{str(out)!r} already holds {len(stored)} stored runs; use --resume "
+                         f"to continue the study or choose another --out")
+    ids = {p.id for p in study.points}
+    foreign = sorted({pid for pid, _ in stored if pid not in ids})
+    if foreign:
+        raise StudyError(f"{str(out)!r} holds runs of {len(foreign)} point(s) this study does not "
+                         f"have (e.g. {foreign[0]!r}): the study definition changed since they "
+                         "ran; choose another --out")
+    if stored:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        for f in sorted(stored.values()):  # footers only: cheap, and fails before any run
+            try:
+                pq.read_metadata(f)
+            except (OSError, pa.ArrowException) as e:
+                raise _bad_run(f, e) from None
+    return old
+
+
 def run_study(
     study: Study,
     out: str | Path,
@@ -874,28 +977,19 @@ def run_study(
     """
     out = Path(out)
     runs_dir = out / RUNS_DIR
+    old = check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
     stored = stored_runs(out)
-    old: dict[str, Any] = {}
-    if (out / MANIFEST).exists():
-        old = read_manifest(out)
-        if old.get("study", {}).get("name") != study.name:
-            raise StudyError(f"{str(out)!r} holds results of study "
-                             f"{old.get('study', {}).get('name')!r}, not {study.name!r}; "
-                             f"choose another --out")
-    if stored and not resume:
-        raise StudyError(f"{str(out)!r} already holds {len(stored)} stored runs; use --resume "
-                         f"to continue the study or choose another --out")
-    if workers < 1:
-        raise StudyError(f"--workers: got {workers}, expected an integer >= 1")
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise StudyError(f"--out: got {str(out)!r}, expected a directory that can be created "
+                         f"({e.strerror or e})") from None
     for f in runs_dir.glob(".tmp-*"):  # half-written files of a killed study
         f.unlink(missing_ok=True)
 
     if retry_failed and stored:
-        import pyarrow.parquet as pq
-
         for key, f in list(stored.items()):
-            if pq.read_table(f, columns=["status"]).column("status")[0].as_py() == "error":
+            if read_run(f, columns=["status"]).column("status")[0].as_py() == "error":
                 del stored[key]
     all_tasks = list(study.tasks())
     todo = [t for t in all_tasks if (t.point, t.run_index) not in stored]
@@ -999,6 +1093,12 @@ def cmd_study(args: Any) -> int:
         return 0
     where = args.scheduler or (f"{args.workers} local worker processes" if args.workers > 1
                                else "this process")
+    check_out(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise StudyError(f"--out: got {str(out)!r}, expected a directory that can be created "
+                         f"({e.strerror or e})") from None
     print(f"study {study.name}: {len(study.points)} points x {study.runs} runs{extra} = "
           f"{n_runs} runs "
           f"on {where} -> {out}", file=sys.stderr)

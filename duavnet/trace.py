@@ -8,6 +8,8 @@ the configuration, its hash, the seed, the zone and the run record as JSON.
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -90,8 +92,6 @@ class TraceRecorder:
             "record": jsonable(record),
         }
         table = pa.table(cols).replace_schema_metadata({"duavnet": json.dumps(meta)})
-        path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(table, path)
         ev = sim.events
         ev_table = pa.table({
             "t": pa.array([e[0] for e in ev], pa.float64()),
@@ -99,8 +99,80 @@ class TraceRecorder:
             "node": pa.array([e[2] for e in ev], pa.int32()),
             "detail": pa.array([json.dumps(e[3], default=_json_default) for e in ev], pa.string()),
         }).replace_schema_metadata({"duavnet": json.dumps(meta)})
-        pq.write_table(ev_table, events_path(path))
+        check_trace_out(path)
+        try:
+            _atomic_write_table(table, path)
+            _atomic_write_table(ev_table, events_path(path))
+        except OSError as e:
+            from duavnet.errors import ConfigError
+
+            raise ConfigError("--trace", str(path), "a writable file path",
+                              e.strerror or str(e)) from None
         return path
+
+
+def _atomic_write_table(table: pa.Table, path: Path) -> None:
+    """Write ``table`` to a temporary file beside ``path``, then rename it over ``path``."""
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".parquet", dir=path.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def is_duavnet_trace(path: Path) -> bool:
+    """Whether ``path`` is a Parquet file carrying duavnet metadata (a trace or events file)."""
+    try:
+        schema = pq.read_schema(path)
+    except (OSError, pa.ArrowException):
+        return False
+    return b"duavnet" in (schema.metadata or {})
+
+
+def check_trace_out(path: str | Path) -> Path:
+    """Check, before a run, that a trace can be written to ``path``.
+
+    The parent directory is created if needed. An existing file is only
+    replaced if it is a duavnet trace (so a typo cannot overwrite, say, the
+    configuration file); the same holds for the events file beside it.
+
+    Args:
+        path: The ``--trace`` argument.
+
+    Returns:
+        ``path`` as a Path.
+
+    Raises:
+        ConfigError: ``path`` is empty, a directory, an existing file that is
+            not a duavnet trace, or in a directory that cannot be created or
+            written.
+    """
+    from duavnet.errors import ConfigError
+
+    text = str(path)
+    if not text.strip():
+        raise ConfigError("--trace", text, "a file path such as out.parquet")
+    p = Path(path)
+    expected = "a writable .parquet file path"
+    for target in (p, events_path(p)):
+        if target.is_dir():
+            raise ConfigError("--trace", text, expected, f"{str(target)!r} is a directory")
+        if target.exists() and not is_duavnet_trace(target):
+            raise ConfigError("--trace", text, expected,
+                              f"{str(target)!r} exists and is not a duavnet trace; "
+                              "refusing to overwrite it")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".tmp-", dir=p.parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise ConfigError("--trace", text, expected,
+                          f"cannot write in {str(p.parent)!r}: {e.strerror or e}") from None
+    return p
 
 
 def _json_default(o: Any) -> Any:
