@@ -481,9 +481,9 @@ def parse_value(text: str) -> Any:
 
 def parse_override(item: str) -> tuple[str, Any]:
     """Split ``key=value`` into the key and its parsed value."""
-    if "=" not in item:
+    key, eq, text = item.partition("=")
+    if not eq or not key.strip():
         raise ConfigError("--set", item, "key=value, e.g. swarm.n_duavs=30")
-    key, text = item.split("=", 1)
     return key.strip(), parse_value(text.strip())
 
 

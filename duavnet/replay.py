@@ -35,6 +35,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from duavnet.errors import TraceError
+from duavnet.trace import check_picture_out
 
 #: Role names of the trace's ``role`` column; index = code (0 = absent from the frame).
 ROLE_NAMES: tuple[str, ...] = ("", "UAV", "DUAV", "CH", "DEAD", "MUAV")
@@ -279,7 +280,8 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
     except ValueError as e:
         raise TraceError(f"{name}: 'duavnet' metadata is not valid JSON ({e})") from None
     if meta.get("version") != 1:
-        raise TraceError(f"{name}: trace version {meta.get('version')!r} is not supported (1)")
+        raise TraceError(f"{name}: trace version {meta.get('version')!r} is not supported, "
+                         "expected version 1 (written by another duavnet version?)")
     _check_columns(schema, REQUIRED_COLUMNS, name, hint)
     try:
         n = int(meta["n_duavs"])
@@ -495,6 +497,7 @@ def write_replay(
     Raises:
         TraceError: The trace is missing or invalid, or the output cannot be written.
     """
+    check_picture_out(out_path, trace_path, "an .html file path")
     data = load_trace(trace_path)
     payload = replay_payload(data, max_frames=max_frames)
     blob = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")

@@ -25,6 +25,7 @@ import base64
 import html
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1091,6 +1092,27 @@ def _point(study: dict[str, Any], pid: str) -> dict[str, Any]:
     return {"id": pid, "label": pid, "overrides": []}
 
 
+def _report_figures(md: Path) -> set[str]:
+    """Names of the ``figures/*.png`` an existing ``report.md`` refers to."""
+    import re
+
+    try:
+        text = md.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return set()
+    return set(re.findall(r"\(figures/([^)/]+\.png)\)", text))
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) beside ``path``, then rename it over ``path``."""
+    tmp = path.with_name(f".tmp-{path.name}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
     """Write ``report.md``, ``report.html``, ``figures/*.png`` and ``summary.csv``.
 
@@ -1116,18 +1138,30 @@ def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
     if not len(df):
         raise StudyError(f"{str(results)!r} holds no stored runs yet")
     root = Path(out)
-    (root / "figures").mkdir(parents=True, exist_ok=True)
-    for old in (root / "figures").glob("*.png"):
-        old.unlink()
-    doc = build_report(manifest, df, root)
-    meta = next(v for k, v in doc.blocks if k == "meta")
-    doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
-    md = root / "report.md"
-    md.write_text(doc.markdown())
-    page = root / "report.html"
-    page.write_text(doc.html(root, f"duavnet study report: {manifest['study']['name']}"))
-    csv = root / "summary.csv"
-    if meta["summaries"]:
-        pd.concat(meta["summaries"], ignore_index=True).to_csv(csv, index=False)
+    if root.exists() and not root.is_dir():
+        raise StudyError(f"--out: got {str(root)!r}, expected a report directory (it is a file)")
+    try:
+        (root / "figures").mkdir(parents=True, exist_ok=True)
+        stale = _report_figures(root / "report.md")
+        doc = build_report(manifest, df, root)
+        meta = next(v for k, v in doc.blocks if k == "meta")
+        doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
+        md = root / "report.md"
+        _atomic_write_text(md, doc.markdown())
+        page = root / "report.html"
+        _atomic_write_text(page, doc.html(root,
+                                          f"duavnet study report: {manifest['study']['name']}"))
+        csv = root / "summary.csv"
+        if meta["summaries"]:
+            _atomic_write_text(csv, pd.concat(meta["summaries"], ignore_index=True)
+                               .to_csv(index=False))
+    except OSError as e:
+        raise StudyError(f"--out: got {str(root)!r}, expected a writable directory "
+                         f"({e.strerror or e})") from None
+    # Only now, with the new report complete, drop the figures an older report
+    # in this directory referred to and this one no longer has; no other file.
+    fresh = {Path(v[0]).name for k, v in doc.blocks if k == "fig"}
+    for name in stale - fresh:
+        (root / "figures" / name).unlink(missing_ok=True)
     return {"md": md, "html": page, "csv": csv, "figures": meta["figures"],
             "trends": meta["trends"], "verdicts": meta["verdicts"]}

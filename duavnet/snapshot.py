@@ -29,6 +29,7 @@ from duavnet.replay import (
     TraceData,
     load_trace,
 )
+from duavnet.trace import check_picture_out
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -214,7 +215,10 @@ def resolve_at(data: TraceData, at: str | float | int) -> tuple[int, str]:
         tick = None
     if tick is not None:
         t0, t1 = float(data.ticks[0]), float(data.ticks[-1])
-        if not math.isfinite(tick) or tick < t0 or tick > t1:
+        if not math.isfinite(tick):
+            raise TraceError(f"--at {text}: expected a finite tick in {t0:g}..{t1:g} or a phase "
+                             "name")
+        if tick < t0 or tick > t1:
             raise TraceError(f"--at {text}: tick outside the trace, which spans {t0:g}..{t1:g}")
         return data.frame_at(tick), "tick"
     key = PHASE_ALIASES.get(text.lower())
@@ -381,6 +385,7 @@ def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Pat
         TraceError: The trace is missing or invalid, ``at`` matches nothing, or
             the picture cannot be written.
     """
+    check_picture_out(out_path, trace_path, "a .png file path")
     data = load_trace(trace_path, events=False)
     f, label = resolve_at(data, at)
     fig = draw_frame(data, f, label)

@@ -113,14 +113,12 @@ class TraceRecorder:
 
 def _atomic_write_table(table: pa.Table, path: Path) -> None:
     """Write ``table`` to a temporary file beside ``path``, then rename it over ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".parquet", dir=path.parent)
-    os.close(fd)
+    tmp = path.with_name(f".tmp-{path.name}")  # created by pyarrow: the usual permissions
     try:
         pq.write_table(table, tmp)
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def is_duavnet_trace(path: Path) -> bool:
@@ -198,3 +196,43 @@ def read_trace(path: str | Path) -> tuple[Any, dict[str, Any]]:
     if raw is None:
         raise TraceError(f"{str(p)!r} is a Parquet file but not a duavnet trace")
     return table.to_pandas(), json.loads(raw)
+
+
+def check_picture_out(out: str | Path, trace: str | Path, what: str) -> Path:
+    """Check an ``--out`` of ``replay`` / ``snapshot`` before anything is read or drawn.
+
+    Args:
+        out: The ``--out`` argument.
+        trace: The trace being drawn (it and its events file must not be replaced).
+        what: What goes there, for the message (``"an .html file"``).
+
+    Returns:
+        ``out`` as a Path.
+
+    Raises:
+        ConfigError: ``out`` is empty, a directory, the trace or its events
+            file, or an existing Parquet file (a trace or study result).
+    """
+    from duavnet.errors import ConfigError
+
+    text = str(out)
+    if not text.strip():
+        raise ConfigError("--out", text, what)
+    p = Path(out)
+    if p.is_dir():
+        raise ConfigError("--out", text, what, "it is a directory")
+    if p.exists():
+        t = Path(trace)
+        for src in (t, events_path(t)):
+            if src.exists() and os.path.samefile(p, src):
+                raise ConfigError("--out", text, what,
+                                  f"it is the trace {str(src)!r}; refusing to overwrite it")
+        try:
+            with p.open("rb") as f:
+                magic = f.read(4)
+        except OSError:
+            magic = b""
+        if magic == b"PAR1":
+            raise ConfigError("--out", text, what,
+                              "it is an existing Parquet file; refusing to overwrite it")
+    return p
