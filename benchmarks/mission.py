@@ -87,6 +87,8 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
         n_seeds = 1 if args.quick else 3
         per_tick: dict[int, float] = {}
         per_tick_cpu: dict[int, float] = {}
+        per_del: dict[int, float] = {}
+        per_del_cpu: dict[int, float] = {}
         for n in SCALING_NS:
             runs = [measure({"kind": "mission", "overrides": scaled_overrides(n, s, ticks)})
                     for s in range(n_seeds)]
@@ -101,6 +103,13 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
             t.add(name, "events/s (median)",
                   f"{statistics.median(r['events'] / r['wall_s'] for r in runs):,.0f}")
             t.add(name, "peak RSS (max)", f"{max(r['rss_peak_mb'] for r in runs):.0f} MB")
+            per_del[n] = statistics.median(r["messages_delivered"] / (n * r["end_time"])
+                                           for r in runs)
+            per_del_cpu[n] = statistics.median(r["cpu_s"] / r["messages_delivered"]
+                                               for r in runs)
+            t.add(name, "deliveries per dUAV per tick (median)", f"{per_del[n]:.2f}",
+                  "the workload: grows with the mean degree")
+            t.add(name, "CPU time per delivery (median)", f"{per_del_cpu[n] * 1e6:.2f} us")
         base = SCALING_NS[0]
         for n in SCALING_NS[1:]:
             ref = n * math.log(n) / (base * math.log(base))
@@ -109,6 +118,11 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
                 t.add(f"scaling {n} / {base} dUAVs", f"per-tick time ratio ({clock})",
                       f"{ratio:.2f}x", f"<= N log N ratio {ref:.2f}x (linear {n / base:.0f}x)",
                       ratio <= ref)
+            t.add(f"scaling {n} / {base} dUAVs", "deliveries per dUAV-tick ratio",
+                  f"{per_del[n] / per_del[base]:.2f}x", "1x at a constant mean degree")
+            t.add(f"scaling {n} / {base} dUAVs", "CPU time per delivery ratio",
+                  f"{per_del_cpu[n] / per_del_cpu[base]:.2f}x",
+                  f"log N ratio {math.log(n) / math.log(base):.2f}x")
 
     if "large" in which:
         n = 1000

@@ -157,6 +157,19 @@ class Kinematics:
         self._contacts = keys
 
     # ------------------------------------------------------------------ queries
+    def moved(self) -> None:
+        """Drop every cached distance, tree and neighbour row (after moving UAVs by hand).
+
+        :meth:`step` does this itself; tests and tools that write ``pos``
+        directly call it so that later queries see the new positions.
+        """
+        self._tree = None
+        self._dense = None
+        self._ball = {}
+        self._ball_calls = {}
+        self._dense_cache = {}
+        self._id_rows = {}
+
     def _dense_d(self) -> np.ndarray:
         if self._dense is None:
             diff = self.pos[:, None, :] - self.pos[None, :, :]
@@ -175,8 +188,8 @@ class Kinematics:
         Row ``i`` holds, ascending, the ids ``j != i`` (``j < limit``) that
         ``query_ball_point(pos[i], r)`` returns, with their distances computed
         exactly as :meth:`within` computes them; it is what a single query
-        gives as long as the positions are unchanged. If they changed without a
-        :meth:`step`, the rows are dropped and computed again.
+        gives as long as the positions are unchanged: the rows live until the
+        next :meth:`step`; code that moves UAVs by hand must call :meth:`moved`.
 
         Returns:
             ``(row starts, ids, distances)``, or None.
@@ -185,9 +198,9 @@ class Kinematics:
         ent = self._ball.get(key)
         pos = self.pos
         if ent is not None:
-            if ent[3] == pos.tobytes():
-                return ent[0], ent[1], ent[2]
-            del self._ball[key]
+            # Valid until the next step() (which drops them) or moved(). Comparing
+            # the positions instead would cost O(N) per call, O(N^2) per tick.
+            return ent[0], ent[1], ent[2]
         calls = self._ball_calls.get(key, 0) + 1
         self._ball_calls[key] = calls
         if calls < BULK_AFTER:
@@ -206,7 +219,7 @@ class Kinematics:
         np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
         diff = pos[flat] - pos[rows]
         dist = np.sqrt(np.add.reduce(diff * diff, axis=1))
-        ent = (starts.tolist(), flat, dist, pos.tobytes())
+        ent = (starts.tolist(), flat, dist, None)
         self._ball[key] = ent
         return ent[0], ent[1], ent[2]
 
