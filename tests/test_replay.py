@@ -121,7 +121,7 @@ def test_resolve_at_errors(scenario, tmp_path):
         resolve_at(d, "400.5")
     with pytest.raises(TraceError, match=r"outside the trace"):
         resolve_at(d, "-1")
-    with pytest.raises(TraceError, match=r"outside the trace"):
+    with pytest.raises(TraceError, match=r"--at nan: expected a finite tick in 0\.\.400"):
         resolve_at(d, "nan")
     short = write_scenario_trace(tmp_path / "short.parquet", t_end=250)
     msg = r"never in phase 'escort' \(phases seen: cluster, chase\)"
