@@ -484,7 +484,14 @@ def parse_override(item: str) -> tuple[str, Any]:
     key, eq, text = item.partition("=")
     if not eq or not key.strip():
         raise ConfigError("--set", item, "key=value, e.g. swarm.n_duavs=30")
-    return key.strip(), parse_value(text.strip())
+    key, text = key.strip(), text.strip()
+    if key == "faults":  # a TOML array of inline tables, nothing else makes sense
+        try:
+            return key, tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError("faults", text, 'a TOML array of inline tables, e.g. '
+                              '[{kind="kill", at=200.0, node=3}]', str(e)) from None
+    return key, parse_value(text)
 
 
 def build_config(

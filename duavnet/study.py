@@ -1077,6 +1077,9 @@ def cmd_study(args: Any) -> int:
         for name, path in shipped_studies().items():
             print(f"{name:12s} {path}")
         return 0
+    if args.retry_failed and not args.resume:
+        raise StudyError("--retry-failed: expected together with --resume (it re-runs the "
+                         "failed runs of a stored study)")
     study = load_study(args.study, runs=args.runs, max_time=args.max_time,
                        base_runs=args.base_runs)
     out = Path(args.out) if args.out else Path("results") / study.name
