@@ -7,6 +7,7 @@ is a flat record (see :mod:`duavnet.record`) and, optionally, a trace.
 from __future__ import annotations
 
 import time
+import types
 from collections.abc import Callable
 from heapq import heappop, heappush
 from pathlib import Path
@@ -54,6 +55,17 @@ class _Call:
     _ok = True
 
 
+#: Callback types queued as they are (no :class:`_Call` wrapper); the loop calls them with None.
+_FUNC = types.FunctionType
+_METH = types.MethodType
+
+
+def _wrap(fn: Callable[[Any], None]) -> Any:
+    """What goes into the queue for ``fn``: itself if it is a plain function or method."""
+    t = type(fn)
+    return fn if t is _FUNC or t is _METH else _Call(fn)
+
+
 class CountingEnvironment(simpy.Environment):
     """A SimPy environment that counts processed events.
 
@@ -70,18 +82,31 @@ class CountingEnvironment(simpy.Environment):
         self.shared: dict[Any, Any] = {}
 
     def call_later(self, delay: float, fn: Callable[[Any], None]) -> None:
-        """Call ``fn(event)`` after ``delay`` ticks (a NORMAL-priority timed event)."""
+        """Call ``fn(event)`` after ``delay`` ticks (a NORMAL-priority timed event).
+
+        The argument is a stand-in event (None for a plain function or method,
+        which is queued without a wrapper); callbacks must not rely on it.
+        """
         if delay < 0:
             raise ValueError(f"Negative delay {delay}")
-        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), _Call(fn)))
+        t = type(fn)
+        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid),
+                               fn if t is _FUNC or t is _METH else _Call(fn)))
 
     def call_soon(self, fn: Callable[[Any], None]) -> None:
         """Call ``fn(event)`` now, before NORMAL events (as a process is initialised)."""
-        heappush(self._queue, (self._now, URGENT, next(self._eid), _Call(fn)))
+        heappush(self._queue, (self._now, URGENT, next(self._eid), _wrap(fn)))
 
     def step(self) -> None:
         """Process the next event and count it."""
         self.events_processed += 1
+        queue = self._queue
+        if queue:
+            t = type(queue[0][3])
+            if t is _FUNC or t is _METH:
+                self._now, _, _, fn = heappop(queue)
+                fn(None)
+                return
         super().step()
 
     def run(self, until: Any = None) -> Any:
@@ -106,7 +131,11 @@ class CountingEnvironment(simpy.Environment):
             while queue:
                 self._now, _, _, event = pop(queue)
                 count += 1
-                if type(event) is _Call:
+                t = type(event)
+                if t is _FUNC or t is _METH:
+                    event(None)
+                    continue
+                if t is _Call:
                     event.fn(event)
                     continue
                 callbacks, event.callbacks = event.callbacks, None

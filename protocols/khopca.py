@@ -230,8 +230,21 @@ class KhopcaProtocol(ClusteringProtocol):
     # ------------------------------------------------------------------ helpers
     def khopca(self, neighbors: Mapping[int, Beacon]) -> int:
         """KHOPCA rules over the current neighbour set (does not store the result)."""
-        weights = {j: b.w_k for j, b in neighbors.items()}
-        return khopca_update(self.w_k, weights, self.node.id, self.max_w)
+        # khopca_update(self.w_k, {j: b.w_k ...}, id, max_w) inlined, without the dict
+        w = self.w_k
+        max_w = self.max_w
+        top = max([b.w_k for b in neighbors.values()]) if neighbors else MIN_WEIGHT
+        if top > w:
+            w = top - 1
+        if top == MIN_WEIGHT and w == MIN_WEIGHT:
+            w = max_w
+        if top <= w and w != max_w:
+            w -= 1
+        if top == max_w and w == max_w:
+            own_id = self.node.id
+            if any(j < own_id for j, b in neighbors.items() if b.w_k == max_w):
+                w -= 1
+        return w
 
     def _fingerprint(self) -> tuple[Any, ...]:
         return (self.role, self.parent, self.child, self.w_b, self.cluster, self.accept,
