@@ -419,6 +419,8 @@ class ClusterObserver(Observer):
 
     def _scan_events(self) -> None:
         events = self.sim.events
+        if self._ev_idx == len(events):
+            return
         for k in range(self._ev_idx, len(events)):
             t, kind, _, _ = events[k]
             if kind == "ch_elected":
@@ -432,7 +434,7 @@ class ClusterObserver(Observer):
         """Record the cluster summary if some protocol state changed since the last step."""
         self._scan_events()
         if self._versioned:
-            fp = (sum(p.state_version for p in self._protos),
+            fp = (sum([p.state_version for p in self._protos]),
                   int(self.sim.kin.alive[: self.sim.n].sum()))
             if fp == self._fp:
                 return

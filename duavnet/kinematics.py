@@ -329,6 +329,10 @@ class Kinematics:
         turned into an id list once per matrix (positions) and per liveness
         pattern; each call then only looks its row up.
         """
+        ent = self._id_rows.get((r, limit))
+        if ent is not None and ent[0] is self._dense and 0 <= i < self.m \
+                and ent[1] == self.alive.tobytes():
+            return ent[2][i]  # the rows are only built for small swarms
         if self.m > DENSE_LIMIT or not 0 <= i < self.m:
             return self.within(i, r, limit)[0].tolist()
         dm = self._dense_d()

@@ -467,14 +467,16 @@ class MissionObserver(Observer):
         """Id and size of the live cluster with most members (CH included)."""
         counts: dict[int, int] = {}
         heads = set()
+        get = counts.get
         for node in self.sim.nodes:
             if not node.alive:
                 continue
             p = node.protocol
             if p.role == "CH":
                 heads.add(node.id)
-            if p.cluster >= 0:
-                counts[p.cluster] = counts.get(p.cluster, 0) + 1
+            c = p.cluster
+            if c >= 0:
+                counts[c] = get(c, 0) + 1
         best: int | None = None
         size = 0
         for ch in sorted(heads):
@@ -501,11 +503,18 @@ class MissionObserver(Observer):
                 self.escort_start = now
                 sim.escort_start = now
         errs = []
+        pos = sim.kin.pos
         for node in sim.nodes:
-            if node.alive and node.protocol.cluster == main and node.id != main:
-                mi = node.mission
-                if isinstance(mi, PaperMission) and mi.has_target(now):
-                    errs.append(norm3(node.position - mi.target))
+            if node.alive:
+                proto = node.protocol
+                if proto.cluster == main and node.id != main:
+                    mi = node.mission
+                    # mi.has_target(now), inlined
+                    if (isinstance(mi, PaperMission) and mi.target is not None
+                            and mi.protocol.role == "DUAV"
+                            and mi.protocol.parent == mi._rot_parent
+                            and now - mi._rot_time <= mi.mc.formation_timeout):
+                        errs.append(norm3(pos[node.id] - mi.target))
         if errs:
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
