@@ -157,10 +157,11 @@ class Network:
         if not self.alive[src]:
             return
         now = self.env.now
-        msg = Message(kind, src, dst, data, now, MESSAGE_SIZES.get(kind, DEFAULT_SIZE))
+        size = MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
+        msg = Message(kind, src, dst, data, now, size)
         c = self.counters
         c.sent[kind] += 1
-        c.bytes_sent[kind] += msg.size
+        c.bytes_sent[kind] += size
         channel = self.channel
         loss = channel.loss
         lost = False if loss.never else bool(loss.lost(src, np.array([dst]), now)[0])
@@ -177,18 +178,19 @@ class Network:
         if not self.alive[src]:
             return
         now = self.env.now
-        msg = Message(kind, src, BROADCAST, data, now, MESSAGE_SIZES.get(kind, DEFAULT_SIZE))
+        size = MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
+        msg = Message(kind, src, BROADCAST, data, now, size)
         c = self.counters
         c.sent[kind] += 1
-        c.bytes_sent[kind] += msg.size
+        c.bytes_sent[kind] += size
         channel = self.channel
         lat = channel.latency
         loss = channel.loss
         if lat.constant and loss.never and self._const_lat is lat:
-            ids = self.kin.within_ids(src, channel.range.max_range, limit=self.n)
+            ids = self.kin.within_ids(src, channel.range.max_range, self.n)
             if ids:
-                self._later(self._const_delay,
-                            lambda _e: self._deliver_many(msg, None, ids, None))
+                deliver = self._deliver_many
+                self._later(self._const_delay, lambda _e: deliver(msg, None, ids, None))
             return
         idx, dist = self.kin.within(src, channel.range.max_range, limit=self.n)
         if len(idx) == 0:

@@ -129,14 +129,17 @@ class Node:
         """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
         if not self.alive:
             return
-        now = self.env.now
-        self.protocol.on_update(now, self.table.current(now))
+        env = self.env
+        now = env.now
+        protocol = self.protocol
+        protocol.on_update(now, self.table.current(now))
         if not self.alive:
             return
-        fields = self.protocol.beacon_fields()
-        fields["pos"] = self.sim.kin.pos[self.id].copy()
-        self.sim.network.broadcast(self.id, "BEACON", fields)
-        self.env.call_later(self._interval, self._beacon_tick)
+        fields = protocol.beacon_fields()
+        sim = self.sim
+        fields["pos"] = sim.kin.pos[self.id].copy()
+        sim.network.broadcast(self.id, "BEACON", fields)
+        env.call_later(self._interval, self._beacon_tick)
 
     def beacon_process(self):  # noqa: ANN201 - SimPy generator
         """Update the protocol and beacon, every beacon interval (SimPy process)."""
