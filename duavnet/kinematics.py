@@ -76,8 +76,7 @@ class Kinematics:
         self._dense: np.ndarray | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
         # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
-        self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray,
-                                                          bytes]] = {}
+        self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray]] = {}
         self._ball_calls: dict[tuple[float, int | None], int] = {}
         self._dense_cache: dict[tuple[float, int | None], tuple[list[int], np.ndarray,
                                                                 np.ndarray, np.ndarray]] = {}
@@ -115,11 +114,7 @@ class Kinematics:
         else:
             self.pos[moving] = self.anchor[moving] + self.offset[moving]
         self.t = t_new
-        self._tree = None
-        self._dense = None
-        self._ball = {}
-        self._ball_calls = {}
-        self._dense_cache = {}
+        self.moved()
         self._count_collisions()
 
     def separation(self) -> np.ndarray:
@@ -196,11 +191,11 @@ class Kinematics:
         """
         key = (r, limit)
         ent = self._ball.get(key)
-        pos = self.pos
         if ent is not None:
-            # Valid until the next step() (which drops them) or moved(). Comparing
+            # Valid until the next step() or moved(), which drop them. Comparing
             # the positions instead would cost O(N) per call, O(N^2) per tick.
-            return ent[0], ent[1], ent[2]
+            return ent
+        pos = self.pos
         calls = self._ball_calls.get(key, 0) + 1
         self._ball_calls[key] = calls
         if calls < BULK_AFTER:
@@ -219,9 +214,9 @@ class Kinematics:
         np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
         diff = pos[flat] - pos[rows]
         dist = np.sqrt(np.add.reduce(diff * diff, axis=1))
-        ent = (starts.tolist(), flat, dist, None)
+        ent = (starts.tolist(), flat, dist)
         self._ball[key] = ent
-        return ent[0], ent[1], ent[2]
+        return ent
 
     def _dense_rows(self, r: float, limit: int | None) -> tuple[list[int], np.ndarray,
                                                                  np.ndarray] | None:
@@ -329,10 +324,6 @@ class Kinematics:
         turned into an id list once per matrix (positions) and per liveness
         pattern; each call then only looks its row up.
         """
-        ent = self._id_rows.get((r, limit))
-        if ent is not None and ent[0] is self._dense and 0 <= i < self.m \
-                and ent[1] == self.alive.tobytes():
-            return ent[2][i]  # the rows are only built for small swarms
         if self.m > DENSE_LIMIT or not 0 <= i < self.m:
             return self.within(i, r, limit)[0].tolist()
         dm = self._dense_d()

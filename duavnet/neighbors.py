@@ -28,11 +28,7 @@ class NeighborTable:
         self._oldest = math.inf
 
     def heard(self, beacon: Beacon) -> None:
-        """Store a received beacon (replaces the sender's previous one).
-
-        :meth:`duavnet.network.Network._hand_out` inlines this for tables
-        attached as a node's beacon handler; keep the two in step.
-        """
+        """Store a received beacon (replaces the sender's previous one)."""
         self._entries[beacon.id] = beacon
         if beacon.heard_at < self._oldest:
             self._oldest = beacon.heard_at

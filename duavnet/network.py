@@ -21,7 +21,6 @@ import simpy
 
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import BROADCAST, DEFAULT_SIZE, MESSAGE_SIZES, Beacon, Message
-from duavnet.neighbors import NeighborTable
 
 if TYPE_CHECKING:
     from duavnet.channels.base import Channel
@@ -94,9 +93,6 @@ class Network:
         self.blocker = blocker or Blocker()
         self.handlers: list[Callable[[Message], None] | None] = [None] * n_nodes
         self.beacon_handlers: list[Callable[[Beacon], None] | None] = [None] * n_nodes
-        #: (handler, table) when a beacon handler is a NeighborTable's own ``heard``:
-        #: delivery then stores the beacon itself, as long as that handler is attached.
-        self._beacon_tables: list[tuple[Any, NeighborTable] | None] = [None] * n_nodes
         self.counters = NetworkCounters()
         self.alive = kin.alive  # shared view: index < n_nodes are dUAVs
         later = getattr(env, "call_later", None)
@@ -136,12 +132,6 @@ class Network:
         """
         self.handlers[node_id] = handler
         self.beacon_handlers[node_id] = beacon
-        table = getattr(beacon, "__self__", None)
-        if type(table) is NeighborTable and getattr(beacon, "__func__", None) is \
-                NeighborTable.heard:
-            self._beacon_tables[node_id] = (beacon, table)
-        else:
-            self._beacon_tables[node_id] = None
 
     # ------------------------------------------------------------------ sending
     def _constant_delay(self, dist: np.ndarray) -> float:
@@ -247,16 +237,8 @@ class Network:
                 return block
         range_model = self.channel.range
         thr = range_model.threshold
-        if thr is not None:
-            if len(pos) > DENSE_LIMIT:
-                dist_l = None
-            elif pos.tobytes() == self._dist_key and self._dist_range is range_model:
-                dist_l = self._dist_l  # == what _distance_rows() would leave
-            else:
-                self._distance_rows()
-                dist_l = self._dist_l
-        else:
-            dist_l = None
+        dist_l = (self._dist_l if thr is not None and self._distance_rows() is not None
+                  else None)
         if dist_l is not None:
             # The cached distance is summed in axis order, the exact one below by
             # numpy's dot: they differ by a few ulps at most, so away from the
@@ -292,23 +274,6 @@ class Network:
     def _deliver_many(self, msg: Message, idx: np.ndarray | None, ids: list[int],
                       lost: np.ndarray | None) -> None:
         src = msg.src
-        if lost is None and self._unblocked:
-            # Common case (small swarm, deterministic range, no loss, no blocker,
-            # every receiver gets it): decided here; anything else below.
-            pos = self.kin.pos
-            if len(pos) <= DENSE_LIMIT:
-                if pos.tobytes() == self._dist_key and self._dist_range is self.channel.range:
-                    reach = self._reach
-                else:
-                    reach = self._distance_rows()[1]  # type: ignore[index]
-                if reach is not None:
-                    alive_l = self.alive.tolist()
-                    row = reach[src]
-                    ok = [j for j in ids if alive_l[j] and row[j]]
-                    if len(ok) == len(ids):
-                        if ok:
-                            self._hand_out(msg, ok)
-                        return
         rows = self._distance_rows()
         reach = None if rows is None else rows[1]
         if reach is None or not self._unblocked:
@@ -379,26 +344,15 @@ class Network:
         handlers = self.handlers
         if kind == "BEACON":
             beacon_handlers = self.beacon_handlers
-            tables = self._beacon_tables
-            now = self.env.now
-            src = msg.src
             beacon = None
             for dst in ok:
                 bh = beacon_handlers[dst]
                 if bh is not None:
-                    if beacon is None:
+                    if beacon is None:  # built once, shared by every receiver
                         d = msg.data
-                        beacon = Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"],
-                                        d["w_b"], d["accept"], now)
-                    tb = tables[dst]
-                    if tb is not None and tb[0] is bh:
-                        # == bh(beacon), NeighborTable.heard inlined
-                        table = tb[1]
-                        table._entries[src] = beacon
-                        if now < table._oldest:
-                            table._oldest = now
-                    else:
-                        bh(beacon)
+                        beacon = Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
+                                        d["w_b"], d["accept"], self.env.now)
+                    bh(beacon)
                 else:
                     handler = handlers[dst]
                     if handler is not None:

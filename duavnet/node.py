@@ -159,5 +159,5 @@ class Node:
         if not self.alive:
             return
         self.alive = False
-        self.sim.network.beacon_handlers[self.id] = None  # receive() ignores them now
+        self.sim.network.attach(self.id, self.receive)  # BEACONs via receive(), which ignores them
         self.protocol.on_kill()

@@ -61,16 +61,33 @@ def khopca_update(
     Returns:
         The new weight.
     """
-    top = max(neighbors.values(), default=min_w)
+    return khopca_rules(
+        w, max(neighbors.values(), default=min_w), max_w, min_w,
+        lambda: any(j < own_id for j, v in neighbors.items() if v == max_w))
+
+
+def khopca_rules(w: int, top: int, max_w: int, min_w: int,
+                 lower_id_at_max: Callable[[], bool]) -> int:
+    """Rules 1-4 of :func:`khopca_update`, given ``top = max(W)`` (MIN when there are none).
+
+    Args:
+        w: The node's current weight.
+        top: The highest neighbour weight.
+        max_w: MAX.
+        min_w: MIN.
+        lower_id_at_max: Whether a neighbour with weight MAX has a lower id
+            than the node; called only when rule 4 applies.
+
+    Returns:
+        The new weight.
+    """
     if top > w:
         w = top - 1
     if top == min_w and w == min_w:
         w = max_w
     if top <= w and w != max_w:
         w -= 1
-    if top == max_w and w == max_w and any(
-        j < own_id for j, v in neighbors.items() if v == max_w
-    ):
+    if top == max_w and w == max_w and lower_id_at_max():
         w -= 1
     return w
 
@@ -230,21 +247,13 @@ class KhopcaProtocol(ClusteringProtocol):
     # ------------------------------------------------------------------ helpers
     def khopca(self, neighbors: Mapping[int, Beacon]) -> int:
         """KHOPCA rules over the current neighbour set (does not store the result)."""
-        # khopca_update(self.w_k, {j: b.w_k ...}, id, max_w) inlined, without the dict
-        w = self.w_k
+        # == khopca_update(self.w_k, {j: b.w_k ...}, id, max_w), without building the dict
         max_w = self.max_w
         top = max([b.w_k for b in neighbors.values()]) if neighbors else MIN_WEIGHT
-        if top > w:
-            w = top - 1
-        if top == MIN_WEIGHT and w == MIN_WEIGHT:
-            w = max_w
-        if top <= w and w != max_w:
-            w -= 1
-        if top == max_w and w == max_w:
-            own_id = self.node.id
-            if any(j < own_id for j, b in neighbors.items() if b.w_k == max_w):
-                w -= 1
-        return w
+        own_id = self.node.id
+        return khopca_rules(
+            self.w_k, top, max_w, MIN_WEIGHT,
+            lambda: any(j < own_id for j, b in neighbors.items() if b.w_k == max_w))
 
     def _fingerprint(self) -> tuple[Any, ...]:
         return (self.role, self.parent, self.child, self.w_b, self.cluster, self.accept,

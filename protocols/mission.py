@@ -505,16 +505,10 @@ class MissionObserver(Observer):
         errs = []
         pos = sim.kin.pos
         for node in sim.nodes:
-            if node.alive:
-                proto = node.protocol
-                if proto.cluster == main and node.id != main:
-                    mi = node.mission
-                    # mi.has_target(now), inlined
-                    if (isinstance(mi, PaperMission) and mi.target is not None
-                            and mi.protocol.role == "DUAV"
-                            and mi.protocol.parent == mi._rot_parent
-                            and now - mi._rot_time <= mi.mc.formation_timeout):
-                        errs.append(norm3(pos[node.id] - mi.target))
+            if node.alive and node.protocol.cluster == main and node.id != main:
+                mi = node.mission
+                if isinstance(mi, PaperMission) and mi.has_target(now):
+                    errs.append(norm3(pos[node.id] - mi.target))
         if errs:
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
