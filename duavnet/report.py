@@ -25,7 +25,6 @@ import base64
 import html
 import json
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from duavnet.atomic import atomic_write_bytes
 from duavnet.errors import StudyError
 
 CONFIDENCE = 0.95
@@ -1103,16 +1103,6 @@ def _report_figures(md: Path) -> set[str]:
     return set(re.findall(r"\(figures/([^)/]+\.png)\)", text))
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` (UTF-8) beside ``path``, then rename it over ``path``."""
-    tmp = path.with_name(f".tmp-{path.name}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
     """Write ``report.md``, ``report.html``, ``figures/*.png`` and ``summary.csv``.
 
@@ -1147,14 +1137,14 @@ def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
         meta = next(v for k, v in doc.blocks if k == "meta")
         doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
         md = root / "report.md"
-        _atomic_write_text(md, doc.markdown())
+        atomic_write_bytes(md, doc.markdown().encode("utf-8"))
         page = root / "report.html"
-        _atomic_write_text(page, doc.html(root,
-                                          f"duavnet study report: {manifest['study']['name']}"))
+        title = f"duavnet study report: {manifest['study']['name']}"
+        atomic_write_bytes(page, doc.html(root, title).encode("utf-8"))
         csv = root / "summary.csv"
         if meta["summaries"]:
-            _atomic_write_text(csv, pd.concat(meta["summaries"], ignore_index=True)
-                               .to_csv(index=False))
+            summary = pd.concat(meta["summaries"], ignore_index=True).to_csv(index=False)
+            atomic_write_bytes(csv, summary.encode("utf-8"))
     except OSError as e:
         raise StudyError(f"--out: got {str(root)!r}, expected a writable directory "
                          f"({e.strerror or e})") from None

@@ -385,10 +385,7 @@ def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Pat
         TraceError: The trace is missing or invalid, ``at`` matches nothing, or
             the picture cannot be written.
     """
-    check_picture_out(out_path, trace_path, "a .png file path")
-    if Path(out_path).suffix.lower() != ".png":
-        raise TraceError(f"--out: got {str(out_path)!r}, expected a .png file path "
-                         "(snapshots are PNG images)")
+    check_picture_out(out_path, trace_path, "a .png file path", suffix=".png")
     data = load_trace(trace_path, events=False)
     f, label = resolve_at(data, at)
     fig = draw_frame(data, f, label)

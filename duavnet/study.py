@@ -34,6 +34,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from duavnet.atomic import atomic_write, atomic_write_bytes
 from duavnet.errors import ConfigError, StudyError
 from duavnet.registry import suggest
 
@@ -563,26 +564,13 @@ def execute_run(task: RunTask) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- storage
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def write_row(runs_dir: Path, row: dict[str, Any]) -> Path:
     """Store one finished run as ``runs/<point>-r<run>.parquet`` (temp file + rename)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     path = runs_dir / run_file_name(row["point"], int(row["run_index"]))
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    pq.write_table(pa.Table.from_pylist([row]), tmp)
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: pq.write_table(pa.Table.from_pylist([row]), tmp), fsync=True)
     return path
 
 
@@ -1008,7 +996,7 @@ def run_study(
     }
 
     def save_manifest() -> None:
-        _atomic_write_bytes(out / MANIFEST,
+        atomic_write_bytes(out / MANIFEST,
                             json.dumps(manifest, indent=1, default=str).encode())
 
     save_manifest()
@@ -1060,7 +1048,7 @@ def consolidate(out: str | Path) -> Path:
     buf = io.BytesIO()
     df.to_parquet(buf, index=False)
     path = Path(out) / RESULTS_FILE
-    _atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue(), fsync=True)
     return path
 
 

@@ -17,6 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from duavnet.atomic import atomic_write
 from duavnet.record import jsonable
 
 if TYPE_CHECKING:
@@ -101,24 +102,14 @@ class TraceRecorder:
         }).replace_schema_metadata({"duavnet": json.dumps(meta)})
         check_trace_out(path)
         try:
-            _atomic_write_table(table, path)
-            _atomic_write_table(ev_table, events_path(path))
+            atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+            atomic_write(events_path(path), lambda tmp: pq.write_table(ev_table, tmp))
         except OSError as e:
             from duavnet.errors import ConfigError
 
             raise ConfigError("--trace", str(path), "a writable file path",
                               e.strerror or str(e)) from None
         return path
-
-
-def _atomic_write_table(table: pa.Table, path: Path) -> None:
-    """Write ``table`` to a temporary file beside ``path``, then rename it over ``path``."""
-    tmp = path.with_name(f".tmp-{path.name}")  # created by pyarrow: the usual permissions
-    try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def is_duavnet_trace(path: Path) -> bool:
@@ -198,20 +189,23 @@ def read_trace(path: str | Path) -> tuple[Any, dict[str, Any]]:
     return table.to_pandas(), json.loads(raw)
 
 
-def check_picture_out(out: str | Path, trace: str | Path, what: str) -> Path:
+def check_picture_out(out: str | Path, trace: str | Path, what: str,
+                      suffix: str | None = None) -> Path:
     """Check an ``--out`` of ``replay`` / ``snapshot`` before anything is read or drawn.
 
     Args:
         out: The ``--out`` argument.
         trace: The trace being drawn (it and its events file must not be replaced).
         what: What goes there, for the message (``"an .html file"``).
+        suffix: If given, the file name must end with it (case-insensitive).
 
     Returns:
         ``out`` as a Path.
 
     Raises:
         ConfigError: ``out`` is empty, a directory, the trace or its events
-            file, or an existing Parquet file (a trace or study result).
+            file, an existing Parquet file (a trace or study result), or lacks
+            ``suffix``.
     """
     from duavnet.errors import ConfigError
 
@@ -235,4 +229,6 @@ def check_picture_out(out: str | Path, trace: str | Path, what: str) -> Path:
         if magic == b"PAR1":
             raise ConfigError("--out", text, what,
                               "it is an existing Parquet file; refusing to overwrite it")
+    if suffix is not None and p.suffix.lower() != suffix:
+        raise ConfigError("--out", text, what, f"the file name must end with {suffix}")
     return p
