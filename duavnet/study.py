@@ -934,6 +934,15 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
     return old
 
 
+def _make_dir(path: Path, out: Path) -> None:
+    """Create ``path`` (``out`` or a directory in it), or say which ``--out`` cannot be."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise StudyError(f"--out: got {str(out)!r}, expected a directory that can be created "
+                         f"({e.strerror or e})") from None
+
+
 def run_study(
     study: Study,
     out: str | Path,
@@ -967,11 +976,7 @@ def run_study(
     runs_dir = out / RUNS_DIR
     old = check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
     stored = stored_runs(out)
-    try:
-        runs_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise StudyError(f"--out: got {str(out)!r}, expected a directory that can be created "
-                         f"({e.strerror or e})") from None
+    _make_dir(runs_dir, out)
     for f in runs_dir.glob(".tmp-*"):  # half-written files of a killed study
         f.unlink(missing_ok=True)
 
@@ -997,7 +1002,7 @@ def run_study(
 
     def save_manifest() -> None:
         atomic_write_bytes(out / MANIFEST,
-                            json.dumps(manifest, indent=1, default=str).encode())
+                           json.dumps(manifest, indent=1, default=str).encode(), fsync=True)
 
     save_manifest()
     prog = Progress(study.name, len(all_tasks), done_before, progress)
@@ -1085,11 +1090,7 @@ def cmd_study(args: Any) -> int:
     where = args.scheduler or (f"{args.workers} local worker processes" if args.workers > 1
                                else "this process")
     check_out(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise StudyError(f"--out: got {str(out)!r}, expected a directory that can be created "
-                         f"({e.strerror or e})") from None
+    _make_dir(out, out)
     print(f"study {study.name}: {len(study.points)} points x {study.runs} runs{extra} = "
           f"{n_runs} runs "
           f"on {where} -> {out}", file=sys.stderr)
