@@ -125,33 +125,29 @@ class Node:
         self._interval = interval
         self.env.call_later(float(self.rng.uniform(0.0, interval)), self._beacon_tick)
 
-    def _beacon_tick(self, _event: object) -> None:
-        """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
-        if not self.alive:
-            return
-        env = self.env
-        now = env.now
+    def _beacon_once(self) -> bool:
+        """Update the protocol, then beacon; False if the node died in the update."""
+        now = self.env.now
         protocol = self.protocol
         protocol.on_update(now, self.table.current(now))
         if not self.alive:
-            return
+            return False
         fields = protocol.beacon_fields()
         sim = self.sim
         fields["pos"] = sim.kin.pos[self.id].copy()
         sim.network.broadcast(self.id, "BEACON", fields)
-        env.call_later(self._interval, self._beacon_tick)
+        return True
+
+    def _beacon_tick(self, _event: object) -> None:
+        """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
+        if self.alive and self._beacon_once():
+            self.env.call_later(self._interval, self._beacon_tick)
 
     def beacon_process(self):  # noqa: ANN201 - SimPy generator
         """Update the protocol and beacon, every beacon interval (SimPy process)."""
         interval = self.cfg.protocol.beacon_interval
         yield self.env.timeout(float(self.rng.uniform(0.0, interval)))
-        while self.alive:
-            self.protocol.on_update(self.env.now, self.table.current(self.env.now))
-            if not self.alive:
-                break
-            fields = self.protocol.beacon_fields()
-            fields["pos"] = self.position.copy()
-            self.sim.network.broadcast(self.id, "BEACON", fields)
+        while self.alive and self._beacon_once():
             yield self.env.timeout(interval)
 
     def kill(self) -> None:

@@ -285,8 +285,7 @@ class PaperMission(MissionBehaviour):
         interval = self.mc.formation_interval
         yield env.timeout(0.5 * interval)
         while self.node.alive:
-            if self.protocol.role == "CH" and self.protocol.branches:
-                self.send_rotation(env.now)
+            self._rotation_step(env.now)
             yield env.timeout(interval)
 
     def start_callbacks(self) -> None:
