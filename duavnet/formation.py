@@ -32,14 +32,19 @@ TINY = 1e-12
 NEAR_PARALLEL = 0.1
 
 
+_F64 = np.dtype(np.float64)
+_ndarray = np.ndarray
+_sqrt = math.sqrt
+
+
 def norm3(v: np.ndarray) -> float:
     """``float(np.linalg.norm(v))`` bit for bit, without its per-call overhead.
 
     For a contiguous 1-D float64 array numpy's norm is ``sqrt(v.dot(v))``;
     anything else goes through ``np.linalg.norm`` itself.
     """
-    if type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1 and v.flags.c_contiguous:
-        return math.sqrt(float(v.dot(v)))
+    if type(v) is _ndarray and v.dtype is _F64 and v.strides == (8,):
+        return _sqrt(v.dot(v))
     return float(np.linalg.norm(v))
 
 

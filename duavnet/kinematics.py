@@ -27,6 +27,7 @@ DENSE_LIMIT = 128
 BULK_AFTER = 8
 #: The same for the dense distance matrix (small swarms), where it is cheaper.
 DENSE_BULK_AFTER = 2
+_XYZ = np.arange(3)
 
 
 class Kinematics:
@@ -59,6 +60,7 @@ class Kinematics:
         m = positions.shape[0]
         self.m = m
         self.eps = np.asarray(eps, dtype=float)
+        self._eps_max = float(self.eps.max())
         self.vmax = np.asarray(vmax, dtype=float)
         self.radius = np.asarray(wobble_radius, dtype=float)
         self.body_radius = float(body_radius)
@@ -75,6 +77,7 @@ class Kinematics:
         self._tree: cKDTree | None = None
         self._dense: np.ndarray | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
+        self._triu_d: tuple[np.ndarray, np.ndarray] | None = None  # (dense matrix, its triu)
         # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
         self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray]] = {}
         self._ball_calls: dict[tuple[float, int | None], int] = {}
@@ -119,10 +122,9 @@ class Kinematics:
 
     def separation(self) -> np.ndarray:
         """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``."""
-        f = np.zeros((self.m, 3))
-        i, j, d = self.pairs_within(float(self.eps.max()))
+        i, j, d = self.pairs_within(self._eps_max)
         if len(i) == 0:
-            return f
+            return np.zeros((self.m, 3))
         # each unordered pair contributes to both ends, each at its own threshold
         ii = np.concatenate([i, j])
         jj = np.concatenate([j, i])
@@ -133,11 +135,13 @@ class Kinematics:
         unit = (self.pos[ii] - self.pos[jj]) / dd_safe[:, None]
         mag = self.eps[ii] - dd + self.c
         contrib = unit * mag[:, None]
-        # == np.add.at(f, ii, contrib): bincount also sums each row's terms in order
+        # == np.add.at(f, ii, contrib): bincount also sums each row's terms in
+        # order, and bin 3 i + c of the flattened rows holds exactly the terms
+        # of f[i, c], in the same order
         m = self.m
-        for c in range(3):
-            f[:, c] = np.bincount(ii, weights=contrib[:, c], minlength=m)
-        return f
+        flat_i = (ii * 3)[:, None] + _XYZ
+        return np.bincount(flat_i.ravel(), weights=contrib.ravel(),
+                           minlength=3 * m).reshape(m, 3)
 
     def _count_collisions(self) -> None:
         i, j, _ = self.pairs_within(2.0 * self.body_radius, strict=True)
@@ -262,7 +266,10 @@ class Kinematics:
             if self._triu is None:
                 self._triu = np.triu_indices(self.m, 1)
             iu, ju = self._triu
-            d = dm[iu, ju]
+            td = self._triu_d
+            if td is None or td[0] is not dm:
+                td = self._triu_d = (dm, dm[iu, ju])
+            d = td[1]
             ok = (d < r) if strict else (d <= r)
             if not ok.any():
                 return iu[:0], ju[:0], d[:0]
@@ -326,7 +333,9 @@ class Kinematics:
         """
         if self.m > DENSE_LIMIT or not 0 <= i < self.m:
             return self.within(i, r, limit)[0].tolist()
-        dm = self._dense_d()
+        dm = self._dense
+        if dm is None:
+            dm = self._dense_d()
         alive_key = self.alive.tobytes()
         key = (r, limit)
         ent = self._id_rows.get(key)

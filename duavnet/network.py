@@ -103,7 +103,7 @@ class Network:
         self._const_delay: float | None = None
         self._const_lat: Any = None  # the latency model _const_delay belongs to
         # per-position cache of the delivery-time distances (small swarms only)
-        self._dist_key: bytes | None = None
+        self._dist_key: np.ndarray | None = None  # the kinematics' dense matrix they belong to
         self._dist: np.ndarray | None = None
         self._reach: list[list[bool]] | None = None
         self._dist_l: list[list[float]] | None = None
@@ -205,13 +205,18 @@ class Network:
         ``[s, j]`` is ``sqrt(sum((pos[j] - pos[s])**2))`` summed in axis order,
         the same float as a per-message computation; the reach rows are
         ``range.received`` of them when the range model is deterministic (else
-        None). Recomputed whenever the positions changed.
+        None). Recomputed whenever the positions changed, which the kinematics
+        tells by a new dense distance matrix (it drops its own at every step
+        and :meth:`~duavnet.kinematics.Kinematics.moved`).
         """
-        pos = self.kin.pos
-        if len(pos) > DENSE_LIMIT:
+        kin = self.kin
+        if kin.m > DENSE_LIMIT:
             return None
-        key = pos.tobytes()
-        if key != self._dist_key or self._dist_range is not self.channel.range:
+        key = kin._dense
+        if key is None:
+            key = kin._dense_d()
+        if key is not self._dist_key or self._dist_range is not self.channel.range:
+            pos = kin.pos
             diff = pos[None, :, :] - pos[:, None, :]
             diff *= diff
             dist = np.add.reduce(diff, axis=2)

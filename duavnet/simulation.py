@@ -193,6 +193,7 @@ class Simulation:
         n = cfg.swarm.n_duavs
         self.n = n
         self.zone = np.asarray(cfg.zone.size, dtype=float)
+        self._zone_l = self.zone.tolist()
         start = np.asarray(cfg.muav.start or tuple(self.zone / 2), dtype=float)
         positions = np.vstack([deploy(cfg, self.random.deployment), start[None, :]])
         sw, mu = cfg.swarm, cfg.muav
@@ -245,8 +246,9 @@ class Simulation:
 
     def outside_zone(self) -> bool:
         """Whether the mUAV's position is outside the flight zone."""
-        x = self.kin.pos[self.n]
-        return bool((x < 0).any() or (x > self.zone).any())
+        x0, x1, x2 = self.kin.pos[self.n].tolist()
+        z0, z1, z2 = self._zone_l
+        return x0 < 0 or x1 < 0 or x2 < 0 or x0 > z0 or x1 > z1 or x2 > z2
 
     # ------------------------------------------------------------------ processes
     def _mobility(self):  # noqa: ANN202 - SimPy generator

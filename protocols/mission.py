@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from duavnet.formation import (
+    TINY,
     formation_radius,
     member_target,
     nearest_face_normal,
@@ -61,7 +62,12 @@ def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
     n = norm3(d)
     if n < 1e-12:
         return np.zeros(3)
-    return d / n * min(vmax, n)
+    if d.dtype != np.float64:
+        return d / n * min(vmax, n)
+    # == d / n * min(vmax, n) elementwise, without the temporaries
+    d /= n
+    d *= min(vmax, n)
+    return d
 
 
 def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: float,
@@ -84,7 +90,7 @@ def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: floa
     n = muav - x
     v = predicted - x
     nh = unit(n)
-    v_p = v - nh * float(np.dot(v, nh))
+    v_p = v - nh * v.dot(nh)
     return w0 * v_p + w1 * n
 
 
@@ -260,10 +266,14 @@ class PaperMission(MissionBehaviour):
         parent = self.protocol.parent
         if parent is not None and parent in nbrs:
             p = nbrs[parent].pos
-            away = unit(x - p)
-            if not away.any():
+            away = x - p
+            na = norm3(away)
+            if na < TINY:  # == not unit(x - p).any()
                 return np.zeros(3)
-            return move_to(x, p + away * self.eps_d, self.vmax)
+            away /= na
+            away *= self.eps_d
+            away += p  # == p + unit(x - p) * eps_d
+            return move_to(x, away, self.vmax)
         return self._flock()
 
     def _flock(self) -> np.ndarray:
@@ -271,7 +281,9 @@ class PaperMission(MissionBehaviour):
         nbrs = self.node.neighbors()
         if not nbrs:
             return np.zeros(3)
-        mean = np.mean([b.pos for b in nbrs.values()], axis=0)
+        # == np.mean(..., axis=0) bit for bit: numpy's mean is add.reduce, then / count
+        mean = np.add.reduce(np.array([b.pos for b in nbrs.values()]), axis=0)
+        mean /= len(nbrs)
         return move_to(self.node.position, mean, self.vmax)
 
     # ------------------------------------------------------------------ ROTATION
@@ -348,6 +360,8 @@ class PaperMission(MissionBehaviour):
     def _branch_slots(self) -> dict[int, int]:
         """Stable slot (meridian index) of every branch root; new roots take a free slot."""
         roots = self.protocol.branches
+        if self._slots.keys() == roots.keys():
+            return self._slots  # unchanged roots keep their slots
         for r in [r for r in self._slots if r not in roots]:
             del self._slots[r]
         for r in sorted(roots):
@@ -359,10 +373,12 @@ class PaperMission(MissionBehaviour):
 
     def axis(self, x: np.ndarray, muav: np.ndarray) -> np.ndarray:
         """The formation axis k = unit(mUAV - CH) (kept when the two coincide)."""
-        k = unit(muav - x)
-        if not k.any():
-            k = self._k if self._k is not None else np.array([0.0, 1.0, 0.0])
-        return k
+        d = muav - x
+        n = norm3(d)
+        if n < TINY:  # unit() would give the zero vector
+            return self._k if self._k is not None else np.array([0.0, 1.0, 0.0])
+        d /= n  # == unit(muav - x)
+        return d
 
     def send_rotation(self, now: float) -> None:
         """Send one ROTATION to the root of every branch (CH only)."""
