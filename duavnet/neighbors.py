@@ -50,3 +50,12 @@ class NeighborTable:
 
     def __len__(self) -> int:
         return len(self._entries)
+
+
+def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
+    """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path)."""
+    src, t = beacon.id, beacon.heard_at
+    for tab in tables:
+        tab._entries[src] = beacon
+        if t < tab._oldest:
+            tab._oldest = t

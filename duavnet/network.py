@@ -21,6 +21,7 @@ import simpy
 
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import BROADCAST, DEFAULT_SIZE, MESSAGE_SIZES, Beacon, Message
+from duavnet.neighbors import NeighborTable, hear_all
 
 if TYPE_CHECKING:
     from duavnet.channels.base import Channel
@@ -93,6 +94,7 @@ class Network:
         self.blocker = blocker or Blocker()
         self.handlers: list[Callable[[Message], None] | None] = [None] * n_nodes
         self.beacon_handlers: list[Callable[[Beacon], None] | None] = [None] * n_nodes
+        self._tables: list[NeighborTable | None] = [None] * n_nodes
         self.counters = NetworkCounters()
         self.alive = kin.alive  # shared view: index < n_nodes are dUAVs
         later = getattr(env, "call_later", None)
@@ -108,6 +110,8 @@ class Network:
         self._reach: list[list[bool]] | None = None
         self._dist_l: list[list[float]] | None = None
         self._dist_range: Any = None  # the range model _reach belongs to
+        self._thr: float | None = None
+        self._thr_model: Any = None  # the range model _thr belongs to
 
     @property
     def blocker(self) -> Blocker:
@@ -132,6 +136,11 @@ class Network:
         """
         self.handlers[node_id] = handler
         self.beacon_handlers[node_id] = beacon
+        table = getattr(beacon, "__self__", None)
+        # a table's own heard(): the delivery may store the beacon itself (hear_all)
+        self._tables[node_id] = (table if isinstance(table, NeighborTable)
+                                 and getattr(beacon, "__func__", None) is NeighborTable.heard
+                                 else None)
 
     # ------------------------------------------------------------------ sending
     def _constant_delay(self, dist: np.ndarray) -> float:
@@ -146,7 +155,7 @@ class Network:
         """Send ``kind`` from ``src`` to ``dst``; delivered after the latency, or dropped."""
         if not self.alive[src]:
             return
-        now = self.env.now
+        now = self.env._now
         size = MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
         msg = Message(kind, src, dst, data, now, size)
         c = self.counters
@@ -167,7 +176,7 @@ class Network:
         """Send ``kind`` from ``src`` to every node within range."""
         if not self.alive[src]:
             return
-        now = self.env.now
+        now = self.env._now
         size = MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
         msg = Message(kind, src, BROADCAST, data, now, size)
         c = self.counters
@@ -241,7 +250,11 @@ class Network:
             if block is not None:
                 return block
         range_model = self.channel.range
-        thr = range_model.threshold
+        if range_model is self._thr_model:
+            thr = self._thr
+        else:
+            thr = self._thr = range_model.threshold
+            self._thr_model = range_model
         dist_l = (self._dist_l if thr is not None and self._distance_rows() is not None
                   else None)
         if dist_l is not None:
@@ -348,6 +361,13 @@ class Network:
         self.counters.delivered[kind] += len(ok)
         handlers = self.handlers
         if kind == "BEACON":
+            tables = self._tables
+            todo = [tables[j] for j in ok]
+            if None not in todo:  # every receiver stores it in its table
+                d = msg.data
+                hear_all(todo, Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
+                                      d["w_b"], d["accept"], self.env._now))
+                return
             beacon_handlers = self.beacon_handlers
             beacon = None
             for dst in ok:
@@ -356,7 +376,7 @@ class Network:
                     if beacon is None:  # built once, shared by every receiver
                         d = msg.data
                         beacon = Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
-                                        d["w_b"], d["accept"], self.env.now)
+                                        d["w_b"], d["accept"], self.env._now)
                     bh(beacon)
                 else:
                     handler = handlers[dst]

@@ -13,6 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+_all = np.logical_and.reduce
+_any = np.logical_or.reduce
+_min = np.minimum.reduce
+
 if TYPE_CHECKING:
     from duavnet.simulation import Simulation
 
@@ -47,9 +51,15 @@ class PhysicsObserver(Observer):
         kin = self.sim.kin
         n = self.sim.n
         alive = kin.alive[:n]
-        if alive.any():
-            d = np.linalg.norm(kin.pos[:n][alive] - kin.pos[n], axis=1)
-            self.min_distance = min(self.min_distance, float(d.min()))
+        diff = kin.pos[:n] - kin.pos[n]
+        diff *= diff
+        # == np.linalg.norm(pos[:n] - pos[n], axis=1) (sqrt of add.reduce of the squares)
+        d = np.sqrt(np.add.reduce(diff, axis=1))
+        if not _all(alive):
+            if not _any(alive):
+                return
+            d = d[alive]
+        self.min_distance = min(self.min_distance, float(_min(d)))
 
     def record(self) -> dict[str, Any]:
         """``collisions`` and ``min_distance_muav``."""

@@ -89,7 +89,9 @@ class CountingEnvironment(simpy.Environment):
         """
         if delay < 0:
             raise ValueError(f"Negative delay {delay}")
-        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), _wrap(fn)))
+        t = type(fn)
+        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid),
+                               fn if t is _FUNC or t is _METH else _Call(fn)))
 
     def call_soon(self, fn: Callable[[Any], None]) -> None:
         """Call ``fn(event)`` now, before NORMAL events (as a process is initialised)."""
@@ -260,9 +262,13 @@ class Simulation:
             yield env.timeout(dt)
             now = env.now
             desired.fill(0.0)
-            for node in nodes:
-                if node.alive:
-                    desired[node.id] = node.mission.force(now)
+            live = [node.mission for node in nodes if node.alive]
+            kinds = {type(m) for m in live}
+            if len(kinds) == 1:
+                kinds.pop().forces(live, now, desired)
+            else:  # mixed behaviours: one node at a time, in node order
+                for m in live:
+                    type(m).forces([m], now, desired)
             desired[n] = self.muav.force(now, kin, n)
             kin.step(now, dt, desired)
             for obs in self.observers:

@@ -138,6 +138,17 @@ class MissionBehaviour(ABC):
     def force(self, now: float) -> np.ndarray:
         """Weighted sum of this dUAV's behaviour forces for the next step (u/tick)."""
 
+    @classmethod
+    def forces(cls, missions: list[MissionBehaviour], now: float, out: np.ndarray) -> None:
+        """Write ``m.force(now)`` into ``out[m.node.id]`` for every mission, in list order.
+
+        The mobility step calls this once per step for the live nodes whose
+        behaviour is of this class. Override it to batch the work across nodes;
+        the result and the order of every side effect must be those of the loop.
+        """
+        for m in missions:
+            out[m.node.id] = m.force(now)
+
     def on_message(self, msg: Message) -> None:  # noqa: B027 - optional hook
         """Handle a received message whose kind is in ``kinds``."""
 

@@ -70,6 +70,29 @@ def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
     return d
 
 
+def move_to_rows(x: np.ndarray, target: np.ndarray, vmax: np.ndarray) -> np.ndarray:
+    """:func:`move_to` of every row, bit for bit.
+
+    Args:
+        x: Positions, shape ``(K, 3)`` (u).
+        target: Targets, shape ``(K, 3)`` (u).
+        vmax: Top speeds, shape ``(K,)`` (u/tick).
+
+    Returns:
+        The steering of every row, shape ``(K, 3)`` (u/tick).
+    """
+    d = target - x
+    n = np.sqrt(np.vecdot(d, d))  # == sqrt(d_i . d_i) of every row, as d.dot(d)
+    if np.isnan(n).any():  # min() and np.minimum treat NaN differently: row by row
+        return np.array([move_to(xi, ti, vi) for xi, ti, vi in zip(x, target, vmax.tolist(),
+                                                                    strict=True)])
+    tiny = n < 1e-12
+    d /= np.where(tiny, 1.0, n)[:, None]
+    d *= np.minimum(vmax, n)[:, None]
+    d[tiny] = 0.0
+    return d
+
+
 def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: float,
                 w1: float) -> np.ndarray:
     """Algorithm 6: ``w0 * v_p + w1 * n``.
@@ -180,6 +203,37 @@ class PaperMission(MissionBehaviour):
         self.phase = CLUSTER
         self.target = None
         return self._flock()
+
+    @classmethod
+    def forces(cls, missions: list[MissionBehaviour], now: float, out: np.ndarray) -> None:
+        """:meth:`force` of every mission, the formation members' steering batched.
+
+        A member with a fresh ROTATION target steers with
+        ``move_to(position, target, vmax)`` and has no side effect left once its
+        role is synced, so those are computed together after the loop (bit for
+        bit: :func:`numpy.vecdot` is the per-row ``dot`` of :func:`move_to`);
+        every other node runs :meth:`force` in list order, as the loop would.
+        """
+        if cls.force is not PaperMission.force or cls._member_force is not \
+                PaperMission._member_force:
+            super().forces(missions, now, out)
+            return
+        ids: list[int] = []
+        targets: list[np.ndarray] = []
+        vmax: list[float] = []
+        for m in missions:
+            mi: PaperMission = m  # type: ignore[assignment]
+            if mi._sync_role() == "DUAV":
+                mi._forget_ch_state(now)
+                if mi.has_target(now):
+                    ids.append(mi.node.id)
+                    targets.append(mi.target)  # type: ignore[arg-type]
+                    vmax.append(mi.vmax)
+                    continue
+            out[mi.node.id] = mi.force(now)
+        if ids:
+            pos = missions[0].node.sim.kin.pos  # type: ignore[attr-defined]
+            out[ids] = move_to_rows(pos[ids], np.array(targets), np.array(vmax))
 
     def _sync_role(self) -> str:
         """The current role; a changed role starts from scratch.
@@ -517,14 +571,18 @@ class MissionObserver(Observer):
             if math.isnan(self.escort_start):
                 self.escort_start = now
                 sim.escort_start = now
-        errs = []
-        pos = sim.kin.pos
+        ids = []
+        targets = []
         for node in sim.nodes:
             if node.alive and node.protocol.cluster == main and node.id != main:
                 mi = node.mission
                 if isinstance(mi, PaperMission) and mi.has_target(now):
-                    errs.append(norm3(pos[node.id] - mi.target))
-        if errs:
+                    ids.append(node.id)
+                    targets.append(mi.target)
+        if ids:
+            d = sim.kin.pos[ids] - np.array(targets)
+            # == [norm3(pos[i] - target_i) ...] bit for bit (vecdot is the row dot)
+            errs = np.sqrt(np.vecdot(d, d)).tolist()
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
             self._members_sum += len(errs)
