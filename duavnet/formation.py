@@ -48,10 +48,17 @@ def norm3(v: np.ndarray) -> float:
     return float(np.linalg.norm(v))
 
 
+def _floats(v: np.ndarray) -> list[float]:
+    """``np.asarray(v, dtype=float).tolist()``, without the conversion for a float64 array."""
+    if type(v) is _ndarray and v.dtype is _F64:
+        return v.tolist()
+    return np.asarray(v, dtype=float).tolist()
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of two 3-vectors, bit for bit, without its per-call overhead."""
-    a0, a1, a2 = np.asarray(a).tolist()
-    b0, b1, b2 = np.asarray(b).tolist()
+    a0, a1, a2 = (a if type(a) is _ndarray else np.asarray(a)).tolist()
+    b0, b1, b2 = (b if type(b) is _ndarray else np.asarray(b)).tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
@@ -86,8 +93,8 @@ def rodrigues(v: np.ndarray, k: np.ndarray, theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
     kv = float(np.dot(k, v))
     # == v * c + (k x v) * s + k * kv * (1 - c) elementwise, bit for bit, in floats
-    k0, k1, k2 = np.asarray(k).tolist()
-    v0, v1, v2 = np.asarray(v).tolist()
+    k0, k1, k2 = (k if type(k) is _ndarray else np.asarray(k)).tolist()
+    v0, v1, v2 = (v if type(v) is _ndarray else np.asarray(v)).tolist()
     omc = 1.0 - c
     return np.array([v0 * c + (k1 * v2 - k2 * v1) * s + k0 * kv * omc,
                      v1 * c + (k2 * v0 - k0 * v2) * s + k1 * kv * omc,
@@ -161,9 +168,9 @@ def member_target(ch: np.ndarray, k: np.ndarray, v_i: np.ndarray, r_f: float,
         The target position (u).
     """
     # == (ch + k r_F) - k (r_F cos a) + v_i (r_F sin a) elementwise, bit for bit, in floats
-    c0, c1, c2 = np.asarray(ch, dtype=float).tolist()
-    k0, k1, k2 = np.asarray(k, dtype=float).tolist()
-    v0, v1, v2 = np.asarray(v_i, dtype=float).tolist()
+    c0, c1, c2 = _floats(ch)
+    k0, k1, k2 = _floats(k)
+    v0, v1, v2 = _floats(v_i)
     r_f = float(r_f)
     ca = r_f * math.cos(alpha)
     sa = r_f * math.sin(alpha)

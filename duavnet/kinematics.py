@@ -28,6 +28,8 @@ BULK_AFTER = 8
 #: The same for the dense distance matrix (small swarms), where it is cheaper.
 DENSE_BULK_AFTER = 2
 _XYZ = np.arange(3)
+_any = np.logical_or.reduce
+_all = np.logical_and.reduce
 
 
 class Kinematics:
@@ -103,10 +105,10 @@ class Kinematics:
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
         speed = np.sqrt(np.add.reduce(v * v, axis=1))
         over = speed > self.vmax
-        if over.any():
+        if _any(over):
             v[over] *= (self.vmax[over] / speed[over])[:, None]
         moving = self.alive
-        all_alive = bool(moving.all())
+        all_alive = bool(_all(moving))
         if not all_alive:
             v[~moving] = 0.0
         self.velocity = v
@@ -271,10 +273,10 @@ class Kinematics:
                 td = self._triu_d = (dm, dm[iu, ju])
             d = td[1]
             ok = (d < r) if strict else (d <= r)
-            if not ok.any():
+            if not _any(ok):
                 return iu[:0], ju[:0], d[:0]
             alive = self.alive
-            if not alive.all():
+            if not _all(alive):
                 ok &= alive[iu] & alive[ju]
             return iu[ok], ju[ok], d[ok]
         pairs = self._kdtree().query_pairs(r, output_type="ndarray")

@@ -280,6 +280,20 @@ class Network:
         return None
 
     def _deliver(self, msg: Message, dst: int, lost: bool) -> None:
+        if self._unblocked and not lost and self.alive[dst] and self._thr_model is \
+                self.channel.range and self._thr is not None:
+            # fast path of _cause: a live, unblocked receiver under a threshold range
+            # model whose distance row is cached and clearly on one side of it
+            rows = self._distance_rows()
+            if rows is not None and self._dist_l is not None:
+                ds = self._dist_l[msg.src][dst]
+                thr = self._thr
+                if ds <= thr * (1.0 - THRESHOLD_MARGIN):
+                    self.counters.delivered[msg.kind] += 1
+                    handler = self.handlers[dst]
+                    if handler is not None:
+                        handler(msg)
+                    return
         cause = self._cause(msg, dst, lost)
         if cause is not None:
             self.counters.dropped[(msg.kind, cause)] += 1

@@ -54,4 +54,7 @@ class PerlinField:
         g1 = flat.take(flat_i)
         u = _fade(f)
         v = (1.0 - u) * (g0 * f) + u * (g1 * (f - 1.0))
-        return np.clip(2.0 * v, -1.0, 1.0)
+        v *= 2.0
+        # == np.clip(2 v, -1, 1) (min of max, NaN kept), without its wrapper
+        np.maximum(v, -1.0, out=v)
+        return np.minimum(v, 1.0, out=v)
