@@ -10,6 +10,7 @@ the same results; the plain environment emulates ``call_later(d, f)`` by
 
 from __future__ import annotations
 
+import pytest
 import simpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -131,3 +132,46 @@ def test_until_in_the_past_and_untriggered_event_raise():
         assert "until" in str(e)
     else:  # pragma: no cover
         raise AssertionError("an untriggered until event with an empty queue must raise")
+
+
+# --------------------------------------------------------------------------- whole runs
+class _PlainEnvironment(simpy.Environment):
+    """simpy.Environment with the one attribute the record reads (no call_later, no shared)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.events_processed = 0
+
+
+def _record(monkeypatch, overrides: list[str], seed: int, plain: bool) -> dict:
+    import duavnet.simulation as simulation
+    from duavnet.config import load_config
+
+    if plain:
+        monkeypatch.setattr(simulation, "CountingEnvironment", _PlainEnvironment)
+    else:
+        monkeypatch.undo()
+    rec = simulation.run(load_config(overrides=overrides, seed=seed))
+    monkeypatch.undo()
+    for key in ("wall_time_s", "events"):
+        rec.pop(key)
+    return rec
+
+
+@pytest.mark.parametrize(("overrides", "seed"), [
+    ([], 1),
+    (["sim.max_time=300", "channel.loss=bernoulli", "channel.loss_p=0.2"], 2),
+    (["sim.max_time=300", "channel.latency_model=distance", "channel.jitter=uniform",
+      "channel.jitter_scale=0.1"], 3),
+])
+def test_run_on_plain_simpy_equals_the_fast_paths(monkeypatch, overrides, seed):
+    """A whole mission on a plain simpy.Environment, where every node loop is a
+    generator process and every message a timeout with a callback (no shared
+    ROTATION clock, no call_later), gives the very record of the default
+    environment with its callback chains and batched events."""
+    fast = _record(monkeypatch, overrides, seed, plain=False)
+    slow = _record(monkeypatch, overrides, seed, plain=True)
+    assert slow.keys() == fast.keys()
+    differ = [k for k in fast if not (slow[k] == fast[k] or (slow[k] != slow[k]
+                                                            and fast[k] != fast[k]))]
+    assert differ == [], {k: (fast[k], slow[k]) for k in differ}
