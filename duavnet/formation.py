@@ -55,6 +55,11 @@ def _floats(v: np.ndarray) -> list[float]:
     return np.asarray(v, dtype=float).tolist()
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``float(np.dot(a, b))``; ``a.dot(b)`` (the same call) when ``a`` is an array."""
+    return float(a.dot(b) if type(a) is _ndarray else np.dot(a, b))
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of two 3-vectors, bit for bit, without its per-call overhead."""
     a0, a1, a2 = (a if type(a) is _ndarray else np.asarray(a)).tolist()
@@ -91,7 +96,7 @@ def rodrigues(v: np.ndarray, k: np.ndarray, theta: float) -> np.ndarray:
     ``v cos t + (k x v) sin t + k (k . v)(1 - cos t)``.
     """
     c, s = math.cos(theta), math.sin(theta)
-    kv = float(np.dot(k, v))
+    kv = _dot(k, v)
     # == v * c + (k x v) * s + k * kv * (1 - c) elementwise, bit for bit, in floats
     k0, k1, k2 = (k if type(k) is _ndarray else np.asarray(k)).tolist()
     v0, v1, v2 = (v if type(v) is _ndarray else np.asarray(v)).tolist()
@@ -110,7 +115,7 @@ def reference_perpendicular(k: np.ndarray) -> np.ndarray:
     ref = np.array([0.0, 0.0, 1.0])
     if norm3(_cross(k, ref)) < NEAR_PARALLEL:
         ref = np.array([1.0, 0.0, 0.0])
-    return unit(ref - k * float(np.dot(k, ref)))
+    return unit(ref - k * _dot(k, ref))
 
 
 def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray:
@@ -132,10 +137,10 @@ def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray
     """
     axis = _cross(k_old, k_new)
     s = norm3(axis)
-    c = float(np.dot(k_old, k_new))
+    c = _dot(k_old, k_new)
     if s > TINY:
         v = rodrigues(v, axis / s, math.atan2(s, c))
-    w = v - k_new * float(np.dot(k_new, v))
+    w = v - k_new * _dot(k_new, v)
     if norm3(w) < 1e-6:
         return reference_perpendicular(k_new)
     return unit(w)
