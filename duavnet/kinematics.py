@@ -80,6 +80,7 @@ class Kinematics:
         self._dense: np.ndarray | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
         self._triu_d: tuple[np.ndarray, np.ndarray] | None = None  # (dense matrix, its triu)
+        self._others_mask: dict[int | None, np.ndarray] = {}
         # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
         self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray]] = {}
         self._ball_calls: dict[tuple[float, int | None], int] = {}
@@ -103,7 +104,11 @@ class Kinematics:
         """
         v = desired + self.separation()
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
-        speed = np.sqrt(np.add.reduce(v * v, axis=1))
+        # (a 3-term add.reduce adds in axis order: (x^2 + y^2) + z^2)
+        vv = v * v
+        speed = vv[:, 0] + vv[:, 1]
+        speed += vv[:, 2]
+        np.sqrt(speed, out=speed)
         over = speed > self.vmax
         if _any(over):
             v[over] *= (self.vmax[over] / speed[over])[:, None]
@@ -344,9 +349,7 @@ class Kinematics:
         if ent is None or ent[0] is not dm or ent[1] != alive_key:
             m = self.m
             mask = dm <= r
-            mask[np.arange(m), np.arange(m)] = False
-            if limit is not None:
-                mask &= np.arange(m) < limit
+            mask &= self._others(limit)
             mask &= self.alive[None, :]
             rows, ids = np.nonzero(mask)
             starts = np.zeros(m + 1, dtype=np.int64)
@@ -356,6 +359,17 @@ class Kinematics:
             ent = (dm, alive_key, [ids_l[st[k]:st[k + 1]] for k in range(m)])
             self._id_rows[key] = ent
         return ent[2][i]
+
+    def _others(self, limit: int | None) -> np.ndarray:
+        """Mask ``[i, j]``: ``j != i`` and ``j < limit`` (cached per limit)."""
+        mask = self._others_mask.get(limit)
+        if mask is None:
+            m = self.m
+            mask = ~np.eye(m, dtype=bool)
+            if limit is not None:
+                mask &= np.arange(m) < limit
+            self._others_mask[limit] = mask
+        return mask
 
     def distance(self, i: int, j: int) -> float:
         """Current distance between UAVs ``i`` and ``j`` (u)."""

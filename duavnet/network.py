@@ -228,7 +228,9 @@ class Network:
             pos = kin.pos
             diff = pos[None, :, :] - pos[:, None, :]
             diff *= diff
-            dist = np.add.reduce(diff, axis=2)
+            # == np.add.reduce(diff, axis=2): a 3-term reduction adds in axis order
+            dist = diff[..., 0] + diff[..., 1]
+            dist += diff[..., 2]
             np.sqrt(dist, out=dist)
             self._dist = dist
             rng_model = self.channel.range

@@ -54,7 +54,9 @@ class PhysicsObserver(Observer):
         diff = kin.pos[:n] - kin.pos[n]
         diff *= diff
         # == np.linalg.norm(pos[:n] - pos[n], axis=1) (sqrt of add.reduce of the squares)
-        d = np.sqrt(np.add.reduce(diff, axis=1))
+        d = diff[:, 0] + diff[:, 1]  # add.reduce of 3 terms, in axis order
+        d += diff[:, 2]
+        np.sqrt(d, out=d)
         if not _all(alive):
             if not _any(alive):
                 return
