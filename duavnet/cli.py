@@ -27,6 +27,12 @@ class OneLineParser(argparse.ArgumentParser):
     "did you mean" hint.
     """
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        # no prefixes of long options: a prefix that is unambiguous today would
+        # silently bind to another option once one with the same prefix is added
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # type: ignore[override]
         """Print one line and exit with status 2 (argparse's usage-error status)."""
         self.exit(2, f"duavnet: error: {self._reword(message)} (see {self.prog} --help)\n")

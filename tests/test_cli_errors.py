@@ -111,6 +111,9 @@ CASES = [
     ("seed-not-int", ["run", *M, "--seed", "abc"], ["--seed", "'abc'", "an integer"]),
     ("seed-no-value", ["run", "--seed"], ["--seed", "expected one argument"]),
     ("option-misspelt", ["run", "--sed", "3"], ["--sed", "did you mean '--seed'"]),
+    # a prefix is not taken for the option (it would bind silently to a new one later)
+    ("option-prefix", ["run", "--see", "3"], ["--see", "did you mean '--seed'"]),
+    ("option-prefix-study", ["study", "paper", "--work", "2"], ["--work", "--workers"]),
     ("command-misspelt", ["rnu"], ["'rnu'", "did you mean 'run'"]),
     ("config-subcommand-misspelt", ["config", "shwo"], ["'shwo'", "did you mean 'show'"]),
     ("trace-is-dir", ["run", *M, "--trace", "{d}/adir"], ["--trace", "adir", "directory"]),
