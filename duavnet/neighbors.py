@@ -15,26 +15,65 @@ from duavnet.messages import Beacon
 class NeighborTable:
     """Last beacon heard from each neighbour, with expiry.
 
+    A reception can also be stored ahead of its time (:meth:`expect`, the
+    network's lazy BEACON delivery): it stays pending, invisible, until a read
+    or a later reception at a time strictly after its ``heard_at``, and then
+    counts exactly as if :meth:`heard` had been called at ``heard_at``.
+
     Args:
         timeout: Age (tick) after which an entry no longer counts.
     """
 
-    __slots__ = ("timeout", "_entries", "_oldest")
+    __slots__ = ("timeout", "_entries", "_oldest", "_pending")
 
     def __init__(self, timeout: float) -> None:
         self.timeout = timeout
         self._entries: dict[int, Beacon] = {}
         # a lower bound of the entries' heard_at: no entry can be stale while it is >= the limit
         self._oldest = math.inf
+        #: receptions stored ahead of their time, in delivery order (heard_at ascending)
+        self._pending: list[Beacon] = []
 
     def heard(self, beacon: Beacon) -> None:
         """Store a received beacon (replaces the sender's previous one)."""
+        if self._pending:
+            self._settle(beacon.heard_at)
         self._entries[beacon.id] = beacon
         if beacon.heard_at < self._oldest:
             self._oldest = beacon.heard_at
 
+    def expect(self, beacon: Beacon) -> None:
+        """Store a reception due at ``beacon.heard_at`` (later than every pending one)."""
+        self._pending.append(beacon)
+
+    def _settle(self, now: float) -> None:
+        """Store, in order, the pending receptions due strictly before ``now``."""
+        pending = self._pending
+        entries = self._entries
+        k = 0
+        for b in pending:
+            if not b.heard_at < now:
+                break
+            entries[b.id] = b
+            if b.heard_at < self._oldest:
+                self._oldest = b.heard_at
+            k += 1
+        if k:
+            del pending[:k]
+
+    def cancel_pending(self, now: float) -> int:
+        """Settle what is due before ``now``, drop the rest (the node died); how many dropped."""
+        if not self._pending:
+            return 0
+        self._settle(now)
+        n = len(self._pending)
+        self._pending.clear()
+        return n
+
     def current(self, now: float) -> dict[int, Beacon]:
         """Neighbours heard within the timeout, by id (expired entries are pruned)."""
+        if self._pending:
+            self._settle(now)
         limit = now - self.timeout
         if not self._oldest >= limit:
             entries = self._entries
@@ -45,7 +84,7 @@ class NeighborTable:
         return dict(self._entries)
 
     def forget(self, node_id: int) -> None:
-        """Drop a neighbour at once (e.g. a link known to be broken)."""
+        """Drop a neighbour at once (e.g. a link known to be broken); pending receptions stay."""
         self._entries.pop(node_id, None)
 
     def __len__(self) -> int:
@@ -56,6 +95,14 @@ def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path)."""
     src, t = beacon.id, beacon.heard_at
     for tab in tables:
+        if tab._pending:
+            tab._settle(t)
         tab._entries[src] = beacon
         if t < tab._oldest:
             tab._oldest = t
+
+
+def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
+    """``table.expect(beacon)`` for every table, in one call."""
+    for tab in tables:
+        tab._pending.append(beacon)

@@ -21,7 +21,7 @@ import simpy
 
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import BROADCAST, DEFAULT_SIZE, MESSAGE_SIZES, Beacon, Message
-from duavnet.neighbors import NeighborTable, hear_all
+from duavnet.neighbors import NeighborTable, expect_all, hear_all
 
 if TYPE_CHECKING:
     from duavnet.channels.base import Channel
@@ -110,6 +110,10 @@ class Network:
         self._reach: list[list[bool]] | None = None
         self._dist_l: list[list[float]] | None = None
         self._dist_range: Any = None  # the range model _reach belongs to
+        #: BEACONs due strictly before this time may be received ahead, with no
+        #: delivery event (:meth:`_receive_ahead`); the simulation sets it to its
+        #: next mobility step. -inf: never.
+        self.lazy_before = -math.inf
         self._thr: float | None = None
         self._thr_model: Any = None  # the range model _thr belongs to
 
@@ -188,6 +192,9 @@ class Network:
         if lat.constant and loss.never and self._const_lat is lat:
             ids = self.kin.within_ids(src, channel.range.max_range, self.n)
             if ids:
+                if (kind == "BEACON" and now + self._const_delay < self.lazy_before
+                        and self._unblocked and self._receive_ahead(msg, ids)):
+                    return
                 deliver = self._deliver_many
                 self._later(self._const_delay, lambda _e: deliver(msg, None, ids, None))
             return
@@ -207,6 +214,54 @@ class Network:
                 self._later(delay, lambda _e, dst=dst, lk=lk: self._deliver(msg, dst, lk))
 
     # ------------------------------------------------------------------ delivery
+    def _receive_ahead(self, msg: Message, ids: list[int]) -> bool:
+        """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
+
+        Exact when nothing that decides the delivery can change before it is
+        due: the caller checked that the constant-latency delivery falls before
+        :attr:`lazy_before` (no mobility step, so the same positions) and that
+        no fault schedule blocks links; here every receiver must have a
+        neighbour table and the range model must be deterministic. The
+        receptions are classified and counted as :meth:`_deliver_many` would at
+        delivery time and stored ahead in the tables
+        (:meth:`~duavnet.neighbors.NeighborTable.expect`), which show them from
+        their ``heard_at`` on. A receiver that dies meanwhile has them dropped
+        as ``dead`` (:meth:`cancel_receptions`).
+        """
+        rows = self._distance_rows()
+        if rows is None or rows[1] is None:
+            return False
+        tables = self._tables
+        todo = [tables[j] for j in ids]
+        if None in todo:
+            return False
+        row = rows[1][msg.src]
+        alive_l = self.alive.tolist()
+        ok = [k for k, j in enumerate(ids) if alive_l[j] and row[j]]
+        if len(ok) < len(ids):
+            dropped = self.counters.dropped
+            for j in ids:
+                if not alive_l[j]:
+                    dropped[("BEACON", "dead")] += 1
+                elif not row[j]:
+                    dropped[("BEACON", "out_of_range")] += 1
+            todo = [todo[k] for k in ok]
+        if todo:
+            self.counters.delivered["BEACON"] += len(todo)
+            d = msg.data
+            expect_all(todo, Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
+                                    d["w_b"], d["accept"], msg.sent_at + self._const_delay))
+        return True
+
+    def cancel_receptions(self, node_id: int) -> None:
+        """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
+        table = self._tables[node_id]
+        if table is not None:
+            n = table.cancel_pending(self.env._now)
+            if n:
+                self.counters.delivered["BEACON"] -= n
+                self.counters.dropped[("BEACON", "dead")] += n
+
     def _distance_rows(self) -> tuple[np.ndarray, list[list[bool]] | None] | None:
         """Delivery-time distances between all UAVs, and who reaches whom, or None.
 

@@ -155,5 +155,6 @@ class Node:
         if not self.alive:
             return
         self.alive = False
+        self.sim.network.cancel_receptions(self.id)  # BEACONs stored ahead, not yet due
         self.sim.network.attach(self.id, self.receive)  # BEACONs via receive(), which ignores them
         self.protocol.on_kill()

@@ -256,11 +256,17 @@ class Simulation:
     def _mobility(self):  # noqa: ANN202 - SimPy generator
         env, kin, n = self.env, self.kin, self.n
         dt = self.cfg.sim.dt
+        max_time = self.cfg.sim.max_time
         desired = np.zeros((n + 1, 3))
         nodes = self.nodes
+        network = self.network
+        # positions change only at steps: a BEACON due before the next one may be
+        # received ahead (Network._receive_ahead); the run ends at max_time
+        network.lazy_before = min(env.now + dt, max_time)
         while True:
             yield env.timeout(dt)
             now = env.now
+            network.lazy_before = min(now + dt, max_time)
             desired.fill(0.0)
             live = [node.mission for node in nodes if node.alive]
             kinds = {type(m) for m in live}
