@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 import duavnet.simulation as simulation
 from duavnet.config import load_config
 from duavnet.messages import Beacon
-from duavnet.network import Network
 from duavnet.neighbors import NeighborTable
+from duavnet.network import Network
 
 
 def _beacon(src: int, t: float) -> Beacon:
