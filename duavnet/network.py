@@ -114,6 +114,9 @@ class Network:
         #: delivery event (:meth:`_receive_ahead`); the simulation sets it to its
         #: next mobility step. -inf: never.
         self.lazy_before = -math.inf
+        self._ahead: Any = None  # the _ahead_rows cache and what it belongs to
+        self._attach_count = 0  # bumped by attach(): the tables may have changed
+        self._reach_a: np.ndarray | None = None
         self._thr: float | None = None
         self._thr_model: Any = None  # the range model _thr belongs to
 
@@ -140,6 +143,7 @@ class Network:
         """
         self.handlers[node_id] = handler
         self.beacon_handlers[node_id] = beacon
+        self._attach_count += 1
         table = getattr(beacon, "__self__", None)
         # a table's own heard(): the delivery may store the beacon itself (hear_all)
         self._tables[node_id] = (table if isinstance(table, NeighborTable)
@@ -190,11 +194,11 @@ class Network:
         lat = channel.latency
         loss = channel.loss
         if lat.constant and loss.never and self._const_lat is lat:
+            if (kind == "BEACON" and now + self._const_delay < self.lazy_before
+                    and self._unblocked and self._receive_ahead(msg)):
+                return
             ids = self.kin.within_ids(src, channel.range.max_range, self.n)
             if ids:
-                if (kind == "BEACON" and now + self._const_delay < self.lazy_before
-                        and self._unblocked and self._receive_ahead(msg, ids)):
-                    return
                 deliver = self._deliver_many
                 self._later(self._const_delay, lambda _e: deliver(msg, None, ids, None))
             return
@@ -214,44 +218,88 @@ class Network:
                 self._later(delay, lambda _e, dst=dst, lk=lk: self._deliver(msg, dst, lk))
 
     # ------------------------------------------------------------------ delivery
-    def _receive_ahead(self, msg: Message, ids: list[int]) -> bool:
+    def _receive_ahead(self, msg: Message) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
 
         Exact when nothing that decides the delivery can change before it is
         due: the caller checked that the constant-latency delivery falls before
         :attr:`lazy_before` (no mobility step, so the same positions) and that
-        no fault schedule blocks links; here every receiver must have a
-        neighbour table and the range model must be deterministic. The
-        receptions are classified and counted as :meth:`_deliver_many` would at
-        delivery time and stored ahead in the tables
-        (:meth:`~duavnet.neighbors.NeighborTable.expect`), which show them from
-        their ``heard_at`` on. A receiver that dies meanwhile has them dropped
-        as ``dead`` (:meth:`cancel_receptions`).
+        no fault schedule blocks links; here the swarm must be small, the range
+        model deterministic and every receiver must have a neighbour table. The
+        receivers are then those :meth:`_deliver_many` would reach at delivery
+        time (:meth:`_ahead_rows`), counted the same, and the BEACON is stored
+        ahead in their tables (:meth:`~duavnet.neighbors.NeighborTable.expect`),
+        which show it from its ``heard_at`` on. A receiver that dies meanwhile
+        has it dropped as ``dead`` (:meth:`cancel_receptions`).
         """
-        rows = self._distance_rows()
-        if rows is None or rows[1] is None:
+        rows = self._ahead_rows()
+        if rows is None:
             return False
-        tables = self._tables
-        todo = [tables[j] for j in ids]
-        if None in todo:
+        src = msg.src
+        tabs = rows[0][src]
+        if tabs is None:
             return False
-        row = rows[1][msg.src]
-        alive_l = self.alive.tolist()
-        ok = [k for k, j in enumerate(ids) if alive_l[j] and row[j]]
-        if len(ok) < len(ids):
-            dropped = self.counters.dropped
-            for j in ids:
-                if not alive_l[j]:
-                    dropped[("BEACON", "dead")] += 1
-                elif not row[j]:
-                    dropped[("BEACON", "out_of_range")] += 1
-            todo = [todo[k] for k in ok]
-        if todo:
-            self.counters.delivered["BEACON"] += len(todo)
+        c = self.counters
+        oor = rows[1][src]
+        if oor:
+            c.dropped[("BEACON", "out_of_range")] += oor
+        if tabs:
+            c.delivered["BEACON"] += len(tabs)
             d = msg.data
-            expect_all(todo, Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
+            expect_all(tabs, Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"],
                                     d["w_b"], d["accept"], msg.sent_at + self._const_delay))
         return True
+
+    def _ahead_rows(self) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
+        """Per sender: the tables a BEACON reaches, and how many candidates are out of range.
+
+        Row ``s`` is what a BEACON of ``s`` sent now meets at delivery with the
+        same positions and liveness: the candidates of the send
+        (:meth:`~duavnet.kinematics.Kinematics.within_ids`: live dUAVs other
+        than ``s`` within ``max_range`` by the kinematics' distances) that the
+        delivery-time check of :meth:`_deliver_many` (the reach of
+        :meth:`_distance_rows`) keeps, in id order, as their tables; the others
+        are ``out_of_range`` drops; none is dead (the candidates are live). A
+        row is None if a receiver has no table. None for large swarms or a
+        random range model. Cached per positions, liveness and range model.
+        """
+        kin = self.kin
+        if kin.m > DENSE_LIMIT:
+            return None
+        dm = kin._dense
+        if dm is None:
+            dm = kin._dense_d()
+        alive = self.alive
+        alive_key = alive.tobytes()
+        rng_model = self.channel.range
+        ent = self._ahead
+        if (ent is not None and ent[0] is dm and ent[1] == alive_key and ent[2] is rng_model
+                and ent[3] == self._attach_count):
+            return ent[4]
+        rows = self._distance_rows()
+        out: tuple[list[list[NeighborTable] | None], list[int]] | None = None
+        if rows is not None and self._reach_a is not None:
+            n = self.n
+            cand = dm[:n] <= rng_model.max_range  # == within_ids' mask, rows of the dUAVs
+            cand &= kin._others(n)[:n]
+            cand &= alive[None, :]
+            reach = self._reach_a[:n]
+            oor = np.count_nonzero(cand & ~reach, axis=1).tolist()
+            cand &= reach
+            tables = self._tables
+            has = np.array([t is not None for t in tables] + [False] * (kin.m - n))
+            bad = np.logical_or.reduce(cand & ~has[None, :], axis=1).tolist()
+            r_idx, c_idx = np.nonzero(cand)
+            starts = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(np.bincount(r_idx, minlength=n), out=starts[1:])
+            st = starts.tolist()
+            cols = c_idx.tolist()
+            tabs: list[list[NeighborTable] | None] = [
+                None if bad[k] else [tables[j] for j in cols[st[k]:st[k + 1]]]  # type: ignore[misc]
+                for k in range(n)]
+            out = (tabs, oor)
+        self._ahead = (dm, alive_key, rng_model, self._attach_count, out)
+        return out
 
     def cancel_receptions(self, node_id: int) -> None:
         """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
@@ -289,8 +337,9 @@ class Network:
             np.sqrt(dist, out=dist)
             self._dist = dist
             rng_model = self.channel.range
-            self._reach = (rng_model.received(dist).tolist()
-                           if getattr(rng_model, "deterministic", False) else None)
+            self._reach_a = (np.asarray(rng_model.received(dist), dtype=bool)
+                             if getattr(rng_model, "deterministic", False) else None)
+            self._reach = None if self._reach_a is None else self._reach_a.tolist()
             self._dist_l = dist.tolist() if getattr(rng_model, "threshold", None) is not None \
                 else None
             self._dist_key = key

@@ -85,8 +85,8 @@ def _run(monkeypatch, ahead: bool, overrides: list[str], seed: int,
     calls = []
     real = Network._receive_ahead
 
-    def spy(self, msg, ids):
-        ok = real(self, msg, ids)
+    def spy(self, msg):
+        ok = real(self, msg)
         calls.append(ok)
         return ok
 
