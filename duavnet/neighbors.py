@@ -50,6 +50,13 @@ class NeighborTable:
         """Store, in order, the pending receptions due strictly before ``now``."""
         pending = self._pending
         entries = self._entries
+        if pending[-1].heard_at < now:  # all due (the usual case): in order, then none left
+            for b in pending:
+                entries[b.id] = b
+            if pending[0].heard_at < self._oldest:  # the earliest, as heard_at ascends
+                self._oldest = pending[0].heard_at
+            pending.clear()
+            return
         k = 0
         for b in pending:
             if not b.heard_at < now:
