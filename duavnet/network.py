@@ -224,23 +224,44 @@ class Network:
         Exact when nothing that decides the delivery can change before it is
         due: the caller checked that the constant-latency delivery falls before
         :attr:`lazy_before` (no mobility step, so the same positions) and that
-        no fault schedule blocks links; here the swarm must be small, the range
-        model deterministic and every receiver must have a neighbour table. The
+        no fault schedule blocks links; here the range model must be
+        deterministic and every receiver must have a neighbour table. The
         receivers are then those :meth:`_deliver_many` would reach at delivery
-        time (:meth:`_ahead_rows`), counted the same, and the BEACON is stored
-        ahead in their tables (:meth:`~duavnet.neighbors.NeighborTable.expect`),
-        which show it from its ``heard_at`` on. A receiver that dies meanwhile
+        time (:meth:`_ahead_rows`, or the same per BEACON in a large swarm),
+        counted the same, and the BEACON is stored ahead in their tables
+        (:meth:`~duavnet.neighbors.NeighborTable.expect`), which show it from
+        its ``heard_at`` on. A receiver that dies meanwhile
         has it dropped as ``dead`` (:meth:`cancel_receptions`).
         """
-        rows = self._ahead_rows()
-        if rows is None:
-            return False
+        rng_model = self.channel.range
+        if not getattr(rng_model, "deterministic", False):
+            return False  # its draws belong to the delivery time
         src = msg.src
-        tabs = rows[0][src]
-        if tabs is None:
-            return False
+        rows = self._ahead_rows()
+        if rows is not None:
+            tabs = rows[0][src]
+            if tabs is None:
+                return False
+            oor = rows[1][src]
+        else:  # a large swarm: this BEACON's receivers as _deliver_many finds them
+            ids = self.kin.within_ids(src, rng_model.max_range, self.n)
+            tables = self._tables
+            tabs = [tables[j] for j in ids]
+            if None in tabs:
+                return False
+            oor = 0
+            if ids:
+                pos = self.kin.pos
+                diff = pos.take(np.array(ids, dtype=np.int64), axis=0)
+                diff -= pos[src]
+                diff *= diff
+                d = np.add.reduce(diff, axis=1)
+                np.sqrt(d, out=d)
+                keep = rng_model.received(d).tolist()
+                if not all(keep):
+                    oor = len(keep) - sum(keep)
+                    tabs = [t for t, k in zip(tabs, keep, strict=True) if k]
         c = self.counters
-        oor = rows[1][src]
         if oor:
             c.dropped[("BEACON", "out_of_range")] += oor
         if tabs:
@@ -265,7 +286,7 @@ class Network:
         """
         kin = self.kin
         if kin.m > DENSE_LIMIT:
-            return None
+            return self._ahead_rows_large()
         dm = kin._dense
         if dm is None:
             dm = kin._dense_d()
@@ -299,6 +320,49 @@ class Network:
                 for k in range(n)]
             out = (tabs, oor)
         self._ahead = (dm, alive_key, rng_model, self._attach_count, out)
+        return out
+
+    def _ahead_rows_large(self) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
+        """:meth:`_ahead_rows` of a large swarm, from the kinematics' bulk ball rows.
+
+        The rows of :meth:`~duavnet.kinematics.Kinematics._ball_rows` are the
+        candidates of :meth:`~duavnet.kinematics.Kinematics.within_ids` (before
+        the liveness filter), and their distances are the floats the
+        delivery-time check of :meth:`_deliver_many` computes (``pos[j] -
+        pos[s]``, squared, summed in axis order). None until the kinematics
+        answers in bulk (then each BEACON is handled on its own).
+        """
+        kin = self.kin
+        rng_model = self.channel.range
+        ball = kin._ball_rows(rng_model.max_range, self.n)
+        if ball is None:
+            return None
+        alive = self.alive
+        alive_key = alive.tobytes()
+        ent = self._ahead
+        if (ent is not None and ent[0] is ball and ent[1] == alive_key and ent[2] is rng_model
+                and ent[3] == self._attach_count):
+            return ent[4]
+        starts, ids, dists = ball
+        n = self.n
+        live = alive[ids]
+        got = np.asarray(rng_model.received(dists), dtype=bool)
+        oor_mask = live & ~got
+        ok_mask = live & got
+        counts = np.diff(np.asarray(starts, dtype=np.int64))
+        row_of = np.repeat(np.arange(len(counts)), counts)
+        oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
+        ok_starts = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
+        st = ok_starts.tolist()
+        tables = self._tables
+        flat = [tables[j] for j in ids[ok_mask].tolist()]
+        tabs: list[list[NeighborTable] | None] = []
+        for k in range(n):
+            row = flat[st[k]:st[k + 1]]
+            tabs.append(None if None in row else row)  # type: ignore[arg-type]
+        out = (tabs, oor)
+        self._ahead = (ball, alive_key, rng_model, self._attach_count, out)
         return out
 
     def cancel_receptions(self, node_id: int) -> None:
