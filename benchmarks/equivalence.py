@@ -93,6 +93,8 @@ def scenario_mission(overrides: list) -> dict:
     sim = Simulation(build_config({}, overrides))
     rec = sim.run()
     rec.pop("wall_time_s", None)
+    # the number of SimPy events is an implementation figure: speed-ups batch or drop events
+    rec.pop("events", None)
     return {"record": _digest(sorted(rec.items(), key=lambda kv: kv[0])),
             "events": _digest(sim.events), "pos": _digest(sim.kin.pos.tolist()),
             "end_time": rec.get("end_time")}
