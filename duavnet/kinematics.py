@@ -334,9 +334,10 @@ class Kinematics:
     def within_ids(self, i: int, r: float, limit: int | None = None) -> list[int]:
         """The indices of :meth:`within` as a list, cheaper for small swarms.
 
-        For ``M <= DENSE_LIMIT`` every row of the dense distance matrix is
-        turned into an id list once per matrix (positions) and per liveness
-        pattern; each call then only looks its row up.
+        For ``M <= DENSE_LIMIT``, from the second query on, every row of the
+        dense distance matrix is turned into an id list once per matrix
+        (positions) and per liveness pattern; each call then only looks its
+        row up (the first query of a matrix computes its own row).
         """
         if self.m > DENSE_LIMIT or not 0 <= i < self.m:
             return self.within(i, r, limit)[0].tolist()
@@ -347,6 +348,13 @@ class Kinematics:
         key = (r, limit)
         ent = self._id_rows.get(key)
         if ent is None or ent[0] is not dm or ent[1] != alive_key:
+            calls = self._ball_calls.get(key, 0) + 1  # reset with the matrix (moved())
+            self._ball_calls[key] = calls
+            if calls < DENSE_BULK_AFTER:  # a lone query: its own row only
+                row = dm[i] <= r
+                row &= self._others(limit)[i]
+                row &= self.alive
+                return np.flatnonzero(row).tolist()
             m = self.m
             mask = dm <= r
             mask &= self._others(limit)

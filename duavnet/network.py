@@ -116,6 +116,7 @@ class Network:
         self.lazy_before = -math.inf
         self._ahead: Any = None  # the _ahead_rows cache and what it belongs to
         self._attach_count = 0  # bumped by attach(): the tables may have changed
+        self._has_table: tuple[int, np.ndarray] | None = None  # (attach count, mask)
         self._reach_a: np.ndarray | None = None
         self._thr: float | None = None
         self._thr_model: Any = None  # the range model _thr belongs to
@@ -308,7 +309,11 @@ class Network:
             oor = np.count_nonzero(cand & ~reach, axis=1).tolist()
             cand &= reach
             tables = self._tables
-            has = np.array([t is not None for t in tables] + [False] * (kin.m - n))
+            has = self._has_table
+            if has is None or has[0] != self._attach_count:
+                has = self._has_table = (self._attach_count, np.array(
+                    [t is not None for t in tables] + [False] * (kin.m - n)))
+            has = has[1]
             bad = np.logical_or.reduce(cand & ~has[None, :], axis=1).tolist()
             r_idx, c_idx = np.nonzero(cand)
             starts = np.zeros(n + 1, dtype=np.int64)
@@ -374,12 +379,12 @@ class Network:
                 self.counters.delivered["BEACON"] -= n
                 self.counters.dropped[("BEACON", "dead")] += n
 
-    def _distance_rows(self) -> tuple[np.ndarray, list[list[bool]] | None] | None:
+    def _distance_rows(self) -> tuple[np.ndarray, np.ndarray | None] | None:
         """Delivery-time distances between all UAVs, and who reaches whom, or None.
 
         Only for small swarms (:data:`~duavnet.kinematics.DENSE_LIMIT`). Entry
         ``[s, j]`` is ``sqrt(sum((pos[j] - pos[s])**2))`` summed in axis order,
-        the same float as a per-message computation; the reach rows are
+        the same float as a per-message computation; the reach matrix is
         ``range.received`` of them when the range model is deterministic (else
         None). Recomputed whenever the positions changed, which the kinematics
         tells by a new dense distance matrix (it drops its own at every step
@@ -403,12 +408,12 @@ class Network:
             rng_model = self.channel.range
             self._reach_a = (np.asarray(rng_model.received(dist), dtype=bool)
                              if getattr(rng_model, "deterministic", False) else None)
-            self._reach = None if self._reach_a is None else self._reach_a.tolist()
+            self._reach = None  # _reach_a as lists, made by _deliver_many when needed
             self._dist_l = dist.tolist() if getattr(rng_model, "threshold", None) is not None \
                 else None
             self._dist_key = key
             self._dist_range = rng_model
-        return self._dist, self._reach
+        return self._dist, self._reach_a
 
     def _cause(self, msg: Message, dst: int, lost: bool) -> str | None:
         if not self.alive[dst]:
@@ -477,7 +482,11 @@ class Network:
                       lost: np.ndarray | None) -> None:
         src = msg.src
         rows = self._distance_rows()
-        reach = None if rows is None else rows[1]
+        reach = None
+        if rows is not None and self._reach_a is not None:
+            reach = self._reach
+            if reach is None:  # listed once per positions, when a delivery needs it
+                reach = self._reach = self._reach_a.tolist()
         if reach is None or not self._unblocked:
             if idx is None:
                 idx = np.array(ids, dtype=np.int64)
