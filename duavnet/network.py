@@ -555,7 +555,7 @@ class Network:
         handlers = self.handlers
         if kind == "BEACON":
             tables = self._tables
-            todo = [tables[j] for j in ok]
+            todo = [tables[j] for j in ok] if tables[ok[0]] is not None else [None]
             if None not in todo:  # every receiver stores it in its table
                 d = msg.data
                 hear_all(todo, Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
