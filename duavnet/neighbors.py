@@ -49,24 +49,19 @@ class NeighborTable:
     def _settle(self, now: float) -> None:
         """Store, in order, the pending receptions due strictly before ``now``."""
         pending = self._pending
+        k = len(pending)
+        if not pending[-1].heard_at < now:  # not all due: the due ones are a prefix
+            k = 0
+            while pending[k].heard_at < now:
+                k += 1
+            if not k:
+                return
         entries = self._entries
-        if pending[-1].heard_at < now:  # all due (the usual case): in order, then none left
-            for b in pending:
-                entries[b.id] = b
-            if pending[0].heard_at < self._oldest:  # the earliest, as heard_at ascends
-                self._oldest = pending[0].heard_at
-            pending.clear()
-            return
-        k = 0
-        for b in pending:
-            if not b.heard_at < now:
-                break
+        for b in pending[:k]:
             entries[b.id] = b
-            if b.heard_at < self._oldest:
-                self._oldest = b.heard_at
-            k += 1
-        if k:
-            del pending[:k]
+        if pending[0].heard_at < self._oldest:  # the earliest, as heard_at ascends
+            self._oldest = pending[0].heard_at
+        del pending[:k]
 
     def cancel_pending(self, now: float) -> int:
         """Settle what is due before ``now``, drop the rest (the node died); how many dropped."""
@@ -100,13 +95,8 @@ class NeighborTable:
 
 def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path)."""
-    src, t = beacon.id, beacon.heard_at
     for tab in tables:
-        if tab._pending:
-            tab._settle(t)
-        tab._entries[src] = beacon
-        if t < tab._oldest:
-            tab._oldest = t
+        tab.heard(beacon)
 
 
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
