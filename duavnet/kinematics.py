@@ -248,9 +248,7 @@ class Kinematics:
             return None
         m = self.m
         mask = dm <= r
-        mask[np.arange(m), np.arange(m)] = False
-        if limit is not None:
-            mask &= np.arange(m) < limit
+        mask &= self._others(limit)
         rows, ids = np.nonzero(mask)
         starts = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])

@@ -89,9 +89,7 @@ class CountingEnvironment(simpy.Environment):
         """
         if delay < 0:
             raise ValueError(f"Negative delay {delay}")
-        t = type(fn)
-        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid),
-                               fn if t is _FUNC or t is _METH else _Call(fn)))
+        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), _wrap(fn)))
 
     def call_soon(self, fn: Callable[[Any], None]) -> None:
         """Call ``fn(event)`` now, before NORMAL events (as a process is initialised)."""
