@@ -244,7 +244,7 @@ class Network:
             if tabs is None:
                 return False
             oor = rows[1][src]
-        else:  # a large swarm: this BEACON's receivers as _deliver_many finds them
+        else:  # a large swarm before bulk rows: its receivers as _deliver_many finds them
             ids = self.kin.within_ids(src, rng_model.max_range, self.n)
             tables = self._tables
             tabs = [tables[j] for j in ids]
@@ -252,13 +252,7 @@ class Network:
                 return False
             oor = 0
             if ids:
-                pos = self.kin.pos
-                diff = pos.take(np.array(ids, dtype=np.int64), axis=0)
-                diff -= pos[src]
-                diff *= diff
-                d = np.add.reduce(diff, axis=1)
-                np.sqrt(d, out=d)
-                keep = rng_model.received(d).tolist()
+                keep = rng_model.received(self._distances(src, ids)).tolist()
                 if not all(keep):
                     oor = len(keep) - sum(keep)
                     tabs = [t for t, k in zip(tabs, keep, strict=True) if k]
@@ -282,22 +276,37 @@ class Network:
         delivery-time check of :meth:`_deliver_many` (the reach of
         :meth:`_distance_rows`) keeps, in id order, as their tables; the others
         are ``out_of_range`` drops; none is dead (the candidates are live). A
-        row is None if a receiver has no table. None for large swarms or a
-        random range model. Cached per positions, liveness and range model.
+        row is None if a receiver has no table. None for a random range model,
+        and in a large swarm until the kinematics answers in bulk (then each
+        BEACON is handled on its own). Cached per positions, liveness, range
+        model and attached tables.
         """
         kin = self.kin
-        if kin.m > DENSE_LIMIT:
-            return self._ahead_rows_large()
-        dm = kin._dense
-        if dm is None:
-            dm = kin._dense_d()
-        alive = self.alive
-        alive_key = alive.tobytes()
         rng_model = self.channel.range
+        large = kin.m > DENSE_LIMIT
+        if large:  # the kinematics' bulk ball rows, once it answers in bulk
+            key = kin._ball_rows(rng_model.max_range, self.n)
+            if key is None:
+                return None
+        else:
+            key = kin._dense
+            if key is None:
+                key = kin._dense_d()
+        alive_key = self.alive.tobytes()
         ent = self._ahead
-        if (ent is not None and ent[0] is dm and ent[1] == alive_key and ent[2] is rng_model
+        if (ent is not None and ent[0] is key and ent[1] == alive_key and ent[2] is rng_model
                 and ent[3] == self._attach_count):
             return ent[4]
+        out = self._ahead_rows_large(key) if large else self._ahead_rows_dense(key)
+        self._ahead = (key, alive_key, rng_model, self._attach_count, out)
+        return out
+
+    def _ahead_rows_dense(self, dm: np.ndarray
+                          ) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
+        """:meth:`_ahead_rows` of a small swarm, from the dense distance matrix ``dm``."""
+        kin = self.kin
+        alive = self.alive
+        rng_model = self.channel.range
         rows = self._distance_rows()
         out: tuple[list[list[NeighborTable] | None], list[int]] | None = None
         if rows is not None and self._reach_a is not None:
@@ -324,33 +333,22 @@ class Network:
                 None if bad[k] else [tables[j] for j in cols[st[k]:st[k + 1]]]  # type: ignore[misc]
                 for k in range(n)]
             out = (tabs, oor)
-        self._ahead = (dm, alive_key, rng_model, self._attach_count, out)
         return out
 
-    def _ahead_rows_large(self) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
+    def _ahead_rows_large(self, ball: tuple[list[int], np.ndarray, np.ndarray]
+                          ) -> tuple[list[list[NeighborTable] | None], list[int]]:
         """:meth:`_ahead_rows` of a large swarm, from the kinematics' bulk ball rows.
 
         The rows of :meth:`~duavnet.kinematics.Kinematics._ball_rows` are the
         candidates of :meth:`~duavnet.kinematics.Kinematics.within_ids` (before
         the liveness filter), and their distances are the floats the
         delivery-time check of :meth:`_deliver_many` computes (``pos[j] -
-        pos[s]``, squared, summed in axis order). None until the kinematics
-        answers in bulk (then each BEACON is handled on its own).
+        pos[s]``, squared, summed in axis order).
         """
-        kin = self.kin
         rng_model = self.channel.range
-        ball = kin._ball_rows(rng_model.max_range, self.n)
-        if ball is None:
-            return None
-        alive = self.alive
-        alive_key = alive.tobytes()
-        ent = self._ahead
-        if (ent is not None and ent[0] is ball and ent[1] == alive_key and ent[2] is rng_model
-                and ent[3] == self._attach_count):
-            return ent[4]
         starts, ids, dists = ball
         n = self.n
-        live = alive[ids]
+        live = self.alive[ids]
         got = np.asarray(rng_model.received(dists), dtype=bool)
         oor_mask = live & ~got
         ok_mask = live & got
@@ -366,9 +364,20 @@ class Network:
         for k in range(n):
             row = flat[st[k]:st[k + 1]]
             tabs.append(None if None in row else row)  # type: ignore[arg-type]
-        out = (tabs, oor)
-        self._ahead = (ball, alive_key, rng_model, self._attach_count, out)
-        return out
+        return tabs, oor
+
+    def _distances(self, src: int, idx: np.ndarray | list[int]) -> np.ndarray:
+        """Delivery-time distances from ``src`` to the UAVs ``idx`` (u).
+
+        ``== np.linalg.norm(pos[idx] - pos[src], axis=1)`` bit for bit, in fewer temporaries.
+        """
+        pos = self.kin.pos
+        diff = pos.take(np.asarray(idx, dtype=np.int64), axis=0)
+        diff -= pos[src]
+        diff *= diff
+        d = np.add.reduce(diff, axis=1)
+        np.sqrt(d, out=d)
+        return d
 
     def cancel_receptions(self, node_id: int) -> None:
         """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
@@ -455,20 +464,6 @@ class Network:
         return None
 
     def _deliver(self, msg: Message, dst: int, lost: bool) -> None:
-        if self._unblocked and not lost and self.alive[dst] and self._thr_model is \
-                self.channel.range and self._thr is not None:
-            # fast path of _cause: a live, unblocked receiver under a threshold range
-            # model whose distance row is cached and clearly on one side of it
-            rows = self._distance_rows()
-            if rows is not None and self._dist_l is not None:
-                ds = self._dist_l[msg.src][dst]
-                thr = self._thr
-                if ds <= thr * (1.0 - THRESHOLD_MARGIN):
-                    self.counters.delivered[msg.kind] += 1
-                    handler = self.handlers[dst]
-                    if handler is not None:
-                        handler(msg)
-                    return
         cause = self._cause(msg, dst, lost)
         if cause is not None:
             self.counters.dropped[(msg.kind, cause)] += 1
@@ -491,13 +486,7 @@ class Network:
             if idx is None:
                 idx = np.array(ids, dtype=np.int64)
             if rows is None:
-                pos = self.kin.pos
-                # d == np.linalg.norm(pos[idx] - pos[src], axis=1) bit for bit, in fewer temporaries
-                diff = pos.take(idx, axis=0)
-                diff -= pos[src]
-                diff *= diff
-                d = np.add.reduce(diff, axis=1)
-                np.sqrt(d, out=d)
+                d = self._distances(src, idx)
             else:
                 d = rows[0][src].take(idx)
             if reach is None:
