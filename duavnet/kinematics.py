@@ -32,6 +32,16 @@ _any = np.logical_or.reduce
 _all = np.logical_and.reduce
 
 
+def sum_xyz(sq: np.ndarray) -> np.ndarray:
+    """``np.add.reduce(sq, axis=-1)`` of a last axis of length 3, bit for bit, faster.
+
+    numpy adds a 3-term reduction in axis order, ``(x + y) + z``; two adds do the same.
+    """
+    out = sq[..., 0] + sq[..., 1]
+    out += sq[..., 2]
+    return out
+
+
 class Kinematics:
     """State and stepping of every UAV.
 
@@ -104,10 +114,7 @@ class Kinematics:
         """
         v = desired + self.separation()
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
-        # (a 3-term add.reduce adds in axis order: (x^2 + y^2) + z^2)
-        vv = v * v
-        speed = vv[:, 0] + vv[:, 1]
-        speed += vv[:, 2]
+        speed = sum_xyz(v * v)
         np.sqrt(speed, out=speed)
         over = speed > self.vmax
         if _any(over):

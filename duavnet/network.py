@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import simpy
 
-from duavnet.kinematics import DENSE_LIMIT
+from duavnet.kinematics import DENSE_LIMIT, sum_xyz
 from duavnet.messages import BROADCAST, DEFAULT_SIZE, MESSAGE_SIZES, Beacon, Message
 from duavnet.neighbors import NeighborTable, expect_all, hear_all
 
@@ -409,9 +409,7 @@ class Network:
             pos = kin.pos
             diff = pos[None, :, :] - pos[:, None, :]
             diff *= diff
-            # == np.add.reduce(diff, axis=2): a 3-term reduction adds in axis order
-            dist = diff[..., 0] + diff[..., 1]
-            dist += diff[..., 2]
+            dist = sum_xyz(diff)
             np.sqrt(dist, out=dist)
             self._dist = dist
             rng_model = self.channel.range

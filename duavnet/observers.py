@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from duavnet.kinematics import sum_xyz
+
 _all = np.logical_and.reduce
 _any = np.logical_or.reduce
 _min = np.minimum.reduce
@@ -54,8 +56,7 @@ class PhysicsObserver(Observer):
         diff = kin.pos[:n] - kin.pos[n]
         diff *= diff
         # == np.linalg.norm(pos[:n] - pos[n], axis=1) (sqrt of add.reduce of the squares)
-        d = diff[:, 0] + diff[:, 1]  # add.reduce of 3 terms, in axis order
-        d += diff[:, 2]
+        d = sum_xyz(diff)
         np.sqrt(d, out=d)
         if not _all(alive):
             if not _any(alive):
