@@ -542,12 +542,13 @@ class Network:
         handlers = self.handlers
         if kind == "BEACON":
             tables = self._tables
-            todo = [tables[j] for j in ok] if tables[ok[0]] is not None else [None]
-            if None not in todo:  # every receiver stores it in its table
-                d = msg.data
-                hear_all(todo, Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
-                                      d["w_b"], d["accept"], self.env._now))
-                return
+            if tables[ok[0]] is not None:
+                todo = [tables[j] for j in ok]
+                if None not in todo:  # every receiver stores it in its table
+                    d = msg.data
+                    hear_all(todo, Beacon(msg.src, d["pos"], d["w_k"], d["role"],
+                                          d["cluster"], d["w_b"], d["accept"], self.env._now))
+                    return
             beacon_handlers = self.beacon_handlers
             beacon = None
             for dst in ok:
