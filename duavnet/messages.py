@@ -85,3 +85,10 @@ class Beacon(NamedTuple):
     w_b: int
     accept: bool
     heard_at: float
+
+    @classmethod
+    def received(cls, msg: Message, heard_at: float) -> Beacon:
+        """The record of the BEACON ``msg`` received at ``heard_at`` (tick)."""
+        d = msg.data
+        return cls(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"], d["accept"],
+                   heard_at)

@@ -93,7 +93,6 @@ class Network:
         self.n = n_nodes
         self.blocker = blocker or Blocker()
         self.handlers: list[Callable[[Message], None] | None] = [None] * n_nodes
-        self.beacon_handlers: list[Callable[[Beacon], None] | None] = [None] * n_nodes
         self._tables: list[NeighborTable | None] = [None] * n_nodes
         self.counters = NetworkCounters()
         self.alive = kin.alive  # shared view: index < n_nodes are dUAVs
@@ -132,24 +131,21 @@ class Network:
         self._unblocked = type(value) is Blocker  # the base class never blocks
 
     def attach(self, node_id: int, handler: Callable[[Message], None],
-               beacon: Callable[[Beacon], None] | None = None) -> None:
+               table: NeighborTable | None = None) -> None:
         """Register the receive callback of a node.
 
         Args:
             node_id: The node.
             handler: Called with every message the node receives.
-            beacon: Optional fast path for BEACONs: called with the
-                :class:`~duavnet.messages.Beacon` record (payload and reception
-                time) instead of ``handler``; it must do what ``handler`` would.
+            table: The node's neighbour table, if BEACONs go straight into it:
+                each is then stored as a :class:`~duavnet.messages.Beacon`
+                (payload and reception time) with
+                :meth:`~duavnet.neighbors.NeighborTable.heard` instead of
+                being passed to ``handler``, which must do the same.
         """
         self.handlers[node_id] = handler
-        self.beacon_handlers[node_id] = beacon
+        self._tables[node_id] = table
         self._attach_count += 1
-        table = getattr(beacon, "__self__", None)
-        # a table's own heard(): the delivery may store the beacon itself (hear_all)
-        self._tables[node_id] = (table if isinstance(table, NeighborTable)
-                                 and getattr(beacon, "__func__", None) is NeighborTable.heard
-                                 else None)
 
     # ------------------------------------------------------------------ sending
     def _constant_delay(self, dist: np.ndarray) -> float:
@@ -261,9 +257,7 @@ class Network:
             c.dropped[("BEACON", "out_of_range")] += oor
         if tabs:
             c.delivered["BEACON"] += len(tabs)
-            d = msg.data
-            expect_all(tabs, Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"],
-                                    d["w_b"], d["accept"], msg.sent_at + self._const_delay))
+            expect_all(tabs, Beacon.received(msg, msg.sent_at + self._const_delay))
         return True
 
     def _ahead_rows(self) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
@@ -542,23 +536,16 @@ class Network:
         handlers = self.handlers
         if kind == "BEACON":
             tables = self._tables
-            if tables[ok[0]] is not None:
-                todo = [tables[j] for j in ok]
-                if None not in todo:  # every receiver stores it in its table
-                    d = msg.data
-                    hear_all(todo, Beacon(msg.src, d["pos"], d["w_k"], d["role"],
-                                          d["cluster"], d["w_b"], d["accept"], self.env._now))
-                    return
-            beacon_handlers = self.beacon_handlers
+            todo = [tables[j] for j in ok]
+            if None not in todo:  # every receiver stores it in its table
+                hear_all(todo, Beacon.received(msg, self.env._now))
+                return
             beacon = None
-            for dst in ok:
-                bh = beacon_handlers[dst]
-                if bh is not None:
-                    if beacon is None:  # built once, shared by every receiver
-                        d = msg.data
-                        beacon = Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
-                                        d["w_b"], d["accept"], self.env._now)
-                    bh(beacon)
+            for dst, tab in zip(ok, todo, strict=True):
+                if tab is not None:
+                    if beacon is None:  # built once, shared by every table
+                        beacon = Beacon.received(msg, self.env._now)
+                    tab.heard(beacon)
                 else:
                     handler = handlers[dst]
                     if handler is not None:

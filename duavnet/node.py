@@ -44,7 +44,7 @@ class Node:
         self._proto_kinds = self.protocol.kinds
         self._mission_kinds = self.mission.kinds
         # BEACONs go straight to the table while alive (kill() detaches it)
-        sim.network.attach(node_id, self.receive, beacon=self.table.heard)
+        sim.network.attach(node_id, self.receive, table=self.table)
 
     # ------------------------------------------------------------------ NodeAPI
     @property
@@ -86,9 +86,7 @@ class Node:
             return
         kind = msg.kind
         if kind == "BEACON":
-            d = msg.data
-            self.table.heard(Beacon(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"],
-                                    d["w_b"], d["accept"], self.env.now))
+            self.table.heard(Beacon.received(msg, self.env.now))
         elif kind in self._proto_kinds:
             self.protocol.on_message(msg)
         elif kind in self._mission_kinds:
