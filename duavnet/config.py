@@ -282,23 +282,38 @@ class MissionConfig:
         _non_negative("mission", self, "prediction_factor", "w0", "w1", "escort_push")
 
 
+#: Values of ``monitor.source``.
+MONITOR_SOURCES = ("global", "sensed")
+
+
 @dataclass(frozen=True)
 class MonitorConfig:
-    """Monitoring system feeding every dUAV the mUAV position.
+    """Monitoring system feeding the dUAVs the mUAV position.
 
     Attributes:
         interval: Period of monitor samples (tick).
         noise: Standard deviation of Gaussian position noise per axis (u).
         delay: Age of the position reported (tick).
+        source: ``global`` (the paper's: every dUAV gets every sample, out of
+            band) or ``sensed`` (only dUAVs within ``sense_range`` of the mUAV
+            get a sample; the others learn the freshest sighting from the
+            BEACONs of their neighbours, through the lossy network).
+        sense_range: On-board sensing range of ``sensed`` (u).
     """
 
     interval: float = 1.0
     noise: float = 0.0
     delay: float = 0.0
+    source: str = "global"
+    sense_range: float = 200.0
 
     def __post_init__(self) -> None:
-        _positive("monitor", self, "interval")
+        _positive("monitor", self, "interval", "sense_range")
         _non_negative("monitor", self, "noise", "delay")
+        choices = list(MONITOR_SOURCES)
+        if self.source not in choices:
+            raise UnknownNameError("monitor.source", self.source, f"one of {choices}",
+                                   suggest(self.source, choices))
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,9 @@ MESSAGE_SIZES: dict[str, int] = {
     "ROTATION": HEADER_BYTES + 4 * 13,
 }
 DEFAULT_SIZE = HEADER_BYTES + 16
+#: Extra bytes of a BEACON that carries a sighting (``monitor.source = "sensed"``):
+#: sample time, position (3), previous sample time, previous position (3).
+SIGHTING_BYTES = 4 * 8
 
 
 def register_kind(kind: str, size: int) -> None:
@@ -63,6 +66,32 @@ class Message:
     size: int = DEFAULT_SIZE
 
 
+class Sighting(NamedTuple):
+    """An mUAV position sample as a dUAV knows it (``monitor.source = "sensed"``).
+
+    Attributes:
+        t: Sample time (tick).
+        pos: Sampled mUAV position (u); never written to.
+        prev_t: Time of the sample before, as the first observer had it (tick),
+            or NaN.
+        prev_pos: That sample's position (u), or None.
+    """
+
+    t: float
+    pos: np.ndarray
+    prev_t: float
+    prev_pos: np.ndarray | None
+
+    def fresher_than(self, other: Sighting | None) -> bool:
+        """Whether this sample is newer than ``other`` (or as new with a newer one before it)."""
+        if other is None:
+            return True
+        if self.t != other.t:
+            return self.t > other.t
+        return self.prev_pos is not None and (other.prev_pos is None
+                                              or self.prev_t > other.prev_t)
+
+
 class Beacon(NamedTuple):
     """What a neighbour table stores about a neighbour (the BEACON payload).
 
@@ -75,6 +104,8 @@ class Beacon(NamedTuple):
         w_b: Balanced-clustering weight (depth on the branch).
         accept: Whether the sender accepts a child.
         heard_at: Reception time (tick).
+        sight: The freshest mUAV sighting the sender knew (``monitor.source =
+            "sensed"``), or None.
     """
 
     id: int
@@ -85,10 +116,11 @@ class Beacon(NamedTuple):
     w_b: int
     accept: bool
     heard_at: float
+    sight: Sighting | None = None
 
     @classmethod
     def received(cls, msg: Message, heard_at: float) -> Beacon:
         """The record of the BEACON ``msg`` received at ``heard_at`` (tick)."""
         d = msg.data
         return cls(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"], d["accept"],
-                   heard_at)
+                   heard_at, d.get("sight"))

@@ -1,16 +1,25 @@
-"""The monitoring system: it gives every dUAV the mUAV's position (SPEC 5).
+"""The monitoring system: it gives the dUAVs the mUAV's position (SPEC 5).
 
 Every ``monitor.interval`` ticks it samples the mUAV position, adds Gaussian
 noise (``monitor.noise``, per axis) and publishes the sample ``monitor.delay``
 ticks later. It is out of band: not a radio message, not counted, never lost.
+
+With ``monitor.source = "global"`` (the paper's assumption) every dUAV gets
+every sample. With ``"sensed"`` (an extension) a sample reaches only the live
+dUAVs within ``monitor.sense_range`` of the mUAV at sampling time, as a
+:class:`~duavnet.messages.Sighting` in :attr:`Monitor.direct`; the others learn
+sightings from their neighbours' BEACONs (:meth:`duavnet.node.Node.sighting`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 import simpy
+
+from duavnet.messages import Sighting
 
 if TYPE_CHECKING:
     from duavnet.config import MonitorConfig
@@ -38,6 +47,12 @@ class Monitor:
         first = kin.pos[muav].copy()
         self.latest: tuple[float, np.ndarray] = (0.0, first)
         self.previous: tuple[float, np.ndarray] | None = None
+        #: Whether samples reach only the dUAVs within ``sense_range`` (``source = "sensed"``).
+        self.sensed = cfg.source == "sensed"
+        #: ``sensed``: the latest sample each dUAV observed itself (by id), or None.
+        self.direct: list[Sighting | None] = [None] * muav
+        if self.sensed:
+            self._observe(0.0, first, self._in_sight())
 
     def _sample(self) -> np.ndarray:
         p = self.kin.pos[self.muav].copy()
@@ -45,9 +60,28 @@ class Monitor:
             p += self.rng.normal(0.0, self.cfg.noise, 3)
         return p
 
-    def _publish(self, t: float, p: np.ndarray) -> None:
+    def _in_sight(self) -> list[int]:
+        """Ids of the live dUAVs within ``sense_range`` of the mUAV now."""
+        kin = self.kin
+        n = self.muav
+        diff = kin.pos[:n] - kin.pos[n]
+        near = np.sqrt(np.add.reduce(diff * diff, axis=1)) <= self.cfg.sense_range
+        near &= kin.alive[:n]
+        return np.flatnonzero(near).tolist()
+
+    def _observe(self, t: float, p: np.ndarray, who: list[int]) -> None:
+        """The dUAVs ``who`` observed sample ``p`` of time ``t``."""
+        direct = self.direct
+        for i in who:
+            old = direct[i]
+            direct[i] = (Sighting(t, p, math.nan, None) if old is None
+                         else Sighting(t, p, old.t, old.pos))
+
+    def _publish(self, t: float, p: np.ndarray, who: list[int] | None = None) -> None:
         self.previous = self.latest
         self.latest = (t, p)
+        if who:
+            self._observe(t, p, who)
 
     def process(self):  # noqa: ANN201 - SimPy generator
         """Sampling loop (SimPy process)."""
@@ -55,14 +89,15 @@ class Monitor:
             yield self.env.timeout(self.cfg.interval)
             t = self.env.now
             p = self._sample()
+            who = self._in_sight() if self.sensed else None  # who sees it when it is taken
             if self.cfg.delay > 0:
                 ev = self.env.timeout(self.cfg.delay)
-                ev.callbacks.append(lambda _e, t=t, p=p: self._publish(t, p))
+                ev.callbacks.append(lambda _e, t=t, p=p, who=who: self._publish(t, p, who))
             else:
-                self._publish(t, p)
+                self._publish(t, p, who)
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray | None, float]:
-        """Latest sample, the previous one (or None) and their time gap (tick)."""
+        """Latest sample, the previous one (or None) and their time gap (tick) (``global``)."""
         t1, p1 = self.latest
         if self.previous is None:
             return p1, None, 0.0

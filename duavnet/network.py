@@ -20,7 +20,14 @@ import numpy as np
 import simpy
 
 from duavnet.kinematics import DENSE_LIMIT, sum_xyz
-from duavnet.messages import BROADCAST, DEFAULT_SIZE, MESSAGE_SIZES, Beacon, Message
+from duavnet.messages import (
+    BROADCAST,
+    DEFAULT_SIZE,
+    MESSAGE_SIZES,
+    SIGHTING_BYTES,
+    Beacon,
+    Message,
+)
 from duavnet.neighbors import NeighborTable, expect_all, hear_all
 
 if TYPE_CHECKING:
@@ -183,6 +190,8 @@ class Network:
             return
         now = self.env._now
         size = MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
+        if data.get("sight") is not None:  # a BEACON relaying an mUAV sighting
+            size += SIGHTING_BYTES
         msg = Message(kind, src, BROADCAST, data, now, size)
         c = self.counters
         c.sent[kind] += 1

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.messages import Beacon, Message
+from duavnet.messages import Beacon, Message, Sighting
 from duavnet.neighbors import NeighborTable
 
 if TYPE_CHECKING:
@@ -42,6 +42,8 @@ class Node:
         self.protocol: ClusteringProtocol = PROTOCOLS.get(pc.name)(self)
         self.mission: MissionBehaviour = MISSIONS.get("paper")(self, self.protocol)
         self._proto_kinds = self.protocol.kinds
+        self._known: Sighting | None = None  # see sighting()
+        self._relay = sim.cfg.monitor.source == "sensed"  # BEACONs carry the sighting
         self._mission_kinds = self.mission.kinds
         # BEACONs go straight to the table while alive (kill() detaches it)
         sim.network.attach(node_id, self.receive, table=self.table)
@@ -75,9 +77,39 @@ class Node:
         """Record a protocol event."""
         self.sim.record_event(kind, {"node": self.id, **detail})
 
-    def muav_estimate(self) -> tuple[np.ndarray, np.ndarray | None, float]:
-        """Monitored mUAV position, the previous sample and their gap."""
-        return self.sim.monitor.estimate()
+    def muav_estimate(self) -> tuple[np.ndarray, np.ndarray | None, float] | None:
+        """Monitored mUAV position, the previous sample and their gap (tick).
+
+        With ``monitor.source = "sensed"`` this is the node's freshest
+        :meth:`sighting`, and None while it knows none.
+        """
+        monitor = self.sim.monitor
+        if not monitor.sensed:
+            return monitor.estimate()
+        s = self.sighting()
+        if s is None:
+            return None
+        if s.prev_pos is None:
+            return s.pos, None, 0.0
+        return s.pos, s.prev_pos, s.t - s.prev_t
+
+    def sighting(self) -> Sighting | None:
+        """The freshest mUAV sighting this node knows now (``monitor.source = "sensed"``).
+
+        The freshest of what it knew before, what it observed itself
+        (:attr:`~duavnet.monitor.Monitor.direct`) and what its current
+        neighbours' BEACONs carried; remembered until a fresher one is known.
+        """
+        best = self._known
+        own = self.sim.monitor.direct[self.id]
+        if own is not None and own.fresher_than(best):
+            best = own
+        for b in self.table.current(self.env.now).values():
+            s = b.sight
+            if s is not None and s.fresher_than(best):
+                best = s
+        self._known = best
+        return best
 
     # ------------------------------------------------------------------ internals
     def receive(self, msg: Message) -> None:
@@ -133,6 +165,8 @@ class Node:
         fields = protocol.beacon_fields()
         sim = self.sim
         fields["pos"] = sim.kin.pos[self.id].copy()
+        if self._relay:
+            fields["sight"] = self.sighting()
         sim.network.broadcast(self.id, "BEACON", fields)
         return True
 

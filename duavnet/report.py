@@ -420,7 +420,8 @@ def _xy(d: pd.DataFrame, metric: str) -> tuple[Any, Any]:
     return d["x"].astype(float), d[metric].astype(float)
 
 
-def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame) -> tuple[str, str]:
+def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame,
+                       sensed: frozenset[str] = frozenset()) -> tuple[str, str]:
     """One generated paragraph: does the resilience claim hold along this sweep?
 
     The first point of the sweep is the loss-free baseline. The claim holds at a
@@ -432,6 +433,7 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame) -> tuple[str,
     Args:
         sweep: The sweep (manifest form).
         table: Its :func:`sweep_table`.
+        sensed: Ids of the points with ``monitor.source = "sensed"``.
 
     Returns:
         ``(status, paragraph)`` with status ``holds``, ``breaks`` or ``no data``.
@@ -502,16 +504,19 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame) -> tuple[str,
             text += (f" Messages sent per dUAV: {_f(m0, 0)} at the baseline, {_f(m1, 0)} at "
                      f"{_x(table['x'].iloc[-1], unit)} ({'+' if m1 >= m0 else ''}"
                      f"{_f(100 * (m1 / m0 - 1), 0)} %).")
-    text += _no_network_sentence(table, unit)
+    text += _no_network_sentence(table, unit, sensed)
     return status, text
 
 
-def _no_network_sentence(table: pd.DataFrame, unit: str) -> str:
+def _no_network_sentence(table: pd.DataFrame, unit: str, sensed: frozenset[str]) -> str:
     """A control point where no message was delivered at all, and what it shows.
 
     Where the runs of a point delivered nothing (``messages_delivered == 0``),
     whatever succeeded there did not need the network; if that success rate
-    is as high as the baseline's, success alone cannot test the claim.
+    is as high as the baseline's, success alone cannot test the claim. The
+    reason named depends on where the dUAVs got the mUAV position: the
+    out-of-band feed, or, for the points in ``sensed`` (``monitor.source =
+    "sensed"``), their own sensing.
     """
     if "delivered_per_duav" not in table or len(table) < 2:
         return ""
@@ -523,10 +528,13 @@ def _no_network_sentence(table: pd.DataFrame, unit: str) -> str:
     text = (f" At {_x(r['x'], unit)} no message was delivered in any run, and the success rate "
             f"was {_pct(r['success_rate'])}")
     if r["success_rate"] >= bs - VERDICT_SUCCESS_POINTS / 100:
+        why = ("each dUAV acts on what it senses of the mUAV itself, monitor.source = "
+               "\"sensed\"" if r.get("point") in sensed else
+               "the mUAV position comes from the out-of-band monitoring feed")
         text += (" - within the rule's margin of the baseline: in this model the mission "
-                 "succeeds without the network (the mUAV position comes from the out-of-band "
-                 "monitoring feed), so the success rate alone does not test the claim; the "
-                 "network shows in the clustering figures (clusterless dUAVs, restore time).")
+                 f"succeeds without the network ({why}), so the success rate alone does not "
+                 "test the claim; the network shows in the clustering figures (clusterless "
+                 "dUAVs, restore time).")
     else:
         text += f", against {_pct(bs)} at the baseline: the mission needs the network."
     return text
@@ -1009,7 +1017,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
             doc.p(text)
             trends.append((sw["label"], overall, text, paper["claim"]))
         if sw.get("verdict"):
-            status, text = resilience_verdict(sw, table)
+            status, text = resilience_verdict(sw, table, _sensed_points(study))
             doc.p(text)
             verdict_inputs.append((sw, table))
             verdicts.append((sw["label"], status, text))
@@ -1083,6 +1091,13 @@ def _rel(path: str) -> str:
 def _mean_load(sessions: Sequence[dict[str, Any]]) -> float:
     loads = [s["load_avg"] for s in sessions if isinstance(s.get("load_avg"), (int, float))]
     return float(np.mean(loads)) if loads else math.nan
+
+
+def _sensed_points(study: dict[str, Any]) -> frozenset[str]:
+    """Ids of the points whose dUAVs sense the mUAV themselves (``monitor.source = "sensed"``)."""
+    base = (study.get("base_config") or {}).get("monitor", {}).get("source", "global")
+    return frozenset(p["id"] for p in study["points"]
+                     if dict(map(tuple, p["overrides"])).get("monitor.source", base) == "sensed")
 
 
 def _point(study: dict[str, Any], pid: str) -> dict[str, Any]:

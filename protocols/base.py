@@ -60,8 +60,11 @@ class NodeAPI(TypingProtocol):
         """Record a protocol event in the trace (e.g. ``"join"``, ``"ch_elected"``)."""
         ...
 
-    def muav_estimate(self) -> tuple[np.ndarray, np.ndarray | None, float]:
-        """Latest monitored mUAV position, the one before (or None), and their time gap."""
+    def muav_estimate(self) -> tuple[np.ndarray, np.ndarray | None, float] | None:
+        """Latest monitored mUAV position, the one before (or None), and their time gap.
+
+        None while the node knows no sighting (only with ``monitor.source = "sensed"``).
+        """
         ...
 
 

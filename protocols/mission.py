@@ -260,8 +260,11 @@ class PaperMission(MissionBehaviour):
     def _ch_force(self, now: float) -> np.ndarray:
         node = self.node
         x = node.position
-        m, prev, gap = node.muav_estimate()
+        est = node.muav_estimate()
         self.target = None
+        if est is None:  # sensed monitoring and no sighting known yet: hover
+            return np.zeros(3)
+        m, prev, gap = est
         if self.phase == CLUSTER:
             self.phase = CHASE
         d = norm3(m - x)
@@ -437,8 +440,11 @@ class PaperMission(MissionBehaviour):
     def send_rotation(self, now: float) -> None:
         """Send one ROTATION to the root of every branch (CH only)."""
         node = self.node
+        est = node.muav_estimate()
+        if est is None:  # no sighting known: no axis, no ROTATION
+            return
         x = node.position.copy()
-        m, _, _ = node.muav_estimate()
+        m = est[0]
         k = self.axis(x, m)
         if self.mc.escort_axis == "escort" and self.phase == ESCORT and self.escort_dir is not None:
             k = self.escort_dir.copy()

@@ -160,3 +160,12 @@ def test_config_is_frozen():
     cfg = Config()
     with pytest.raises(AttributeError):
         cfg.swarm.n_duavs = 3  # type: ignore[misc]
+
+
+def test_every_configuration_key_is_documented_in_the_model():
+    """docs/model.md records every modelling choice with its key: a new key needs its entry."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
+    missing = [k for k in all_keys() if k not in doc]
+    assert missing == []

@@ -111,6 +111,9 @@ def _same(a: dict, b: dict) -> list[str]:
     # kills at times a BEACON of the killed node's neighbours is in flight, or not
     (["sim.max_time=300"], 5, ((40.0, 3), (40.37, 7), (120.5, 0), (150.02, 11))),
     (["sim.max_time=300", "protocol.name=khopca"], 6, ((60.0, 2), (61.01, 9))),
+    # sightings relayed by BEACONs (read from the tables at every beacon)
+    (["sim.max_time=300", "monitor.source=sensed", "monitor.sense_range=120"], 9,
+     ((80.0, 1), (80.51, 6))),
     # a large swarm (k-d tree path, receivers from the bulk ball rows)
     (["swarm.n_duavs=150", "zone.size=[900.0, 900.0, 900.0]", "sim.max_time=40"], 8,
      ((20.0, 5), (20.02, 77), (25.5, 140))),

@@ -329,3 +329,16 @@ def test_dask_local_cluster_gives_the_same_records(tmp_path):
         res = run_study(st, tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert res.ran == len(st.points) * st.runs
     pd.testing.assert_frame_equal(table(tmp_path / "dask"), table(tmp_path / "local"))
+
+
+def test_shipped_sensing():
+    st = load_study("sensing")
+    assert st.kind == "resilience"
+    assert [s.name for s in st.sweeps] == ["bernoulli", "sense_range", "sense_range_alone"]
+    cfgs = {pid: st.config(st.point(pid)) for s in st.sweeps for pid in s.point_ids}
+    assert all(c.monitor.source == "sensed" for c in cfgs.values())
+    alone = [cfgs[pid] for pid in st.sweeps[2].point_ids]
+    assert all(c.channel.loss == "bernoulli" and c.channel.loss_p == 1.0 for c in alone)
+    assert sorted(c.monitor.sense_range for c in alone) == [50.0, 100.0, 200.0, 400.0]
+    # the no-network point of the loss sweep is the 200 u point of the last sweep, run once
+    assert st.sweeps[0].point_ids[-1] == st.sweeps[2].point_ids[2]

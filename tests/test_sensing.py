@@ -1,0 +1,201 @@
+"""On-board sensing with sightings relayed by BEACONs (``monitor.source = "sensed"``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from duavnet.config import load_config
+from duavnet.messages import MESSAGE_SIZES, SIGHTING_BYTES, Sighting
+from duavnet.network import Network
+from duavnet.protocols.base import ClusteringProtocol
+from duavnet.simulation import Simulation, run
+
+SENSED = ["monitor.source=sensed"]
+
+
+def _place(sim: Simulation, i: int, pos: list[float]) -> None:
+    sim.kin.pos[i] = pos
+    sim.kin.anchor[i] = np.asarray(pos, float) - sim.kin.offset[i]
+    sim.kin.moved()
+
+
+def _line(n: int, *overrides: str, spacing: float = 80.0) -> Simulation:
+    """dUAVs 0..n-1 on a line ``spacing`` apart, the mUAV 50 u beyond dUAV 0; nothing moves."""
+    sim = Simulation(load_config(overrides=[f"swarm.n_duavs={n}", "monitor.sense_range=100",
+                                            *SENSED, *overrides]))
+    for i in range(n):
+        _place(sim, i, [100.0 + spacing * i, 250.0, 250.0])
+    _place(sim, n, [50.0, 250.0, 250.0])
+    return sim
+
+
+def _start(sim: Simulation) -> None:
+    """The beacon loops and the monitor, without the mobility loop (positions stay)."""
+    sim.env.process(sim.monitor.process())
+    for node in sim.nodes:
+        node.start()
+
+
+# --------------------------------------------------------------------------- direct sensing
+@given(st.lists(st.floats(0.0, 300.0), min_size=1, max_size=8), st.floats(10.0, 250.0),
+       st.integers(0, 7))
+@settings(max_examples=40, deadline=None)
+def test_a_sample_reaches_exactly_the_live_duavs_within_sense_range(dists, sense, dead):
+    n = len(dists)
+    sim = Simulation(load_config(overrides=[f"swarm.n_duavs={n}", *SENSED,
+                                            f"monitor.sense_range={sense}"]))
+    for i, d in enumerate(dists):
+        _place(sim, i, [250.0 + d, 250.0, 250.0])
+    _place(sim, n, [250.0, 250.0, 250.0])
+    if dead < n:
+        sim.kill(dead)
+    sim.env.process(sim.monitor.process())
+    sim.env.run(until=1.5)  # one sample, at t = 1
+    for i, d in enumerate(dists):
+        seen = sim.monitor.direct[i]
+        gap = sim.kin.pos[i] - sim.kin.pos[n]
+        inside = math.sqrt(float(np.add.reduce(gap * gap))) <= sense and i != dead
+        assert (seen is not None and seen.t == 1.0) is inside, (i, d, seen)
+        if inside:
+            assert np.array_equal(seen.pos, sim.kin.pos[n])
+
+
+def test_own_samples_chain_into_the_previous_one():
+    sim = _line(2)
+    sim.env.process(sim.monitor.process())
+    sim.env.run(until=3.5)
+    s = sim.monitor.direct[0]
+    assert (s.t, s.prev_t) == (3.0, 2.0) and s.prev_pos is not None
+    assert sim.monitor.direct[1] is None  # 130 u away
+    assert sim.nodes[0].muav_estimate()[2] == 1.0  # the gap of the two samples
+
+
+def test_global_source_keeps_the_shared_feed():
+    sim = _line(2, "monitor.source=global")
+    sim.env.process(sim.monitor.process())
+    sim.env.run(until=2.5)
+    assert sim.monitor.direct == [None, None]
+    est = sim.nodes[1].muav_estimate()  # far from the mUAV, and still informed
+    assert est is not None and np.array_equal(est[0], sim.kin.pos[2])
+
+
+def test_fresher_than_orders_by_sample_time_then_previous_sample():
+    p = np.zeros(3)
+    a = Sighting(5.0, p, math.nan, None)
+    b = Sighting(5.0, p, 4.0, p)
+    c = Sighting(6.0, p, math.nan, None)
+    assert a.fresher_than(None)
+    assert b.fresher_than(a) and not a.fresher_than(b)
+    assert c.fresher_than(b) and not b.fresher_than(c)
+    assert not b.fresher_than(b)  # a tie keeps what is known
+
+
+# --------------------------------------------------------------------------- relay
+def test_sightings_travel_hop_by_hop_and_age_with_distance():
+    n = 5
+    sim = _line(n)
+    _start(sim)
+    sim.env.run(until=12.0)
+    assert all(sim.monitor.direct[i] is None for i in range(1, n))  # only dUAV 0 sees it
+    ages = []
+    for node in sim.nodes:
+        s = node.sighting()
+        assert s is not None, node.id
+        ages.append(sim.env.now - s.t)
+    assert ages == sorted(ages) and ages[-1] > ages[0]  # farther: older news
+    assert ages[-1] <= (n - 1) * 1.05 + 1.0  # one beacon interval (+latency) per hop at most
+
+
+def test_without_the_network_only_the_sensing_duav_knows():
+    sim = _line(4, "channel.loss=bernoulli", "channel.loss_p=1.0")
+    _start(sim)
+    sim.env.run(until=10.0)
+    assert sim.nodes[0].sighting() is not None
+    assert [node.sighting() for node in sim.nodes[1:]] == [None, None, None]
+    assert [node.muav_estimate() for node in sim.nodes[1:]] == [None, None, None]
+
+
+def test_a_known_sighting_outlives_the_neighbour_that_relayed_it():
+    sim = _line(2)
+    _start(sim)
+    sim.env.run(until=5.0)
+    got = sim.nodes[1].sighting()
+    assert got is not None
+    sim.kill(0)
+    sim.env.run(until=20.0)
+    assert not sim.nodes[1].neighbors()  # dUAV 0 has timed out
+    assert sim.nodes[1].sighting() == got
+
+
+def test_beacons_that_carry_a_sighting_are_counted_larger(monkeypatch):
+    carried = []
+    real = Network.broadcast
+
+    def spy(self, src, kind, data):
+        if kind == "BEACON":
+            carried.append(data.get("sight") is not None)
+        return real(self, src, kind, data)
+
+    monkeypatch.setattr(Network, "broadcast", spy)
+    sim = _line(3)
+    _start(sim)
+    sim.env.run(until=8.0)
+    c = sim.network.counters
+    assert c.sent["BEACON"] == len(carried) and 0 < sum(carried) < len(carried)
+    assert c.bytes_sent["BEACON"] == (len(carried) * MESSAGE_SIZES["BEACON"]
+                                      + sum(carried) * SIGHTING_BYTES)
+
+
+# --------------------------------------------------------------------------- mission
+class Frozen(ClusteringProtocol):
+    """A clustering that never changes (set by the test)."""
+
+    name = "frozen"
+
+    def on_update(self, now, neighbors):
+        pass
+
+    def on_message(self, msg):
+        pass
+
+
+def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
+    sim = _line(2, "channel.range=1000")
+    _place(sim, 2, [480.0, 480.0, 480.0])  # the mUAV out of everyone's sight
+    for node in sim.nodes:
+        p = Frozen(node)
+        node.protocol = node.mission.protocol = p
+        node._proto_kinds = frozenset()
+    ch, member = sim.nodes[0].protocol, sim.nodes[1].protocol
+    ch.role, ch.cluster, ch.branches = "CH", 0, {1: 1}
+    member.role, member.cluster, member.parent, member.w_b = "DUAV", 0, 0, 1
+    mission = sim.nodes[0].mission
+    assert sim.nodes[0].muav_estimate() is None
+    assert np.array_equal(mission.force(0.0), np.zeros(3))
+    mission.send_rotation(0.0)
+    assert sim.network.counters.sent["ROTATION"] == 0
+    _place(sim, 2, [150.0, 250.0, 250.0])  # now dUAV 0 sees it at the next sample
+    sim.env.process(sim.monitor.process())
+    sim.env.run(until=1.5)
+    assert np.any(mission.force(1.5) != 0.0)
+    mission.send_rotation(1.5)
+    assert sim.network.counters.sent["ROTATION"] == 1
+
+
+@pytest.mark.parametrize("overrides", [
+    ["sim.max_time=300", "monitor.sense_range=120"],
+    ["sim.max_time=300", "monitor.sense_range=120", "monitor.delay=2", "monitor.noise=5"],
+])
+def test_sensed_runs_are_deterministic_and_differ_from_global(overrides):
+    a = run(load_config(overrides=[*SENSED, *overrides], seed=3))
+    b = run(load_config(overrides=[*SENSED, *overrides], seed=3))
+    g = run(load_config(overrides=overrides, seed=3))
+    for r in (a, b, g):
+        r.pop("wall_time_s")
+    assert a == b or all(a[k] == b[k] or a[k] != a[k] for k in a)
+    assert a["bytes_sent"] > g["bytes_sent"] or a["messages"] != g["messages"]
