@@ -24,6 +24,7 @@ from duavnet.messages import Sighting
 if TYPE_CHECKING:
     from duavnet.config import MonitorConfig
     from duavnet.kinematics import Kinematics
+    from duavnet.node import Node
 
 
 class Monitor:
@@ -51,6 +52,8 @@ class Monitor:
         self.sensed = cfg.source == "sensed"
         #: ``sensed``: the latest sample each dUAV observed itself (by id), or None.
         self.direct: list[Sighting | None] = [None] * muav
+        #: When a dUAV first got a sample (tick): 0 with ``global``, NaN while nobody has.
+        self.first_seen = math.nan if self.sensed else 0.0
         if self.sensed:
             self._observe(0.0, first, self._in_sight())
 
@@ -71,6 +74,8 @@ class Monitor:
 
     def _observe(self, t: float, p: np.ndarray, who: list[int]) -> None:
         """The dUAVs ``who`` observed sample ``p`` of time ``t``."""
+        if who and math.isnan(self.first_seen):
+            self.first_seen = self.env.now
         direct = self.direct
         for i in who:
             old = direct[i]
@@ -95,6 +100,13 @@ class Monitor:
                 ev.callbacks.append(lambda _e, t=t, p=p, who=who: self._publish(t, p, who))
             else:
                 self._publish(t, p, who)
+
+    def age(self, now: float, node: Node) -> float:
+        """Age (tick) of the mUAV sample ``node`` would act on now; NaN if it knows none."""
+        if not self.sensed:
+            return now - self.latest[0]
+        s = node.peek_sighting()
+        return math.nan if s is None else now - s.t
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray | None, float]:
         """Latest sample, the previous one (or None) and their time gap (tick) (``global``)."""

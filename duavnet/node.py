@@ -100,6 +100,11 @@ class Node:
         (:attr:`~duavnet.monitor.Monitor.direct`) and what its current
         neighbours' BEACONs carried; remembered until a fresher one is known.
         """
+        self._known = best = self.peek_sighting()
+        return best
+
+    def peek_sighting(self) -> Sighting | None:
+        """:meth:`sighting` without remembering it (for observers: no effect on the run)."""
         best = self._known
         own = self.sim.monitor.direct[self.id]
         if own is not None and own.fresher_than(best):
@@ -108,7 +113,6 @@ class Node:
             s = b.sight
             if s is not None and s.fresher_than(best):
                 best = s
-        self._known = best
         return best
 
     # ------------------------------------------------------------------ internals

@@ -524,6 +524,10 @@ class MissionObserver(Observer):
         escort_axis: Escort direction of the main CH at the end (``"+y"`` ...),
             or ``""`` if it was not escorting.
         main_cluster_size_end: Live dUAVs in the main cluster at the end.
+        muav_detected: When a dUAV first got an mUAV sample (tick): 0 with
+            ``monitor.source = "global"``; NaN if never (``sensed``).
+        sighting_age_mean: Mean over steps of the age of the mUAV sample the
+            main cluster's CH acts on (tick), over the steps where it has one.
     """
 
     def __init__(self, sim: Simulation) -> None:
@@ -537,6 +541,8 @@ class MissionObserver(Observer):
         self._members_sum = 0
         self._main: int | None = None
         self._main_size = 0
+        self._age_sum = 0.0
+        self._age_steps = 0
 
     def main_cluster(self) -> tuple[int | None, int]:
         """Id and size of the live cluster with most members (CH included)."""
@@ -569,6 +575,10 @@ class MissionObserver(Observer):
         if main is None:
             return
         sim = self.sim
+        age = sim.monitor.age(now, sim.nodes[main])
+        if age == age:  # not NaN: the CH knows a sample
+            self._age_sum += age
+            self._age_steps += 1
         mission = sim.nodes[main].mission
         if mission.phase == CHASE:
             self.time_chase += dt
@@ -619,4 +629,7 @@ class MissionObserver(Observer):
             "formation_members": self._members_sum / steps if steps else math.nan,
             "escort_axis": axis,
             "main_cluster_size_end": self._main_size,
+            "muav_detected": self.sim.monitor.first_seen,
+            "sighting_age_mean": (self._age_sum / self._age_steps if self._age_steps
+                                  else math.nan),
         }

@@ -169,3 +169,29 @@ def test_every_configuration_key_is_documented_in_the_model():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
     missing = [k for k in all_keys() if k not in doc]
     assert missing == []
+
+
+def test_every_record_field_is_documented_in_the_model():
+    """Every key of the run record is named in docs/model.md, literally or by its pattern."""
+    import re
+    from pathlib import Path
+
+    from duavnet.messages import MESSAGE_SIZES
+    from duavnet.network import DROP_CAUSES
+    from duavnet.simulation import run
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
+    rec = run(load_config(overrides=["sim.max_time=5"]))
+    kinds = "|".join(map(re.escape, MESSAGE_SIZES))
+    causes = "|".join(DROP_CAUSES)
+    patterns = {rf"(sent|delivered|bytes)_({kinds})": "`sent_<KIND>`",
+                rf"dropped_({kinds})_({causes})": "`dropped_<KIND>_<cause>`",
+                rf"dropped_({causes})": "`dropped_<cause>`"}
+    missing = []
+    for key in rec:
+        if f"`{key}`" in doc:
+            continue
+        pat = next((p for p in patterns if re.fullmatch(p, key)), None)
+        if pat is None or patterns[pat] not in doc:
+            missing.append(key)
+    assert missing == []

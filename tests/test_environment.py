@@ -164,7 +164,7 @@ def _record(monkeypatch, overrides: list[str], seed: int, plain: bool) -> dict:
     (["sim.max_time=300", "channel.latency_model=distance", "channel.jitter=uniform",
       "channel.jitter_scale=0.1"], 3),
     # sightings relayed by BEACONs: the nodes read their tables at every beacon
-    (["sim.max_time=300", "monitor.source=sensed", "monitor.sense_range=120"], 4),
+    (["sim.max_time=300", "monitor.source=sensed", "monitor.sense_range=220"], 3),
 ])
 def test_run_on_plain_simpy_equals_the_fast_paths(monkeypatch, overrides, seed):
     """A whole mission on a plain simpy.Environment, where every node loop is a

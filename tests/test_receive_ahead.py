@@ -112,7 +112,7 @@ def _same(a: dict, b: dict) -> list[str]:
     (["sim.max_time=300"], 5, ((40.0, 3), (40.37, 7), (120.5, 0), (150.02, 11))),
     (["sim.max_time=300", "protocol.name=khopca"], 6, ((60.0, 2), (61.01, 9))),
     # sightings relayed by BEACONs (read from the tables at every beacon)
-    (["sim.max_time=300", "monitor.source=sensed", "monitor.sense_range=120"], 9,
+    (["sim.max_time=300", "monitor.source=sensed", "monitor.sense_range=220"], 2,
      ((80.0, 1), (80.51, 6))),
     # a large swarm (k-d tree path, receivers from the bulk ball rows)
     (["swarm.n_duavs=150", "zone.size=[900.0, 900.0, 900.0]", "sim.max_time=40"], 8,

@@ -188,8 +188,8 @@ def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
 
 
 @pytest.mark.parametrize("overrides", [
-    ["sim.max_time=300", "monitor.sense_range=120"],
-    ["sim.max_time=300", "monitor.sense_range=120", "monitor.delay=2", "monitor.noise=5"],
+    ["sim.max_time=300", "monitor.sense_range=220"],
+    ["sim.max_time=300", "monitor.sense_range=220", "monitor.delay=2", "monitor.noise=5"],
 ])
 def test_sensed_runs_are_deterministic_and_differ_from_global(overrides):
     a = run(load_config(overrides=[*SENSED, *overrides], seed=3))
@@ -197,5 +197,40 @@ def test_sensed_runs_are_deterministic_and_differ_from_global(overrides):
     g = run(load_config(overrides=overrides, seed=3))
     for r in (a, b, g):
         r.pop("wall_time_s")
-    assert a == b or all(a[k] == b[k] or a[k] != a[k] for k in a)
-    assert a["bytes_sent"] > g["bytes_sent"] or a["messages"] != g["messages"]
+    assert all(a[k] == b[k] or a[k] != a[k] and b[k] != b[k] for k in a)
+    # sightings were relayed, and the CH acted on older news than the shared feed's
+    assert a["bytes_BEACON"] > a["sent_BEACON"] * MESSAGE_SIZES["BEACON"]
+    assert g["bytes_BEACON"] == g["sent_BEACON"] * MESSAGE_SIZES["BEACON"]
+    assert a["sighting_age_mean"] > g["sighting_age_mean"] + 1.0
+
+
+# --------------------------------------------------------------------------- record fields
+def test_record_detection_time_and_sighting_age():
+    g = run(load_config(overrides=["sim.max_time=60"], seed=2))
+    assert g["muav_detected"] == 0.0 and 0.0 <= g["sighting_age_mean"] <= 1.0
+    late = run(load_config(overrides=["sim.max_time=60", "monitor.delay=2"], seed=2))
+    # two ticks older, but for the first steps, which still act on the start position
+    assert late["sighting_age_mean"] - g["sighting_age_mean"] == pytest.approx(2.0, abs=0.1)
+    blind = run(load_config(overrides=[*SENSED, "monitor.sense_range=1", "sim.max_time=30"],
+                            seed=2))
+    assert math.isnan(blind["muav_detected"]) and math.isnan(blind["sighting_age_mean"])
+    seen = run(load_config(overrides=[*SENSED, "monitor.sense_range=1000", "sim.max_time=60"],
+                           seed=2))
+    assert seen["muav_detected"] == 0.0 and 0.0 <= seen["sighting_age_mean"] <= 1.0
+    later = run(load_config(overrides=[*SENSED, "monitor.sense_range=200",
+                                       "sim.max_time=300"], seed=4))
+    assert later["muav_detected"] > 0.0  # the swarm starts farther than 200 u away
+
+
+def test_reading_the_sighting_age_does_not_change_the_run(monkeypatch):
+    from duavnet.monitor import Monitor
+
+    ov = [*SENSED, "monitor.sense_range=220", "sim.max_time=300"]
+    a = run(load_config(overrides=ov, seed=2))
+    monkeypatch.setattr(Monitor, "age", lambda self, now, node: math.nan)
+    b = run(load_config(overrides=ov, seed=2))
+    assert not math.isnan(a["sighting_age_mean"]) and math.isnan(b["sighting_age_mean"])
+    for r in (a, b):
+        for k in ("sighting_age_mean", "wall_time_s"):
+            r.pop(k)
+    assert [k for k in a if not (a[k] == b[k] or a[k] != a[k] and b[k] != b[k])] == []
