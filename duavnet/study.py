@@ -435,8 +435,11 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
             if not isinstance(values, list) or not values:
                 raise StudyError(f"{where}: 'values' must be a non-empty list")
             for v in values:
-                pids.append(add_point(f"{where} value {v!r}", f"{key}={_label_value(v)}",
-                                      [*common, (key, v)]))
+                # with the sweep's own settings the value alone would not tell the point
+                label = f"{key}={_label_value(v)}"
+                if common:
+                    label = f"{sname}: {label}"
+                pids.append(add_point(f"{where} value {v!r}", label, [*common, (key, v)]))
                 xs.append(v)
         else:
             raw_points = sw["points"]

@@ -342,3 +342,12 @@ def test_shipped_sensing():
     assert sorted(c.monitor.sense_range for c in alone) == [50.0, 100.0, 200.0, 400.0]
     # the no-network point of the loss sweep is the 200 u point of the last sweep, run once
     assert st.sweeps[0].point_ids[-1] == st.sweeps[2].point_ids[2]
+
+
+def test_point_labels_name_the_sweep_when_it_sets_more_than_its_key():
+    st = load_study("sensing")
+    labels = {st.point(pid).label for s in st.sweeps for pid in s.point_ids}
+    assert "sense_range: monitor.sense_range=50" not in labels  # no settings of its own
+    assert "monitor.sense_range=50" in labels
+    assert "sense_range_alone: monitor.sense_range=50" in labels
+    assert "bernoulli: channel.loss_p=0.2" in labels
