@@ -73,9 +73,11 @@ class Monitor:
         return np.flatnonzero(near).tolist()
 
     def _observe(self, t: float, p: np.ndarray, who: list[int]) -> None:
-        """The dUAVs ``who`` observed sample ``p`` of time ``t``."""
+        """The dUAVs ``who`` observed sample ``p`` of time ``t`` (those still alive get it)."""
+        alive = self.kin.alive
+        who = [i for i in who if alive[i]]  # killed while a delayed sample was on its way
         if who and math.isnan(self.first_seen):
-            self.first_seen = self.env.now
+            self.first_seen = float(self.env.now)
         direct = self.direct
         for i in who:
             old = direct[i]

@@ -516,11 +516,16 @@ def _no_network_sentence(table: pd.DataFrame, unit: str, sensed: frozenset[str])
     is as high as the baseline's, success alone cannot test the claim. The
     reason named depends on where the dUAVs got the mUAV position: the
     out-of-band feed, or, for the points in ``sensed`` (``monitor.source =
-    "sensed"``), their own sensing.
+    "sensed"``), their own sensing. Nothing is said when the baseline itself
+    delivered nothing (a sweep without a network throughout has no network to
+    compare with).
     """
     if "delivered_per_duav" not in table or len(table) < 2:
         return ""
-    dead = table[(table["delivered_per_duav"] == 0) & (table["runs"] > 0)]
+    if not table["delivered_per_duav"].iloc[0] > 0:
+        return ""
+    rest = table.iloc[1:]
+    dead = rest[(rest["delivered_per_duav"] == 0) & (rest["runs"] > 0)]
     if dead.empty:
         return ""
     r = dead.iloc[0]

@@ -526,8 +526,9 @@ class MissionObserver(Observer):
         main_cluster_size_end: Live dUAVs in the main cluster at the end.
         muav_detected: When a dUAV first got an mUAV sample (tick): 0 with
             ``monitor.source = "global"``; NaN if never (``sensed``).
-        sighting_age_mean: Mean over steps of the age of the mUAV sample the
-            main cluster's CH acts on (tick), over the steps where it has one.
+        sighting_age_mean: Mean over steps of the mean age of the mUAV samples
+            the live CHs act on (tick), over the CHs that know one and the
+            steps where one does.
     """
 
     def __init__(self, sim: Simulation) -> None:
@@ -575,10 +576,7 @@ class MissionObserver(Observer):
         if main is None:
             return
         sim = self.sim
-        age = sim.monitor.age(now, sim.nodes[main])
-        if age == age:  # not NaN: the CH knows a sample
-            self._age_sum += age
-            self._age_steps += 1
+        self._observe_age(now)
         mission = sim.nodes[main].mission
         if mission.phase == CHASE:
             self.time_chase += dt
@@ -602,6 +600,23 @@ class MissionObserver(Observer):
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
             self._members_sum += len(errs)
+
+    def _observe_age(self, now: float) -> None:
+        """Add this step's mean age of the samples the CHs act on (if any CH knows one)."""
+        monitor = self.sim.monitor
+        if not monitor.sensed:  # one shared feed: every CH acts on the same sample
+            self._age_sum += now - monitor.latest[0]
+            self._age_steps += 1
+            return
+        ages = []
+        for node in self.sim.nodes:
+            if node.alive and node.protocol.role == "CH":
+                a = monitor.age(now, node)
+                if a == a:  # not NaN: it knows a sample
+                    ages.append(a)
+        if ages:
+            self._age_sum += sum(ages) / len(ages)
+            self._age_steps += 1
 
     def record(self) -> dict[str, Any]:
         """The mission fields (see the class docstring)."""

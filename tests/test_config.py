@@ -167,7 +167,10 @@ def test_every_configuration_key_is_documented_in_the_model():
     from pathlib import Path
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
-    missing = [k for k in all_keys() if k not in doc]
+    import re
+
+    # the whole key: channel.range is not documented by channel.range_model
+    missing = [k for k in all_keys() if not re.search(rf"{re.escape(k)}(?!\w)", doc)]
     assert missing == []
 
 

@@ -173,6 +173,10 @@ def test_run_on_plain_simpy_equals_the_fast_paths(monkeypatch, overrides, seed):
     environment with its callback chains and batched events."""
     fast = _record(monkeypatch, overrides, seed, plain=False)
     slow = _record(monkeypatch, overrides, seed, plain=True)
+    if "monitor.source=sensed" in overrides:  # BEACONs did carry sightings
+        from duavnet.messages import MESSAGE_SIZES
+
+        assert fast["bytes_BEACON"] > fast["sent_BEACON"] * MESSAGE_SIZES["BEACON"]
     assert slow.keys() == fast.keys()
     differ = [k for k in fast if not (slow[k] == fast[k] or (slow[k] != slow[k]
                                                             and fast[k] != fast[k]))]

@@ -122,6 +122,10 @@ def test_whole_runs_equal_event_delivery(monkeypatch, overrides, seed, kills):
     fast, ahead = _run(monkeypatch, True, overrides, seed, kills)
     slow, none = _run(monkeypatch, False, overrides, seed, kills)
     assert ahead > 1000 and none == 0  # the fast path was taken, and then not
+    if "monitor.source=sensed" in overrides:  # BEACONs did carry sightings
+        from duavnet.messages import MESSAGE_SIZES
+
+        assert fast["bytes_BEACON"] > fast["sent_BEACON"] * MESSAGE_SIZES["BEACON"]
     assert fast.keys() == slow.keys()
     differ = _same(fast, slow)
     assert differ == [], {k: (fast[k], slow[k]) for k in differ}

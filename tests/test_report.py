@@ -247,8 +247,41 @@ def test_resilience_verdict_names_a_point_without_any_delivery():
                       "delivered_per_duav": [900.0, 300.0, 0.0]})
     text = resilience_verdict(sweep, t)[1]
     assert "At 1 no message was delivered" in text and "succeeds without the network" in text
+    assert "out-of-band monitoring feed" in text
     text = resilience_verdict(sweep, t.assign(success_rate=[1.0, 1.0, 0.2]))[1]
     assert "the mission needs the network" in text and "without the network" not in text
+    # the dUAVs sensed the mUAV themselves: the reason named is their own sensing
+    ts = t.assign(point=["p0", "p1", "p2"])
+    text = resilience_verdict(sweep, ts, frozenset({"p2"}))[1]
+    assert "what it senses of the mUAV itself" in text and "out-of-band" not in text
+    assert "out-of-band" in resilience_verdict(sweep, ts, frozenset({"p0"}))[1]
+
+
+def test_no_network_sentence_needs_a_baseline_with_a_network():
+    """A sweep that has no network at any point (its baseline included) says nothing of it."""
+    sweep = {"name": "alone", "label": "range", "unit": "u", "xs": [50, 100, 400]}
+    t = pd.DataFrame({"x": [50.0, 100.0, 400.0], "runs": 20, "point": ["a", "b", "c"],
+                      "success_rate": [0.0, 0.3, 1.0], "mt_mean": [math.nan, 2156.0, 957.0],
+                      "delivered_per_duav": [0.0, 0.0, 0.0]})
+    text = resilience_verdict(sweep, t, frozenset({"a", "b", "c"}))[1]
+    assert "no message was delivered" not in text
+    # with a network at the baseline, the same rows do make the point
+    t2 = t.assign(delivered_per_duav=[5.0, 0.0, 0.0], success_rate=[0.3, 0.3, 1.0])
+    assert "At 100 u no message was delivered" in resilience_verdict(sweep, t2)[1]
+
+
+def test_sensed_points_follow_the_base_and_the_overrides():
+    from duavnet.report import _sensed_points
+
+    points = [{"id": "a", "overrides": []},
+              {"id": "b", "overrides": [["channel.loss_p", 1.0]]},
+              {"id": "c", "overrides": [["monitor.source", "global"]]},
+              {"id": "d", "overrides": [["monitor.source", "sensed"]]}]
+    sensed = {"base_config": {"monitor": {"source": "sensed"}}, "points": points}
+    assert _sensed_points(sensed) == {"a", "b", "d"}
+    assert _sensed_points({"base_config": {"monitor": {"source": "global"}},
+                           "points": points}) == {"d"}
+    assert _sensed_points({"points": points}) == {"d"}  # a manifest of an older version
 
 
 def test_anderson_darling_against_scipy():

@@ -222,15 +222,45 @@ def test_record_detection_time_and_sighting_age():
     assert later["muav_detected"] > 0.0  # the swarm starts farther than 200 u away
 
 
-def test_reading_the_sighting_age_does_not_change_the_run(monkeypatch):
-    from duavnet.monitor import Monitor
+def _relay_then_lose(read: str) -> tuple[object, object]:
+    """dUAV 1 learns a sighting only from dUAV 0's BEACONs and reads it with ``read`` at t = 6;
+    dUAV 0 then dies. What dUAV 1 finds at t = 6, and at t = 20 (dUAV 0 timed out)."""
+    sim = _line(3)
+    _start(sim)
+    sim.env.run(until=6.0)
+    node = sim.nodes[1]
+    node._known = None  # forget what its own beacons made it read
+    node._relay = sim.nodes[2]._relay = False  # no more reads at beacons, dUAV 2 carries none
+    sim.env.run(until=7.5)  # dUAV 2's next beacon (without a sighting) reaches dUAV 1
+    first = getattr(node, read)()
+    sim.kill(0)
+    sim.env.run(until=20.0)
+    assert 0 not in node.neighbors()
+    return first, node.peek_sighting()
 
-    ov = [*SENSED, "monitor.sense_range=220", "sim.max_time=300"]
-    a = run(load_config(overrides=ov, seed=2))
-    monkeypatch.setattr(Monitor, "age", lambda self, now, node: math.nan)
-    b = run(load_config(overrides=ov, seed=2))
-    assert not math.isnan(a["sighting_age_mean"]) and math.isnan(b["sighting_age_mean"])
-    for r in (a, b):
-        for k in ("sighting_age_mean", "wall_time_s"):
-            r.pop(k)
-    assert [k for k in a if not (a[k] == b[k] or a[k] != a[k] and b[k] != b[k])] == []
+
+def test_peeking_does_not_remember():
+    """``peek_sighting`` (what observers read) finds what ``sighting`` finds but keeps
+    nothing: once the only neighbour that carried it has timed out, it is gone for a
+    node that only peeked, and still known to one that read it."""
+    peeked, later = _relay_then_lose("peek_sighting")
+    assert peeked is not None and later is None
+    read, kept = _relay_then_lose("sighting")
+    assert read.t == peeked.t and np.array_equal(read.pos, peeked.pos)
+    assert kept is read
+
+
+def test_a_delayed_sample_reaches_those_in_range_when_it_was_taken():
+    sim = _line(3, "monitor.delay=0.5")
+    sim.env.process(sim.monitor.process())
+    sim.env.run(until=1.2)  # sample taken at 1 with dUAV 0 in range; it arrives at 1.5
+    _place(sim, 0, [400.0, 250.0, 250.0])  # dUAV 0 leaves, dUAV 1 comes in range
+    _place(sim, 1, [60.0, 250.0, 250.0])
+    sim.env.run(until=1.7)
+    assert sim.monitor.direct[0].t == 1.0
+    assert sim.monitor.direct[1] is None  # was 130 u away when the sample was taken
+    assert sim.monitor.first_seen == 1.5 and isinstance(sim.monitor.first_seen, float)
+    sim.env.run(until=2.2)  # sample of t = 2 taken: now dUAV 1 in range, dUAV 0 not
+    sim.kill(1)  # killed before it arrives at 2.5
+    sim.env.run(until=2.7)
+    assert sim.monitor.direct[1] is None and sim.monitor.direct[0].t == 1.0

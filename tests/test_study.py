@@ -335,6 +335,9 @@ def test_shipped_sensing():
     st = load_study("sensing")
     assert st.kind == "resilience"
     assert [s.name for s in st.sweeps] == ["bernoulli", "sense_range", "sense_range_alone"]
+    # a verdict only where the first point is the base point (with its network)
+    assert [s.verdict for s in st.sweeps] == [True, True, False]
+    assert all(s.point_ids[0] == st.base_point for s in st.sweeps[:2])
     cfgs = {pid: st.config(st.point(pid)) for s in st.sweeps for pid in s.point_ids}
     assert all(c.monitor.source == "sensed" for c in cfgs.values())
     alone = [cfgs[pid] for pid in st.sweeps[2].point_ids]
