@@ -125,6 +125,10 @@ def summary(rec: dict[str, Any]) -> str:
     lines.append(f"              delivered {rec['messages_delivered']}, dropped "
                  f"{rec['messages_dropped']}{' (' + drops + ')' if drops else ''}, "
                  f"{rec['bytes_sent']} bytes")
+    if "sighting_age_mean" in rec:
+        lines.append(f"  monitor     first mUAV sample t = {_fmt(rec.get('muav_detected'))}, "
+                     f"age of the CHs' samples {_fmt(rec.get('sighting_age_mean'), ' ticks')} "
+                     "(mean)")
     lines.append(f"  physics     collisions {rec.get('collisions')}, min dUAV-mUAV distance "
                  f"{_fmt(rec.get('min_distance_muav'), ' u')}")
     lines.append(f"  cost        {rec['wall_time_s']:.2f} s wall, {rec['events']} events")

@@ -84,3 +84,7 @@ def test_human_summary(capsys):
     out = capsys.readouterr().out
     assert "seed 1" in out
     assert "messages" in out
+    assert "first mUAV sample t = 0.0" in out  # the shared feed: known from the start
+    assert main(["run", "--seed", "1", *FAST, "--set", "monitor.source=sensed",
+                 "--set", "monitor.sense_range=1"]) == 0
+    assert "first mUAV sample t = -, age of the CHs' samples -" in capsys.readouterr().out
