@@ -10,8 +10,20 @@ import numpy as np
 
 from duavnet.clusters import ClusterObserver, check_invariants, node_states
 from duavnet.config import Config, build_config
-from duavnet.protocols.base import MissionBehaviour
+from duavnet.protocols.base import ClusteringProtocol, MissionBehaviour
 from duavnet.simulation import Simulation
+
+
+class Frozen(ClusteringProtocol):
+    """A clustering that never changes (its state is set by the test)."""
+
+    name = "frozen"
+
+    def on_update(self, now, neighbors):
+        pass
+
+    def on_message(self, msg):
+        pass
 
 
 class Hover(MissionBehaviour):

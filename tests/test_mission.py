@@ -6,26 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from cluster_helpers import Frozen
 
 from duavnet.config import load_config
 from duavnet.formation import formation_radius, predict, unit
 from duavnet.messages import Beacon
-from duavnet.protocols.base import ClusteringProtocol
 from duavnet.protocols.mission import CHASE, CLUSTER, ESCORT, chase_force, move_to
 from duavnet.simulation import Simulation, run
 from duavnet.trace import read_trace
-
-
-class Frozen(ClusteringProtocol):
-    """A clustering that never changes (set by the test)."""
-
-    name = "frozen"
-
-    def on_update(self, now, neighbors):
-        pass
-
-    def on_message(self, msg):
-        pass
 
 
 def _sim(*overrides, n=4):

@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from cluster_helpers import Frozen
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from duavnet.config import load_config
 from duavnet.messages import MESSAGE_SIZES, SIGHTING_BYTES, Sighting
 from duavnet.network import Network
-from duavnet.protocols.base import ClusteringProtocol
 from duavnet.simulation import Simulation, run
 
 SENSED = ["monitor.source=sensed"]
@@ -152,18 +152,6 @@ def test_beacons_that_carry_a_sighting_are_counted_larger(monkeypatch):
 
 
 # --------------------------------------------------------------------------- mission
-class Frozen(ClusteringProtocol):
-    """A clustering that never changes (set by the test)."""
-
-    name = "frozen"
-
-    def on_update(self, now, neighbors):
-        pass
-
-    def on_message(self, msg):
-        pass
-
-
 def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
     sim = _line(2, "channel.range=1000")
     _place(sim, 2, [480.0, 480.0, 480.0])  # the mUAV out of everyone's sight
