@@ -55,13 +55,21 @@ class Monitor:
         #: When a dUAV first got a sample (tick): 0 with ``global``, NaN while nobody has.
         self.first_seen = math.nan if self.sensed else 0.0
         if self.sensed:
-            self._observe(0.0, first, self._in_sight())
+            who = self._in_sight()
+            self._observe(0.0, [first] * len(who), who)
 
     def _sample(self) -> np.ndarray:
         p = self.kin.pos[self.muav].copy()
         if self.cfg.noise > 0:
             p += self.rng.normal(0.0, self.cfg.noise, 3)
         return p
+
+    def _sample_each(self, k: int) -> list[np.ndarray]:
+        """``sensed``: one sample per observing dUAV, each with its own noise (own sensor)."""
+        p = self.kin.pos[self.muav].copy()
+        if self.cfg.noise > 0 and k:
+            return list(p + self.rng.normal(0.0, self.cfg.noise, (k, 3)))
+        return [p] * k
 
     def _in_sight(self) -> list[int]:
         """Ids of the live dUAVs within ``sense_range`` of the mUAV now."""
@@ -72,31 +80,36 @@ class Monitor:
         near &= kin.alive[:n]
         return np.flatnonzero(near).tolist()
 
-    def _observe(self, t: float, p: np.ndarray, who: list[int]) -> None:
-        """The dUAVs ``who`` observed sample ``p`` of time ``t`` (those still alive get it)."""
+    def _observe(self, t: float, ps: list[np.ndarray], who: list[int]) -> None:
+        """The dUAVs ``who`` observed their samples ``ps`` of time ``t`` (if still alive)."""
         alive = self.kin.alive
-        who = [i for i in who if alive[i]]  # killed while a delayed sample was on its way
-        if who and math.isnan(self.first_seen):
+        got = [(i, p) for i, p in zip(who, ps, strict=True) if alive[i]]  # killed meanwhile
+        if got and math.isnan(self.first_seen):
             self.first_seen = float(self.env.now)
         direct = self.direct
-        for i in who:
+        for i, p in got:
             old = direct[i]
             direct[i] = (Sighting(t, p, math.nan, None) if old is None
                          else Sighting(t, p, old.t, old.pos))
 
-    def _publish(self, t: float, p: np.ndarray, who: list[int] | None = None) -> None:
-        self.previous = self.latest
-        self.latest = (t, p)
-        if who:
-            self._observe(t, p, who)
+    def _publish(self, t: float, p: np.ndarray | list[np.ndarray],
+                 who: list[int] | None = None) -> None:
+        if who is None:  # the shared feed
+            self.previous = self.latest
+            self.latest = (t, p)  # type: ignore[assignment]
+        else:
+            self._observe(t, p, who)  # type: ignore[arg-type]
 
     def process(self):  # noqa: ANN201 - SimPy generator
         """Sampling loop (SimPy process)."""
         while True:
             yield self.env.timeout(self.cfg.interval)
             t = self.env.now
-            p = self._sample()
-            who = self._in_sight() if self.sensed else None  # who sees it when it is taken
+            if self.sensed:  # who sees it, and what each sees, when it is taken
+                who = self._in_sight()
+                p: np.ndarray | list[np.ndarray] = self._sample_each(len(who))
+            else:
+                who, p = None, self._sample()
             if self.cfg.delay > 0:
                 ev = self.env.timeout(self.cfg.delay)
                 ev.callbacks.append(lambda _e, t=t, p=p, who=who: self._publish(t, p, who))

@@ -75,6 +75,21 @@ def test_own_samples_chain_into_the_previous_one():
     assert sim.nodes[0].muav_estimate()[2] == 1.0  # the gap of the two samples
 
 
+def test_each_sensing_duav_has_its_own_noise():
+    def samples(noise: float) -> list[np.ndarray]:
+        sim = _line(3, f"monitor.noise={noise}", spacing=30.0)  # dUAVs 50, 80, 110 u away
+        sim.env.process(sim.monitor.process())
+        sim.env.run(until=1.5)
+        return [sim.monitor.direct[i].pos for i in (0, 1)], sim.kin.pos[3]
+
+    (a, b), true = samples(5.0)
+    assert not np.array_equal(a, b)
+    assert all(0.0 < np.linalg.norm(x - true) < 5.0 * 6 for x in (a, b))
+    (a, b), true = samples(0.0)
+    assert np.array_equal(a, b) and np.array_equal(a, true)
+    assert np.array_equal(samples(5.0)[0][1], samples(5.0)[0][1])  # the run's own stream
+
+
 def test_global_source_keeps_the_shared_feed():
     sim = _line(2, "monitor.source=global")
     sim.env.process(sim.monitor.process())
