@@ -923,8 +923,8 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
     foreign = sorted({pid for pid, _ in stored if pid not in ids})
     if foreign:
         raise StudyError(f"{str(out)!r} holds runs of {len(foreign)} point(s) this study does not "
-                         f"have (e.g. {foreign[0]!r}): the study definition changed since they "
-                         "ran; choose another --out")
+                         f"have (e.g. {foreign[0]!r}): {_why_points_differ(study, old)}; choose "
+                         "another --out")
     if stored:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -935,6 +935,30 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
             except (OSError, pa.ArrowException) as e:
                 raise _bad_run(f, e) from None
     return old
+
+
+def _config_keys(cfg: Mapping[str, Any]) -> set[str]:
+    """The dotted keys of a configuration in its stored (``Config.to_dict``) form."""
+    return {f"{sec}.{k}" for sec, body in cfg.items() if isinstance(body, Mapping) for k in body}
+
+
+def _why_points_differ(study: Study, old: Mapping[str, Any]) -> str:
+    """Why stored point ids are not this study's: its definition, or duavnet's configuration keys.
+
+    Point ids are configuration hashes over every key, so a duavnet that has
+    keys the stored runs' configuration lacked (or lacks keys it had) gives
+    every point another id.
+    """
+    then = old.get("study", {}).get("base_config")
+    if isinstance(then, Mapping):
+        now = _config_keys(study.to_dict()["base_config"])
+        added, gone = sorted(now - _config_keys(then)), sorted(_config_keys(then) - now)
+        if added or gone:
+            what = ", ".join([*(f"new {k}" for k in added), *(f"no {k}" for k in gone)][:4])
+            version = old.get("git_commit") or old.get("duavnet_version") or "another version"
+            return (f"they ran with {version}, whose configuration keys differ from this "
+                    f"duavnet's ({what}), which changes every point's configuration hash")
+    return "the study definition changed since they ran"
 
 
 def _make_dir(path: Path, out: Path) -> None:

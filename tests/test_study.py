@@ -289,6 +289,26 @@ def test_retry_failed_and_more_runs_on_resume(tmp_path):
     assert sorted(df.groupby("point").size().unique()) == [2]
 
 
+def test_resume_after_a_configuration_schema_change_says_so(tmp_path):
+    """Runs stored by a duavnet with other configuration keys have other point ids (hashes
+    over every key); the refusal names the keys instead of blaming the study definition."""
+    st = load_study(str(tiny_file(tmp_path, runs=1)))
+    out = tmp_path / "o"
+    run_study(st, out, workers=1)
+    changed = load_study(str(tiny_file(tmp_path, runs=1, max_time=41, name="t2.toml")))
+    with pytest.raises(StudyError, match="the study definition changed since they ran"):
+        run_study(changed, out, workers=1, resume=True)
+    man = json.loads((out / "manifest.json").read_text())
+    del man["study"]["base_config"]["monitor"]["sense_range"]  # as an older duavnet wrote it
+    man["study"]["base_config"]["swarm"]["retired_key"] = 1
+    man["git_commit"] = "abc1234"
+    (out / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(StudyError, match=r"ran with abc1234, whose configuration keys differ "
+                                         r"from this duavnet's \(new monitor.sense_range, "
+                                         r"no swarm.retired_key\)"):
+        run_study(changed, out, workers=1, resume=True)
+
+
 def test_other_study_in_out_dir_is_refused(tmp_path):
     st = load_study(str(tiny_file(tmp_path)))
     run_study(st, tmp_path / "o", workers=1)
