@@ -346,9 +346,7 @@ class Kinematics:
         """
         if self.m > DENSE_LIMIT or not 0 <= i < self.m:
             return self.within(i, r, limit)[0].tolist()
-        dm = self._dense
-        if dm is None:
-            dm = self._dense_d()
+        dm = self._dense_d()
         alive_key = self.alive.tobytes()
         key = (r, limit)
         ent = self._id_rows.get(key)

@@ -14,6 +14,7 @@ sightings from their neighbours' BEACONs (:meth:`duavnet.node.Node.sighting`).
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,13 +73,8 @@ class Monitor:
         return [p] * k
 
     def _in_sight(self) -> list[int]:
-        """Ids of the live dUAVs within ``sense_range`` of the mUAV now."""
-        kin = self.kin
-        n = self.muav
-        diff = kin.pos[:n] - kin.pos[n]
-        near = np.sqrt(np.add.reduce(diff * diff, axis=1)) <= self.cfg.sense_range
-        near &= kin.alive[:n]
-        return np.flatnonzero(near).tolist()
+        """Ids of the live dUAVs within ``sense_range`` of the mUAV now (the kinematics' query)."""
+        return self.kin.within_ids(self.muav, self.cfg.sense_range, self.muav)
 
     def _observe(self, t: float, ps: list[np.ndarray], who: list[int]) -> None:
         """The dUAVs ``who`` observed their samples ``ps`` of time ``t`` (if still alive)."""
@@ -92,13 +88,10 @@ class Monitor:
             direct[i] = (Sighting(t, p, math.nan, None) if old is None
                          else Sighting(t, p, old.t, old.pos))
 
-    def _publish(self, t: float, p: np.ndarray | list[np.ndarray],
-                 who: list[int] | None = None) -> None:
-        if who is None:  # the shared feed
-            self.previous = self.latest
-            self.latest = (t, p)  # type: ignore[assignment]
-        else:
-            self._observe(t, p, who)  # type: ignore[arg-type]
+    def _publish(self, t: float, p: np.ndarray) -> None:
+        """The shared feed (``global``) gets sample ``p`` of time ``t``."""
+        self.previous = self.latest
+        self.latest = (t, p)
 
     def process(self):  # noqa: ANN201 - SimPy generator
         """Sampling loop (SimPy process)."""
@@ -107,14 +100,14 @@ class Monitor:
             t = self.env.now
             if self.sensed:  # who sees it, and what each sees, when it is taken
                 who = self._in_sight()
-                p: np.ndarray | list[np.ndarray] = self._sample_each(len(who))
+                publish = partial(self._observe, t, self._sample_each(len(who)), who)
             else:
-                who, p = None, self._sample()
+                publish = partial(self._publish, t, self._sample())
             if self.cfg.delay > 0:
                 ev = self.env.timeout(self.cfg.delay)
-                ev.callbacks.append(lambda _e, t=t, p=p, who=who: self._publish(t, p, who))
+                ev.callbacks.append(lambda _e, publish=publish: publish())
             else:
-                self._publish(t, p, who)
+                publish()
 
     def age(self, now: float, node: Node) -> float:
         """Age (tick) of the mUAV sample ``node`` would act on now; NaN if it knows none."""

@@ -102,4 +102,4 @@ def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     """``table.expect(beacon)`` for every table, in one call."""
     for tab in tables:
-        tab._pending.append(beacon)
+        tab.expect(beacon)

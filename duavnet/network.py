@@ -292,9 +292,7 @@ class Network:
             if key is None:
                 return None
         else:
-            key = kin._dense
-            if key is None:
-                key = kin._dense_d()
+            key = kin._dense_d()
         alive_key = self.alive.tobytes()
         ent = self._ahead
         if (ent is not None and ent[0] is key and ent[1] == alive_key and ent[2] is rng_model
@@ -405,9 +403,7 @@ class Network:
         kin = self.kin
         if kin.m > DENSE_LIMIT:
             return None
-        key = kin._dense
-        if key is None:
-            key = kin._dense_d()
+        key = kin._dense_d()
         if key is not self._dist_key or self._dist_range is not self.channel.range:
             pos = kin.pos
             diff = pos[None, :, :] - pos[:, None, :]

@@ -43,7 +43,7 @@ class Node:
         self.mission: MissionBehaviour = MISSIONS.get("paper")(self, self.protocol)
         self._proto_kinds = self.protocol.kinds
         self._known: Sighting | None = None  # see sighting()
-        self._relay = sim.cfg.monitor.source == "sensed"  # BEACONs carry the sighting
+        self._relay = sim.monitor.sensed  # BEACONs carry the sighting
         self._mission_kinds = self.mission.kinds
         # BEACONs go straight to the table while alive (kill() detaches it)
         sim.network.attach(node_id, self.receive, table=self.table)

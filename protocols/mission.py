@@ -576,7 +576,7 @@ class MissionObserver(Observer):
         if main is None:
             return
         sim = self.sim
-        self._observe_age(now)
+        self._observe_age(now, main)
         mission = sim.nodes[main].mission
         if mission.phase == CHASE:
             self.time_chase += dt
@@ -601,15 +601,16 @@ class MissionObserver(Observer):
             self._err_steps += 1
             self._members_sum += len(errs)
 
-    def _observe_age(self, now: float) -> None:
+    def _observe_age(self, now: float, main: int) -> None:
         """Add this step's mean age of the samples the CHs act on (if any CH knows one)."""
         monitor = self.sim.monitor
-        if not monitor.sensed:  # one shared feed: every CH acts on the same sample
-            self._age_sum += now - monitor.latest[0]
+        nodes = self.sim.nodes
+        if not monitor.sensed:  # one shared feed: every CH acts on the main CH's sample
+            self._age_sum += monitor.age(now, nodes[main])
             self._age_steps += 1
             return
         ages = []
-        for node in self.sim.nodes:
+        for node in nodes:
             if node.alive and node.protocol.role == "CH":
                 a = monitor.age(now, node)
                 if a == a:  # not NaN: it knows a sample
