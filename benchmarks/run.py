@@ -217,6 +217,25 @@ def bench_missions(t: Table, args: argparse.Namespace, raw: dict, which: set[str
     mission.add_rows(t, args, raw, which, measure)
 
 
+def floor_row(t: Table, raw: dict) -> None:
+    """What the default mission's deliveries alone cost at the minimal SimPy rate.
+
+    A simulator with one event per delivery and no protocol, channel or
+    mobility code needs at least this long for the mission's deliveries; the
+    row needs the beacon and mission sections of the same invocation.
+    """
+    beacon = raw.get("beacon/1000")
+    runs = raw.get("mission/default")
+    if not beacon or not runs:
+        return
+    simpy_runs = beacon["simpy"]
+    rate = simpy_runs[0]["expected"] / statistics.median(r["run_s"] for r in simpy_runs)
+    deliveries = statistics.median(r["messages_delivered"] for r in runs)
+    t.add("default mission vs minimal SimPy",
+          "its deliveries at the minimal SimPy rate (N=1000)", f"{deliveries / rate:.3f} s",
+          "one event per delivery, no model code: a floor for such a design")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="benchmarks.run", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
@@ -225,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"comma-separated subset of {','.join(SECTIONS)}")
     ap.add_argument("--repeat", type=int, default=None, help="repeats per beacon measurement")
     ap.add_argument("--seeds", type=int, default=None, help="seeds of the default mission")
+    ap.add_argument("--mission-repeats", type=int, default=None,
+                    help="runs of each default-mission seed, the fastest counts (default 3)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the beacon workload")
     ap.add_argument("--ticks", type=int, default=300,
                     help="simulated ticks of the scaling missions (sim.max_time)")
@@ -245,6 +266,10 @@ def main(argv: list[str] | None = None) -> int:
         args.repeat = 1 if args.quick else 5
     if args.seeds is None:
         args.seeds = 3 if args.quick else 7
+    if args.mission_repeats is None:
+        args.mission_repeats = 1 if args.quick else 3
+    if args.mission_repeats < 1:
+        ap.error(f"--mission-repeats: got {args.mission_repeats}, expected an integer >= 1")
 
     m = machine()
     t = Table()
@@ -254,6 +279,7 @@ def main(argv: list[str] | None = None) -> int:
         bench_beacon(t, args, raw)
     if which & {"mission", "scaling", "large"}:
         bench_missions(t, args, raw, which)
+    floor_row(t, raw)
     elapsed = time.perf_counter() - t0
 
     header = (f"duavnet benchmarks, commit {m['commit']}, {m['date']}\n"
