@@ -237,6 +237,10 @@ class ProtocolConfig:
         _non_negative("protocol", self, "retransmit_interval")
 
 
+#: Values of ``mission.search``.
+SEARCH_MODES = ("hover", "guard")
+
+
 @dataclass(frozen=True)
 class MissionConfig:
     """Formation, chase and escort (paper sections 6-8).
@@ -256,6 +260,10 @@ class MissionConfig:
             (at ``eps_m + eps_d``) instead of pushing it the wrong way.
         escort_axis: Formation axis k during escort: ``muav`` (``unit(mUAV - CH)``,
             as in chase) or ``escort`` (the fixed escort direction e, a rigid net).
+        search: What a CH that knows no mUAV sighting does (only with
+            ``monitor.source = "sensed"``): ``hover`` (stay, the default) or
+            ``guard`` (fly to ``guard_point`` at top speed and hold there).
+        guard_point: The point a ``guard`` CH holds; empty means the zone centre (u).
     """
 
     beta: float = math.pi / 2
@@ -269,12 +277,20 @@ class MissionConfig:
     escort_push: float = 0.7
     escort_detour: bool = True
     escort_axis: str = "muav"
+    search: str = "hover"
+    guard_point: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         choices = ["muav", "escort"]
         if self.escort_axis not in choices:
             raise UnknownNameError("mission.escort_axis", self.escort_axis, f"one of {choices}",
                                    suggest(self.escort_axis, choices))
+        choices = list(SEARCH_MODES)
+        if self.search not in choices:
+            raise UnknownNameError("mission.search", self.search, f"one of {choices}",
+                                   suggest(self.search, choices))
+        _check("mission.guard_point", self.guard_point, len(self.guard_point) in (0, 3),
+               "[] or three coordinates [x, y, z]")
         for n in ("beta", "beta_escort"):
             v = getattr(self, n)
             _check(f"mission.{n}", v, 0 < v <= math.pi, "an angle in (0, pi]")
@@ -368,6 +384,10 @@ class Config:
 
     def __post_init__(self) -> None:
         _validate_names(self)
+        g = self.mission.guard_point
+        _check("mission.guard_point", g,
+               not g or all(0.0 <= c <= s for c, s in zip(g, self.zone.size, strict=True)),
+               f"a point inside the zone [0, {list(self.zone.size)}]")
 
     @property
     def khopca_max(self) -> int:

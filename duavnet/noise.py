@@ -35,7 +35,11 @@ class PerlinField:
         self.frequency = np.broadcast_to(np.asarray(frequency, dtype=float), (n_streams,)).copy()
         self.offset = rng.uniform(0.0, 1.0, n_streams)
         n_cells = int(np.ceil(horizon * float(self.frequency.max()) + 2)) + 2
-        self.gradients = rng.uniform(-1.0, 1.0, (n_streams, n_cells))
+        # Drawn lattice point by lattice point (all streams' gradients at cell 0,
+        # then at cell 1, ...), so the gradient of a stream at a cell does not
+        # depend on the horizon: a run with a shorter sim.max_time is a prefix
+        # of a longer one.
+        self.gradients = np.ascontiguousarray(rng.uniform(-1.0, 1.0, (n_cells, n_streams)).T)
         self._rows = np.arange(n_streams)
         self._row_base = self._rows * n_cells
 

@@ -143,6 +143,10 @@ class PaperMission(MissionBehaviour):
         self.n_branches = cfg.swarm.n_branches
         self.zone = np.asarray(cfg.zone.size, dtype=float)
         self.detour_radius = self.eps_m + self.eps_d
+        #: Where a ``guard`` CH without a sighting goes (u); None: it hovers.
+        self.guard: np.ndarray | None = (
+            np.asarray(self.mc.guard_point or tuple(self.zone / 2), dtype=float)
+            if self.mc.search == "guard" else None)
         # CH state
         self.escort_dir: np.ndarray | None = None
         self.chase_to_escort = 0
@@ -262,8 +266,10 @@ class PaperMission(MissionBehaviour):
         x = node.position
         est = node.muav_estimate()
         self.target = None
-        if est is None:  # sensed monitoring and no sighting known yet: hover
-            return np.zeros(3)
+        if est is None:  # sensed monitoring and no sighting known yet: search
+            if self.guard is None:
+                return np.zeros(3)  # mission.search = "hover"
+            return move_to(x, self.guard, self.vmax)
         m, prev, gap = est
         if self.phase == CLUSTER:
             self.phase = CHASE

@@ -68,3 +68,20 @@ def test_trace_content(tmp_path):
     assert df["t"].nunique() == int(rec["end_time"]) + 1  # t = 0 and every tick
     assert (df.groupby("t").size() == n + 1).all()
     assert (df.loc[df.kind == "muav", "role"] == "MUAV").all()
+
+
+def test_a_shorter_run_is_a_prefix_of_a_longer_one(tmp_path):
+    """``sim.max_time`` only cuts the run: nothing drawn or decided depends on it."""
+    frames = {}
+    for horizon in (40, 800):  # wobble tables of 5 and 9 lattice cells
+        out = tmp_path / f"h{horizon}.parquet"
+        run(load_config(overrides=[*OVR[1:], f"sim.max_time={horizon}"], seed=5), trace=out)
+        frames[horizon] = (pq.read_table(out).to_pandas(),
+                           pq.read_table(out.with_name(out.stem + ".events.parquet")).to_pandas())
+    (short, short_ev), (long_, long_ev) = frames[40], frames[800]
+    assert short["t"].max() == 40.0 and long_["t"].max() > 40.0
+    cut = long_[long_["t"] <= 40.0].reset_index(drop=True)
+    pd.testing.assert_frame_equal(short, cut)
+    cut_ev = long_ev[long_ev["t"] <= 40.0].reset_index(drop=True)
+    pd.testing.assert_frame_equal(short_ev, cut_ev)
+    assert len(long_ev) > len(cut_ev)  # the longer run went on

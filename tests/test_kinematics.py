@@ -116,3 +116,12 @@ def test_kdtree_and_dense_agree():
     for q in (0, 17, n - 1):
         idx, _ = big.within(q, 100.0)
         np.testing.assert_array_equal(idx, np.flatnonzero((d[q] <= 100.0) & (np.arange(n) != q)))
+
+
+def test_noise_does_not_depend_on_the_horizon():
+    """The first cells of a longer table are those of a shorter one (same generator seed)."""
+    short = PerlinField(6, np.r_[[0.005] * 3, [0.02] * 3], 500, np.random.default_rng(7))
+    long_ = PerlinField(6, np.r_[[0.005] * 3, [0.02] * 3], 5000, np.random.default_rng(7))
+    assert long_.gradients.shape[1] > short.gradients.shape[1]
+    for t in np.arange(0.0, 500.0, 0.7):
+        assert np.array_equal(short(t), long_(t))

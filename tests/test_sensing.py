@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from duavnet.config import load_config
+from duavnet.formation import norm3
 from duavnet.messages import MESSAGE_SIZES, SIGHTING_BYTES, Sighting
 from duavnet.network import Network
 from duavnet.simulation import Simulation, run
@@ -190,14 +191,76 @@ def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
     assert sim.network.counters.sent["ROTATION"] == 1
 
 
+def _blind_ch(*overrides: str) -> tuple[Simulation, object]:
+    """dUAV 0 a CH that sees no mUAV (the mUAV far out of sight); its mission."""
+    sim = _line(2, "channel.range=1000", *overrides)
+    _place(sim, 2, [480.0, 480.0, 480.0])
+    for node in sim.nodes:
+        p = Frozen(node)
+        node.protocol = node.mission.protocol = p
+        node._proto_kinds = frozenset()
+    ch = sim.nodes[0].protocol
+    ch.role, ch.cluster, ch.branches = "CH", 0, {}
+    return sim, sim.nodes[0].mission
+
+
+@pytest.mark.parametrize("point", [None, [300.0, 100.0, 40.0]])
+def test_a_guard_ch_without_sighting_flies_to_the_guard_point_and_holds(point):
+    extra = [f"mission.guard_point={point}"] if point else []
+    sim, mission = _blind_ch("mission.search=guard", *extra)
+    goal = np.array(point if point else [250.0, 250.0, 250.0])
+    x = sim.nodes[0].position
+    f = mission.force(0.0)
+    # top speed, straight at the guard point
+    assert norm3(f) == pytest.approx(sim.cfg.swarm.speed)
+    assert np.allclose(f / norm3(f), (goal - x) / norm3(goal - x))
+    _place(sim, 0, list(goal + [0.3, 0.0, 0.0]))  # closer than one step: exactly onto it
+    assert np.allclose(mission.force(1.0), [-0.3, 0.0, 0.0])
+    _place(sim, 0, list(goal))
+    assert np.array_equal(mission.force(2.0), np.zeros(3))
+    mission.send_rotation(2.0)  # no axis: still no ROTATION
+    assert sim.network.counters.sent["ROTATION"] == 0
+    hover_sim, hover = _blind_ch()  # the default, mission.search = "hover"
+    assert np.array_equal(hover.force(0.0), np.zeros(3))
+
+
+def test_a_guard_ch_chases_once_it_knows_a_sighting():
+    sim, mission = _blind_ch("mission.search=guard")
+    _place(sim, 2, [150.0, 250.0, 250.0])  # dUAV 0 at 100 u sees it at the next sample
+    sim.env.process(sim.monitor.process())
+    sim.env.run(until=1.5)
+    f = mission.force(1.5)
+    to_muav = sim.kin.pos[2] - sim.nodes[0].position
+    assert float(np.dot(f, to_muav)) > 0.0  # towards the mUAV, not the zone centre
+    assert mission.phase == "chase"
+
+
+def test_guard_search_finds_an_intruder_that_hovering_never_sees():
+    # seed 2, 50 u sensing: the hovering swarm never sees the mUAV (none by t = 20000)
+    ov = [*SENSED, "monitor.sense_range=50", "sim.max_time=1500"]
+    hover = run(load_config(overrides=ov, seed=2))
+    guard = run(load_config(overrides=[*ov, "mission.search=guard"], seed=2))
+    assert math.isnan(hover["muav_detected"]) and not hover["success"]
+    assert guard["muav_detected"] < 1000.0 and guard["success"]
+
+
+def test_guard_search_leaves_the_global_feed_alone():
+    a = run(load_config(overrides=["sim.max_time=200"], seed=1))
+    b = run(load_config(overrides=["sim.max_time=200", "mission.search=guard"], seed=1))
+    for r in (a, b):
+        r.pop("wall_time_s")
+        r.pop("config_hash")
+    assert all(a[k] == b[k] or a[k] != a[k] and b[k] != b[k] for k in a) and a.keys() == b.keys()
+
+
 @pytest.mark.parametrize("overrides", [
     ["sim.max_time=300", "monitor.sense_range=220"],
     ["sim.max_time=300", "monitor.sense_range=220", "monitor.delay=2", "monitor.noise=5"],
 ])
 def test_sensed_runs_are_deterministic_and_differ_from_global(overrides):
-    a = run(load_config(overrides=[*SENSED, *overrides], seed=3))
-    b = run(load_config(overrides=[*SENSED, *overrides], seed=3))
-    g = run(load_config(overrides=overrides, seed=3))
+    a = run(load_config(overrides=[*SENSED, *overrides], seed=2))
+    b = run(load_config(overrides=[*SENSED, *overrides], seed=2))
+    g = run(load_config(overrides=overrides, seed=2))
     for r in (a, b, g):
         r.pop("wall_time_s")
     assert all(a[k] == b[k] or a[k] != a[k] and b[k] != b[k] for k in a)
@@ -221,7 +284,7 @@ def test_record_detection_time_and_sighting_age():
                            seed=2))
     assert seen["muav_detected"] == 0.0 and 0.0 <= seen["sighting_age_mean"] <= 1.0
     later = run(load_config(overrides=[*SENSED, "monitor.sense_range=200",
-                                       "sim.max_time=300"], seed=4))
+                                       "sim.max_time=300"], seed=0))
     assert later["muav_detected"] > 0.0  # the swarm starts farther than 200 u away
 
 

@@ -354,15 +354,21 @@ def test_dask_local_cluster_gives_the_same_records(tmp_path):
 def test_shipped_sensing():
     st = load_study("sensing")
     assert st.kind == "resilience"
-    assert [s.name for s in st.sweeps] == ["bernoulli", "sense_range", "sense_range_alone"]
+    assert [s.name for s in st.sweeps] == ["bernoulli", "sense_range", "sense_range_alone",
+                                           "guard"]
     # a verdict only where the first point is the base point (with its network)
-    assert [s.verdict for s in st.sweeps] == [True, True, False]
+    assert [s.verdict for s in st.sweeps] == [True, True, False, False]
     assert all(s.point_ids[0] == st.base_point for s in st.sweeps[:2])
     cfgs = {pid: st.config(st.point(pid)) for s in st.sweeps for pid in s.point_ids}
     assert all(c.monitor.source == "sensed" for c in cfgs.values())
     alone = [cfgs[pid] for pid in st.sweeps[2].point_ids]
     assert all(c.channel.loss == "bernoulli" and c.channel.loss_p == 1.0 for c in alone)
     assert sorted(c.monitor.sense_range for c in alone) == [50.0, 100.0, 200.0, 400.0]
+    guard = [cfgs[pid] for pid in st.sweeps[3].point_ids]
+    assert all(c.mission.search == "guard" and c.channel.loss == "none" for c in guard)
+    assert sorted(c.monitor.sense_range for c in guard) == [50.0, 100.0, 200.0, 400.0]
+    assert all(c.mission.search == "hover" for s in st.sweeps[:3] for pid in s.point_ids
+               for c in [cfgs[pid]])
     # the no-network point of the loss sweep is the 200 u point of the last sweep, run once
     assert st.sweeps[0].point_ids[-1] == st.sweeps[2].point_ids[2]
 
