@@ -575,6 +575,44 @@ def ablation_sentences(sweep: dict[str, Any], table: pd.DataFrame,
     return out
 
 
+def comparison_sentence(sweep: dict[str, Any], table: pd.DataFrame, other: dict[str, Any],
+                        other_table: pd.DataFrame) -> str:
+    """Generated comparison of a sweep with another one (``compare``), x value by x value.
+
+    At every x value both sweeps have: the success counts of both with the
+    two-sided p-value of Fisher's exact test of their difference, and the mean
+    mission times of the successful runs. Then how many values have the higher
+    success rate in this sweep.
+    """
+    from scipy import stats
+
+    unit = sweep.get("unit", "")
+    theirs = {_x(x, unit): other_table.iloc[i] for i, x in enumerate(other_table["x"])}
+    parts = []
+    higher = lower = same = 0
+    for i, x in enumerate(table["x"]):
+        o = theirs.get(_x(x, unit))
+        r = table.iloc[i]
+        if o is None or not r["runs"] or not o["runs"]:
+            continue
+        k1, n1, k2, n2 = int(r["successes"]), int(r["runs"]), int(o["successes"]), int(o["runs"])
+        fp = stats.fisher_exact([[k1, n1 - k1], [k2, n2 - k2]]).pvalue
+        mt = (f"mean mission time {_f(r['mt_mean'], 0)} vs {_f(o['mt_mean'], 0)} ticks"
+              if math.isfinite(r["mt_mean"]) and math.isfinite(o["mt_mean"]) else
+              "no mission times to compare")
+        parts.append(f"at {_x(x, unit)} success {k1}/{n1} vs {k2}/{n2} (Fisher p = "
+                     f"{_f(fp, 3)}), {mt}")
+        d = k1 / n1 - k2 / n2
+        higher += d > 0
+        lower += d < 0
+        same += d == 0
+    if not parts:
+        return f"{sweep['label']}: no x value in common with {other['label']} to compare."
+    return (f"{sweep['label']} against {other['label']} (sweep {other['name']!r}), value by "
+            f"value: " + "; ".join(parts) + f". Success is higher at {higher}, lower at "
+            f"{lower} and the same at {same} of the {len(parts)} values.")
+
+
 # --------------------------------------------------------------------------- figures
 def _figure(nrows: int, ncols: int, w: float, h: float) -> Any:
     from matplotlib.figure import Figure
@@ -1029,6 +1067,10 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         if kind == "ablation":
             for s in ablation_sentences(sw, table, rows):
                 doc.p(s)
+        other = next((o for o in study.get("sweeps", []) if sw.get("compare")
+                      and o["name"] == sw["compare"]), None)
+        if other is not None:
+            doc.p(comparison_sentence(sw, table, other, sweep_table(sdf, other)))
 
     if trends:
         doc.h(2, "Paper trends: summary")

@@ -43,7 +43,7 @@ STUDY_KEYS = ("name", "description", "kind", "seed", "runs", "base_runs", "max_t
               "fields", "include_base", "note")
 #: Keys allowed in one ``[[sweeps]]`` table.
 SWEEP_KEYS = ("name", "label", "unit", "key", "values", "points", "set", "baseline_x", "paper",
-              "verdict", "log_x", "note")
+              "verdict", "log_x", "note", "compare")
 #: Keys allowed in one ``[[sweeps.points]]`` table.
 POINT_KEYS = ("x", "label", "set")
 #: Study kinds; the kind selects the report's extra sections.
@@ -88,6 +88,8 @@ class Sweep:
         verdict: Whether the report writes a resilience verdict for this sweep.
         log_x: Plot the x axis logarithmically.
         note: Free text shown in the report.
+        compare: Name of another sweep of the study whose points the report
+            compares with this sweep's, x value by x value (``""``: none).
     """
 
     name: str
@@ -100,6 +102,7 @@ class Sweep:
     verdict: bool = False
     log_x: bool = False
     note: str = ""
+    compare: str = ""
 
 
 @dataclass(frozen=True)
@@ -194,7 +197,8 @@ class Study:
                         "overrides": [[k, v] for k, v in p.overrides]} for p in self.points],
             "sweeps": [{"name": s.name, "label": s.label, "unit": s.unit, "key": s.key,
                         "xs": list(s.xs), "point_ids": list(s.point_ids), "paper": s.paper,
-                        "verdict": s.verdict, "log_x": s.log_x, "note": s.note}
+                        "verdict": s.verdict, "log_x": s.log_x, "note": s.note,
+                        "compare": s.compare}
                        for s in self.sweeps],
         }
 
@@ -467,7 +471,22 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
             key=key, xs=tuple(xs), point_ids=tuple(pids), paper=json.loads(json.dumps(paper)),
             verdict=bool(sw.get("verdict", kind == "resilience")),
             log_x=bool(sw.get("log_x", False)), note=str(sw.get("note", "")),
+            compare=str(sw.get("compare", "")),
         ))
+    by_name = {s.name: s for s in sweeps}
+    for s in sweeps:
+        if not s.compare:
+            continue
+        where = f"{source} sweep {s.name!r}: compare"
+        other = by_name.get(s.compare)
+        if other is None or other is s:
+            others = [n for n in by_name if n != s.name]
+            hint = suggest(s.compare, others)
+            raise StudyError(f"{where}: got {s.compare!r}, expected the name of another sweep "
+                             f"of this study (one of {others})" + (f" ({hint})" if hint else ""))
+        if not set(map(_label_value, s.xs)) & set(map(_label_value, other.xs)):
+            raise StudyError(f"{where}: sweep {s.compare!r} has none of this sweep's x values "
+                             f"{list(s.xs)} (it has {list(other.xs)}); nothing to compare")
     if not points:
         raise StudyError(f"{source}: the study has no points (no sweeps and include_base = false)")
     return Study(

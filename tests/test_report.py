@@ -17,6 +17,7 @@ from duavnet.cli import main
 from duavnet.report import (
     anderson_normal,
     check_trend,
+    comparison_sentence,
     mean_ci,
     resilience_verdict,
     slope_test,
@@ -238,6 +239,25 @@ def test_resilience_verdict_rule():
     t3 = t.assign(success_rate=[1.0, 1.0, 0.95, 0.9], mt_mean=[400.0, 410.0, 420.0, 590.0])
     assert resilience_verdict(sweep, t3)[0] == "holds"
     assert "no message was delivered" not in resilience_verdict(sweep, t3)[1]
+
+
+def test_comparison_sentence_matches_x_values_and_tests_success():
+    guard = {"name": "guard", "label": "guarding", "unit": "u"}
+    hover = {"name": "sense_range", "label": "hovering", "unit": "u"}
+    g = pd.DataFrame({"x": [50.0, 100.0, 300.0], "runs": 20, "successes": [20, 12, 20],
+                      "mt_mean": [900.0, 1000.0, 800.0]})
+    h = pd.DataFrame({"x": [200.0, 50.0, 100.0], "runs": 20, "successes": [20, 2, 12],
+                      "mt_mean": [1300.0, 2000.0, math.nan]})
+    text = comparison_sentence(guard, g, hover, h)
+    m = re.search(r"at 50 u success 20/20 vs 2/20 \(Fisher p = ([0-9.e+-]+)\)", text)
+    assert m and float(m.group(1)) == pytest.approx(
+        stats.fisher_exact([[20, 0], [2, 18]]).pvalue, rel=0.02)
+    assert "mean mission time 900 vs 2000 ticks" in text
+    assert "at 100 u success 12/20 vs 12/20 (Fisher p = 1.000), no mission times" in text
+    assert "300 u" not in text and "200 u" not in text  # values only one sweep has
+    assert "higher at 1, lower at 0 and the same at 1 of the 2 values" in text
+    none = comparison_sentence(guard, g.assign(x=[1.0, 2.0, 3.0]), hover, h)
+    assert "no x value in common" in none
 
 
 def test_resilience_verdict_names_a_point_without_any_delivery():

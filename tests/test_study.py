@@ -122,6 +122,14 @@ def test_base_runs_add_runs_to_the_default_point_only(tmp_path):
     ('[study]\nkind = "papr"\n', "did you mean 'paper'"),
     ('[study]\nruns = 0\n', "integer >= 1"),
     ('[sweep]\n', "did you mean 'sweeps'"),
+    ('[[sweeps]]\nname = "a"\nkey = "swarm.n_duavs"\nvalues = [5]\n'
+     '[[sweeps]]\nname = "b"\nkey = "swarm.n_duavs"\nvalues = [5]\ncompare = "aa"\n',
+     "did you mean 'a'"),
+    ('[[sweeps]]\nname = "a"\nkey = "swarm.n_duavs"\nvalues = [5]\ncompare = "a"\n',
+     "expected the name of another sweep"),
+    ('[[sweeps]]\nname = "a"\nkey = "swarm.n_duavs"\nvalues = [5]\n'
+     '[[sweeps]]\nname = "b"\nkey = "swarm.n_duavs"\nvalues = [6]\ncompare = "a"\n',
+     "has none of this sweep's x values"),
 ])
 def test_bad_definitions_are_one_line_errors(tmp_path, capsys, text, needle):
     f = tmp_path / "bad.toml"
