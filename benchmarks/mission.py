@@ -53,8 +53,9 @@ def run_one(spec: dict) -> dict:
         walls.append(time.perf_counter() - t0)
     keep = ("success", "mission_time", "end_time", "events", "messages", "messages_delivered",
             "wall_time_s")
-    # the fastest repeat: the machine's noise only ever adds time (timeit's rule)
-    return {"wall_s": min(walls), "cpu_s": min(cpus), "wall_first_s": walls[0],
+    # the fastest repeat (its CPU time too): the machine's noise only ever adds time (timeit's rule)
+    best = walls.index(min(walls))
+    return {"wall_s": walls[best], "cpu_s": cpus[best], "wall_first_s": walls[0],
             "wall_runs_s": walls, **{k: rec.get(k) for k in keep}}
 
 
@@ -92,7 +93,7 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
         t.add(name, "messages (median)", f"{_median(runs, 'messages'):,.0f}")
         t.add(name, "deliveries (median)", f"{_median(runs, 'messages_delivered'):,.0f}")
         t.add(name, "wall time per delivery (median)",
-              f"{statistics.median(r['wall_s'] / r['messages_delivered'] for r in runs) * 1e6:.2f}"
+              f"{statistics.median(r['wall_s'] / max(r['messages_delivered'], 1) for r in runs) * 1e6:.2f}"  # noqa: E501
               " us", "everything included: protocols, mobility, observers")
         t.add(name, "peak RSS (max over seeds)", f"{max(r['rss_peak_mb'] for r in runs):.0f} MB",
               f"interpreter + imports {min(r['rss_import_mb'] for r in runs):.0f} MB")

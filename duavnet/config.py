@@ -385,9 +385,10 @@ class Config:
     def __post_init__(self) -> None:
         _validate_names(self)
         g = self.mission.guard_point
-        _check("mission.guard_point", g,
-               not g or all(0.0 <= c <= s for c, s in zip(g, self.zone.size, strict=True)),
-               f"a point inside the zone [0, {list(self.zone.size)}]")
+        for axis, c, side in zip("xyz", g, self.zone.size, strict=False):
+            _check("mission.guard_point", g, 0.0 <= c <= side,
+                   f"a point within the zone, border included (zone.size = "
+                   f"{list(self.zone.size)}): {axis} = {c} is outside [0, {side}]")
 
     @property
     def khopca_max(self) -> int:

@@ -586,14 +586,19 @@ def comparison_sentence(sweep: dict[str, Any], table: pd.DataFrame, other: dict[
     """
     from scipy import stats
 
+    from duavnet.study import x_key
+
     unit = sweep.get("unit", "")
-    theirs = {_x(x, unit): other_table.iloc[i] for i, x in enumerate(other_table["x"])}
+    theirs = {x_key(x): other_table.iloc[i] for i, x in enumerate(other_table["x"])}
     parts = []
-    higher = lower = same = 0
+    higher = lower = same = shared = 0
     for i, x in enumerate(table["x"]):
-        o = theirs.get(_x(x, unit))
+        o = theirs.get(x_key(x))
         r = table.iloc[i]
-        if o is None or not r["runs"] or not o["runs"]:
+        if o is None:
+            continue
+        shared += 1
+        if not r["runs"] or not o["runs"]:
             continue
         k1, n1, k2, n2 = int(r["successes"]), int(r["runs"]), int(o["successes"]), int(o["runs"])
         fp = stats.fisher_exact([[k1, n1 - k1], [k2, n2 - k2]]).pvalue
@@ -607,6 +612,9 @@ def comparison_sentence(sweep: dict[str, Any], table: pd.DataFrame, other: dict[
         lower += d < 0
         same += d == 0
     if not parts:
+        if shared:
+            return (f"{sweep['label']}: no x value it shares with {other['label']} has "
+                    "completed runs in both, nothing to compare yet.")
         return f"{sweep['label']}: no x value in common with {other['label']} to compare."
     return (f"{sweep['label']} against {other['label']} (sweep {other['name']!r}), value by "
             f"value: " + "; ".join(parts) + f". Success is higher at {higher}, lower at "

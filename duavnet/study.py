@@ -329,12 +329,51 @@ def _flatten(where: str, table: Any, prefix: str = "") -> list[tuple[str, Any]]:
     return out
 
 
+def x_key(v: Any) -> str:
+    """How an x value is named and matched across sweeps (``compare``): ``50.0`` is ``50``."""
+    return _label_value(v)
+
+
 def _label_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float) and v.is_integer():
         return str(int(v)) if abs(v) < 1e15 else repr(v)
     return str(v)
+
+
+def _compare_name(where: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise StudyError(f"{where}: compare: got {v!r}, expected the name of another sweep "
+                         "(a string)")
+    return v
+
+
+def _check_compares(source: str, sweeps: list[Sweep]) -> None:
+    """Each ``compare`` names another sweep with the same unit (and key) and a shared x value."""
+    by_name = {s.name: s for s in sweeps}
+    for s in sweeps:
+        if not s.compare:
+            continue
+        where = f"{source} sweep {s.name!r}: compare"
+        other = by_name.get(s.compare)
+        if other is None or other is s:
+            others = [n for n in by_name if n != s.name]
+            if not others:
+                raise StudyError(f"{where}: got {s.compare!r}, expected the name of another "
+                                 "sweep, but the study has no other sweep")
+            hint = suggest(s.compare, others)
+            raise StudyError(f"{where}: got {s.compare!r}, expected the name of another sweep "
+                             f"of this study (one of {others})" + (f" ({hint})" if hint else ""))
+        if other.unit != s.unit:
+            raise StudyError(f"{where}: sweep {s.compare!r} is in unit {other.unit!r}, this "
+                             f"sweep in {s.unit!r}; expected sweeps of one unit")
+        if s.key and other.key and s.key != other.key:
+            raise StudyError(f"{where}: sweep {s.compare!r} sweeps {other.key}, this sweep "
+                             f"{s.key}; expected sweeps of one key")
+        if not set(map(x_key, s.xs)) & set(map(x_key, other.xs)):
+            raise StudyError(f"{where}: sweep {s.compare!r} has none of this sweep's x values "
+                             f"{list(s.xs)} (it has {list(other.xs)}); nothing to compare")
 
 
 def _int(where: str, v: Any, lo: int) -> int:
@@ -471,22 +510,9 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
             key=key, xs=tuple(xs), point_ids=tuple(pids), paper=json.loads(json.dumps(paper)),
             verdict=bool(sw.get("verdict", kind == "resilience")),
             log_x=bool(sw.get("log_x", False)), note=str(sw.get("note", "")),
-            compare=str(sw.get("compare", "")),
+            compare=_compare_name(where, sw.get("compare", "")),
         ))
-    by_name = {s.name: s for s in sweeps}
-    for s in sweeps:
-        if not s.compare:
-            continue
-        where = f"{source} sweep {s.name!r}: compare"
-        other = by_name.get(s.compare)
-        if other is None or other is s:
-            others = [n for n in by_name if n != s.name]
-            hint = suggest(s.compare, others)
-            raise StudyError(f"{where}: got {s.compare!r}, expected the name of another sweep "
-                             f"of this study (one of {others})" + (f" ({hint})" if hint else ""))
-        if not set(map(_label_value, s.xs)) & set(map(_label_value, other.xs)):
-            raise StudyError(f"{where}: sweep {s.compare!r} has none of this sweep's x values "
-                             f"{list(s.xs)} (it has {list(other.xs)}); nothing to compare")
+    _check_compares(source, sweeps)
     if not points:
         raise StudyError(f"{source}: the study has no points (no sweeps and include_base = false)")
     return Study(

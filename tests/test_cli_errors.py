@@ -114,7 +114,7 @@ CASES = [
     ("search-misspelt", ["run", *M, "--set", "mission.search=gaurd"],
      ["mission.search", "'gaurd'", "did you mean 'guard'"]),
     ("guard-point-outside", ["run", *M, "--set", "mission.guard_point=[250, 250, 900]"],
-     ["mission.guard_point", "900", "inside the zone"]),
+     ["mission.guard_point", "900", "z = 900.0 is outside [0, 500.0]"]),
     ("guard-point-two-numbers", ["run", *M, "--set", "mission.guard_point=[250, 250]"],
      ["mission.guard_point", "three coordinates"]),
     ("seed-negative", ["run", *M, "--seed", "-1"], ["sim.seed", "-1", ">= 0"]),

@@ -260,6 +260,33 @@ def test_comparison_sentence_matches_x_values_and_tests_success():
     assert "no x value in common" in none
 
 
+def test_report_compares_sweeps_and_reads_manifests_without_compare(tmp_path):
+    definition = json.loads(json.dumps(DEF))
+    definition["sweeps"].append({"name": "n_more_branches", "label": "dUAVs, 4 branches",
+                                 "key": "swarm.n_duavs", "values": [20, 40, 50],
+                                 "set": {"swarm.n_branches": 4}, "compare": "n"})
+    out, raw = synth_results(tmp_path, definition)
+    study = json.loads((out / MANIFEST).read_text())["study"]
+    assert [s["compare"] for s in study["sweeps"]] == ["", "", "n"]
+    write_report(out, tmp_path / "rep")
+    md = (tmp_path / "rep" / "report.md").read_text()
+    para = next(ln for ln in md.splitlines() if ln.startswith("dUAVs, 4 branches against"))
+    # x = 20 and 40 are in both sweeps, 50 only in this one
+    ids = dict(zip(study["sweeps"][2]["xs"], study["sweeps"][2]["point_ids"], strict=True))
+    ok = raw[raw["status"] == "ok"]
+    k = int(ok.loc[ok["point"] == ids[20], "success"].sum())
+    n = int((ok["point"] == ids[20]).sum())
+    assert f"at 20 success {k}/{n} vs " in para and "at 40 success" in para
+    assert "at 50 " not in para and "of the 2 values" in para
+    # a results directory written before sweeps had ``compare``
+    man = json.loads((out / MANIFEST).read_text())
+    for sw in man["study"]["sweeps"]:
+        del sw["compare"]
+    (out / MANIFEST).write_text(json.dumps(man))
+    write_report(out, tmp_path / "old")
+    assert " against " not in (tmp_path / "old" / "report.md").read_text()
+
+
 def test_resilience_verdict_names_a_point_without_any_delivery():
     sweep = {"name": "b", "label": "loss", "unit": "", "xs": [0, 0.5, 1.0]}
     t = pd.DataFrame({"x": [0.0, 0.5, 1.0], "runs": 20, "success_rate": [1.0, 1.0, 0.95],

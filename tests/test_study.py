@@ -130,6 +130,17 @@ def test_base_runs_add_runs_to_the_default_point_only(tmp_path):
     ('[[sweeps]]\nname = "a"\nkey = "swarm.n_duavs"\nvalues = [5]\n'
      '[[sweeps]]\nname = "b"\nkey = "swarm.n_duavs"\nvalues = [6]\ncompare = "a"\n',
      "has none of this sweep's x values"),
+    ('[[sweeps]]\nname = "a"\nkey = "swarm.n_duavs"\nvalues = [5]\ncompare = "b"\n',
+     "the study has no other sweep"),
+    ('[[sweeps]]\nname = "a"\nkey = "swarm.n_duavs"\nvalues = [5]\n'
+     '[[sweeps]]\nname = "b"\nkey = "swarm.n_duavs"\nvalues = [5]\ncompare = 1\n',
+     "compare: got 1, expected the name of another sweep (a string)"),
+    ('[[sweeps]]\nname = "a"\nkey = "swarm.eps_d"\nunit = "u"\nvalues = [40]\n'
+     '[[sweeps]]\nname = "b"\nkey = "swarm.eps_d"\nvalues = [40]\ncompare = "a"\n',
+     "is in unit 'u', this sweep in ''"),
+    ('[[sweeps]]\nname = "a"\nkey = "swarm.n_duavs"\nvalues = [5]\n'
+     '[[sweeps]]\nname = "b"\nkey = "swarm.n_branches"\nvalues = [5]\ncompare = "a"\n',
+     "expected sweeps of one key"),
 ])
 def test_bad_definitions_are_one_line_errors(tmp_path, capsys, text, needle):
     f = tmp_path / "bad.toml"
@@ -366,6 +377,7 @@ def test_shipped_sensing():
                                            "guard"]
     # a verdict only where the first point is the base point (with its network)
     assert [s.verdict for s in st.sweeps] == [True, True, False, False]
+    assert [s.compare for s in st.sweeps] == ["", "", "sense_range", "sense_range"]
     assert all(s.point_ids[0] == st.base_point for s in st.sweeps[:2])
     cfgs = {pid: st.config(st.point(pid)) for s in st.sweeps for pid in s.point_ids}
     assert all(c.monitor.source == "sensed" for c in cfgs.values())
