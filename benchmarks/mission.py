@@ -84,7 +84,11 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
             t.add(name, "wall time, first run of each seed (median)",
                   f"{_median(runs, 'wall_first_s'):.3f} s", "lazy imports and cold caches in it")
         t.add(name, "simulated ticks (median)", f"{_median(runs, 'end_time'):.0f}",
-              f"{sum(bool(r['success']) for r in runs)}/{len(runs)} succeeded")
+              f"{sum(bool(r['success']) for r in runs)}/{len(runs)} succeeded; min "
+              f"{min(r['end_time'] for r in runs):.0f}, max {max(r['end_time'] for r in runs):.0f}")
+        t.add(name, "wall time per simulated tick (median)",
+              f"{statistics.median(r['wall_s'] / r['end_time'] for r in runs) * 1e3:.3f} ms",
+              "the mission's length varies with the seed; this does not")
         t.add(name, "events (median)", f"{_median(runs, 'events'):,.0f}")
         t.add(name, "events/s (median)",
               f"{statistics.median(r['events'] / r['wall_s'] for r in runs):,.0f}")
