@@ -224,6 +224,23 @@ def test_a_guard_ch_without_sighting_flies_to_the_guard_point_and_holds(point):
     assert np.array_equal(hover.force(0.0), np.zeros(3))
 
 
+@given(st.lists(st.floats(0.0, 500.0), min_size=3, max_size=3),
+       st.lists(st.floats(0.0, 500.0), min_size=3, max_size=3))
+@settings(max_examples=25, deadline=None)
+def test_guard_force_is_move_to_the_guard_point(point, at):
+    """Anywhere in the zone, a blind guard CH steers straight at the guard point,
+    at top speed until it is closer than one step."""
+    sim, mission = _blind_ch("mission.search=guard", f"mission.guard_point={point}")
+    _place(sim, 0, at)
+    x = sim.nodes[0].position
+    gap = np.asarray(point) - x
+    d = norm3(gap)
+    f = mission.force(0.0)
+    assert norm3(f) == pytest.approx(min(sim.cfg.swarm.speed, d), abs=1e-9)
+    if d > 1e-9:
+        assert np.allclose(f, gap / d * norm3(f), atol=1e-9)
+
+
 def test_a_guard_ch_chases_once_it_knows_a_sighting():
     sim, mission = _blind_ch("mission.search=guard")
     _place(sim, 2, [150.0, 250.0, 250.0])  # dUAV 0 at 100 u sees it at the next sample
