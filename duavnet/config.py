@@ -33,6 +33,17 @@ def _check(key: str, value: Any, ok: bool, expected: str) -> None:
         raise ConfigError(key, value, expected)
 
 
+def _one_of(key: str, value: str, choices: Iterable[str]) -> None:
+    """``value`` must be one of ``choices``; a misspelt one gets a "did you mean"."""
+    choices = list(choices)
+    if value not in choices:
+        raise UnknownNameError(key, value, f"one of {choices}", suggest(value, choices))
+
+
+def _point_or_empty(key: str, value: tuple[float, ...]) -> None:
+    _check(key, value, len(value) in (0, 3), "[] or three coordinates [x, y, z]")
+
+
 def _positive(section: str, obj: Any, *names: str) -> None:
     for n in names:
         v = getattr(obj, n)
@@ -105,12 +116,7 @@ class SwarmConfig:
             "swarm.side_fraction", self.side_fraction, 0 < self.side_fraction <= 1,
             "a fraction in (0, 1]",
         )
-        choices = ["side", "uniform", "ring", "file"]
-        if self.deployment not in choices:
-            raise UnknownNameError(
-                "swarm.deployment", self.deployment, f"one of {choices}",
-                suggest(self.deployment, choices),
-            )
+        _one_of("swarm.deployment", self.deployment, ["side", "uniform", "ring", "file"])
         if self.deployment == "file" and not self.deployment_file:
             raise ConfigError(
                 "swarm.deployment_file", self.deployment_file,
@@ -148,8 +154,7 @@ class MuavConfig:
         _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range")
         _non_negative("muav", self, "wobble_radius", "goal_weight")
         for name in ("goal", "start"):
-            v = getattr(self, name)
-            _check(f"muav.{name}", v, len(v) in (0, 3), "[] or three coordinates [x, y, z]")
+            _point_or_empty(f"muav.{name}", getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -197,10 +202,7 @@ class ChannelConfig:
                       "shadowing_db")
         _probability("channel", self, "loss_p", "ge_p_good_to_bad", "ge_p_bad_to_good",
                      "ge_loss_good", "ge_loss_bad")
-        choices = ["none", "uniform", "exponential", "normal"]
-        if self.jitter not in choices:
-            raise UnknownNameError("channel.jitter", self.jitter, f"one of {choices}",
-                                   suggest(self.jitter, choices))
+        _one_of("channel.jitter", self.jitter, ["none", "uniform", "exponential", "normal"])
 
 
 @dataclass(frozen=True)
@@ -281,16 +283,9 @@ class MissionConfig:
     guard_point: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        choices = ["muav", "escort"]
-        if self.escort_axis not in choices:
-            raise UnknownNameError("mission.escort_axis", self.escort_axis, f"one of {choices}",
-                                   suggest(self.escort_axis, choices))
-        choices = list(SEARCH_MODES)
-        if self.search not in choices:
-            raise UnknownNameError("mission.search", self.search, f"one of {choices}",
-                                   suggest(self.search, choices))
-        _check("mission.guard_point", self.guard_point, len(self.guard_point) in (0, 3),
-               "[] or three coordinates [x, y, z]")
+        _one_of("mission.escort_axis", self.escort_axis, ["muav", "escort"])
+        _one_of("mission.search", self.search, SEARCH_MODES)
+        _point_or_empty("mission.guard_point", self.guard_point)
         for n in ("beta", "beta_escort"):
             v = getattr(self, n)
             _check(f"mission.{n}", v, 0 < v <= math.pi, "an angle in (0, pi]")
@@ -326,10 +321,7 @@ class MonitorConfig:
     def __post_init__(self) -> None:
         _positive("monitor", self, "interval", "sense_range")
         _non_negative("monitor", self, "noise", "delay")
-        choices = list(MONITOR_SOURCES)
-        if self.source not in choices:
-            raise UnknownNameError("monitor.source", self.source, f"one of {choices}",
-                                   suggest(self.source, choices))
+        _one_of("monitor.source", self.source, MONITOR_SOURCES)
 
 
 @dataclass(frozen=True)
