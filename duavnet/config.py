@@ -76,6 +76,17 @@ class ZoneConfig:
         _check("zone.size", self.size, len(self.size) == 3, "three lengths [Lx, Ly, Lz]")
         _check("zone.size", self.size, all(s > 0 for s in self.size), "lengths > 0")
 
+    def point_or_centre(self, point: tuple[float, ...]) -> tuple[float, ...]:
+        """``point``, or the zone centre when it is empty (the optional points' default) (u)."""
+        return tuple(point) if point else tuple(s / 2 for s in self.size)
+
+    def check_inside(self, key: str, point: tuple[float, ...]) -> None:
+        """Raise a ConfigError for ``key`` unless ``point`` is within the zone, border included."""
+        for axis, c, side in zip("xyz", point, self.size, strict=False):
+            _check(key, point, 0.0 <= c <= side,
+                   f"a point within the zone, border included (zone.size = "
+                   f"{list(self.size)}): {axis} = {c} is outside [0, {side}]")
+
 
 @dataclass(frozen=True)
 class SwarmConfig:
@@ -376,11 +387,7 @@ class Config:
 
     def __post_init__(self) -> None:
         _validate_names(self)
-        g = self.mission.guard_point
-        for axis, c, side in zip("xyz", g, self.zone.size, strict=False):
-            _check("mission.guard_point", g, 0.0 <= c <= side,
-                   f"a point within the zone, border included (zone.size = "
-                   f"{list(self.zone.size)}): {axis} = {c} is outside [0, {side}]")
+        self.zone.check_inside("mission.guard_point", self.mission.guard_point)
 
     @property
     def khopca_max(self) -> int:

@@ -21,7 +21,6 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from duavnet.errors import ConfigError
 from duavnet.registry import Registry
 
 if TYPE_CHECKING:
@@ -122,10 +121,8 @@ class GoalSeeker(Evader):
 
     def __init__(self, cfg: Config, rng: np.random.Generator) -> None:
         super().__init__(cfg, rng)
-        self.goal = np.asarray(cfg.muav.goal or tuple(self.zone / 2), dtype=float)
-        if (self.goal < 0).any() or (self.goal > self.zone).any():
-            raise ConfigError("muav.goal", list(cfg.muav.goal), "a point inside the flight zone",
-                              f"zone.size is {list(cfg.zone.size)}")
+        cfg.zone.check_inside("muav.goal", cfg.muav.goal)
+        self.goal = np.asarray(cfg.zone.point_or_centre(cfg.muav.goal), dtype=float)
 
     def own_force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:
         """Evasion plus ``goal_weight`` times move-to(goal)."""

@@ -194,7 +194,7 @@ class Simulation:
         self.n = n
         self.zone = np.asarray(cfg.zone.size, dtype=float)
         self._zone_l = self.zone.tolist()
-        start = np.asarray(cfg.muav.start or tuple(self.zone / 2), dtype=float)
+        start = np.asarray(cfg.zone.point_or_centre(cfg.muav.start), dtype=float)
         positions = np.vstack([deploy(cfg, self.random.deployment), start[None, :]])
         sw, mu = cfg.swarm, cfg.muav
         self.kin = Kinematics(

@@ -145,7 +145,7 @@ class PaperMission(MissionBehaviour):
         self.detour_radius = self.eps_m + self.eps_d
         #: Where a ``guard`` CH without a sighting goes (u); None: it hovers.
         self.guard: np.ndarray | None = (
-            np.asarray(self.mc.guard_point or tuple(self.zone / 2), dtype=float)
+            np.asarray(cfg.zone.point_or_centre(self.mc.guard_point), dtype=float)
             if self.mc.search == "guard" else None)
         # CH state
         self.escort_dir: np.ndarray | None = None
