@@ -388,6 +388,15 @@ class Kinematics:
         # == float(np.linalg.norm(d)) bit for bit (norm is sqrt(d.dot(d)) for a 1-D vector)
         return math.sqrt(float(d.dot(d)))
 
-    def distances_from(self, i: int, idx: np.ndarray) -> np.ndarray:
-        """Current distances from UAV ``i`` to UAVs ``idx`` (u)."""
-        return np.linalg.norm(self.pos[idx] - self.pos[i], axis=1)
+    def distances_from(self, i: int, idx: np.ndarray | list[int]) -> np.ndarray:
+        """Current distances from UAV ``i`` to UAVs ``idx`` (u).
+
+        ``== np.linalg.norm(pos[idx] - pos[i], axis=1)`` bit for bit, in fewer temporaries.
+        """
+        pos = self.pos
+        diff = pos.take(np.asarray(idx, dtype=np.int64), axis=0)
+        diff -= pos[i]
+        diff *= diff
+        d = np.add.reduce(diff, axis=1)
+        np.sqrt(d, out=d)
+        return d

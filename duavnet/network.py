@@ -257,7 +257,7 @@ class Network:
                 return False
             oor = 0
             if ids:
-                keep = rng_model.received(self._distances(src, ids)).tolist()
+                keep = rng_model.received(self.kin.distances_from(src, ids)).tolist()
                 if not all(keep):
                     oor = len(keep) - sum(keep)
                     tabs = [t for t, k in zip(tabs, keep, strict=True) if k]
@@ -367,19 +367,6 @@ class Network:
             tabs.append(None if None in row else row)  # type: ignore[arg-type]
         return tabs, oor
 
-    def _distances(self, src: int, idx: np.ndarray | list[int]) -> np.ndarray:
-        """Delivery-time distances from ``src`` to the UAVs ``idx`` (u).
-
-        ``== np.linalg.norm(pos[idx] - pos[src], axis=1)`` bit for bit, in fewer temporaries.
-        """
-        pos = self.kin.pos
-        diff = pos.take(np.asarray(idx, dtype=np.int64), axis=0)
-        diff -= pos[src]
-        diff *= diff
-        d = np.add.reduce(diff, axis=1)
-        np.sqrt(d, out=d)
-        return d
-
     def cancel_receptions(self, node_id: int) -> None:
         """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
         table = self._tables[node_id]
@@ -483,7 +470,7 @@ class Network:
             if idx is None:
                 idx = np.array(ids, dtype=np.int64)
             if rows is None:
-                d = self._distances(src, idx)
+                d = self.kin.distances_from(src, idx)
             else:
                 d = rows[0][src].take(idx)
             if reach is None:

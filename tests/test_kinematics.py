@@ -125,3 +125,15 @@ def test_noise_does_not_depend_on_the_horizon():
     assert long_.gradients.shape[1] > short.gradients.shape[1]
     for t in np.arange(0.0, 500.0, 0.7):
         assert np.array_equal(short(t), long_(t))
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(2, 60), seed=st.integers(0, 10_000))
+def test_distances_from_is_numpy_norm_bit_for_bit(n, seed):
+    rng = np.random.default_rng(seed)
+    k = make(rng.uniform(0, 500, (n, 3)))
+    i = int(rng.integers(n))
+    idx = rng.permutation(n)[: int(rng.integers(1, n + 1))]
+    expect = np.linalg.norm(k.pos[idx] - k.pos[i], axis=1)
+    assert np.array_equal(k.distances_from(i, idx), expect)
+    assert np.array_equal(k.distances_from(i, idx.tolist()), expect)
