@@ -59,14 +59,12 @@ class Monitor:
             who = self._in_sight()
             self._observe(0.0, [first] * len(who), who)
 
-    def _sample(self) -> np.ndarray:
-        p = self.kin.pos[self.muav].copy()
-        if self.cfg.noise > 0:
-            p += self.rng.normal(0.0, self.cfg.noise, 3)
-        return p
+    def _samples(self, k: int) -> list[np.ndarray]:
+        """``k`` samples of the mUAV position now, each with its own noise.
 
-    def _sample_each(self, k: int) -> list[np.ndarray]:
-        """``sensed``: one sample per observing dUAV, each with its own noise (own sensor)."""
+        One for the shared feed (``global``); one per observing dUAV (``sensed``:
+        its own sensor).
+        """
         p = self.kin.pos[self.muav].copy()
         if self.cfg.noise > 0 and k:
             return list(p + self.rng.normal(0.0, self.cfg.noise, (k, 3)))
@@ -100,9 +98,9 @@ class Monitor:
             t = self.env.now
             if self.sensed:  # who sees it, and what each sees, when it is taken
                 who = self._in_sight()
-                publish = partial(self._observe, t, self._sample_each(len(who)), who)
+                publish = partial(self._observe, t, self._samples(len(who)), who)
             else:
-                publish = partial(self._publish, t, self._sample())
+                publish = partial(self._publish, t, self._samples(1)[0])
             if self.cfg.delay > 0:
                 ev = self.env.timeout(self.cfg.delay)
                 ev.callbacks.append(lambda _e, publish=publish: publish())
