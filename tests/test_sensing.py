@@ -168,9 +168,11 @@ def test_beacons_that_carry_a_sighting_are_counted_larger(monkeypatch):
 
 
 # --------------------------------------------------------------------------- mission
-def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
-    sim = _line(2, "channel.range=1000")
-    _place(sim, 2, [480.0, 480.0, 480.0])  # the mUAV out of everyone's sight
+def _blind_ch(*overrides: str) -> tuple[Simulation, object]:
+    """dUAV 0 a CH with dUAV 1 on its one branch, the mUAV far out of everyone's
+    sight; the protocols frozen. The world and the CH's mission."""
+    sim = _line(2, "channel.range=1000", *overrides)
+    _place(sim, 2, [480.0, 480.0, 480.0])
     for node in sim.nodes:
         p = Frozen(node)
         node.protocol = node.mission.protocol = p
@@ -178,7 +180,11 @@ def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
     ch, member = sim.nodes[0].protocol, sim.nodes[1].protocol
     ch.role, ch.cluster, ch.branches = "CH", 0, {1: 1}
     member.role, member.cluster, member.parent, member.w_b = "DUAV", 0, 0, 1
-    mission = sim.nodes[0].mission
+    return sim, sim.nodes[0].mission
+
+
+def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
+    sim, mission = _blind_ch()
     assert sim.nodes[0].muav_estimate() is None
     assert np.array_equal(mission.force(0.0), np.zeros(3))
     mission.send_rotation(0.0)
@@ -189,19 +195,6 @@ def test_a_ch_that_knows_no_sighting_hovers_and_sends_no_rotation():
     assert np.any(mission.force(1.5) != 0.0)
     mission.send_rotation(1.5)
     assert sim.network.counters.sent["ROTATION"] == 1
-
-
-def _blind_ch(*overrides: str) -> tuple[Simulation, object]:
-    """dUAV 0 a CH that sees no mUAV (the mUAV far out of sight); its mission."""
-    sim = _line(2, "channel.range=1000", *overrides)
-    _place(sim, 2, [480.0, 480.0, 480.0])
-    for node in sim.nodes:
-        p = Frozen(node)
-        node.protocol = node.mission.protocol = p
-        node._proto_kinds = frozenset()
-    ch = sim.nodes[0].protocol
-    ch.role, ch.cluster, ch.branches = "CH", 0, {}
-    return sim, sim.nodes[0].mission
 
 
 @pytest.mark.parametrize("point", [None, [300.0, 100.0, 40.0]])
