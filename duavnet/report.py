@@ -586,14 +586,14 @@ def comparison_sentence(sweep: dict[str, Any], table: pd.DataFrame, other: dict[
     """
     from scipy import stats
 
-    from duavnet.study import x_key
+    from duavnet.study import label_value
 
     unit = sweep.get("unit", "")
-    theirs = {x_key(x): other_table.iloc[i] for i, x in enumerate(other_table["x"])}
+    theirs = {label_value(x): other_table.iloc[i] for i, x in enumerate(other_table["x"])}
     parts = []
     higher = lower = same = shared = 0
     for i, x in enumerate(table["x"]):
-        o = theirs.get(x_key(x))
+        o = theirs.get(label_value(x))
         r = table.iloc[i]
         if o is None:
             continue

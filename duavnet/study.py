@@ -329,12 +329,11 @@ def _flatten(where: str, table: Any, prefix: str = "") -> list[tuple[str, Any]]:
     return out
 
 
-def x_key(v: Any) -> str:
-    """How an x value is named and matched across sweeps (``compare``): ``50.0`` is ``50``."""
-    return _label_value(v)
+def label_value(v: Any) -> str:
+    """How an x value is named in point labels and matched across sweeps (``compare``).
 
-
-def _label_value(v: Any) -> str:
+    ``50.0`` is ``50``, booleans are ``true`` / ``false``.
+    """
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float) and v.is_integer():
@@ -371,7 +370,7 @@ def _check_compares(source: str, sweeps: list[Sweep]) -> None:
         if s.key and other.key and s.key != other.key:
             raise StudyError(f"{where}: sweep {s.compare!r} sweeps {other.key}, this sweep "
                              f"{s.key}; expected sweeps of one key")
-        if not set(map(x_key, s.xs)) & set(map(x_key, other.xs)):
+        if not set(map(label_value, s.xs)) & set(map(label_value, other.xs)):
             raise StudyError(f"{where}: sweep {s.compare!r} has none of this sweep's x values "
                              f"{list(s.xs)} (it has {list(other.xs)}); nothing to compare")
 
@@ -479,7 +478,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
                 raise StudyError(f"{where}: 'values' must be a non-empty list")
             for v in values:
                 # with the sweep's own settings the value alone would not tell the point
-                label = f"{key}={_label_value(v)}"
+                label = f"{key}={label_value(v)}"
                 if common:
                     label = f"{sname}: {label}"
                 pids.append(add_point(f"{where} value {v!r}", label, [*common, (key, v)]))
@@ -494,7 +493,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
                     raise StudyError(f"{pw}: expected a table with x, label, set")
                 _check_keys(pw, pt, POINT_KEYS)
                 x = pt.get("x", j)
-                label = str(pt.get("label", f"{sname}={_label_value(x)}"))
+                label = str(pt.get("label", f"{sname}={label_value(x)}"))
                 pids.append(add_point(pw, label, [*common, *_flatten(pw, pt.get("set", {}))]))
                 xs.append(x)
         if "baseline_x" in sw:
@@ -1156,7 +1155,7 @@ def cmd_study(args: Any) -> int:
               f"x {study.runs} runs{extra} = {n_runs} runs, per-run max_time "
               f"{study.max_time if study.max_time is not None else 'from base'}")
         for s in study.sweeps:
-            xs = ", ".join(_label_value(x) for x in s.xs)
+            xs = ", ".join(label_value(x) for x in s.xs)
             print(f"  sweep {s.name}: {s.label} = [{xs}]")
         return 0
     where = args.scheduler or (f"{args.workers} local worker processes" if args.workers > 1
@@ -1221,6 +1220,6 @@ def add_commands(sub: Any) -> None:
 
 __all__ = [
     "Point", "Progress", "RunTask", "Study", "StudyOutcome", "Sweep",
-    "add_commands", "execute_run", "load_results", "load_study", "parse_study",
+    "add_commands", "execute_run", "label_value", "load_results", "load_study", "parse_study",
     "read_manifest", "resolve_study", "run_seed", "run_study", "shipped_studies",
 ]
