@@ -259,6 +259,9 @@ class MissionConfig:
     """Formation, chase and escort (paper sections 6-8).
 
     Attributes:
+        name: Registered mission behaviour name (``paper``, the behaviour of
+            the paper's sections 6-8; a plugin registers another in
+            :data:`duavnet.protocols.MISSIONS`).
         beta: Enclosing angle during chase (rad).
         beta_escort: Enclosing angle during escort (rad).
         formation_interval: Period of the CH's ROTATION messages (tick).
@@ -279,6 +282,7 @@ class MissionConfig:
         guard_point: The point a ``guard`` CH holds; empty means the zone centre (u).
     """
 
+    name: str = "paper"
     beta: float = math.pi / 2
     beta_escort: float = 3 * math.pi / 4
     formation_interval: float = 1.0
@@ -387,7 +391,10 @@ class Config:
 
     def __post_init__(self) -> None:
         _validate_names(self)
-        self.zone.check_inside("mission.guard_point", self.mission.guard_point)
+        zone = self.zone
+        zone.check_inside("muav.start", self.muav.start)
+        zone.check_inside("muav.goal", self.muav.goal)
+        zone.check_inside("mission.guard_point", self.mission.guard_point)
 
     @property
     def khopca_max(self) -> int:
@@ -423,9 +430,10 @@ def _validate_names(cfg: Config) -> None:
     """Check plugin names against their registries (imports lazily)."""
     from duavnet.channels import LATENCY_MODELS, LOSS_MODELS, RANGE_MODELS
     from duavnet.muav import BEHAVIOURS
-    from duavnet.protocols import PROTOCOLS
+    from duavnet.protocols import MISSIONS, PROTOCOLS
 
     PROTOCOLS.get(cfg.protocol.name)
+    MISSIONS.get(cfg.mission.name)
     BEHAVIOURS.get(cfg.muav.behaviour)
     RANGE_MODELS.get(cfg.channel.range_model)
     LATENCY_MODELS.get(cfg.channel.latency_model)

@@ -121,7 +121,6 @@ class GoalSeeker(Evader):
 
     def __init__(self, cfg: Config, rng: np.random.Generator) -> None:
         super().__init__(cfg, rng)
-        cfg.zone.check_inside("muav.goal", cfg.muav.goal)
         self.goal = np.asarray(cfg.zone.point_or_centre(cfg.muav.goal), dtype=float)
 
     def own_force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:

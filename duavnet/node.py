@@ -40,7 +40,7 @@ class Node:
         pc = sim.cfg.protocol
         self.table = NeighborTable(pc.neighbor_timeout * pc.beacon_interval)
         self.protocol: ClusteringProtocol = PROTOCOLS.get(pc.name)(self)
-        self.mission: MissionBehaviour = MISSIONS.get("paper")(self, self.protocol)
+        self.mission: MissionBehaviour = MISSIONS.get(sim.cfg.mission.name)(self, self.protocol)
         self._proto_kinds = self.protocol.kinds
         self._known: Sighting | None = None  # see sighting()
         self._relay = sim.monitor.sensed  # BEACONs carry the sighting

@@ -2,7 +2,7 @@
 
 Registries:
     PROTOCOLS: key ``protocol.name`` (``balanced``; ``khopca`` baseline).
-    MISSIONS: mission behaviours (``paper``).
+    MISSIONS: key ``mission.name`` (``paper``).
 """
 
 from __future__ import annotations

@@ -63,10 +63,20 @@ def test_goal_seeker_pulls_to_goal_without_duavs():
     assert beh.force(0.0, kin, 1) == pytest.approx([0.5 * 0.2, 0.0, 0.0], abs=1e-9)
 
 
-def test_goal_outside_zone_is_a_config_error():
+@pytest.mark.parametrize("key", ["muav.goal", "muav.start"])
+@pytest.mark.parametrize("point", ["[600, 10, 10]", "[10, -1, 10]", "[10, 10, 500.5]"])
+def test_points_outside_zone_are_config_errors_at_load(key, point):
+    # at the public edge, before any run: a config that loads is one that can run
     with pytest.raises(ConfigError) as e:
-        _behaviour("goal_seeker", "muav.goal=[600, 10, 10]")
-    assert e.value.key == "muav.goal"
+        load_config(overrides=[f"{key}={point}"])
+    assert e.value.key == key
+    assert "outside" in str(e.value)
+
+
+@pytest.mark.parametrize("key", ["muav.goal", "muav.start"])
+def test_points_on_the_zone_border_are_accepted(key):
+    cfg = load_config(overrides=[f"{key}=[0, 500, 250]"])
+    assert cfg.get(key) == (0.0, 500.0, 250.0)
 
 
 @pytest.mark.parametrize("axis", [0, 1, 2])

@@ -13,7 +13,7 @@ import pytest
 from duavnet.config import load_config
 from duavnet.errors import UnknownNameError
 from duavnet.muav import BEHAVIOURS
-from duavnet.protocols import PROTOCOLS
+from duavnet.protocols import MISSIONS, PROTOCOLS
 from duavnet.record import jsonable
 from duavnet.simulation import Simulation
 
@@ -49,6 +49,46 @@ def test_protocol_conformance(name):
     assert rec["messages"] > 0
     _, again = _run([f"protocol.name={name}"])
     assert rec == again
+
+
+@pytest.mark.parametrize("name", MISSIONS.names())
+def test_mission_conformance(name):
+    sim, rec = _run([f"mission.name={name}"])
+    cls = MISSIONS.get(name)
+    live = [node.mission for node in sim.nodes if node.alive]
+    assert live and all(type(m) is cls for m in live)
+    # forces of every live dUAV: finite, one row per UAV, the mUAV row left to its behaviour
+    desired = np.zeros((sim.n + 1, 3))
+    cls.forces(live, sim.env.now, desired)
+    assert np.isfinite(desired).all()
+    assert not desired[sim.n].any()
+    assert rec["messages"] > 0
+    _, again = _run([f"mission.name={name}"])
+    assert rec == again
+
+
+def test_mission_name_chooses_the_behaviour(monkeypatch):
+    from duavnet.protocols.mission import PaperMission
+
+    class Still(PaperMission):
+        """The paper's mission with no own force: the swarm moves by separation only."""
+
+        @classmethod
+        def forces(cls, missions, now, out):
+            pass
+
+    monkeypatch.setitem(MISSIONS._entries, "still", Still)
+    sim, rec = _run(["mission.name=still"])
+    assert all(type(node.mission) is Still for node in sim.nodes)
+    _, paper = _run([])
+    assert rec["messages"] > 0 and rec != paper
+
+
+def test_unknown_mission_suggests():
+    with pytest.raises(UnknownNameError) as e:
+        load_config(overrides=["mission.name=papr"])
+    assert "paper" in str(e.value)
+    assert e.value.key == "mission.name"
 
 
 def test_unknown_protocol_suggests():
