@@ -180,6 +180,7 @@ def _detail(index: int, f: Fault) -> dict[str, Any]:
     else:
         d["center"] = list(f.center)
         d["radius"] = f.radius
+        d["crossing"] = f.crossing
         d["until"] = f.until
     return d
 
@@ -192,8 +193,9 @@ class FaultSchedule(Blocker):
     set at ``at`` and leaves it at ``until``. Every start and end is reported
     through ``event("fault_start" | "fault_end", detail)`` with
     ``detail["fault"]`` the fault kind, ``detail["index"]`` its position in the
-    configuration, and its parameters (``node``, ``nodes``, ``center``,
-    ``radius``).
+    configuration, and its parameters (``at``; ``node`` of a kill; ``nodes``
+    and ``until`` of a cut; ``center``, ``radius``, ``crossing`` and ``until``
+    of a jam).
 
     All transitions are scheduled at once, before the run creates any other
     event, so at equal times they are processed before any message delivery:

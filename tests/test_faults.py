@@ -190,6 +190,7 @@ def test_jam_blocks_inside_sphere_and_flow_resumes():
     assert [(t, k, d["fault"]) for t, k, d in w.events] == [
         (10.0, "fault_start", "jam"), (20.0, "fault_end", "jam")]
     assert w.events[0][2]["center"] == [50.0, 0.0, 0.0] and w.events[0][2]["radius"] == 10.0
+    assert w.events[0][2]["crossing"] is True  # the default, stated in the trace
 
 
 def _segment_hits(a, b, c, r):
