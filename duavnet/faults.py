@@ -122,6 +122,10 @@ def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
         key = f"faults[{i}]"
         if not isinstance(item, Mapping):
             raise ConfigError(key, item, "a table with kind = 'kill' | 'cut_link' | 'jam'")
+        if "kind" not in item:
+            raise ConfigError(f"{key}.kind", None,
+                              f"a fault kind, one of {list(FAULT_KINDS)}: every [[faults]] "
+                              f"table needs one", f"the table has {sorted(item)}")
         kind = item.get("kind")
         if kind not in FAULT_KINDS:
             raise UnknownNameError(f"{key}.kind", kind, f"one of {list(FAULT_KINDS)}",

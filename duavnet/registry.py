@@ -23,10 +23,15 @@ def suggest(name: str, choices: list[str] | tuple[str, ...]) -> str:
         choices: The valid names.
 
     Returns:
-        ``"did you mean 'x'?"`` for the closest match, else an empty string.
+        ``"did you mean 'x'?"`` for the closest match (compared ignoring
+        case), else an empty string.
     """
-    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
-    return f"did you mean {close[0]!r}?" if close else ""
+    # case never decides: KHOPCA finds khopca, and a lower-case match outranks the rest
+    by_lower: dict[str, str] = {}
+    for c in choices:
+        by_lower.setdefault(c.lower(), c)
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.6)
+    return f"did you mean {by_lower[close[0]]!r}?" if close else ""
 
 
 class Registry(Generic[T]):

@@ -74,6 +74,16 @@ def test_unknown_kind_did_you_mean():
     assert "'jamm'" in str(e.value) and "did you mean 'jam'" in str(e.value)
 
 
+def test_missing_kind_says_it_is_missing():
+    item = {k: v for k, v in KILL.items() if k != "kind"}
+    with pytest.raises(ConfigError) as e:
+        parse_faults([item], 20)
+    assert e.value.key == "faults[0].kind"
+    msg = str(e.value)
+    assert "every [[faults]] table needs one" in msg and "'kill'" in msg
+    assert "'at'" in msg  # what the table does have
+
+
 def test_unknown_field_did_you_mean():
     bad = dict(JAM)
     bad["radious"] = bad.pop("radius")

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from duavnet.config import load_config
 from duavnet.errors import UnknownNameError
@@ -121,3 +123,23 @@ def test_unknown_behaviour_suggests():
     with pytest.raises(UnknownNameError) as e:
         load_config(overrides=["muav.behaviour=driftr"])
     assert "drifter" in str(e.value)
+
+
+_REGISTRIES = {"protocol.name": PROTOCOLS, "mission.name": MISSIONS,
+               "muav.behaviour": BEHAVIOURS}
+
+
+@pytest.mark.parametrize("key", sorted(_REGISTRIES))
+@given(data=st.data())
+@settings(max_examples=30, deadline=None)
+def test_a_registered_name_in_another_case_is_suggested(key, data):
+    # e.g. protocol.name=KHOPCA: not accepted (names are exact) but suggested
+    name = data.draw(st.sampled_from(_REGISTRIES[key].names()))
+    flips = data.draw(st.lists(st.booleans(), min_size=len(name), max_size=len(name)))
+    spelt = "".join(c.upper() if f else c for c, f in zip(name, flips, strict=True))
+    if spelt == name:
+        spelt = name.upper() if name.upper() != name else name + "x"
+    with pytest.raises(UnknownNameError) as e:
+        load_config(overrides=[f"{key}={spelt}"])
+    assert e.value.key == key
+    assert f"did you mean {name!r}?" in str(e.value)
