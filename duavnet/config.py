@@ -103,7 +103,10 @@ class SwarmConfig:
         separation_c: Constant c added to separation forces (u).
         deployment: Deployment name: ``side``, ``uniform``, ``ring`` or ``file``.
         side_fraction: Slab depth of the ``side`` deployment as a fraction of Ly.
-        deployment_file: CSV/NPY file with one ``x,y,z`` row per dUAV (``file``).
+        deployment_file: CSV/NPY file with one ``x,y,z`` row per dUAV (``file``),
+            each coordinate finite and within the zone, border included. A
+            relative path in a configuration file is relative to that file's
+            folder, elsewhere (``--set``) to the working directory.
     """
 
     n_duavs: int = 20
@@ -409,10 +412,24 @@ class Config:
     def config_hash(self) -> str:
         """Stable 16-hex-digit hash of everything except ``sim.seed``.
 
-        Runs of one parameter point with different seeds share the hash.
+        Runs of one parameter point with different seeds share the hash. With
+        ``swarm.deployment = "file"`` the hash covers the positions read from
+        ``swarm.deployment_file`` (a digest of them), not the spelling of its
+        path: the same file under another path gives the same hash, another
+        content another hash. The file is read once per configuration (see
+        :func:`duavnet.deployment.file_positions`); if it cannot be read or is
+        invalid, the hash covers the path instead (a run of that configuration
+        fails with the file's error, so no record carries that hash).
         """
         d = self.to_dict()
         d["sim"].pop("seed", None)
+        if self.swarm.deployment == "file":
+            from duavnet.deployment import positions_digest
+
+            try:
+                d["swarm"]["deployment_file"] = positions_digest(self)
+            except ConfigError:
+                d["swarm"]["deployment_file"] = "unreadable:" + self.swarm.deployment_file
         blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -594,6 +611,11 @@ def load_config(
 ) -> Config:
     """Load a configuration from an optional TOML file and ``key=value`` overrides.
 
+    A relative ``swarm.deployment_file`` written in the TOML file is relative
+    to the folder of that file (it is stored as an absolute path, so that
+    ``config show`` output loads from anywhere); one given as an override
+    (``--set``) is relative to the working directory.
+
     Args:
         path: TOML file, or None for the defaults.
         overrides: ``key=value`` strings, applied in order.
@@ -621,10 +643,27 @@ def load_config(
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
             raise ConfigError("--config", str(path), "valid TOML", str(e)) from None
+        _relative_to_file(data, p)
     pairs = [parse_override(o) for o in overrides]
     if seed is not None:
         pairs.append(("sim.seed", seed))
     return build_config(data, pairs)
+
+
+#: Keys whose relative path in a configuration file is relative to that file's folder.
+PATH_KEYS = ("swarm.deployment_file",)
+
+
+def _relative_to_file(data: dict[str, Any], path: Path) -> None:
+    """Make the relative :data:`PATH_KEYS` of TOML ``data`` relative to ``path``'s folder."""
+    for key in PATH_KEYS:
+        section, name = key.split(".")
+        table = data.get(section)
+        if not isinstance(table, dict):
+            continue
+        value = table.get(name)
+        if isinstance(value, str) and value and not Path(value).is_absolute():
+            table[name] = str(path.parent.absolute() / value)
 
 
 def _toml_value(v: Any) -> str:

@@ -35,7 +35,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from duavnet.errors import TraceError
-from duavnet.trace import check_picture_out
+from duavnet.trace import check_picture_out, identity_mismatch
 
 #: Role names of the trace's ``role`` column; index = code (0 = absent from the frame).
 ROLE_NAMES: tuple[str, ...] = ("", "UAV", "DUAV", "CH", "DEAD", "MUAV")
@@ -240,8 +240,45 @@ def _codes(column: pa.ChunkedArray, names: tuple[str, ...], what: str) -> np.nda
     return idx.to_numpy(zero_copy_only=False).astype(np.uint8)
 
 
+def _check_pair(path: Path, meta: dict[str, Any], ep: Path) -> None:
+    """Refuse an events file ``ep`` that was not written with the trace ``path``.
+
+    The ``duavnet`` metadata of both must agree on the run identity (seed,
+    config hash and, for traces that have one, the per-write ``write_id``).
+    An events file without ``duavnet`` metadata is accepted only beside a
+    trace without ``write_id`` (one not written by :mod:`duavnet.trace` of
+    this version, e.g. a hand-made trace).
+    """
+    what = f"events file {str(ep)!r}"
+    fix = ("; it was written by another run (move or delete it, or re-run "
+           f"duavnet run --trace {path.name})")
+    try:
+        raw = (pq.read_schema(ep).metadata or {}).get(b"duavnet")
+    except (OSError, pa.ArrowException) as e:
+        raise TraceError(f"{what} cannot be read ({e})") from None
+    if raw is None:
+        if "write_id" in meta:
+            raise TraceError(f"{what} does not belong to the trace {str(path)!r}: it has no "
+                             f"'duavnet' metadata{fix}")
+        return
+    try:
+        ev_meta = json.loads(raw)
+        if not isinstance(ev_meta, dict):
+            raise ValueError("not a JSON object")
+    except ValueError as e:
+        raise TraceError(f"{what}: 'duavnet' metadata is not valid JSON ({e})") from None
+    diff = identity_mismatch(meta, ev_meta)
+    if diff:
+        raise TraceError(f"{what} does not belong to the trace {str(path)!r} (trace vs events: "
+                         f"{diff}){fix}")
+
+
 def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
     """Read and check a duavnet trace.
+
+    If ``OUT.events.parquet`` exists it must belong to the trace (the same
+    seed, config hash and write id in its metadata), even when ``events`` is
+    False: a trace beside another run's events is refused, not shown with them.
 
     Args:
         trace_path: The trace ``OUT.parquet``.
@@ -253,7 +290,8 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
     Raises:
         TraceError: The file is missing, not Parquet, not a duavnet trace
             (no or bad ``duavnet`` metadata, missing columns, unknown roles,
-            ids outside ``0..N``) or has no rows.
+            ids outside ``0..N``) or has no rows, or its events file belongs
+            to another run.
     """
     path = Path(trace_path)
     name = f"trace {str(path)!r}"
@@ -331,6 +369,8 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
 
     ev = None
     ep = _events_path(path)
+    if ep.exists() and ep != path:
+        _check_pair(path, meta, ep)
     if events and ep.exists() and ep != path:
         try:
             ev_schema = pq.read_schema(ep)

@@ -321,6 +321,10 @@ def run(cfg: Config, trace: str | Path | None = None) -> dict[str, Any]:
     Returns:
         The run record (see :func:`duavnet.record.build_record`).
     """
+    if trace is not None:
+        from duavnet.trace import check_trace_out
+
+        check_trace_out(trace)  # a bad path fails before the run, not after it
     sim = Simulation(cfg, trace=trace is not None)
     record = sim.run()
     if trace is not None:

@@ -382,8 +382,9 @@ def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Pat
         ``out_path`` as a Path.
 
     Raises:
-        TraceError: The trace is missing or invalid, ``at`` matches nothing, or
-            the picture cannot be written.
+        TraceError: The trace is missing or invalid, the events file beside it
+            belongs to another run (see :func:`~duavnet.replay.load_trace`),
+            ``at`` matches nothing, or the picture cannot be written.
     """
     check_picture_out(out_path, trace_path, "a .png file path", suffix=".png")
     data = load_trace(trace_path, events=False)

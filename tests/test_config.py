@@ -198,3 +198,23 @@ def test_every_record_field_is_documented_in_the_model():
         if pat is None or patterns[pat] not in doc:
             missing.append(key)
     assert missing == []
+
+
+@pytest.mark.parametrize("overrides", [
+    [], ["swarm.n_duavs=30"], ["swarm.deployment=uniform"], ["swarm.deployment=ring"],
+    ["channel.loss=bernoulli", "channel.loss_p=0.2"], ["sim.trace_every=3"],
+    ['faults=[{kind="kill", at=200.0, node=3}]'],
+    # a file named but not used: its name is hashed as before, the file is never read
+    ["swarm.deployment_file=/nonexistent/dep.csv"],
+])
+def test_hash_of_a_configuration_without_a_deployment_file_is_unchanged(overrides):
+    """Only swarm.deployment = "file" hashes the positions; every other hash is as it was."""
+    import hashlib
+    import json
+
+    cfg = load_config(overrides=overrides, seed=3)
+    d = cfg.to_dict()
+    d["sim"].pop("seed")
+    blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
+    assert cfg.config_hash() == hashlib.sha256(blob.encode()).hexdigest()[:16]
+

@@ -8,6 +8,7 @@ import sys
 
 import pandas as pd
 import pyarrow.parquet as pq
+import pytest
 
 from duavnet.config import load_config
 from duavnet.record import jsonable
@@ -70,18 +71,60 @@ def test_trace_content(tmp_path):
     assert (df.loc[df.kind == "muav", "role"] == "MUAV").all()
 
 
-def test_a_shorter_run_is_a_prefix_of_a_longer_one(tmp_path):
-    """``sim.max_time`` only cuts the run: nothing drawn or decided depends on it."""
+@pytest.mark.parametrize("every", [1, 3])
+def test_a_shorter_run_is_a_prefix_of_a_longer_one(tmp_path, every):
+    """``sim.max_time`` only cuts the run: nothing drawn or decided depends on it.
+
+    The shorter run's trace is the longer one's up to the shorter run's end,
+    except its final frame: the end of the run is always written, so with
+    ``sim.trace_every = 3`` the shorter run has a frame at t = 40 that the
+    longer one (frames 39, 42, ...) has not.
+    """
     frames = {}
     for horizon in (40, 800):  # wobble tables of 5 and 9 lattice cells
         out = tmp_path / f"h{horizon}.parquet"
-        run(load_config(overrides=[*OVR[1:], f"sim.max_time={horizon}"], seed=5), trace=out)
+        run(load_config(overrides=[*OVR[1:], f"sim.max_time={horizon}",
+                                   f"sim.trace_every={every}"], seed=5), trace=out)
         frames[horizon] = (pq.read_table(out).to_pandas(),
                            pq.read_table(out.with_name(out.stem + ".events.parquet")).to_pandas())
     (short, short_ev), (long_, long_ev) = frames[40], frames[800]
     assert short["t"].max() == 40.0 and long_["t"].max() > 40.0
-    cut = long_[long_["t"] <= 40.0].reset_index(drop=True)
-    pd.testing.assert_frame_equal(short, cut)
+    assert short["t"].nunique() == 40 // every + 1 + (40 % every != 0)
+    body = short[short["t"] < 40.0].reset_index(drop=True)
+    cut = long_[long_["t"] < 40.0].reset_index(drop=True)
+    pd.testing.assert_frame_equal(body, cut)
+    final = short[short["t"] == 40.0].reset_index(drop=True)
+    if every == 1:
+        pd.testing.assert_frame_equal(final, long_[long_["t"] == 40.0].reset_index(drop=True))
+    else:
+        assert not (long_["t"] == 40.0).any()
     cut_ev = long_ev[long_ev["t"] <= 40.0].reset_index(drop=True)
     pd.testing.assert_frame_equal(short_ev, cut_ev)
     assert len(long_ev) > len(cut_ev)  # the longer run went on
+
+
+def _frames(cfg_overrides, seed, out):
+    rec = run(load_config(overrides=cfg_overrides, seed=seed), trace=out)
+    return rec, pq.read_table(out).to_pandas()
+
+
+def test_sparse_trace_is_the_full_one_at_its_ticks_and_ends_with_the_run(tmp_path):
+    """``sim.trace_every = 3`` samples the every-step trace, and its last frame is the end."""
+    base = ["sim.max_time=40", "swarm.n_duavs=8"]
+    _, full = _frames([*base, "sim.trace_every=1"], 2, tmp_path / "full.parquet")
+    rec, sparse = _frames([*base, "sim.trace_every=3"], 2, tmp_path / "sparse.parquet")
+    ticks = sorted(sparse["t"].unique())
+    assert ticks == [*range(0, 40, 3), 40.0]  # 0, 3, ..., 39 and the end of the run
+    assert ticks[-1] == rec["end_time"]
+    pd.testing.assert_frame_equal(
+        sparse, full[full["t"].isin(ticks)].reset_index(drop=True))
+
+
+def test_sparse_trace_ends_when_the_muav_leaves(tmp_path):
+    """A successful run's last frame is the step the mUAV left the zone at."""
+    rec, df = _frames(["sim.max_time=200", "swarm.n_duavs=6", "muav.start=[499.0, 250.0, 250.0]",
+                       "sim.trace_every=7"], 1, tmp_path / "s.parquet")
+    assert rec["success"] and rec["mission_time"] % 7 != 0
+    assert sorted(df["t"].unique()) == [0.0, rec["mission_time"]]
+    last = df[(df["kind"] == "muav") & (df["t"] == rec["mission_time"])]
+    assert (last[["x", "y", "z"]].to_numpy() > 500).any()
