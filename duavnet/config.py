@@ -468,6 +468,10 @@ def all_keys() -> list[str]:
 def _split_key(key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
     """Split a dotted key; an unknown one raises with the value it was given."""
     shown = key if value is _NO_VALUE else _UnknownKey(key, value)
+    if key.startswith("faults[") or key.startswith("faults."):
+        raise UnknownNameError(key, shown, "a key section.name",
+                               "faults are set as a whole: [[faults]] tables in a --config "
+                               "file, or --set 'faults=[{kind = \"kill\", at = 5, node = 3}]'")
     if "." not in key:
         raise UnknownNameError(key, shown, "a dotted key section.name", suggest(key, all_keys()))
     section, name = key.split(".", 1)
@@ -478,6 +482,21 @@ def _split_key(key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
     if name not in names:
         raise UnknownNameError(key, shown, f"a key of [{section}]", suggest(key, all_keys()))
     return section, name
+
+
+def _section_hint(name: str, content: Any) -> str:
+    """The hint for an unknown top-level name ``name`` of a configuration file."""
+    if name == "study" or name == "sweeps":
+        return "this looks like a study definition: run it with `duavnet study FILE`"
+    if not isinstance(content, Mapping):  # a key written outside its [section]
+        owners = [f"{s}.{name}" for s, cls in SECTIONS.items()
+                  if name in {f.name for f in fields(cls)}]
+        if owners:
+            return f"did you mean {owners[0]!r}? write it under [{owners[0].split('.')[0]}]"
+        hint = suggest(name, all_keys())
+        if hint:
+            return hint
+    return suggest(name, sorted(SECTIONS))
 
 
 class _UnknownKey:
@@ -579,7 +598,7 @@ def build_config(
     for section, content in data.items():
         if section not in SECTIONS:
             raise UnknownNameError(section, section, f"a section in {sorted(SECTIONS)}",
-                                   suggest(section, sorted(SECTIONS)))
+                                   _section_hint(section, content))
         if not isinstance(content, Mapping):
             raise ConfigError(section, content, "a table of keys")
         for name, value in content.items():

@@ -94,6 +94,35 @@ def test_misspelt_section_suggests():
     assert "swarm" in str(e.value)
 
 
+@pytest.mark.parametrize("key", all_keys())
+def test_a_key_written_outside_its_section_names_the_section(key):
+    section, name = key.split(".")
+    owners = [k for k in all_keys() if k.split(".")[1] == name]
+    with pytest.raises(UnknownNameError) as e:
+        build_config({name: 1})
+    assert f"did you mean {owners[0]!r}? write it under [{owners[0].split('.')[0]}]" in str(e.value)
+
+
+def test_a_study_definition_given_as_a_config_says_so(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('[study]\nname = "x"\n')
+    with pytest.raises(UnknownNameError) as e:
+        load_config(p)
+    assert "duavnet study FILE" in str(e.value)
+
+
+@pytest.mark.parametrize("key", ["faults[0].at", "faults.at"])
+def test_a_fault_field_cannot_be_set_alone_and_the_error_shows_how(key):
+    with pytest.raises(UnknownNameError) as e:
+        load_config(overrides=[f"{key}=5"])
+    msg = str(e.value)
+    assert e.value.key == key and "faults are set as a whole" in msg
+    # the syntax the hint shows is one that loads
+    shown = msg.split("--set '", 1)[1].rsplit("'", 1)[0]
+    cfg = load_config(overrides=[shown])
+    assert cfg.faults and cfg.faults[0].kind == "kill"
+
+
 def test_misspelt_plugin_suggests():
     with pytest.raises(UnknownNameError) as e:
         load_config(overrides=["muav.behaviour=evadr"])
