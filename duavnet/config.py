@@ -347,7 +347,7 @@ class SimConfig:
     """Simulation control.
 
     Attributes:
-        dt: Mobility step (tick).
+        dt: Mobility step (tick), at most ``max_time``.
         max_time: Time limit; reaching it means failure (tick).
         seed: Root seed of the run.
         stable_window: Time a cluster must be stable to count as converged (tick).
@@ -364,6 +364,9 @@ class SimConfig:
         _positive("sim", self, "dt", "max_time", "stable_window")
         _check("sim.seed", self.seed, self.seed >= 0, "an integer >= 0")
         _check("sim.trace_every", self.trace_every, self.trace_every >= 1, "an integer >= 1")
+        _check("sim.dt", self.dt, self.dt <= self.max_time,
+               f"a step no longer than sim.max_time = {self.max_time} (else the run has "
+               f"no mobility step)")
 
 
 SECTIONS: dict[str, type] = {

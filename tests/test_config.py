@@ -123,6 +123,13 @@ def test_a_fault_field_cannot_be_set_alone_and_the_error_shows_how(key):
     assert cfg.faults and cfg.faults[0].kind == "kill"
 
 
+def test_a_step_longer_than_the_run_is_an_error():
+    with pytest.raises(ConfigError) as e:
+        load_config(overrides=["sim.dt=5000", "sim.max_time=50"])
+    assert e.value.key == "sim.dt" and "sim.max_time = 50.0" in str(e.value)
+    assert load_config(overrides=["sim.dt=50", "sim.max_time=50"]).sim.dt == 50.0
+
+
 def test_misspelt_plugin_suggests():
     with pytest.raises(UnknownNameError) as e:
         load_config(overrides=["muav.behaviour=evadr"])
