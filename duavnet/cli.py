@@ -163,9 +163,23 @@ def cmd_config_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def package_version() -> str:
+    """The installed duavnet's version (package metadata), else the source tree's."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("duavnet")
+    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+        from duavnet import __version__
+
+        return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``duavnet`` command."""
-    parser = OneLineParser(prog="duavnet", description=__doc__.splitlines()[0])
+    # the help shows plain text: the module docstring's first line without its reST markup
+    parser = OneLineParser(prog="duavnet", description=__doc__.splitlines()[0].replace("``", ""))
+    parser.add_argument("--version", action="version", version=f"duavnet {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
     p = sub.add_parser("run", help="run one defense mission")
@@ -212,9 +226,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DuavnetError as e:
         print(f"duavnet: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("duavnet: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:  # SIGINT; a study also turns SIGTERM into one
+        import signal
+
+        # a study's interrupt says what is stored and how to continue (duavnet.study.Interrupted)
+        print(f"duavnet: {str(e) or 'interrupted'}", file=sys.stderr)
+        return 128 + int(getattr(e, "signum", signal.SIGINT))
     except BrokenPipeError:  # e.g. `duavnet run | head`: the reader left, not an error
         import os
 

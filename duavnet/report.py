@@ -25,6 +25,7 @@ import base64
 import html
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -208,6 +209,31 @@ def drop_causes(df: pd.DataFrame) -> list[str]:
             if f"dropped_{c}" in df and float(df[f"dropped_{c}"].fillna(0).sum()) > 0]
 
 
+def field_values(rows: pd.DataFrame, name: str) -> pd.Series | None:
+    """A record field of the runs as floats, or None if no run recorded it.
+
+    ``<field>_per_duav`` is the field divided by ``n_duavs`` run by run (unless
+    the records have a column of that name). A column that is not numeric
+    gives NaN.
+
+    Args:
+        rows: Runs (a frame of records).
+        name: Field name.
+    """
+    if name in rows:
+        col = rows[name]
+    elif (name.endswith("_per_duav") and name[:-len("_per_duav")] in rows
+          and "n_duavs" in rows):
+        base = field_values(rows, name[:-len("_per_duav")])
+        return None if base is None else base / rows["n_duavs"].astype(float)
+    else:
+        return None
+    try:
+        return col.astype(float)
+    except (TypeError, ValueError):
+        return pd.to_numeric(col, errors="coerce").astype(float)
+
+
 def point_stats(rows: pd.DataFrame, kinds: Sequence[str] = (),
                 causes: Sequence[str] = ()) -> dict[str, Any]:
     """Summary numbers of the runs of one point.
@@ -222,6 +248,7 @@ def point_stats(rows: pd.DataFrame, kinds: Sequence[str] = (),
         ``success_lo``, ``success_hi``, ``mt_mean``, ``mt_lo``, ``mt_hi``,
         ``mt_median``, ``mt_std``, ``mt_n``, and, where recorded,
         ``clusterless_mean`` (+ ``_lo``/``_hi``), ``restore_mean`` (+ CI),
+        ``violations`` (balance violations that began, over the completed runs),
         ``messages_per_duav``, ``sent_<KIND>_per_duav``, ``dropped_<cause>_per_duav``.
     """
     ok = rows[rows["status"] == "ok"] if "status" in rows else rows
@@ -243,17 +270,28 @@ def point_stats(rows: pd.DataFrame, kinds: Sequence[str] = (),
             c, clo, chi, cn = mean_ci(ok[col])
             out.update({f"{name}_mean": c, f"{name}_lo": clo, f"{name}_hi": chi,
                         f"{name}_n": cn})
-    if n and "n_duavs" in ok:
+    if "balance_violations" in ok:
+        out["violations"] = int(pd.to_numeric(ok["balance_violations"], errors="coerce")
+                                .fillna(0).sum())
+    if "n_duavs" in ok:
+        # NaN where no run of the point completed (or none recorded the column), so that
+        # every point of a sweep has the same columns
         nd = ok["n_duavs"].astype(float)
+
+        def per(col: str, fill: bool = False) -> float:
+            if not n or col not in ok:
+                return math.nan
+            v = ok[col].fillna(0) if fill else ok[col]
+            return float((v / nd).mean())
+
         if "messages" in ok:
-            out["messages_per_duav"] = float((ok["messages"] / nd).mean())
+            out["messages_per_duav"] = per("messages")
         if "messages_delivered" in ok:
-            out["delivered_per_duav"] = float((ok["messages_delivered"] / nd).mean())
+            out["delivered_per_duav"] = per("messages_delivered")
         for kind in kinds:
-            out[f"sent_{kind}_per_duav"] = float((ok[f"sent_{kind}"].fillna(0) / nd).mean())
+            out[f"sent_{kind}_per_duav"] = per(f"sent_{kind}", fill=True)
         for cause in causes:
-            out[f"dropped_{cause}_per_duav"] = float(
-                (ok[f"dropped_{cause}"].fillna(0) / nd).mean())
+            out[f"dropped_{cause}_per_duav"] = per(f"dropped_{cause}", fill=True)
     return out
 
 
@@ -268,9 +306,18 @@ def sweep_rows(df: pd.DataFrame, sweep: dict[str, Any]) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True) if parts else df.iloc[:0]
 
 
-def sweep_table(df: pd.DataFrame, sweep: dict[str, Any]) -> pd.DataFrame:
-    """One row of :func:`point_stats` per point of the sweep, in sweep order."""
-    kinds, causes = message_kinds(df), drop_causes(df)
+def sweep_table(df: pd.DataFrame, sweep: dict[str, Any], kinds: Sequence[str] | None = None,
+                causes: Sequence[str] | None = None) -> pd.DataFrame:
+    """One row of :func:`point_stats` per point of the sweep, in sweep order.
+
+    Args:
+        df: The runs (all points).
+        sweep: The sweep (manifest form).
+        kinds: Message kinds of the per-dUAV columns (default: :func:`message_kinds` of ``df``).
+        causes: Drop causes of the per-dUAV columns (default: :func:`drop_causes` of ``df``).
+    """
+    kinds = message_kinds(df) if kinds is None else kinds
+    causes = drop_causes(df) if causes is None else causes
     recs = []
     for x, pid in zip(sweep["xs"], sweep["point_ids"], strict=True):
         st = point_stats(df[df["point"] == pid], kinds, causes)
@@ -335,7 +382,14 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         ``(outcome, sentence)`` with outcome ``appears``, ``partly`` or ``does not appear``
         (or ``not measurable``).
     """
+    from duavnet.registry import suggest
+    from duavnet.study import EXPECTATIONS
+
     metric, expect = check["metric"], check["expect"]
+    if expect not in EXPECTATIONS:  # a manifest written before definitions were checked
+        hint = suggest(str(expect), EXPECTATIONS)
+        raise StudyError(f"sweep {sweep['name']!r} paper checks expect: got {expect!r}, expected "
+                         f"one of {list(EXPECTATIONS)}" + (f" ({hint})" if hint else ""))
     unit = sweep.get("unit", "")
     name, munit = _METRIC_LABELS.get(metric, (metric, ""))
     start = check.get("from")
@@ -374,9 +428,13 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         data = rows[(rows["status"] == "ok") & rows["success"].astype(bool)]
     else:
         data = rows[rows["status"] == "ok"]
-    if metric not in data or not _numeric(list(table["x"])):
+    values = field_values(data, metric)
+    if values is None:
         return "not measurable", f"{name} is not in the records of this version."
-    s = slope_test(data["x"].astype(float), data[metric].astype(float))
+    if not _numeric(list(table["x"])):
+        return "not measurable", (f"the x values of {sweep['label']} are not numbers, so no "
+                                  f"trend of {name} can be fitted.")
+    s = slope_test(data["x"].astype(float), values)
     if not math.isfinite(s.slope):
         return "not measurable", f"too few runs with a {name}{scope} to fit a trend."
     per = f"{munit} per {unit}" if unit else f"{munit} per unit of {sweep['label']}"
@@ -413,11 +471,38 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
                 if not sat:
                     outcome = "partly"
         return outcome, desc + tail + "."
-    raise StudyError(f"unknown trend expectation {expect!r} in sweep {sweep['name']!r}")
+    raise AssertionError(expect)  # pragma: no cover - every expectation is handled above
 
 
 def _xy(d: pd.DataFrame, metric: str) -> tuple[Any, Any]:
-    return d["x"].astype(float), d[metric].astype(float)
+    return d["x"].astype(float), field_values(d, metric)
+
+
+_EXPECT_WORDS = {"increasing": "increases", "decreasing": "decreases", "flat": "is flat",
+                 "decreasing_saturating": "decreases with diminishing returns"}
+
+
+def check_claim(paper: dict[str, Any]) -> str:
+    """The claim a sweep's checks test: its ``claim``, or, without one, the checks in words.
+
+    ``{metric = "mission_time", expect = "increasing", from = 2}`` reads
+    "mission time increases from 2 on"; ``fails_above`` with ``at = 60`` reads
+    "the mission fails above 60".
+    """
+    if paper.get("claim"):
+        return str(paper["claim"])
+    parts = []
+    for c in paper.get("checks", []):
+        expect = c.get("expect", "")
+        if expect in ("fails_above", "fails_below"):
+            words = f"the mission fails {expect[6:]} {_x(c.get('at'))}"
+        else:
+            name = _METRIC_LABELS.get(c.get("metric", ""), (c.get("metric", ""), ""))[0]
+            words = f"{name} {_EXPECT_WORDS.get(expect, expect)}"
+        if c.get("from") is not None:
+            words += f" from {_x(c['from'])} on"
+        parts.append(words)
+    return "; ".join(parts)
 
 
 def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame,
@@ -492,6 +577,8 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame,
         rs = ", ".join(f"{_x(x, unit)}: {_f(v, 1)}" for x, v in
                        zip(table["x"], table["restore_mean"], strict=True))
         text += f" Mean time to restore balance (ticks): {rs}."
+    elif "restore_mean" in table:
+        text += " " + _no_restore_sentence(table)
     else:
         text += " Time to restore balance is not in the records of this version."
     if "clusterless_mean" in table and table["clusterless_mean"].notna().any():
@@ -506,6 +593,26 @@ def resilience_verdict(sweep: dict[str, Any], table: pd.DataFrame,
                      f"{_f(100 * (m1 / m0 - 1), 0)} %).")
     text += _no_network_sentence(table, unit, sensed)
     return status, text
+
+
+def _no_restore_sentence(table: pd.DataFrame) -> str:
+    """Why no point has a time to restore balance (``restore_time_mean`` NaN in every run).
+
+    The time to restore is that of the balance violations that ended before
+    their run did; with ``violations`` (violations that began) the sentence
+    says whether there was none or none ended.
+    """
+    began = (int(pd.to_numeric(table["violations"], errors="coerce").fillna(0).sum())
+             if "violations" in table else None)
+    if began == 0:
+        return ("No run had a balance violation at any point, so there is no time to restore "
+                "balance.")
+    if began:
+        return (f"No balance violation ended before the end of its run at any point ({began} "
+                f"began, all still open when their run ended), so there is no time to restore "
+                "balance.")
+    return ("No balance violation ended before the end of its run at any point, so there is no "
+            "time to restore balance.")
 
 
 def _no_network_sentence(table: pd.DataFrame, unit: str, sensed: frozenset[str]) -> str:
@@ -691,8 +798,9 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
                      "mean, 95 % CI (t)")
             ax.legend(fontsize=8)
         else:
-            ax.text(0.5, 0.5, "not recorded", ha="center", va="center",
-                    transform=ax.transAxes)
+            empty = ("not recorded" if f"{key}_mean" not in table else
+                     "no balance violation ended" if key == "restore" else "no value")
+            ax.text(0.5, 0.5, empty, ha="center", va="center", transform=ax.transAxes)
         ax.set_ylabel(ylab)
         ax.set_title(ttl)
 
@@ -704,12 +812,14 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
          "dropped receptions per dUAV (receptions)", "drops by cause"),
     ):
         bottom = np.zeros(len(xp))
+        drawn = 0
         for c, nm in zip(cols, names, strict=True):
             if c in table:
                 v = table[c].fillna(0).to_numpy(dtype=float)
                 ax.bar(xp, v, width=width, bottom=bottom, label=nm)
                 bottom += v
-        if cols:
+                drawn += 1
+        if drawn:
             ax.legend(fontsize=7, ncols=2)
         else:
             ax.text(0.5, 0.5, "none", ha="center", va="center", transform=ax.transAxes)
@@ -982,6 +1092,10 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
 
     figdir = Path("figures")
     kinds, causes = message_kinds(ok), drop_causes(ok)
+    # the sweeps' columns: kinds and causes of the runs the sweeps use (a kind sent only in
+    # the default point's extra runs is no column of theirs)
+    sok = sdf[sdf["status"] == "ok"]
+    skinds, scauses = message_kinds(sok), drop_causes(sok)
     summaries = []
     n_fig = 0
 
@@ -1019,7 +1133,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     trends: list[tuple[str, str, str, str]] = []
     verdict_inputs: list[tuple[dict[str, Any], pd.DataFrame]] = []
     for sw in study["sweeps"]:
-        table = sweep_table(sdf, sw)
+        table = sweep_table(sdf, sw, skinds, scauses)
         rows = sweep_rows(sdf, sw)
         summaries.append(table.assign(sweep=sw["name"]))
         unit = sw.get("unit", "")
@@ -1033,7 +1147,8 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
             doc.p(sw["note"])
         title = (f"{name}: {sw['label']} - n = {n_str} runs per point - base config {base_hash} "
                  f"(per-point hashes in the table)")
-        path = sweep_figure(sw, table, kinds, causes, title, root / figdir / f"{sw['name']}.png")
+        path = sweep_figure(sw, table, skinds, scauses, title,
+                            root / figdir / f"{sw['name']}.png")
         n_fig += 1
         doc.figure(path.relative_to(root),
                    f"{sw['label']}: mission time (ticks, mean with 95 % t CI and median), "
@@ -1041,10 +1156,12 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
                    f"messages per dUAV by type and drops per dUAV by cause; {n_str} runs per "
                    f"point, base config hash {base_hash}.")
         doc.table(_format_table(table, unit, has))
-        if kinds:
+        if skinds:
             mt_ = pd.DataFrame({"x" + (f" ({unit})" if unit else ""): [_x(x) for x in table["x"]]})
-            for k in kinds:
-                mt_[k] = [_f(v, 1) for v in table[f"sent_{k}_per_duav"]]
+            for k in skinds:
+                col = f"sent_{k}_per_duav"
+                vals = table[col] if col in table else [math.nan] * len(table)
+                mt_[k] = [_f(v, 1) for v in vals]
             doc.p("Messages sent per dUAV by type (mean over completed runs):")
             doc.table(mt_)
         pts = pd.DataFrame({"x": [_x(x, unit) for x in table["x"]],
@@ -1062,11 +1179,14 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
                        else "appears partly")
             if all(o == "not measurable" for o in outcomes):
                 overall = "cannot be measured"
-            text = (f"Paper (figure \u201c{paper.get('figure', '')}\u201d): {paper['claim']}. "
+            claim = check_claim(paper)
+            head = (f"Paper (figure \u201c{paper['figure']}\u201d)" if paper.get("figure") else
+                    "Paper" if paper.get("claim") else "Checks")
+            text = (f"{head}: {claim}. "
                     f"Measured: " + " ".join(f"({i + 1}) {s}" for i, (_, s) in enumerate(results))
                     + f" Verdict: the stated trend {overall}.")
             doc.p(text)
-            trends.append((sw["label"], overall, text, paper["claim"]))
+            trends.append((sw["label"], overall, text, claim))
         if sw.get("verdict"):
             status, text = resilience_verdict(sw, table, _sensed_points(study))
             doc.p(text)
@@ -1078,7 +1198,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         other = next((o for o in study.get("sweeps", []) if sw.get("compare")
                       and o["name"] == sw["compare"]), None)
         if other is not None:
-            doc.p(comparison_sentence(sw, table, other, sweep_table(sdf, other)))
+            doc.p(comparison_sentence(sw, table, other, sweep_table(sdf, other, skinds, scauses)))
 
     if trends:
         doc.h(2, "Paper trends: summary")
@@ -1104,16 +1224,17 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
                    f"{n_str} runs per point, base config hash {base_hash}.")
 
     # ---------------------------------------------------------------- fields, errors, config
-    fields_ = [f for f in study.get("fields", []) if f in ok]
-    missing = [f for f in study.get("fields", []) if f not in ok]
+    columns = {f: field_values(ok, f) for f in study.get("fields", [])}
+    fields_ = [f for f, v in columns.items() if v is not None]
+    missing = [f for f, v in columns.items() if v is None]
     if fields_ and len(ok):
         doc.h(2, "Fields of interest (mean over completed runs per point)")
         g = ok.groupby("point", sort=False)
         ft = pd.DataFrame({"point": [_point(study, p)["label"] for p in g.groups],
                            "hash": list(g.groups)})
         for f in fields_:
-            vals = g[f].apply(lambda s: pd.to_numeric(s, errors="coerce").astype(float).mean())
-            ft[f] = [_f(v, 2) for v in vals]
+            col = columns[f]
+            ft[f] = [_f(col[(ok["point"] == p).to_numpy()].mean(), 2) for p in g.groups]
         doc.table(ft)
     if missing:
         doc.p(f"Fields of interest not in the records of this version: {', '.join(missing)}.")
@@ -1164,13 +1285,80 @@ def _point(study: dict[str, Any], pid: str) -> dict[str, Any]:
 
 def _report_figures(md: Path) -> set[str]:
     """Names of the ``figures/*.png`` an existing ``report.md`` refers to."""
-    import re
-
     try:
         text = md.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
         return set()
     return set(re.findall(r"\(figures/([^)/]+\.png)\)", text))
+
+
+#: First line of a ``report.md``: which results it was written from (see :func:`report_source`).
+_SOURCE_LINE = "<!-- duavnet report of {} -->"
+_SOURCE_RE = re.compile(r"<!-- duavnet report of (\{.*\}) -->")
+
+
+def report_source(manifest: dict[str, Any], results: str | Path) -> dict[str, Any]:
+    """What identifies the results a report is written from.
+
+    The study name, its seed and the time its results directory was created
+    (``manifest.json``: ``created``, kept by every ``--resume``) tell one study
+    run from another even at the same path; ``results`` is the path, for
+    messages.
+    """
+    study = manifest.get("study", {})
+    return {"study": study.get("name", ""), "seed": study.get("seed"),
+            "created": manifest.get("created", ""), "results": _rel(str(results))}
+
+
+def written_from(md: Path) -> dict[str, Any] | None:
+    """The :func:`report_source` recorded in an existing ``report.md``, or None."""
+    try:
+        with md.open(encoding="utf-8") as f:
+            first = f.readline().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    m = _SOURCE_RE.fullmatch(first)
+    if not m:
+        return None
+    try:
+        src = json.loads(m.group(1))
+    except json.JSONDecodeError:
+        return None
+    return src if isinstance(src, dict) else None
+
+
+def check_default_out(manifest: dict[str, Any], results: str | Path, out: str | Path) -> None:
+    """Refuse to replace, in the default ``reports/NAME``, a report of other results.
+
+    ``duavnet report RESULTS`` without ``--out`` writes to ``reports/NAME``,
+    where a repository keeps its committed reports; a report there is replaced
+    only if it was written from the same results (same study, seed and
+    creation time, see :func:`report_source`).
+
+    Args:
+        manifest: The manifest of ``results``.
+        results: The results directory.
+        out: The default report directory.
+
+    Raises:
+        StudyError: ``out`` holds a ``report.md`` of other results, or one that
+            does not say where it came from.
+    """
+    out = Path(out)
+    md = out / "report.md"
+    if not md.is_file():
+        return
+    then = written_from(md)
+    now = report_source(manifest, results)
+    if then is not None and all(then.get(k) == now[k] for k in ("study", "seed", "created")):
+        return
+    if then is None:
+        what = "a report that does not say which results it was written from (e.g. a committed one)"
+    else:
+        what = (f"a report of other results ({then.get('results')!r}, study "
+                f"{then.get('study')!r} created {then.get('created') or '?'})")
+    raise StudyError(f"--out: not given, so the report would replace {str(out)!r}, which holds "
+                     f"{what}; give --out DIR for another directory, or --force to replace it")
 
 
 def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
@@ -1207,7 +1395,8 @@ def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
         meta = next(v for k, v in doc.blocks if k == "meta")
         doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
         md = root / "report.md"
-        atomic_write_bytes(md, doc.markdown().encode("utf-8"))
+        source = _SOURCE_LINE.format(json.dumps(report_source(manifest, results)))
+        atomic_write_bytes(md, (source + "\n\n" + doc.markdown()).encode("utf-8"))
         page = root / "report.html"
         title = f"duavnet study report: {manifest['study']['name']}"
         atomic_write_bytes(page, doc.html(root, title).encode("utf-8"))

@@ -15,6 +15,7 @@ workers, on the scheduler or on the order in which runs finish.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -48,6 +49,17 @@ SWEEP_KEYS = ("name", "label", "unit", "key", "values", "points", "set", "baseli
 POINT_KEYS = ("x", "label", "set")
 #: Study kinds; the kind selects the report's extra sections.
 STUDY_KINDS = ("generic", "paper", "resilience", "ablation")
+#: Keys allowed in one ``[sweeps.paper]`` table.
+PAPER_KEYS = ("claim", "figure", "checks")
+#: Keys allowed in one of its ``checks``.
+CHECK_KEYS = ("metric", "expect", "at", "from")
+#: Trend expectations of a check (rules in :func:`duavnet.report.check_trend`).
+EXPECTATIONS = ("increasing", "decreasing", "flat", "decreasing_saturating", "fails_above",
+                "fails_below")
+#: Expectations about the success rate, with a threshold ``at``.
+FAIL_EXPECTATIONS = ("fails_above", "fails_below")
+#: Suffix of a record field divided by ``swarm.n_duavs`` (per-dUAV overhead).
+PER_DUAV = "_per_duav"
 
 MANIFEST = "manifest.json"
 RUNS_DIR = "runs"
@@ -304,6 +316,11 @@ def resolve_study(name_or_file: str) -> Path:
                      f"{list(shipped)}" + (f" ({hint})" if hint else ""))
 
 
+def _n(count: int, word: str, plural: str = "") -> str:
+    """``1 run``, ``2 runs``: a count with its noun in the right number."""
+    return f"{count} {word if count == 1 else plural or word + 's'}"
+
+
 def _check_keys(where: str, table: Mapping[str, Any], allowed: Iterable[str]) -> None:
     allowed = list(allowed)
     for k in table:
@@ -381,13 +398,197 @@ def _int(where: str, v: Any, lo: int) -> int:
     return v
 
 
+def _number(where: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise StudyError(f"{where}: got {v!r}, expected a number")
+    return float(v)
+
+
+def _numeric_xs(xs: Iterable[Any]) -> bool:
+    return all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
+
+
+#: Why a study does not take ``sim.seed`` from its definition.
+_SEED_RULE = ("every run gets its own sim.seed from [study] seed, the point and the run index; "
+              "for other seeds change [study] seed, for more of them give more runs")
+
+
+def _no_seed(where: str, pairs: Iterable[tuple[str, Any]]) -> None:
+    """Reject ``sim.seed`` among a point's overrides: the study sets it per run."""
+    for k, _ in pairs:
+        if k == "sim.seed":
+            raise StudyError(f"{where}: got key 'sim.seed', expected a configuration key other "
+                             f"than sim.seed ({_SEED_RULE})")
+
+
+def _parse_paper(where: str, paper: Any) -> tuple[dict[str, Any], list[tuple[str, str]]]:
+    """Validate a sweep's ``paper`` table (claim, figure, checks).
+
+    Args:
+        where: The sweep, for messages.
+        paper: The table as written.
+
+    Returns:
+        The table (JSON-ready) and the ``(where, metric)`` of every check, whose
+        names are checked against the record fields once the points are built.
+
+    Raises:
+        StudyError: Unknown keys, a check without ``metric`` or ``expect``, an
+            unknown expectation (with a "did you mean"), ``at`` missing for
+            ``fails_above`` / ``fails_below`` or given for another expectation,
+            ``at`` / ``from`` not a number.
+    """
+    if not isinstance(paper, Mapping):
+        raise StudyError(f"{where}: 'paper' must be a table (claim, figure, checks)")
+    _check_keys(f"{where} paper", paper, PAPER_KEYS)
+    for k in ("claim", "figure"):
+        if k in paper and not isinstance(paper[k], str):
+            raise StudyError(f"{where} paper {k}: got {paper[k]!r}, expected a string")
+    checks = paper.get("checks", [])
+    if not isinstance(checks, list):
+        raise StudyError(f"{where} paper checks: got {checks!r}, expected an array of tables "
+                         "{metric = ..., expect = ...}")
+    metrics: list[tuple[str, str]] = []
+    for j, c in enumerate(checks):
+        cw = f"{where} paper checks[{j}]"
+        if not isinstance(c, Mapping):
+            raise StudyError(f"{cw}: got {c!r}, expected a table {{metric = ..., expect = ...}}")
+        _check_keys(cw, c, CHECK_KEYS)
+        if "expect" not in c:
+            raise StudyError(f"{cw} expect: missing, expected one of {list(EXPECTATIONS)}")
+        expect = c["expect"]
+        if expect not in EXPECTATIONS:
+            hint = suggest(str(expect), EXPECTATIONS)
+            raise StudyError(f"{cw} expect: got {expect!r}, expected one of {list(EXPECTATIONS)}"
+                             + (f" ({hint})" if hint else ""))
+        metric = c.get("metric")
+        if not isinstance(metric, str) or not metric:
+            raise StudyError(f"{cw} metric: got {metric!r}, expected the name of a record field, "
+                             "e.g. 'mission_time'")
+        if expect in FAIL_EXPECTATIONS:
+            if "at" not in c:
+                raise StudyError(f"{cw} at: missing, expected the x value beyond which the "
+                                 f"mission fails ({expect!r} needs it)")
+            _number(f"{cw} at", c["at"])
+            if metric != "success":
+                raise StudyError(f"{cw} metric: got {metric!r}, expected 'success' ({expect!r} "
+                                 "tests the success rate)")
+        elif "at" in c:
+            raise StudyError(f"{cw} at: got {c['at']!r}, expected no 'at' with expect = "
+                             f"{expect!r} (only {' and '.join(FAIL_EXPECTATIONS)} use it)")
+        if "from" in c:
+            _number(f"{cw} from", c["from"])
+        metrics.append((f"{cw} metric", metric))
+    return json.loads(json.dumps(paper)), metrics
+
+
+def _check_paper_xs(where: str, paper: Mapping[str, Any], xs: list[Any]) -> None:
+    """``at`` and ``from`` compare x values with a number: the sweep's must be numbers."""
+    if _numeric_xs(xs):
+        return
+    for j, c in enumerate(paper.get("checks", [])):
+        for k in ("at", "from"):
+            if k in c:
+                raise StudyError(f"{where} paper checks[{j}] {k}: got {c[k]!r}, but the sweep's "
+                                 f"x values {xs} are not all numbers; expected a sweep with "
+                                 "numeric x values to compare with")
+
+
+def record_fields(cfg: Any) -> dict[str, Any]:
+    """The fields of a run record of ``cfg``, each with its value before the run starts.
+
+    A run record has the same keys whatever happens in the run (see
+    :mod:`duavnet.record`): the simulation's own fields, every observer's,
+    and per registered message kind and drop cause. They are read from a
+    :class:`~duavnet.simulation.Simulation` that is built but not run.
+
+    Args:
+        cfg: A validated configuration.
+
+    Returns:
+        Field name to value (NaN where a run would define it).
+    """
+    from duavnet.record import build_record
+    from duavnet.simulation import Simulation
+
+    return build_record(Simulation(cfg))
+
+
+class _FieldNames:
+    """The record field names a study definition may name (``fields``, check metrics).
+
+    Valid: every field of a record, and ``<numeric field>_per_duav`` (the
+    report divides by ``swarm.n_duavs``). A per-kind field (``sent_<KIND>``,
+    ``delivered_<KIND>``, ``bytes_<KIND>``, ``dropped_<KIND>_<cause>``) of a
+    kind that is not registered and not close to a registered one is let
+    through: a protocol may send kinds it never registered, and only the runs
+    tell (the report says so if none of them has it).
+    """
+
+    _KIND = re.compile(r"[A-Z][A-Z0-9_]*")
+
+    def __init__(self, rec: Mapping[str, Any]) -> None:
+        from duavnet.network import DROP_CAUSES
+
+        self.names = set(rec)
+        self.names |= {k + PER_DUAV for k, v in rec.items()
+                       if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        self.kinds = sorted(k[5:] for k in rec if k.startswith("sent_"))
+        self.causes = tuple(DROP_CAUSES)
+
+    def _kind(self, name: str) -> str | None:
+        base = name[:-len(PER_DUAV)] if name.endswith(PER_DUAV) else name
+        kind = None
+        for prefix in ("sent_", "delivered_", "bytes_"):
+            if base.startswith(prefix):
+                kind = base[len(prefix):]
+        if base.startswith("dropped_"):
+            for c in self.causes:
+                if base.endswith("_" + c):
+                    kind = base[len("dropped_"):-len(c) - 1]
+        return kind if kind and self._KIND.fullmatch(kind) else None
+
+    def check(self, where: str, name: Any) -> None:
+        """Raise a :class:`StudyError` with a "did you mean" unless ``name`` can be a field."""
+        if isinstance(name, str) and name in self.names:
+            return
+        if isinstance(name, str):
+            kind = self._kind(name)
+            if kind is not None and not suggest(kind, self.kinds):
+                return
+        hint = suggest(str(name), sorted(self.names))
+        raise StudyError(f"{where}: got {name!r}, expected the name of a run record field (a key "
+                         f"of 'duavnet run --json') or of one with the suffix {PER_DUAV} (divided "
+                         "by swarm.n_duavs)" + (f" ({hint})" if hint else ""))
+
+
+def _field_names(cfg: Any) -> _FieldNames | None:
+    """The field names of the records of ``cfg`` (a point of the study).
+
+    If no simulation can be built from it (e.g. a missing deployment file,
+    which its runs will record as their error), those of the default
+    configuration: record keys do not depend on the configuration's values.
+    None if neither builds.
+    """
+    from duavnet.config import build_config
+
+    for make in (lambda: cfg, lambda: build_config({}, [])):
+        try:
+            return _FieldNames(record_fields(make()))
+        except Exception:  # noqa: BLE001 - the runs will record what is wrong
+            continue
+    return None  # pragma: no cover - the default configuration always builds
+
+
 def parse_study(data: Mapping[str, Any], source: str = "<study>",
                 runs: int | None = None, max_time: float | None = None,
                 base_runs: int | None = None) -> Study:
     """Validate a study definition and build its plan.
 
     Every point's configuration is built (and so validated) here, before any
-    run starts.
+    run starts, and so are the names the report will look up: ``fields`` and
+    the metrics of ``checks`` must be run record fields (see
+    :func:`record_fields`), and ``expect`` one of :data:`EXPECTATIONS`.
 
     Args:
         data: The parsed TOML.
@@ -400,7 +601,9 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         The study.
 
     Raises:
-        StudyError: Unknown or malformed keys, bad values, invalid configurations.
+        StudyError: Unknown or malformed keys, bad values, invalid configurations,
+            ``sim.seed`` among the overrides or in ``[base]`` (the study seeds
+            every run), unknown field or metric names, unknown expectations.
     """
     from duavnet.config import build_config
 
@@ -418,8 +621,8 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     seed = _int(f"{source} [study] seed", meta.get("seed", 0), 0)
     n_runs = _int("--runs" if runs is not None else f"{source} [study] runs",
                   runs if runs is not None else meta.get("runs", 10), 1)
-    n_base = _int("--base-runs" if base_runs is not None else f"{source} [study] base_runs",
-                  base_runs if base_runs is not None else meta.get("base_runs", 0), 0)
+    n_base = (_int("--base-runs", base_runs, 1) if base_runs is not None
+              else _int(f"{source} [study] base_runs", meta.get("base_runs", 0), 0))
     mt = max_time if max_time is not None else meta.get("max_time")
     if mt is not None and (isinstance(mt, bool) or not isinstance(mt, (int, float))
                            or not math.isfinite(mt) or mt <= 0):
@@ -431,11 +634,17 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     if not isinstance(base, Mapping):
         raise StudyError(f"{source}: [base] must be a configuration table")
     base = json.loads(json.dumps(base))  # plain, picklable, JSON-ready
+    if isinstance(base.get("sim"), Mapping) and "seed" in base["sim"]:
+        raise StudyError(f"{source} [base] sim.seed: got {base['sim']['seed']!r}, expected no "
+                         f"sim.seed in a study's base ({_SEED_RULE})")
     base_pairs = [] if mt is None else [("sim.max_time", float(mt))]
 
     points: dict[str, Point] = {}
+    configs: list[Any] = []
+    names_to_check: list[tuple[str, Any]] = []
 
     def add_point(where: str, label: str, pairs: list[tuple[str, Any]]) -> str:
+        _no_seed(where, pairs)
         try:
             cfg = build_config(base, [*base_pairs, *pairs])
         except ConfigError as e:
@@ -443,6 +652,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         pid = cfg.config_hash()
         if pid not in points:
             points[pid] = Point(pid, len(points), label, tuple(pairs))
+            configs.append(cfg)
         return pid
 
     base_point = ""
@@ -468,6 +678,9 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         xs: list[Any] = []
         pids: list[str] = []
         key = str(sw.get("key", ""))
+        if key == "sim.seed":
+            raise StudyError(f"{where} key: got 'sim.seed', expected another configuration key "
+                             f"(sweeping sim.seed means nothing: {_SEED_RULE})")
         if ("values" in sw) == ("points" in sw):
             raise StudyError(f"{where}: give either key + values or points")
         if "values" in sw:
@@ -501,12 +714,12 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
                 raise StudyError(f"{where}: baseline_x needs the base point (include_base = true)")
             xs.insert(0, sw["baseline_x"])
             pids.insert(0, base_point)
-        paper = sw.get("paper", {})
-        if not isinstance(paper, Mapping):
-            raise StudyError(f"{where}: 'paper' must be a table (claim, figure, checks)")
+        paper, metrics = _parse_paper(where, sw.get("paper", {}))
+        _check_paper_xs(where, paper, xs)
+        names_to_check.extend(metrics)
         sweeps.append(Sweep(
             name=sname, label=str(sw.get("label", key or sname)), unit=str(sw.get("unit", "")),
-            key=key, xs=tuple(xs), point_ids=tuple(pids), paper=json.loads(json.dumps(paper)),
+            key=key, xs=tuple(xs), point_ids=tuple(pids), paper=paper,
             verdict=bool(sw.get("verdict", kind == "resilience")),
             log_x=bool(sw.get("log_x", False)), note=str(sw.get("note", "")),
             compare=_compare_name(where, sw.get("compare", "")),
@@ -514,6 +727,11 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     _check_compares(source, sweeps)
     if not points:
         raise StudyError(f"{source}: the study has no points (no sweeps and include_base = false)")
+    names_to_check[:0] = [(f"{source} [study] fields", f) for f in fields_]
+    field_names = _field_names(configs[0])
+    if field_names is not None:
+        for where, field_name in names_to_check:
+            field_names.check(where, field_name)
     return Study(
         name=name, description=str(meta.get("description", "")), kind=str(kind), source=source,
         seed=seed, runs=n_runs, max_time=None if mt is None else float(mt),
@@ -834,8 +1052,28 @@ def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
         except BaseException:
             for f in inflight:
                 f.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
+            _stop_workers(pool)
             raise
+
+
+def _stop_workers(pool: Any) -> None:
+    """Stop a process pool at once: cancel what is queued, terminate the running workers.
+
+    Used when the study stops early (an interrupt, SIGTERM, a worker failure):
+    the runs in flight are lost (``--resume`` runs them again) and no worker
+    process is left behind to finish them for nobody.
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+    else:
+        pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)
 
 
 def _dask_client(address: str) -> Any:
@@ -915,6 +1153,111 @@ def _check_scheduler(address: str) -> None:
                          "tcp://HOST:PORT")
 
 
+def check_workers(workers: int, scheduler: str | None = None) -> None:
+    """Reject a bad ``--workers`` or ``--scheduler`` (also for ``--dry-run``).
+
+    Raises:
+        StudyError: ``workers`` < 1, or ``scheduler`` is not a Dask address.
+    """
+    if workers < 1:
+        raise StudyError(f"--workers: got {workers}, expected an integer >= 1")
+    if scheduler:
+        _check_scheduler(scheduler)
+
+
+def _stored_counts(stored: Iterable[tuple[str, int]], base_point: str) -> tuple[int, int]:
+    """Runs per point that stored runs need: (other points, base point), from the run indices."""
+    other = max((r + 1 for pid, r in stored if pid != base_point), default=0)
+    base = max((r + 1 for pid, r in stored if pid == base_point), default=0)
+    return other, base
+
+
+def resume_plan(out: str | Path, study: Study, runs: int | None = None,
+                base_runs: int | None = None,
+                max_time: float | None = None) -> tuple[dict[str, Any], list[str]]:
+    """The plan a ``--resume`` continues: the one stored in ``out``, or extended by the options.
+
+    Rules (``duavnet study --help``): without ``--runs`` / ``--base-runs`` /
+    ``--max-time`` the stored values are kept, whatever the definition says
+    now; a larger ``--runs`` / ``--base-runs`` extends the plan (the new runs
+    get the seeds the seed rule gives them); a smaller one is accepted only
+    while it keeps every stored run (it shortens an unfinished plan) and is
+    refused if stored runs would fall outside it; ``--max-time`` must equal
+    the stored time limit (another limit makes other points). A manifest whose
+    plan has fewer runs than are stored (as an older duavnet wrote after a
+    smaller ``--runs``) is raised to cover them.
+
+    Args:
+        out: The results directory (with a manifest).
+        study: The study as loaded with the command-line options.
+        runs: ``--runs``, or None.
+        base_runs: ``--base-runs``, or None.
+        max_time: ``--max-time``, or None.
+
+    Returns:
+        ``{"runs", "base_runs", "max_time"}`` to load the study with, and notes
+        for the user (what the plan is and why).
+
+    Raises:
+        StudyError: An option would hide stored runs or change the time limit.
+    """
+    prev = read_manifest(out)["study"]
+    given = {"runs": runs, "base_runs": base_runs, "max_time": max_time}
+    if prev.get("name") != study.name or prev.get("seed", study.seed) != study.seed:
+        return given, []  # not this study's results: check_out says so
+    where = str(out)
+    bp = str(prev.get("base_point", ""))
+    need, need_base = _stored_counts(stored_runs(out), bp)
+    notes: list[str] = []
+    p_runs = int(prev.get("runs", study.runs))
+    p_base = int(prev.get("base_runs", 0) or 0)
+    if need > p_runs or need_base > max(p_runs, p_base):
+        notes.append(f"{where!r} holds more runs than its manifest plans ({_n(p_runs, 'run')} per "
+                     "point); the plan is raised to cover every stored run")
+        p_runs, p_base = max(p_runs, need), max(p_base, need_base)
+    if runs is None:
+        runs = p_runs
+        if runs != study.runs:
+            notes.append(f"continuing the stored plan of {_n(runs, 'run')} per point (the "
+                         f"definition says {study.runs}; --runs N extends it)")
+    elif runs < need:
+        raise StudyError(f"--runs: got {runs}, expected at least {need}: {where!r} holds runs up "
+                         f"to run index {need - 1} of a point, which a plan of {_n(runs, 'run')} "
+                         "per point would hide (omit --runs to continue the stored plan of "
+                         f"{p_runs})")
+    elif runs != p_runs:
+        notes.append(f"the plan changes from {p_runs} to {_n(runs, 'run')} per point"
+                     + (" (new runs are appended)" if runs > p_runs else
+                        " (no stored run is beyond it)"))
+    if not bp or not study.base_point:
+        base_runs = None
+    elif base_runs is None:
+        base_runs = p_base or None
+        if p_base > runs and p_base != study.runs_of(study.base_point):
+            notes.append(f"continuing the stored plan of {_n(p_base, 'run')} of the base point "
+                         f"(the definition gives {study.runs_of(study.base_point)}; --base-runs "
+                         "N extends it)")
+    elif max(runs, base_runs) < need_base:
+        raise StudyError(f"--base-runs: got {base_runs}, expected at least {need_base}: "
+                         f"{where!r} holds {_n(need_base, 'run')} of the base point, which a "
+                         f"plan of {max(runs, base_runs)} would hide (omit --base-runs to "
+                         "continue the stored plan)")
+    p_mt = prev.get("max_time")
+    if max_time is None:
+        max_time = p_mt
+        if p_mt != study.max_time and p_mt is not None:
+            now = "none" if study.max_time is None else label_value(study.max_time)
+            notes.append(f"continuing with the stored per-run max_time {label_value(p_mt)} (the "
+                         f"definition says {now})")
+    elif p_mt is None or float(max_time) != float(p_mt):
+        stored_mt = "none (the base's sim.max_time)" if p_mt is None else label_value(p_mt)
+        raise StudyError(f"--max-time: got {label_value(max_time)}, expected {stored_mt} as "
+                         f"stored in {where!r} (another time limit makes other points, whose runs "
+                         "cannot be mixed with these); omit --max-time to continue, or choose "
+                         "another --out")
+    return {"runs": runs, "base_runs": base_runs, "max_time": max_time}, notes
+
+
 def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str | None = None,
               resume: bool = False) -> dict[str, Any]:
     """Check, before anything is written, that ``study`` may store its runs in ``out``.
@@ -932,13 +1275,12 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
     Raises:
         StudyError: Bad ``--workers`` or ``--scheduler``; ``out`` is a file, a
             non-empty directory that is not a results directory, holds another
-            study (other name, other seed, or runs of points this study does not
-            have), or holds runs and ``resume`` is false. Nothing is changed.
+            study (other name, other seed, other time limit, or runs of points
+            this study does not have), holds runs and ``resume`` is false, or
+            holds runs beyond the study's plan (a smaller ``runs`` would hide
+            them). Nothing is changed.
     """
-    if workers < 1:
-        raise StudyError(f"--workers: got {workers}, expected an integer >= 1")
-    if scheduler:
-        _check_scheduler(scheduler)
+    check_workers(workers, scheduler)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise StudyError(f"--out: got {str(out)!r}, expected a results directory (it is a file)")
@@ -952,6 +1294,12 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
         if "seed" in prev and prev["seed"] != study.seed:
             raise StudyError(f"[study] seed: got {study.seed}, expected {prev['seed']} as stored "
                              f"in {str(out)!r} (runs with another seed cannot be mixed); "
+                             "choose another --out")
+        if "max_time" in prev and prev["max_time"] != study.max_time:
+            then = "none" if prev["max_time"] is None else label_value(prev["max_time"])
+            now = "none" if study.max_time is None else label_value(study.max_time)
+            raise StudyError(f"[study] max_time: got {now}, expected {then} as stored in "
+                             f"{str(out)!r} (runs with another time limit cannot be mixed); "
                              "choose another --out")
     elif out.is_dir():
         others = sorted(e.name for e in out.iterdir() if e.name != RUNS_DIR)
@@ -969,6 +1317,13 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
         raise StudyError(f"{str(out)!r} holds runs of {len(foreign)} point(s) this study does not "
                          f"have (e.g. {foreign[0]!r}): {_why_points_differ(study, old)}; choose "
                          "another --out")
+    beyond = sorted((r, pid) for pid, r in stored if r >= study.runs_of(pid))
+    if beyond:
+        r, pid = beyond[-1]
+        raise StudyError(f"{str(out)!r} holds {_n(len(beyond), 'stored run')} beyond this plan of "
+                         f"{_n(study.runs_of(pid), 'run')} for point {study.point(pid).label!r} "
+                         f"(up to run index {r}), which it would hide; plan at least {r + 1} "
+                         "runs (--runs / --base-runs), or choose another --out")
     if stored:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -1135,6 +1490,79 @@ def _version() -> str:
 
 
 # --------------------------------------------------------------------------- CLI
+class Interrupted(KeyboardInterrupt):
+    """A study stopped by SIGINT or SIGTERM; the message says what is stored and how to go on.
+
+    The command line prints it as ``duavnet: <message>`` and exits with
+    ``128 + signum`` (130 for SIGINT, 143 for SIGTERM).
+
+    Args:
+        signum: The signal that stopped the study.
+        message: What to tell the user (empty while the study is still unwinding).
+    """
+
+    def __init__(self, signum: int, message: str = "") -> None:
+        super().__init__(message)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """While inside, SIGTERM raises :class:`Interrupted` as SIGINT raises KeyboardInterrupt.
+
+    Both then take one path: the runs stored so far stay, the worker processes
+    are stopped, the manifest records the session. A second SIGTERM during that
+    clean-up is ignored (SIGKILL still ends the process).
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():  # pragma: no cover
+        yield
+        return
+
+    def on_term(signum: int, frame: Any) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _plan_text(study: Study) -> str:
+    """``33 points x 1 run (base point 100) = 132 runs``."""
+    extra = (f" (base point {study.runs_of(study.base_point)})"
+             if study.base_point and study.runs_of(study.base_point) > study.runs else "")
+    return (f"{_n(len(study.points), 'point')} x {_n(study.runs, 'run')}{extra} = "
+            f"{_n(study.total_runs, 'run')}")
+
+
+def _max_time_text(study: Study) -> str:
+    """The per-run time limit of the plan, and the sweeps that set their own."""
+    from duavnet.config import build_config
+
+    if study.max_time is not None:
+        text = label_value(study.max_time)
+    else:
+        text = f"{label_value(build_config(study.base, []).sim.max_time)} (from the base)"
+    swept = []
+    for s in study.sweeps:
+        vals = [dict(study.point(pid).overrides).get("sim.max_time") for pid in s.point_ids]
+        if any(v is not None for v in vals):
+            swept.append(f"sweep {s.name!r}: "
+                         + ", ".join("base" if v is None else label_value(v) for v in vals))
+    return text + (f", except where swept ({'; '.join(swept)})" if swept else "")
+
+
+def _continue_command(args: Any, out: Path) -> str:
+    import shlex
+
+    return f"duavnet study {shlex.quote(args.study)} --out {shlex.quote(str(out))} --resume"
+
+
 def cmd_study(args: Any) -> int:
     """``duavnet study``."""
     if args.list or not args.study:
@@ -1144,16 +1572,23 @@ def cmd_study(args: Any) -> int:
     if args.retry_failed and not args.resume:
         raise StudyError("--retry-failed: expected together with --resume (it re-runs the "
                          "failed runs of a stored study)")
+    check_workers(args.workers, args.scheduler)
     study = load_study(args.study, runs=args.runs, max_time=args.max_time,
                        base_runs=args.base_runs)
     out = Path(args.out) if args.out else Path("results") / study.name
-    n_runs = study.total_runs
-    extra = (f" (base point {study.runs_of(study.base_point)})"
-             if study.base_point and study.runs_of(study.base_point) > study.runs else "")
+    given = {"runs": args.runs, "base_runs": args.base_runs, "max_time": args.max_time}
+    if args.resume and (out / MANIFEST).is_file():
+        plan, notes = resume_plan(out, study, **given)
+        if plan != given:
+            study = load_study(args.study, **plan)
+        for note in notes:
+            print(f"study {study.name}: {note}", file=sys.stderr)
     if args.dry_run:
-        print(f"study {study.name} ({study.kind}) from {study.source}: {len(study.points)} points "
-              f"x {study.runs} runs{extra} = {n_runs} runs, per-run max_time "
-              f"{study.max_time if study.max_time is not None else 'from base'}")
+        ids = {p.id for p in study.points}
+        n_stored = sum(pid in ids for pid, _ in stored_runs(out)) if args.resume else 0
+        print(f"study {study.name} ({study.kind}) from {study.source}: {_plan_text(study)}, "
+              f"per-run max_time {_max_time_text(study)}"
+              + (f"; {n_stored} already stored in {out}" if n_stored else ""))
         for s in study.sweeps:
             xs = ", ".join(label_value(x) for x in s.xs)
             print(f"  sweep {s.name}: {s.label} = [{xs}]")
@@ -1162,13 +1597,22 @@ def cmd_study(args: Any) -> int:
                                else "this process")
     check_out(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
     _make_dir(out, out)
-    print(f"study {study.name}: {len(study.points)} points x {study.runs} runs{extra} = "
-          f"{n_runs} runs "
-          f"on {where} -> {out}", file=sys.stderr)
-    res = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
-                    resume=args.resume, retry_failed=args.retry_failed,
-                    progress=None if args.quiet else sys.stderr)
-    print(f"study {study.name}: {res.ran} runs in {_fmt_duration(res.wall_s)} "
+    print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}", file=sys.stderr)
+    try:
+        with _sigterm_interrupts():
+            res = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume, retry_failed=args.retry_failed,
+                            progress=None if args.quiet else sys.stderr)
+    except KeyboardInterrupt as e:
+        import signal
+
+        signum = getattr(e, "signum", signal.SIGINT)
+        ids = {p.id for p in study.points}
+        n = sum(pid in ids for pid, _ in stored_runs(out))
+        raise Interrupted(signum, f"interrupted ({signal.Signals(signum).name}): {n} of "
+                                  f"{_n(study.total_runs, 'run')} stored in {out}; "
+                                  f"'{_continue_command(args, out)}' continues the study") from None
+    print(f"study {study.name}: {_n(res.ran, 'run')} in {_fmt_duration(res.wall_s)} "
           f"({res.wall_s:.1f} s wall), {res.errors} failed, {res.skipped} already stored; "
           f"results in {out}  (next: duavnet report {out})")
     return 0
@@ -1176,12 +1620,15 @@ def cmd_study(args: Any) -> int:
 
 def cmd_report(args: Any) -> int:
     """``duavnet report``."""
-    from duavnet.report import write_report
+    from duavnet.report import check_default_out, write_report
 
     manifest = read_manifest(args.results)
     out = Path(args.out) if args.out else Path("reports") / manifest["study"]["name"]
+    if not args.out and not args.force:
+        check_default_out(manifest, args.results, out)
     paths = write_report(args.results, out)
-    print(f"report written: {paths['md']} and {paths['html']} ({paths['figures']} figures)")
+    print(f"report written: {paths['md']} and {paths['html']} "
+          f"({_n(paths['figures'], 'figure')})")
     return 0
 
 
@@ -1189,18 +1636,48 @@ def _default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+_STUDY_EPILOG = """\
+--resume continues the study stored in --out (default results/NAME):
+  * without --runs / --base-runs / --max-time it continues the stored plan
+    (runs per point, base point runs, max_time), whatever the definition's
+    values are now;
+  * a larger --runs or --base-runs extends the plan: the new runs are appended
+    with the seeds the seed rule gives them (the stored ones are kept);
+  * a smaller one may shorten a plan that is not finished, but never below the
+    runs already stored: a --runs that would hide stored runs is an error;
+  * --max-time must equal the stored time limit (another limit makes other
+    points); to change it, choose another --out.
+SIGINT (Ctrl-C) and SIGTERM stop a study the same way: the runs stored so far
+stay, the worker processes stop, the exit status is 130 or 143, and --resume
+continues it.
+"""
+
+_REPORT_EPILOG = """\
+Without --out the report goes to reports/NAME. If that directory already holds
+a report written from other results (another study run, e.g. the committed
+report) or one that does not say where it came from, the command stops instead
+of replacing it: give --out DIR, or --force to replace it. An explicit --out is
+always written (its figures of an older report are replaced, other files kept).
+"""
+
+
 def add_commands(sub: Any) -> None:
     """Add ``study`` and ``report`` to the ``duavnet`` subcommand parsers."""
-    p = sub.add_parser("study", help="run a parameter study (sweeps x runs) and store results")
+    import argparse
+
+    p = sub.add_parser("study", help="run a parameter study (sweeps x runs) and store results",
+                       epilog=_STUDY_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("study", nargs="?", metavar="NAME_OR_FILE",
                    help="shipped study name (see --list) or a TOML file")
-    p.add_argument("--runs", type=int, metavar="N", help="runs per point (overrides the study)")
+    p.add_argument("--runs", type=int, metavar="N",
+                   help="runs per point (overrides the study; with --resume see below)")
     p.add_argument("--workers", type=int, metavar="N", default=_default_workers(),
                    help="local worker processes (default: CPU count; 1 = in this process)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run on a Dask distributed cluster (needs duavnet[distributed])")
     p.add_argument("--out", metavar="DIR", help="results directory (default results/NAME)")
-    p.add_argument("--resume", action="store_true", help="continue a study, skip stored runs")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the stored study in --out: skip stored runs, keep its plan")
     p.add_argument("--retry-failed", action="store_true",
                    help="with --resume, run again the runs stored as failed")
     p.add_argument("--base-runs", type=int, metavar="N",
@@ -1212,14 +1689,19 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=cmd_study)
 
-    p = sub.add_parser("report", help="write report.md + report.html from study results")
+    p = sub.add_parser("report", help="write report.md + report.html from study results",
+                       epilog=_REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("results", metavar="RESULTS_DIR", help="a study results directory")
     p.add_argument("--out", metavar="DIR", help="output directory (default reports/NAME)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the report in the default reports/NAME even if it was written "
+                        "from other results")
     p.set_defaults(func=cmd_report)
 
 
 __all__ = [
     "Point", "Progress", "RunTask", "Study", "StudyOutcome", "Sweep",
-    "add_commands", "execute_run", "label_value", "load_results", "load_study", "parse_study",
-    "read_manifest", "resolve_study", "run_seed", "run_study", "shipped_studies",
+    "Interrupted", "add_commands", "check_out", "check_workers", "execute_run", "label_value",
+    "load_results", "load_study", "parse_study", "read_manifest", "record_fields",
+    "resolve_study", "resume_plan", "run_seed", "run_study", "shipped_studies",
 ]

@@ -88,3 +88,25 @@ def test_human_summary(capsys):
     assert main(["run", "--seed", "1", *FAST, "--set", "monitor.source=sensed",
                  "--set", "monitor.sense_range=1"]) == 0
     assert "first mUAV sample t = -, age of the CHs' samples -" in capsys.readouterr().out
+
+
+def test_version_and_plain_help(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"duavnet {version('duavnet')}"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert "duavnet run | config show | study | report" in out and "``" not in out
+
+
+def test_study_help_states_the_resume_rules(capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "without --runs / --base-runs / --max-time it continues the stored plan" in out
+    assert "a --runs that would hide stored runs is an error" in out
+    assert "SIGINT (Ctrl-C) and SIGTERM stop a study the same way" in out

@@ -32,7 +32,9 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 DEF = {
     "study": {"name": "synth", "kind": "paper", "seed": 1, "runs": 12, "max_time": 500.0,
-              "fields": ["success", "mission_time", "clusterless_end", "not_a_field"]},
+              # sent_CUSTOM: a message kind no protocol registers, so only the runs can tell
+              # whether it is recorded (it is not: the report says so)
+              "fields": ["success", "mission_time", "clusterless_end", "sent_CUSTOM"]},
     "sweeps": [
         {"name": "n", "label": "number of dUAVs", "key": "swarm.n_duavs",
          "values": [10, 20, 30, 40],
@@ -159,7 +161,7 @@ def test_report_files_figures_and_numbers(tmp_path):
     assert study["base_config_hash"] in md
     assert "| swarm.n_duavs | 20 |" in md
     assert "Boom: x" in md
-    assert "not_a_field" in md
+    assert "Fields of interest not in the records of this version: sent_CUSTOM." in md
     assert "Anderson-Darling" in md and "0.247" in md
     # generated paper-trend sentences: time grows with n (built in), eps fails above 60
     trends = dict((t[0], t[1]) for t in paths["trends"])
@@ -385,3 +387,140 @@ def test_base_runs_feed_the_default_point_not_the_sweeps(tmp_path):
     assert f"(hash {bp}), {n_ok} runs" in md
     csv = pd.read_csv(paths["csv"])
     assert (csv.loc[csv["point"] == bp, "runs"] == 12).all()
+
+
+#: One sweep of one point, two runs: a report with one figure.
+ONE = {"study": {"name": "one", "runs": 2, "max_time": 50.0, "include_base": False},
+       "sweeps": [{"name": "n", "key": "swarm.n_duavs", "values": [10]}]}
+
+
+def _rewrite(out: Path, pid: str, run_index: int, **changes) -> None:
+    """Change one stored run in place (the storage code writes it again)."""
+    from duavnet.study import read_run, run_file_name
+
+    row = read_run(out / RUNS_DIR / run_file_name(pid, run_index)).to_pylist()[0]
+    row.update(changes)
+    write_row(out / RUNS_DIR, row)
+
+
+def test_report_when_sweeps_use_fewer_runs_than_the_default_point(tmp_path):
+    """Audit: `study paper --runs 1` then `report` raised KeyError 'sent_LEAVE_per_duav' (a kind
+    sent only in the default point's extra runs) after a legend warning; a point whose every run
+    failed had no per-dUAV columns at all."""
+    import warnings
+
+    d = json.loads(json.dumps(DEF))
+    d["study"]["runs"], d["study"]["base_runs"] = 2, 5
+    out, _ = synth_results(tmp_path, d)
+    study = json.loads((out / MANIFEST).read_text())["study"]
+    bp = study["base_point"]
+    for r in (2, 3, 4):  # runs the sweeps do not use
+        _rewrite(out, bp, r, sent_LEAVE=7, dropped_cut=3)
+    failing = study["sweeps"][1]["point_ids"][-1]
+    for r in (0, 1):
+        _rewrite(out, failing, r, status="error", error="Boom: y", success=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # matplotlib's "No artists with labels" included
+        paths = write_report(out, tmp_path / "rep")
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "LEAVE" not in md and paths["figures"] == 3
+    lines = md.splitlines()
+    at = lines.index("| x (u) | BEACON | CM |")  # the eps sweep's messages per dUAV by type
+    assert "| 70 | - | - |" in lines[at:at + 7]  # no completed run there: no overhead
+    csv = pd.read_csv(paths["csv"])
+    assert "sent_LEAVE_per_duav" not in csv and "dropped_cut_per_duav" not in csv
+
+
+def small(definition: dict) -> dict:
+    """``definition`` with 4 runs per point and no default point (a fast report)."""
+    d = json.loads(json.dumps(definition))
+    d["study"].update(runs=4, include_base=False)
+    return d
+
+
+def test_checks_without_a_claim_state_the_checks(tmp_path):
+    """Audit: a sweep with checks but no claim ran to completion, then KeyError 'claim'."""
+    d = small(DEF)
+    d["sweeps"][0]["paper"] = {"checks": [{"metric": "mission_time", "expect": "increasing"},
+                                          {"metric": "clusterless_end", "expect": "flat",
+                                           "from": 20}]}
+    out, _ = synth_results(tmp_path, d)
+    paths = write_report(out, tmp_path / "rep")
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Checks: mission time increases; clusterless dUAVs at the end is flat from 20 on. " \
+           "Measured: (1)" in md
+    claims = {t[0]: t[3] for t in paths["trends"]}
+    assert claims["number of dUAVs"].startswith("mission time increases;")
+    assert claims["dUAV collision threshold"] == "fails above 60"  # its own claim, as written
+    assert 'Paper (figure \u201cG\u201d): fails above 60.' in md
+
+
+def test_resilience_verdict_when_no_balance_violation_ended():
+    """Audit: 'Time to restore balance is not in the records' although the records have it
+    (NaN at every point: no violation ended)."""
+    sweep = {"name": "b", "label": "loss", "unit": "", "xs": [0, 0.5]}
+    t = pd.DataFrame({"x": [0.0, 0.5], "runs": 20, "success_rate": [1.0, 1.0],
+                      "mt_mean": [400.0, 420.0], "restore_mean": [math.nan, math.nan]})
+    text = resilience_verdict(sweep, t)[1]
+    assert "not in the records" not in text
+    assert "No balance violation ended before the end of its run at any point" in text
+    text = resilience_verdict(sweep, t.assign(violations=[0, 0]))[1]
+    assert "No run had a balance violation at any point" in text
+    text = resilience_verdict(sweep, t.assign(violations=[0, 3]))[1]
+    assert "(3 began, all still open when their run ended)" in text
+    assert "not in the records of this version" in resilience_verdict(
+        sweep, t.drop(columns="restore_mean"))[1]
+    # point_stats counts the violations that began
+    from duavnet.report import point_stats
+
+    rows = pd.DataFrame({"status": "ok", "success": [True, False], "mission_time": [5.0, None],
+                         "balance_violations": [2, 1], "restore_time_mean": [math.nan] * 2})
+    st = point_stats(rows)
+    assert st["violations"] == 3 and math.isnan(st["restore_mean"])
+
+
+def test_trend_of_a_per_duav_metric_and_fields_per_duav(tmp_path):
+    d = small(DEF)
+    d["study"]["fields"] = ["messages_per_duav"]
+    d["sweeps"][0]["paper"]["checks"] = [{"metric": "messages_per_duav", "expect": "flat"}]
+    out, raw = synth_results(tmp_path, d)
+    write_report(out, tmp_path / "rep")
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "messages sent per dUAV: slope" in md
+    pid = json.loads((out / MANIFEST).read_text())["study"]["sweeps"][0]["point_ids"][0]
+    ok = raw[(raw["point"] == pid) & (raw["status"] == "ok")]
+    line = next(ln for ln in md.splitlines() if ln.startswith("| swarm.n_duavs=10 | "))
+    assert line == (f"| swarm.n_duavs=10 | {pid} | "
+                    f"{(ok['messages'] / ok['n_duavs']).mean():.2f} |")
+
+
+def test_default_out_keeps_a_report_of_other_results(tmp_path, monkeypatch, capsys):
+    """`duavnet report results/paper` from the repository root replaced the committed
+    reports/paper; without --out a report of other results is now kept unless --force."""
+    out, _ = synth_results(tmp_path, ONE)
+    monkeypatch.chdir(tmp_path)
+    committed = tmp_path / "reports" / "one"
+    committed.mkdir(parents=True)
+    (committed / "report.md").write_text("# Study report: one\n")  # no source line
+    assert main(["report", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("duavnet: error: --out: not given") and "--force" in err
+    assert (committed / "report.md").read_text() == "# Study report: one\n"
+    assert main(["report", str(out), "--force"]) == 0
+    assert "(1 figure)" in capsys.readouterr().out
+    assert main(["report", str(out)]) == 0  # written from these results: replaced again
+    # other results of the same study (another run of it) are not
+    man = json.loads((out / MANIFEST).read_text())
+    man["created"] = "2030-01-01T00:00:00+0000"
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / MANIFEST).write_text(json.dumps(man))
+    (other / RUNS_DIR).symlink_to(out / RUNS_DIR)
+    capsys.readouterr()
+    assert main(["report", str(other)]) == 2
+    assert "holds a report of other results ('res', study 'one'" in capsys.readouterr().err
+    # an explicit --out is the user's choice, as the README regenerates the committed reports
+    assert main(["report", str(other), "--out", str(committed)]) == 0
+    assert '"created": "2030-01-01T00:00:00+0000"' in (committed / "report.md").read_text()
+
+

@@ -314,7 +314,9 @@ def test_resume_after_a_configuration_schema_change_says_so(tmp_path):
     st = load_study(str(tiny_file(tmp_path, runs=1)))
     out = tmp_path / "o"
     run_study(st, out, workers=1)
-    changed = load_study(str(tiny_file(tmp_path, runs=1, max_time=41, name="t2.toml")))
+    t2 = tiny_file(tmp_path, runs=1, name="t2.toml")
+    t2.write_text(t2.read_text().replace("n_duavs = 4", "n_duavs = 5"))
+    changed = load_study(str(t2))
     with pytest.raises(StudyError, match="the study definition changed since they ran"):
         run_study(changed, out, workers=1, resume=True)
     man = json.loads((out / "manifest.json").read_text())
