@@ -175,14 +175,18 @@ def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
             counts = {r["deliveries"] for r in runs}
             if counts != {expected}:
                 raise RuntimeError(f"{impl} N={n}: counted {counts}, expected {expected}")
-            run_s = statistics.median(r["run_s"] for r in runs)
-            cpu_s = statistics.median(r["cpu_s"] for r in runs)
+            # the fastest round decides (timeit's rule, as for the default mission): on a
+            # shared host the noise only ever adds time; the median is shown beside it
+            best = min(runs, key=lambda r: r["run_s"])
+            run_s, cpu_s = best["run_s"], best["cpu_s"]
+            med_s = statistics.median(r["run_s"] for r in runs)
             rate[(impl, n)] = expected / run_s
             cpu_rate[(impl, n)] = expected / cpu_s
             name = f"beacon N={n} {impl}"
-            t.add(name, f"deliveries/s (wall, median of {len(runs)})", fmt_rate(expected / run_s))
-            t.add(name, f"deliveries/s (CPU, median of {len(runs)})", fmt_rate(expected / cpu_s))
-            t.add(name, "event-loop wall time (median)", f"{run_s:.3f} s")
+            t.add(name, f"deliveries/s (wall, fastest of {len(runs)})", fmt_rate(expected / run_s))
+            t.add(name, "deliveries/s (CPU of that round)", fmt_rate(expected / cpu_s))
+            t.add(name, f"deliveries/s (wall, median of {len(runs)})", fmt_rate(expected / med_s))
+            t.add(name, "event-loop wall time (fastest)", f"{run_s:.3f} s")
             if impl == "wsnsimpy":
                 chk = [r["direct_setup_identical"] for r in runs if "direct_setup_identical" in r]
                 if chk:
@@ -229,7 +233,7 @@ def floor_row(t: Table, raw: dict) -> None:
     if not beacon or not runs:
         return
     simpy_runs = beacon["simpy"]
-    rate = simpy_runs[0]["expected"] / statistics.median(r["run_s"] for r in simpy_runs)
+    rate = simpy_runs[0]["expected"] / min(r["run_s"] for r in simpy_runs)  # its fastest round
     deliveries = statistics.median(r["messages_delivered"] for r in runs)
     t.add("default mission vs minimal SimPy",
           "its deliveries at the minimal SimPy rate (N=1000)", f"{deliveries / rate:.3f} s",
