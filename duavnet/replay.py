@@ -261,16 +261,22 @@ def _check_pair(path: Path, meta: dict[str, Any], ep: Path) -> None:
             raise TraceError(f"{what} does not belong to the trace {str(path)!r}: it has no "
                              f"'duavnet' metadata{fix}")
         return
-    try:
-        ev_meta = json.loads(raw)
-        if not isinstance(ev_meta, dict):
-            raise ValueError("not a JSON object")
-    except ValueError as e:
-        raise TraceError(f"{what}: 'duavnet' metadata is not valid JSON ({e})") from None
+    ev_meta = _json_meta(raw, what)
     diff = identity_mismatch(meta, ev_meta)
     if diff:
         raise TraceError(f"{what} does not belong to the trace {str(path)!r} (trace vs events: "
                          f"{diff}){fix}")
+
+
+def _json_meta(raw: bytes, what: str) -> dict[str, Any]:
+    """The ``duavnet`` Parquet metadata ``raw`` of file ``what`` as a dict, or a TraceError."""
+    try:
+        meta = json.loads(raw)
+        if not isinstance(meta, dict):
+            raise ValueError("not a JSON object")
+    except ValueError as e:
+        raise TraceError(f"{what}: 'duavnet' metadata is not valid JSON ({e})") from None
+    return meta
 
 
 def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
@@ -311,12 +317,7 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
         raise TraceError(
             f"{name} is a Parquet file but not a duavnet trace (no 'duavnet' metadata){hint}"
         )
-    try:
-        meta = json.loads(raw)
-        if not isinstance(meta, dict):
-            raise ValueError("not a JSON object")
-    except ValueError as e:
-        raise TraceError(f"{name}: 'duavnet' metadata is not valid JSON ({e})") from None
+    meta = _json_meta(raw, name)
     if meta.get("version") != 1:
         raise TraceError(f"{name}: trace version {meta.get('version')!r} is not supported, "
                          "expected version 1 (written by another duavnet version?)")
