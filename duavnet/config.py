@@ -482,6 +482,8 @@ def _split_key(key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
         raise UnknownNameError(key, shown, f"a key in one of {sorted(SECTIONS)}",
                                suggest(key, all_keys()))
     names = [f.name for f in fields(SECTIONS[section])]
+    if not name:  # "swarm.": no name to match, so list them instead of guessing one
+        raise UnknownNameError(key, shown, f"a key of [{section}]: one of {names}")
     if name not in names:
         raise UnknownNameError(key, shown, f"a key of [{section}]", suggest(key, all_keys()))
     return section, name

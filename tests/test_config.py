@@ -123,6 +123,14 @@ def test_a_fault_field_cannot_be_set_alone_and_the_error_shows_how(key):
     assert cfg.faults and cfg.faults[0].kind == "kill"
 
 
+def test_a_section_without_a_key_lists_the_keys_instead_of_guessing():
+    with pytest.raises(UnknownNameError) as e:
+        load_config(overrides=["swarm.=3"])
+    msg = str(e.value)
+    assert e.value.key == "swarm." and "did you mean" not in msg
+    assert "'n_duavs'" in msg and "'speed'" in msg
+
+
 def test_a_step_longer_than_the_run_is_an_error():
     with pytest.raises(ConfigError) as e:
         load_config(overrides=["sim.dt=5000", "sim.max_time=50"])
