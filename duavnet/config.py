@@ -80,12 +80,22 @@ class ZoneConfig:
         """``point``, or the zone centre when it is empty (the optional points' default) (u)."""
         return tuple(point) if point else tuple(s / 2 for s in self.size)
 
+    def outside(self, point: Iterable[float]) -> str:
+        """Why ``point`` is not within the zone, border included (``""`` if it is).
+
+        The first coordinate outside, e.g. ``"x = 600.0 is outside [0, 500.0]"``.
+        """
+        for axis, c, side in zip("xyz", point, self.size, strict=False):
+            if not 0.0 <= c <= side:
+                return f"{axis} = {c} is outside [0, {side}]"
+        return ""
+
     def check_inside(self, key: str, point: tuple[float, ...]) -> None:
         """Raise a ConfigError for ``key`` unless ``point`` is within the zone, border included."""
-        for axis, c, side in zip("xyz", point, self.size, strict=False):
-            _check(key, point, 0.0 <= c <= side,
-                   f"a point within the zone, border included (zone.size = "
-                   f"{list(self.size)}): {axis} = {c} is outside [0, {side}]")
+        why = self.outside(point)
+        if why:
+            raise ConfigError(key, point, f"a point within the zone, border included "
+                                          f"(zone.size = {list(self.size)}): {why}")
 
 
 @dataclass(frozen=True)

@@ -101,14 +101,13 @@ def file_positions(cfg: Config) -> np.ndarray:
     expected = (f"finite x,y,z rows within the zone, border included "
                 f"(zone.size = {list(size)})")
     for i, row in enumerate(pts.tolist()):
-        where = f"row {i + 1}" + ("" if lines is None or lines[i] == i + 1
-                                  else f" (line {lines[i]})")
-        for axis, c, side in zip("xyz", row, size, strict=True):
+        where = _row_label(i, None if lines is None else lines[i])
+        for axis, c in zip("xyz", row, strict=True):
             if not math.isfinite(c):
                 raise ConfigError(_KEY, text, expected, f"{where}: {axis} = {c} is not finite")
-            if not 0.0 <= c <= side:
-                raise ConfigError(_KEY, text, expected,
-                                  f"{where}: {axis} = {c} is outside [0, {side}]")
+        why = cfg.zone.outside(row)
+        if why:
+            raise ConfigError(_KEY, text, expected, f"{where}: {why}")
     pts.flags.writeable = False
     object.__setattr__(cfg, _CACHE, pts)
     return pts
@@ -129,6 +128,11 @@ def positions_digest(cfg: Config) -> str:
     pts = file_positions(cfg)
     blob = np.ascontiguousarray(pts, dtype="<f8").tobytes()
     return "sha256:" + hashlib.sha256(blob).hexdigest()
+
+
+def _row_label(i: int, line: int | None) -> str:
+    """``row 3``, or ``row 3 (line 5)`` when the file line differs (0-based row ``i``)."""
+    return f"row {i + 1}" + ("" if line is None or line == i + 1 else f" (line {line})")
 
 
 def _os_error(e: OSError) -> str:
@@ -167,7 +171,7 @@ def _read_csv(text: str, path: Path, readable: str,
         if not data:
             continue
         fields = [f.strip() for f in data.split(",")]
-        where = f"row {len(rows) + 1}" + ("" if number == len(rows) + 1 else f" (line {number})")
+        where = _row_label(len(rows), number)
         if len(fields) != 3:
             raise ConfigError(_KEY, text, f"{n} rows of 3 comma-separated coordinates x,y,z",
                               f"{where} has {len(fields)} value(s): {data!r}")
