@@ -220,11 +220,13 @@ def field_values(rows: pd.DataFrame, name: str) -> pd.Series | None:
         rows: Runs (a frame of records).
         name: Field name.
     """
+    from duavnet.study import PER_DUAV
+
     if name in rows:
         col = rows[name]
-    elif (name.endswith("_per_duav") and name[:-len("_per_duav")] in rows
+    elif (name.endswith(PER_DUAV) and name[:-len(PER_DUAV)] in rows
           and "n_duavs" in rows):
-        base = field_values(rows, name[:-len("_per_duav")])
+        base = field_values(rows, name[:-len(PER_DUAV)])
         return None if base is None else base / rows["n_duavs"].astype(float)
     else:
         return None
@@ -383,7 +385,7 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         (or ``not measurable``).
     """
     from duavnet.registry import suggest
-    from duavnet.study import EXPECTATIONS
+    from duavnet.study import EXPECTATIONS, FAIL_EXPECTATIONS
 
     metric, expect = check["metric"], check["expect"]
     if expect not in EXPECTATIONS:  # a manifest written before definitions were checked
@@ -398,7 +400,7 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         rows = rows[rows["x"] >= start]
     scope = f" for {sweep['label']} >= {_x(start, unit)}" if start is not None else ""
 
-    if expect in ("fails_above", "fails_below"):
+    if expect in FAIL_EXPECTATIONS:
         at = check["at"]
         rates = list(zip(table["x"], table["success_rate"], strict=True))
         beyond = [(x, r) for x, r in rates if (x > at if expect == "fails_above" else x < at)]
@@ -489,12 +491,14 @@ def check_claim(paper: dict[str, Any]) -> str:
     "mission time increases from 2 on"; ``fails_above`` with ``at = 60`` reads
     "the mission fails above 60".
     """
+    from duavnet.study import FAIL_EXPECTATIONS
+
     if paper.get("claim"):
         return str(paper["claim"])
     parts = []
     for c in paper.get("checks", []):
         expect = c.get("expect", "")
-        if expect in ("fails_above", "fails_below"):
+        if expect in FAIL_EXPECTATIONS:
             words = f"the mission fails {expect[6:]} {_x(c.get('at'))}"
         else:
             name = _METRIC_LABELS.get(c.get("metric", ""), (c.get("metric", ""), ""))[0]

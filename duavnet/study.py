@@ -1557,6 +1557,12 @@ def _max_time_text(study: Study) -> str:
     return text + (f", except where swept ({'; '.join(swept)})" if swept else "")
 
 
+def _n_stored(study: Study, out: Path) -> int:
+    """How many runs of ``study``'s points are stored in ``out``."""
+    ids = {p.id for p in study.points}
+    return sum(pid in ids for pid, _ in stored_runs(out))
+
+
 def _continue_command(args: Any, out: Path) -> str:
     import shlex
 
@@ -1584,8 +1590,7 @@ def cmd_study(args: Any) -> int:
         for note in notes:
             print(f"study {study.name}: {note}", file=sys.stderr)
     if args.dry_run:
-        ids = {p.id for p in study.points}
-        n_stored = sum(pid in ids for pid, _ in stored_runs(out)) if args.resume else 0
+        n_stored = _n_stored(study, out) if args.resume else 0
         print(f"study {study.name} ({study.kind}) from {study.source}: {_plan_text(study)}, "
               f"per-run max_time {_max_time_text(study)}"
               + (f"; {n_stored} already stored in {out}" if n_stored else ""))
@@ -1607,8 +1612,7 @@ def cmd_study(args: Any) -> int:
         import signal
 
         signum = getattr(e, "signum", signal.SIGINT)
-        ids = {p.id for p in study.points}
-        n = sum(pid in ids for pid, _ in stored_runs(out))
+        n = _n_stored(study, out)
         raise Interrupted(signum, f"interrupted ({signal.Signals(signum).name}): {n} of "
                                   f"{_n(study.total_runs, 'run')} stored in {out}; "
                                   f"'{_continue_command(args, out)}' continues the study") from None
