@@ -81,12 +81,14 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                    help="override one key, e.g. --set swarm.n_duavs=30 (repeatable)")
     p.add_argument("--seed", type=int, help="root seed (overrides sim.seed)")
+    p.add_argument("--preset", metavar="NAME",
+                   help="start from a named model, e.g. 'literal' (the model before SPEC 13)")
 
 
 def _load(args: argparse.Namespace) -> Any:
     from duavnet.config import load_config
 
-    return load_config(args.config, args.overrides, args.seed)
+    return load_config(args.config, args.overrides, args.seed, preset=args.preset)
 
 
 def _fmt(v: Any, unit: str = "") -> str:

@@ -157,10 +157,13 @@ class MuavConfig:
         wobble_radius: mUAV wobble amplitude (u).
         wobble_frequency: Wobble noise frequency (1/tick).
         speed: mUAV top speed (u/tick).
-        behaviour: Registered behaviour name (``drifter``, ``evader``, ``goal_seeker``).
-        sense_range: Distance at which ``evader`` notices dUAVs (u).
-        goal: Target point of ``goal_seeker``; empty means the zone centre (u).
-        goal_weight: Weight of the pull to ``goal`` (``goal_seeker``).
+        behaviour: Registered behaviour name (``resister``, ``drifter``, ``evader``,
+            ``goal_seeker``).
+        sense_range: Distance at which ``resister`` and ``evader`` notice dUAVs (u).
+        goal: Target point of ``resister`` and ``goal_seeker``; empty means the zone
+            centre (u).
+        goal_weight: Weight of the pull to ``goal`` (``resister``, ``goal_seeker``).
+        avoid_range: ``resister`` never heads toward a dUAV nearer than this (u).
         start: Start anchor; empty means the zone centre (u).
     """
 
@@ -168,14 +171,16 @@ class MuavConfig:
     wobble_radius: float = 150.0
     wobble_frequency: float = 0.005
     speed: float = 0.75
-    behaviour: str = "drifter"
+    behaviour: str = "resister"
     sense_range: float = 150.0
     goal: tuple[float, ...] = ()
     goal_weight: float = 0.5
+    avoid_range: float = 100.0
     start: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range")
+        _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range",
+                  "avoid_range")
         _non_negative("muav", self, "wobble_radius", "goal_weight")
         for name in ("goal", "start"):
             _point_or_empty(f"muav.{name}", getattr(self, name))
@@ -249,7 +254,7 @@ class ProtocolConfig:
     name: str = "balanced"
     khopca_max: int = 0
     beacon_interval: float = 1.0
-    neighbor_timeout: float = 3.0
+    neighbor_timeout: float = 6.0
     join_timeout: float = 2.0
     rebalance: bool = True
     retransmit_interval: float = 0.5
@@ -263,6 +268,8 @@ class ProtocolConfig:
         _non_negative("protocol", self, "retransmit_interval")
 
 
+#: Values of ``mission.escort_formation``.
+ESCORT_FORMATIONS = ("enclose", "cap")
 #: Values of ``mission.search``.
 SEARCH_MODES = ("hover", "guard")
 
@@ -289,6 +296,20 @@ class MissionConfig:
             (at ``eps_m + eps_d``) instead of pushing it the wrong way.
         escort_axis: Formation axis k during escort: ``muav`` (``unit(mUAV - CH)``,
             as in chase) or ``escort`` (the fixed escort direction e, a rigid net).
+            Only with ``escort_formation = "cap"``.
+        escort_formation: The members' escort targets: ``enclose`` (a cap of radius
+            ``escort_radius`` around the mUAV whose pole is the CH's push point
+            ``mUAV - e * escort_push * eps_m``, open on the exit side) or ``cap``
+            (the chase cap with the CH at its pole, SPEC 8).
+        escort_radius: Radius of the ``enclose`` cap (u).
+        clusterless_chase: A dUAV in no cluster of two or more (a CH without
+            branches) chases the mUAV alone (SPEC 9 as first written); by default it
+            stands aside and flocks like a parent-less UAV (SPEC 13).
+        enclosure_radius: dUAVs within this distance of the mUAV count for the
+            recorded enclosure (u).
+        standoff: A parent-less dUAV that hears no neighbour flies to this
+            distance from the mUAV, where the chasing clusters are, to find one;
+            0: it hovers (SPEC 9 as first written) (u).
         search: What a CH that knows no mUAV sighting does (only with
             ``monitor.source = "sensed"``): ``hover`` (stay, the default) or
             ``guard`` (fly to ``guard_point`` at top speed and hold there).
@@ -307,11 +328,19 @@ class MissionConfig:
     escort_push: float = 0.7
     escort_detour: bool = True
     escort_axis: str = "muav"
+    escort_formation: str = "enclose"
+    escort_radius: float = 70.0
+    clusterless_chase: bool = False
+    enclosure_radius: float = 100.0
+    standoff: float = 200.0
     search: str = "hover"
     guard_point: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         _one_of("mission.escort_axis", self.escort_axis, ["muav", "escort"])
+        _one_of("mission.escort_formation", self.escort_formation, ESCORT_FORMATIONS)
+        _positive("mission", self, "escort_radius", "enclosure_radius")
+        _non_negative("mission", self, "standoff")
         _one_of("mission.search", self.search, SEARCH_MODES)
         _point_or_empty("mission.guard_point", self.guard_point)
         for n in ("beta", "beta_escort"):
@@ -642,6 +671,7 @@ def load_config(
     path: str | Path | None = None,
     overrides: Iterable[str] = (),
     seed: int | None = None,
+    preset: str | None = None,
 ) -> Config:
     """Load a configuration from an optional TOML file and ``key=value`` overrides.
 
@@ -654,6 +684,8 @@ def load_config(
         path: TOML file, or None for the defaults.
         overrides: ``key=value`` strings, applied in order.
         seed: If given, overrides ``sim.seed``.
+        preset: Name of a preset (:mod:`duavnet.presets`) applied first, under
+            the file and the overrides.
 
     Returns:
         The validated configuration.
@@ -678,10 +710,28 @@ def load_config(
         except tomllib.TOMLDecodeError as e:
             raise ConfigError("--config", str(path), "valid TOML", str(e)) from None
         _relative_to_file(data, p)
+    if preset is not None:
+        data = _with_preset(preset, data)
     pairs = [parse_override(o) for o in overrides]
     if seed is not None:
         pairs.append(("sim.seed", seed))
     return build_config(data, pairs)
+
+
+def _with_preset(name: str, data: dict[str, Any]) -> dict[str, Any]:
+    """Nested ``data`` laid over the overrides of preset ``name``."""
+    from duavnet.presets import preset_overrides
+
+    out: dict[str, Any] = {}
+    for key, value in preset_overrides(name):
+        section, field_name = key.split(".", 1)
+        out.setdefault(section, {})[field_name] = value
+    for section, content in data.items():
+        if isinstance(content, Mapping) and isinstance(out.get(section), dict):
+            out[section] = {**out[section], **content}
+        else:
+            out[section] = content
+    return out
 
 
 #: Keys whose relative path in a configuration file is relative to that file's folder.

@@ -244,3 +244,63 @@ def predict(latest: np.ndarray, previous: np.ndarray | None, gap: float,
     if previous is None or gap <= 0:
         return np.asarray(latest, dtype=float)
     return latest + factor * (latest - previous) / gap
+
+
+def sphere_directions(n: int) -> np.ndarray:
+    """``n`` unit vectors spread evenly over the sphere (Fibonacci lattice), deterministic.
+
+    Neighbouring directions are about ``sqrt(4 pi / n)`` rad apart (0.18 rad for 400).
+
+    Args:
+        n: Number of directions (>= 1).
+
+    Returns:
+        Array of shape ``(n, 3)``.
+    """
+    i = np.arange(n, dtype=float) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))  # the golden angle
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def free_angles(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """Angle from each candidate direction to the nearest bearing (rad).
+
+    Args:
+        bearings: Unit vectors towards the obstacles, shape ``(K, 3)``.
+        dirs: Unit candidate directions, shape ``(D, 3)``.
+
+    Returns:
+        Shape ``(D,)``: ``min_j angle(dirs_d, bearings_j)``; pi everywhere when ``K = 0``.
+    """
+    if len(bearings) == 0:
+        return np.full(len(dirs), math.pi)
+    cos = (dirs @ bearings.T).max(axis=1)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+#: Candidate directions of :func:`largest_gap` (about 10 degrees apart).
+GAP_DIRECTIONS = sphere_directions(400)
+
+
+def largest_gap(bearings: np.ndarray, dirs: np.ndarray = GAP_DIRECTIONS) -> float:
+    """The largest angular gap among obstacles seen from a point (rad, 0..2 pi).
+
+    Twice the half-angle of the widest cone around one of ``dirs`` that holds
+    no bearing: ``2 max_d min_j angle(d, b_j)``. It is below pi exactly when
+    no half-space is free of obstacles, i.e. the point lies inside the
+    convex hull of the bearings: it is enclosed. One obstacle (or none) leaves
+    the whole sphere but a point free: 2 pi. The candidate grid makes it
+    accurate to about its spacing (0.18 rad for the default 400 directions).
+
+    Args:
+        bearings: Unit vectors towards the obstacles, shape ``(K, 3)``.
+        dirs: Unit candidate directions.
+
+    Returns:
+        The gap (rad).
+    """
+    if len(bearings) <= 1:
+        return 2.0 * math.pi
+    return 2.0 * float(free_angles(bearings, dirs).max())

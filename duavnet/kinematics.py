@@ -84,6 +84,8 @@ class Kinematics:
         self.anchor = np.asarray(positions, dtype=float) - self.offset
         self.pos = self.anchor + self.offset
         self.velocity = np.zeros((m, 3))
+        #: Index of a UAV whose own behaviour avoids collisions (no separation force), or None.
+        self.steers_clear: int | None = None
         self._contacts: np.ndarray = np.empty(0, dtype=np.int64)
         self.collisions = 0
         self._tree: cKDTree | None = None
@@ -112,7 +114,10 @@ class Kinematics:
             dt: Step length (tick).
             desired: Weighted sum of behaviour forces, shape ``(M, 3)`` (u/tick).
         """
-        v = desired + self.separation()
+        sep = self.separation()
+        if self.steers_clear is not None:
+            sep[self.steers_clear] = 0.0
+        v = desired + sep
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
         speed = sum_xyz(v * v)
         np.sqrt(speed, out=speed)

@@ -3,6 +3,16 @@
 A behaviour returns the mUAV's own force for the next step. Separation from
 dUAVs and wobble are added by the kinematics for every behaviour (SPEC 11).
 
+The default, ``resister`` (SPEC 13), is the paper's intruder that "tends to
+escape, while avoiding collision, when it detects the dUAVs": it holds a goal
+inside the zone and, with dUAVs in sight, flies at top speed toward open space.
+It avoids collision by *steering*: it never heads toward a dUAV inside its
+collision threshold, and the kinematics add no separation for it
+(:attr:`MuavBehaviour.steers_clear`). Only when every direction is blocked
+(it is enclosed) does it yield as the SPEC-3 separation says. So one pursuer,
+which blocks one half-space at most, cannot shove it, and a closed formation,
+which blocks all of them, moves it.
+
 Border rule: the mUAV never crosses the zone border of its own will. Along
 each axis, the outward component of its own force is removed when its
 position *or* its anchor is within ``muav.eps_m`` of that face (or beyond it).
@@ -17,10 +27,12 @@ position across a face. Only separation from dUAVs (being escorted) and wobble
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from duavnet.formation import free_angles, sphere_directions
 from duavnet.registry import Registry
 
 if TYPE_CHECKING:
@@ -37,6 +49,9 @@ class MuavBehaviour:
     """
 
     name: ClassVar[str] = ""
+    #: True: the behaviour handles collision avoidance itself, the kinematics add
+    #: no separation force for the mUAV.
+    steers_clear: ClassVar[bool] = False
 
     def __init__(self, cfg: Config, rng: np.random.Generator) -> None:
         self.cfg = cfg
@@ -129,3 +144,111 @@ class GoalSeeker(Evader):
         n = float(np.linalg.norm(d))
         pull = d / n * min(self.vmax, n) if n > 1e-12 else np.zeros(3)
         return super().own_force(t, kin, me) + self.cfg.muav.goal_weight * pull
+
+
+#: Candidate flight directions of the ``resister`` (about 10 degrees apart).
+ESCAPE_DIRECTIONS = sphere_directions(400)
+#: Score penalty (rad) of flying straight at a face that the mUAV touches.
+FACE_PENALTY = math.pi
+
+
+@BEHAVIOURS.register("resister")
+class Resister(MuavBehaviour):
+    """The default intruder: holds its goal, escapes toward open space, steers clear (SPEC 13).
+
+    Each step, with ``S`` the dUAVs within ``muav.sense_range`` and ``C`` those
+    of them closer than ``muav.eps_m``:
+
+    - ``S`` empty: move to ``muav.goal`` (default the zone centre) with weight
+      ``muav.goal_weight``: it wants to stay in the zone.
+    - Otherwise it scores every candidate direction ``d`` by its angle to the
+      nearest sensed dUAV (the direction of the largest angular gap scores
+      highest) minus ``FACE_PENALTY * max(0, d . n_f) * (1 - s_f / margin)`` for
+      every face ``f`` (outward normal ``n_f``) nearer than ``margin =
+      max(muav.wobble_radius, muav.eps_m)``, ``s_f`` its distance to that face: a
+      direction into a near face is worth less, since the wind (its wobble, up to
+      ``wobble_radius``) could carry it out. Directions toward any dUAV in ``C``
+      (``d . b_j > 0``) are excluded: it does not close in on a dUAV inside its
+      threshold. It flies the best remaining direction at top speed; if the best
+      score is not positive it holds (zero own force).
+    - No direction left (``C`` surrounds it, no half-space is free): it is
+      boxed in and yields as SPEC 3 says, ``sum_j (x - x_j)/d_j (eps_m - d_j + c)``.
+
+    The own part obeys the border rule; the yield, like separation, does not.
+    """
+
+    name = "resister"
+    steers_clear = True
+
+    def __init__(self, cfg: Config, rng: np.random.Generator) -> None:
+        super().__init__(cfg, rng)
+        mu = cfg.muav
+        self.goal = np.asarray(cfg.zone.point_or_centre(mu.goal), dtype=float)
+        self.eps = mu.eps_m
+        self.avoid = mu.avoid_range
+        self.c = cfg.swarm.separation_c
+        self.margin = max(mu.wobble_radius, mu.eps_m)
+
+    def escape(self, x: np.ndarray, others: np.ndarray,
+               anchor: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """The own force and whether the mUAV is boxed in, given the sensed dUAVs.
+
+        Args:
+            x: The mUAV's position (u).
+            others: Positions of the sensed dUAVs, shape ``(K, 3)``, ``K >= 1`` (u).
+            anchor: The mUAV's anchor, whose distance to the faces counts (u);
+                None: ``x``.
+
+        Returns:
+            ``(force, boxed)``: the own force before the border rule (u/tick), and
+            True when every candidate direction is blocked.
+        """
+        rel = others - x
+        d = np.sqrt((rel * rel).sum(axis=1))
+        bear = rel / np.maximum(d, 1e-9)[:, None]
+        dirs = ESCAPE_DIRECTIONS
+        a = x if anchor is None else anchor
+        faces = [sign * np.eye(3)[axis] for axis in range(3)
+                 for dist, sign in ((a[axis], -1.0), (self.zone[axis] - a[axis], 1.0))
+                 if dist < self.margin]
+        score = free_angles(np.vstack([bear, *faces]) if faces else bear, dirs)
+        close = d < self.avoid
+        if close.any():
+            blocked = (dirs @ bear[close].T > 0.0).any(axis=1)
+            if blocked.all():
+                return np.zeros(3), True
+            score = np.where(blocked, -np.inf, score)
+        best = int(np.argmax(score))
+        if not score[best] > 0.0:
+            return np.zeros(3), False
+        return dirs[best] * self.vmax, False
+
+    def yield_force(self, x: np.ndarray, others: np.ndarray) -> np.ndarray:
+        """SPEC-3 separation from the dUAVs closer than ``eps_m`` (u/tick)."""
+        rel = x - others
+        d = np.sqrt((rel * rel).sum(axis=1))
+        hit = d < self.eps
+        if not hit.any():
+            return np.zeros(3)
+        dh = np.maximum(d[hit], 1e-9)
+        return ((rel[hit] / dh[:, None]) * (self.eps - d[hit] + self.c)[:, None]).sum(axis=0)
+
+    def force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:
+        """Own force (border rule applied) plus the yield when boxed in (u/tick)."""
+        x = kin.pos[me]
+        anchor = kin.anchor[me]
+        idx, _ = kin.within(me, self.cfg.muav.sense_range, limit=me)
+        if len(idx) == 0:
+            d = self.goal - anchor
+            n = float(np.linalg.norm(d))
+            if n < 1e-12:
+                return np.zeros(3)
+            f = d / n * min(self.vmax, n) * self.cfg.muav.goal_weight
+            return border_rule(f, x, kin.anchor[me], self.zone, self.eps)
+        others = kin.pos[idx]
+        f, boxed = self.escape(x, others, anchor)
+        if boxed:
+            return self.yield_force(x, others)
+        if f.any():
+            f = border_rule(f, x, kin.anchor[me], self.zone, self.eps)
+        return f

@@ -381,8 +381,9 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         rows: Its :func:`sweep_rows`.
 
     Returns:
-        ``(outcome, sentence)`` with outcome ``appears``, ``partly`` or ``does not appear``
-        (or ``not measurable``).
+        ``(outcome, sentence)`` with outcome ``appears``, ``partly``, ``reversed`` (a
+        significant change against the stated direction) or ``does not appear`` (or
+        ``not measurable``).
     """
     from duavnet.registry import suggest
     from duavnet.study import EXPECTATIONS, FAIL_EXPECTATIONS
@@ -458,6 +459,9 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
             outcome, tail = "appears", f" - significantly {'in' if want > 0 else 'de'}creasing"
         elif s.sign == 0 and np.sign(s.slope) == want:
             outcome, tail = "partly", " - in the stated direction but not significant"
+        elif s.sign == -want:
+            outcome, tail = "reversed", (f" - significantly {'de' if want > 0 else 'in'}"
+                                         "creasing, against the stated direction")
         else:
             outcome, tail = "does not appear", " - not in the stated direction"
         if expect == "decreasing_saturating" and outcome == "appears":
@@ -1179,6 +1183,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
             results = [check_trend(c, sw, table, rows) for c in paper["checks"]]
             outcomes = [o for o, _ in results]
             overall = ("appears" if all(o == "appears" for o in outcomes) else
+                       "is reversed" if "reversed" in outcomes else
                        "does not appear" if all(o == "does not appear" for o in outcomes)
                        else "appears partly")
             if all(o == "not measurable" for o in outcomes):

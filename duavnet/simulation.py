@@ -219,6 +219,8 @@ class Simulation:
                                n, self.fault_schedule)
         self.monitor = Monitor(self.env, cfg.monitor, self.kin, n, self.random.monitor)
         self.muav = BEHAVIOURS.get(mu.behaviour)(cfg, self.random.muav)
+        if self.muav.steers_clear:  # it avoids the dUAVs itself (duavnet.muav)
+            self.kin.steers_clear = n
         self.nodes = [Node(self, i) for i in range(n)]
         self.observers = [cls(self) for cls in _observer_classes()]
         self.tracer = None

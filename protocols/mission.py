@@ -31,6 +31,7 @@ import numpy as np
 from duavnet.formation import (
     TINY,
     formation_radius,
+    largest_gap,
     member_target,
     nearest_face_normal,
     norm3,
@@ -264,8 +265,13 @@ class PaperMission(MissionBehaviour):
     def _ch_force(self, now: float) -> np.ndarray:
         node = self.node
         x = node.position
-        est = node.muav_estimate()
         self.target = None
+        if not self.protocol.branches and not self.mc.clusterless_chase:
+            # clusterless (SPEC 13): no part in chase or escort, keep looking for a cluster
+            if self.phase != CLUSTER:
+                self._set_phase(CLUSTER, now, x)
+            return self._flock()
+        est = node.muav_estimate()
         if est is None:  # sensed monitoring and no sighting known yet: search
             if self.guard is None:
                 return np.zeros(3)  # mission.search = "hover"
@@ -340,10 +346,25 @@ class PaperMission(MissionBehaviour):
         return self._flock()
 
     def _flock(self) -> np.ndarray:
-        """Algorithm 1: move to the mean position of N; hover when N is empty."""
+        """Algorithm 1: move to the mean position of N; search or hover when N is empty.
+
+        With N empty and ``mission.standoff > 0`` it flies to the point at that
+        distance from the mUAV on its own side (the chasing clusters are
+        around the mUAV); it hovers without a sighting or with ``standoff = 0``.
+        """
         nbrs = self.node.neighbors()
         if not nbrs:
-            return np.zeros(3)
+            standoff = self.mc.standoff
+            est = self.node.muav_estimate() if standoff > 0.0 else None
+            if est is None:
+                return np.zeros(3)
+            x = self.node.position
+            m = est[0]
+            away = x - m
+            n = norm3(away)
+            if n < TINY:
+                return np.zeros(3)
+            return move_to(x, m + away * (standoff / n), self.vmax)
         # == np.mean(..., axis=0) bit for bit: numpy's mean is add.reduce, then / count
         mean = np.add.reduce(np.array([b.pos for b in nbrs.values()]), axis=0)
         mean /= len(nbrs)
@@ -452,7 +473,10 @@ class PaperMission(MissionBehaviour):
         x = node.position.copy()
         m = est[0]
         k = self.axis(x, m)
-        if self.mc.escort_axis == "escort" and self.phase == ESCORT and self.escort_dir is not None:
+        enclose = (self.phase == ESCORT and self.escort_dir is not None
+                   and self.mc.escort_formation == "enclose")
+        if enclose or (self.mc.escort_axis == "escort" and self.phase == ESCORT
+                       and self.escort_dir is not None):
             k = self.escort_dir.copy()
         if self._v is None or self._k is None:
             v = reference_perpendicular(k)
@@ -461,11 +485,15 @@ class PaperMission(MissionBehaviour):
         self._k, self._v = k, v
         max_len = self.max_branch()
         r_f = formation_radius(self.eps_d, max_len)
+        pole = x
+        if enclose:  # the cap around the mUAV: pole at the CH's push point, open toward e
+            r_f = self.mc.escort_radius
+            pole = m - k * (self.mc.escort_push * self.eps_m)
         beta = self.mc.beta_escort if self.phase == ESCORT else self.mc.beta
         n_slots = max(self.n_branches, len(self.protocol.branches))
         for root, slot in self._branch_slots().items():
             v_i = rodrigues(v, k, 2.0 * math.pi * slot / n_slots)
-            node.send(root, "ROTATION", frac=beta / max_len, k=k, v=v_i, r_f=r_f, ch_pos=x,
+            node.send(root, "ROTATION", frac=beta / max_len, k=k, v=v_i, r_f=r_f, ch_pos=pole,
                       phase=self.phase, time=now, ch=node.id)
 
     def on_message(self, msg: Message) -> None:
@@ -535,6 +563,14 @@ class MissionObserver(Observer):
         sighting_age_mean: Mean over steps of the mean age of the mUAV samples
             the live CHs act on (tick), over the CHs that know one and the
             steps where one does.
+        enclosure_gap_escort_start: Largest angular gap (deg) of the live dUAVs
+            within ``mission.enclosure_radius`` of the mUAV, seen from the mUAV,
+            at escort start (:func:`~duavnet.formation.largest_gap`; 360 with
+            fewer than two such dUAVs); NaN without escort.
+        enclosed_fraction: Fraction of the main CH's escort time during which the
+            mUAV was enclosed (that gap below 180 deg: no half-space free of
+            dUAVs); NaN without escort.
+        captured: The mUAV left the zone while enclosed.
     """
 
     def __init__(self, sim: Simulation) -> None:
@@ -550,6 +586,20 @@ class MissionObserver(Observer):
         self._main_size = 0
         self._age_sum = 0.0
         self._age_steps = 0
+        self.gap_escort_start = math.nan
+        self.time_enclosed = 0.0
+        self.captured = False
+        self._enc_r = sim.cfg.mission.enclosure_radius
+
+    def enclosure_gap(self) -> float:
+        """Largest angular gap (rad) of the live dUAVs within the enclosure radius of the mUAV."""
+        sim = self.sim
+        kin = sim.kin
+        idx, d = kin.within(sim.n, self._enc_r, limit=sim.n)
+        if len(idx) < 2:
+            return 2.0 * math.pi
+        rel = kin.pos[idx] - kin.pos[sim.n]
+        return largest_gap(rel / np.maximum(d, 1e-9)[:, None])
 
     def main_cluster(self) -> tuple[int | None, int]:
         """Id and size of the live cluster with most members (CH included)."""
@@ -588,9 +638,15 @@ class MissionObserver(Observer):
             self.time_chase += dt
         elif mission.phase == ESCORT:
             self.time_escort += dt
+            gap = self.enclosure_gap()
+            if gap < math.pi:
+                self.time_enclosed += dt
             if math.isnan(self.escort_start):
                 self.escort_start = now
                 sim.escort_start = now
+                self.gap_escort_start = math.degrees(gap)
+        if sim.outside_zone():
+            self.captured = self.enclosure_gap() < math.pi
         ids = []
         targets = []
         for node in sim.nodes:
@@ -654,4 +710,8 @@ class MissionObserver(Observer):
             "muav_detected": self.sim.monitor.first_seen,
             "sighting_age_mean": (self._age_sum / self._age_steps if self._age_steps
                                   else math.nan),
+            "enclosure_gap_escort_start": self.gap_escort_start,
+            "enclosed_fraction": (self.time_enclosed / self.time_escort if self.time_escort
+                                  else math.nan),
+            "captured": self.captured,
         }

@@ -7,7 +7,7 @@ import math
 import pytest
 from cluster_helpers import FakeNode, StaticRun, beacon, message, static_config
 
-from duavnet.config import build_config
+from duavnet.config import ProtocolConfig, build_config
 from duavnet.protocols.balanced import Balanced
 from duavnet.simulation import Simulation
 
@@ -86,7 +86,7 @@ def test_converges_under_loss(loss, seed):
 #: Bound on the time from a branch break to restored balance, default settings:
 #: detection ((neighbor_timeout + 1) beacon intervals), the CH's next update
 #: (1 interval), CM up and BM_D down (< 1 tick of hop latency), observation step (dt).
-RESTORE_BOUND = (3.0 + 1.0) + 1.0 + 1.0 + 1.0
+RESTORE_BOUND = (ProtocolConfig().neighbor_timeout + 1.0) + 1.0 + 1.0 + 1.0
 
 
 def _converged(n=16, n_b=3, seed=11, **kw) -> tuple[StaticRun, int, dict[int, list[int]]]:

@@ -123,7 +123,7 @@ def test_sparse_trace_is_the_full_one_at_its_ticks_and_ends_with_the_run(tmp_pat
 def test_sparse_trace_ends_when_the_muav_leaves(tmp_path):
     """A successful run's last frame is the step the mUAV left the zone at."""
     rec, df = _frames(["sim.max_time=200", "swarm.n_duavs=6", "muav.start=[499.0, 250.0, 250.0]",
-                       "sim.trace_every=7"], 1, tmp_path / "s.parquet")
+                       "sim.trace_every=7", "muav.behaviour=drifter"], 1, tmp_path / "s.parquet")
     assert rec["success"] and rec["mission_time"] % 7 != 0
     assert sorted(df["t"].unique()) == [0.0, rec["mission_time"]]
     last = df[(df["kind"] == "muav") & (df["t"] == rec["mission_time"])]

@@ -268,7 +268,9 @@ def test_role_change_resets_phase_and_target():
 
 
 def test_ch_without_branches_only_chases():
-    sim, protos = _sim()
+    """With ``mission.clusterless_chase`` (SPEC 9 as first written; tests/test_revision2.py
+    has the default, where it stands aside)."""
+    sim, protos = _sim("mission.clusterless_chase=true")
     protos[0].role, protos[0].cluster = "CH", 0
     _place(sim, 0, [250.0, 240.0, 250.0])
     _set_muav(sim, [250.0, 250.0, 250.0])
@@ -306,7 +308,7 @@ def test_chase_force_is_algorithm_6(prediction):
 
 
 def test_parentless_uav_flocks_or_hovers():
-    sim, protos = _sim()
+    sim, protos = _sim("mission.standoff=0")  # the search with N empty: tests/test_revision2.py
     node = sim.nodes[0]
     _place(sim, 0, [100.0, 100.0, 100.0])
     assert not node.mission.force(1.0).any()  # N empty: hover
@@ -370,8 +372,9 @@ def test_collision_threshold_finding():
     """
     seeds = [1, 2]
 
-    def times(*ovr):
-        recs = [run(load_config(overrides=["sim.max_time=3000", *ovr], seed=s)) for s in seeds]
+    def times(*ovr):  # the model before SPEC 13, where this was found
+        recs = [run(load_config(overrides=["sim.max_time=3000", *ovr], seed=s, preset="literal"))
+                for s in seeds]
         return [r["mission_time"] if r["success"] else math.inf for r in recs]
 
     assert all(t < 3000 for t in times())

@@ -205,8 +205,14 @@ def test_slope_and_trend_rules():
     table = pd.DataFrame({"x": [1, 2, 3, 4, 5], "success_rate": [1.0, 1.0, 0.9, 0.2, 0.0]})
     assert check_trend({"metric": "mission_time", "expect": "increasing"}, sweep, table,
                        rows)[0] == "appears"
-    assert check_trend({"metric": "mission_time", "expect": "decreasing"}, sweep, table,
-                       rows)[0] == "does not appear"
+    out, text = check_trend({"metric": "mission_time", "expect": "decreasing"}, sweep, table,
+                            rows)
+    assert out == "reversed" and "against the stated direction" in text
+    # not significant against the direction: does not appear (neither partly nor reversed)
+    noise = rows.assign(mission_time=100 + rng.normal(0, 5, x.size))
+    assert slope_test(x, noise["mission_time"]).sign == 0
+    o = check_trend({"metric": "mission_time", "expect": "decreasing"}, sweep, table, noise)[0]
+    assert o in ("does not appear", "partly")
     assert check_trend({"metric": "mission_time", "expect": "flat"}, sweep, table,
                        rows)[0] == "does not appear"
     assert check_trend({"metric": "success", "expect": "fails_above", "at": 3}, sweep, table,

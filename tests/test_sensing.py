@@ -16,7 +16,9 @@ from duavnet.messages import MESSAGE_SIZES, SIGHTING_BYTES, Sighting
 from duavnet.network import Network
 from duavnet.simulation import Simulation, run
 
-SENSED = ["monitor.source=sensed"]
+#: Sensed monitoring; the searches are tested against the drifting mUAV of SPEC 11 as first
+#: written (the resisting one of SPEC 13 flees from a guard).
+SENSED = ["monitor.source=sensed", "muav.behaviour=drifter"]
 
 
 def _place(sim: Simulation, i: int, pos: list[float]) -> None:

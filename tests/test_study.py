@@ -198,7 +198,9 @@ def test_shipped_ablation():
     assert "khopca" in PROTOCOLS
     st = load_study("ablation")
     assert [s.key for s in st.sweeps] == ["protocol.name", "protocol.rebalance",
-                                          "mission.prediction"]
+                                          "mission.prediction", "", "mission.clusterless_chase",
+                                          ""]
+    assert [s.name for s in st.sweeps][3:] == ["model", "clusterless_chase", "no_network"]
 
 
 # ----------------------------------------------------------------------------- running

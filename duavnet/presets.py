@@ -1,0 +1,43 @@
+"""Named presets: whole alternative models, reachable by name.
+
+A preset is a set of configuration overrides applied before a ``--config``
+file and ``--set`` overrides (``duavnet run --preset literal``,
+``load_config(preset="literal")``).
+
+- ``literal``: the model as first implemented from SPEC 3-11 before revision 2
+  (SPEC 13): the drifting mUAV moved by separation, every clusterless dUAV
+  chasing alone, a lone parent-less dUAV hovering, the chase cap kept during escort
+  (CH at its pole) and a
+  neighbour timeout of 3 beacons. With it, the record of a seed is the one of
+  duavnet before revision 2 (the revision's new record fields aside).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from duavnet.errors import UnknownNameError
+from duavnet.registry import suggest
+
+#: Preset name -> dotted overrides.
+PRESETS: dict[str, dict[str, Any]] = {
+    "literal": {
+        "muav.behaviour": "drifter",
+        "mission.clusterless_chase": True,
+        "mission.escort_formation": "cap",
+        "mission.standoff": 0.0,
+        "protocol.neighbor_timeout": 3.0,
+    },
+}
+
+
+def preset_overrides(name: str) -> list[tuple[str, Any]]:
+    """The ``(dotted key, value)`` overrides of preset ``name``.
+
+    Raises:
+        UnknownNameError: ``name`` is not a preset (with a suggestion).
+    """
+    if name not in PRESETS:
+        raise UnknownNameError("--preset", name, f"one of {sorted(PRESETS)}",
+                               suggest(name, sorted(PRESETS)))
+    return list(PRESETS[name].items())
