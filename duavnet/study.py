@@ -1015,9 +1015,66 @@ class _Infrastructure(StudyError):
     """A worker or the scheduler failed (not a run): the study stops, --resume continues."""
 
 
+class _StopRequest:
+    """The SIGINT or SIGTERM that asked the running study to stop (``signum`` 0: none yet).
+
+    The signal handler of :func:`_stop_on_signals` sets it and raises
+    :class:`Interrupted`; the run loops also check it after every stored run
+    (and while they wait), because a handler that runs inside a finalizer
+    (``__del__``, e.g. of pyarrow's ParquetWriter) has its exception ignored
+    by Python, and the study would otherwise run to completion.
+    """
+
+    def __init__(self) -> None:
+        self.signum = 0
+
+    def check(self) -> None:
+        """Raise :class:`Interrupted` if a stop signal arrived."""
+        if self.signum:
+            raise Interrupted(self.signum)
+
+
+_STOP = _StopRequest()
+
+
 def _run_inline(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None]) -> None:
     for t in tasks:
+        _STOP.check()
         sink(execute_run(t))
+
+
+#: Seconds between two checks, by a worker process, that the study process still lives.
+_PARENT_POLL_S = 1.0
+
+
+def _exit_with_parent() -> None:
+    """Worker initializer: end this worker process as soon as the study process dies.
+
+    A SIGKILL of the study leaves no chance to stop its workers, and an idle
+    worker waits on its task queue forever (it holds the queue's write end
+    itself, so it never sees an end of file). A daemon thread waits on the
+    parent's sentinel (a pipe the parent holds open, ready when it dies; see
+    :func:`multiprocessing.parent_process`), or polls :func:`os.getppid` where
+    there is none, and then ends the process at once.
+    """
+    import multiprocessing
+    import threading
+
+    parent = multiprocessing.parent_process()
+    sentinel = getattr(parent, "sentinel", None)
+    ppid = os.getppid()
+
+    def watch() -> None:
+        if sentinel is not None:
+            from multiprocessing.connection import wait
+
+            wait([sentinel])
+        else:  # pragma: no cover - every start method of CPython >= 3.8 passes one
+            while os.getppid() == ppid:
+                time.sleep(_PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="duavnet-parent-watch", daemon=True).start()
 
 
 def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
@@ -1028,7 +1085,8 @@ def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
     ctx = multiprocessing.get_context("spawn")
     pending = iter(tasks)
     window = 2 * workers
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                             initializer=_exit_with_parent) as pool:
         inflight: dict[Any, RunTask] = {}
         try:
             while True:
@@ -1039,7 +1097,8 @@ def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
                     inflight[pool.submit(execute_run, t)] = t
                 if not inflight:
                     break
-                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                done, _ = wait(inflight, timeout=0.5, return_when=FIRST_COMPLETED)
+                _STOP.check()
                 for f in done:
                     t = inflight.pop(f)
                     try:
@@ -1447,6 +1506,7 @@ def run_study(
         prog.update(row)
         if on_result is not None:
             on_result(row)
+        _STOP.check()  # the run is stored: now a stop signal may end the study
 
     try:
         if not todo:
@@ -1507,12 +1567,16 @@ class Interrupted(KeyboardInterrupt):
 
 
 @contextlib.contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """While inside, SIGTERM raises :class:`Interrupted` as SIGINT raises KeyboardInterrupt.
+def _stop_on_signals() -> Iterator[None]:
+    """While inside, SIGINT and SIGTERM stop the study: :class:`Interrupted` with the signal.
 
-    Both then take one path: the runs stored so far stay, the worker processes
-    are stopped, the manifest records the session. A second SIGTERM during that
-    clean-up is ignored (SIGKILL still ends the process).
+    Both handlers are installed explicitly, also where SIGINT was inherited as
+    ignored (a study started with ``&`` from a script), and both take one path:
+    the runs stored so far stay, the worker processes are stopped, the manifest
+    records the session. The handler records the signal in :data:`_STOP`,
+    which the run loops check, and raises; further signals during the clean-up
+    are ignored (SIGKILL still ends the process). The previous handlers are
+    restored on the way out.
     """
     import signal
     import threading
@@ -1521,15 +1585,20 @@ def _sigterm_interrupts() -> Iterator[None]:
         yield
         return
 
-    def on_term(signum: int, frame: Any) -> None:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    def on_signal(signum: int, frame: Any) -> None:
+        if _STOP.signum:
+            return
+        _STOP.signum = signum
         raise Interrupted(signum)
 
-    old = signal.signal(signal.SIGTERM, on_term)
+    _STOP.signum = 0
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
+        _STOP.signum = 0
 
 
 def _plan_text(study: Study) -> str:
@@ -1604,7 +1673,7 @@ def cmd_study(args: Any) -> int:
     _make_dir(out, out)
     print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}", file=sys.stderr)
     try:
-        with _sigterm_interrupts():
+        with _stop_on_signals():
             res = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, retry_failed=args.retry_failed,
                             progress=None if args.quiet else sys.stderr)

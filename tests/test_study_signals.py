@@ -132,3 +132,97 @@ def test_interrupt_says_what_is_stored_and_how_to_continue(tmp_path, capsys, mon
     assert_complete(out, f)
     # the SIGTERM handler is only installed while a study runs
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+
+
+class _SignalInFinalizer:
+    """Sends ``signum`` to this process from ``__del__``: the handler then runs inside a
+    finalizer, where Python prints and ignores any exception it raises (as in pyarrow's
+    ``ParquetWriter.__del__`` when SIGTERM arrived during a store)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+
+    def __del__(self) -> None:
+        os.kill(os.getpid(), self.signum)
+        for _ in range(1000):  # bytecodes: the handler runs here, inside __del__
+            pass
+
+
+def _signal_during_second_store(monkeypatch, signum: int) -> list[int]:
+    write_row = study_mod.write_row
+    stored: list[int] = []
+
+    def store_then_signal(runs_dir, row):
+        path = write_row(runs_dir, row)
+        stored.append(1)
+        if len(stored) == 2:
+            _SignalInFinalizer(signum)  # dropped at once: __del__ runs now
+        return path
+
+    monkeypatch.setattr(study_mod, "write_row", store_then_signal)
+    return stored
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_sigterm_inside_a_finalizer_still_stops_the_study(tmp_path, capsys, monkeypatch):
+    """The race of issue 20 item 11, made deterministic: the handler's exception is lost in
+    a ``__del__``; the run loop's check of the stop flag still stops the study."""
+    f = mid_file(tmp_path, runs=2, max_time=20)
+    out = tmp_path / "fin"
+    stored = _signal_during_second_store(monkeypatch, signal.SIGTERM)
+    rc = main(["study", str(f), "--out", str(out), "--workers", "1", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 128 + signal.SIGTERM, err
+    assert len(stored) == 2 == len(stored_runs(out))
+    assert err.strip().splitlines()[-1].startswith(
+        f"duavnet: interrupted (SIGTERM): 2 of 6 runs stored in {out}")
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_sigint_inherited_as_ignored_still_stops_the_study(tmp_path, capsys, monkeypatch):
+    """A study started with ``&`` from a script inherits SIGINT ignored; it installs its own
+    handler, and restores the ignored state afterwards."""
+    f = mid_file(tmp_path, runs=2, max_time=20)
+    out = tmp_path / "ign"
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        stored = _signal_during_second_store(monkeypatch, signal.SIGINT)
+        rc = main(["study", str(f), "--out", str(out), "--workers", "1", "--quiet"])
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+    err = capsys.readouterr().err
+    assert rc == 128 + signal.SIGINT, err
+    assert len(stored) == 2 == len(stored_runs(out))
+    assert "duavnet: interrupted (SIGINT): 2 of 6 runs stored" in err
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_workers_exit_when_the_study_process_is_killed(tmp_path):
+    """SIGKILL of the study process (no clean-up possible): its workers end by themselves."""
+    f = mid_file(tmp_path)
+    out = tmp_path / "kill"
+    proc = subprocess.Popen([sys.executable, "-m", "duavnet.cli", "study", str(f), "--out",
+                             str(out), "--workers", "2", "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    kids: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while len(stored_runs(out)) < 1 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.01)
+        kids = children(proc.pid)
+        proc.kill()
+        proc.wait()
+        assert len(kids) >= 2, kids
+        deadline = time.monotonic() + 60  # generous: the machine may be loaded
+        while any(running(k) for k in kids) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = [k for k in kids if running(k)]
+    finally:
+        for k in kids:
+            if running(k):
+                os.kill(k, signal.SIGKILL)
+    assert not left, "worker processes outlived the killed study"
