@@ -61,33 +61,15 @@ def khopca_update(
     Returns:
         The new weight.
     """
-    return khopca_rules(
-        w, max(neighbors.values(), default=min_w), max_w, min_w,
-        lambda: any(j < own_id for j, v in neighbors.items() if v == max_w))
-
-
-def khopca_rules(w: int, top: int, max_w: int, min_w: int,
-                 lower_id_at_max: Callable[[], bool]) -> int:
-    """Rules 1-4 of :func:`khopca_update`, given ``top = max(W)`` (MIN when there are none).
-
-    Args:
-        w: The node's current weight.
-        top: The highest neighbour weight.
-        max_w: MAX.
-        min_w: MIN.
-        lower_id_at_max: Whether a neighbour with weight MAX has a lower id
-            than the node; called only when rule 4 applies.
-
-    Returns:
-        The new weight.
-    """
+    top = max(neighbors.values(), default=min_w)
     if top > w:
         w = top - 1
     if top == min_w and w == min_w:
         w = max_w
     if top <= w and w != max_w:
         w -= 1
-    if top == max_w and w == max_w and lower_id_at_max():
+    if top == max_w and w == max_w and any(
+            j < own_id for j, v in neighbors.items() if v == max_w):
         w -= 1
     return w
 
@@ -247,13 +229,8 @@ class KhopcaProtocol(ClusteringProtocol):
     # ------------------------------------------------------------------ helpers
     def khopca(self, neighbors: Mapping[int, Beacon]) -> int:
         """KHOPCA rules over the current neighbour set (does not store the result)."""
-        # == khopca_update(self.w_k, {j: b.w_k ...}, id, max_w), without building the dict
-        max_w = self.max_w
-        top = max([b.w_k for b in neighbors.values()]) if neighbors else MIN_WEIGHT
-        own_id = self.node.id
-        return khopca_rules(
-            self.w_k, top, max_w, MIN_WEIGHT,
-            lambda: any(j < own_id for j, b in neighbors.items() if b.w_k == max_w))
+        return khopca_update(self.w_k, {j: b.w_k for j, b in neighbors.items()},
+                             self.node.id, self.max_w)
 
     def _fingerprint(self) -> tuple[Any, ...]:
         return (self.role, self.parent, self.child, self.w_b, self.cluster, self.accept,
