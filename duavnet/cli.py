@@ -145,7 +145,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         from duavnet.trace import check_trace_out
 
         check_trace_out(args.trace)  # fail before the run, not after it
-    rec = run(cfg, trace=args.trace)
+    from duavnet.progress import is_terminal
+
+    # the live bar only for a person at a terminal: never with --json nor in a pipe
+    rec = run(cfg, trace=args.trace, progress=not args.json and is_terminal(sys.stderr))
     if args.json:
         print(json.dumps(jsonable(rec), sort_keys=False))
     else:

@@ -11,7 +11,7 @@ import types
 from collections.abc import Callable
 from heapq import heappop, heappush
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 import simpy
@@ -311,12 +311,16 @@ class Simulation:
         return self.tracer.write(Path(path), record)
 
 
-def run(cfg: Config, trace: str | Path | None = None) -> dict[str, Any]:
+def run(cfg: Config, trace: str | Path | None = None,
+        progress: bool | TextIO = False) -> dict[str, Any]:
     """Run one mission and return its flat record.
 
     Args:
         cfg: Validated configuration.
         trace: Optional Parquet path for the trace.
+        progress: Draw a live bar (ticks, phase, time left at most) on stderr
+            (True) or on the given stream; it never changes the record
+            (:mod:`duavnet.progress`).
 
     Returns:
         The run record (see :func:`duavnet.record.build_record`).
@@ -326,7 +330,14 @@ def run(cfg: Config, trace: str | Path | None = None) -> dict[str, Any]:
 
         check_trace_out(trace)  # a bad path fails before the run, not after it
     sim = Simulation(cfg, trace=trace is not None)
-    record = sim.run()
+    from duavnet.progress import run_progress
+
+    bar = run_progress(sim, progress)
+    try:
+        record = sim.run()
+    finally:
+        if bar is not None:
+            bar.close()
     if trace is not None:
         sim.write_trace(trace, record)
     return record

@@ -979,7 +979,7 @@ class Progress:
         new = self.done - self.start_done
         left = (self.total - self.done) * elapsed / new if new else math.inf
         succ = f", success {100 * self.successes / self.ok:.0f} %" if self.ok else ""
-        return (f"study {self.name}: {self.done}/{self.total} runs, {self.errors} failed"
+        return (f"study {self.name}: {self.done}/{self.total} runs, {self.errors} errors"
                 f"{succ}, {_fmt_duration(elapsed)} elapsed, {_fmt_duration(left)} left")
 
     def update(self, row: dict[str, Any]) -> None:
@@ -1431,7 +1431,11 @@ def run_study(
                            json.dumps(manifest, indent=1, default=str).encode(), fsync=True)
 
     save_manifest()
-    prog = Progress(study.name, len(all_tasks), done_before, progress)
+    from duavnet.progress import study_progress
+
+    # a live bar on a terminal, else a line every 5 % (Progress)
+    prog = (study_progress(study.name, len(all_tasks), done_before, progress)
+            or Progress(study.name, len(all_tasks), done_before, progress))
     t0 = time.monotonic()
     errors = 0
     loads: list[float] = []
@@ -1617,7 +1621,7 @@ def cmd_study(args: Any) -> int:
                                   f"{_n(study.total_runs, 'run')} stored in {out}; "
                                   f"'{_continue_command(args, out)}' continues the study") from None
     print(f"study {study.name}: {_n(res.ran, 'run')} in {_fmt_duration(res.wall_s)} "
-          f"({res.wall_s:.1f} s wall), {res.errors} failed, {res.skipped} already stored; "
+          f"({res.wall_s:.1f} s wall), {res.errors} errors, {res.skipped} already stored; "
           f"results in {out}  (next: duavnet report {out})")
     return 0
 

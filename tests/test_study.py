@@ -232,7 +232,7 @@ def test_failing_run_is_recorded_and_study_continues(tmp_path, capsys):
     good = df[df["point_label"] != "missing deployment file"]
     assert (good["status"] == "ok").all() and len(good) == 3 * st.runs
     err = capsys.readouterr().err
-    assert f"{len(df)}/{len(df)} runs, {st.runs} failed" in err and "left" in err
+    assert f"{len(df)}/{len(df)} runs, {st.runs} errors" in err and "left" in err
 
 
 class Stop(Exception):
