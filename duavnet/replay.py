@@ -538,7 +538,7 @@ def write_replay(
     Raises:
         TraceError: The trace is missing or invalid, or the output cannot be written.
     """
-    check_picture_out(out_path, trace_path, "an .html file path")
+    check_picture_out(out_path, trace_path, "an .html file path", marker=_DATA_OPEN.encode())
     data = load_trace(trace_path)
     payload = replay_payload(data, max_frames=max_frames)
     blob = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")

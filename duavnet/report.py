@@ -1365,18 +1365,55 @@ def check_default_out(manifest: dict[str, Any], results: str | Path, out: str | 
                      f"{what}; give --out DIR for another directory, or --force to replace it")
 
 
-def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
+#: The files a report consists of, beside ``figures/*.png``.
+REPORT_FILES = ("report.md", "report.html", "summary.csv")
+
+
+def check_own_out(out: str | Path) -> None:
+    """Refuse a report directory whose report files duavnet did not write.
+
+    A ``report.md`` that duavnet wrote starts with its source line (see
+    :func:`report_source`); it vouches for the ``report.html``,
+    ``summary.csv`` and ``figures/*.png`` beside it. Without one, the
+    directory may hold none of these files (nor a non-empty ``figures``),
+    since they would be replaced or removed.
+
+    Args:
+        out: The report directory.
+
+    Raises:
+        StudyError: ``out`` holds report files, or figures, but no ``report.md``
+            written by duavnet.
+    """
+    out = Path(out)
+    if written_from(out / "report.md") is not None:
+        return
+    theirs = [n for n in REPORT_FILES if (out / n).exists()]
+    figs = out / "figures"
+    if figs.is_dir() and any(figs.iterdir()):
+        theirs.append("figures/")
+    if theirs:
+        raise StudyError(f"--out: got {str(out)!r}, which holds {', '.join(theirs)} not written "
+                         "by duavnet (report.md has no duavnet source line); refusing to replace "
+                         "them: choose another --out, or --force to replace them")
+
+
+def write_report(results: str | Path, out: str | Path, *, force: bool = False) -> dict[str, Any]:
     """Write ``report.md``, ``report.html``, ``figures/*.png`` and ``summary.csv``.
 
     Args:
         results: A study results directory.
         out: The report directory (created).
+        force: Replace report files there even if duavnet did not write them
+            (:func:`check_own_out`); the figures such a ``report.md`` refers to
+            are still never removed.
 
     Returns:
         ``md``, ``html``, ``csv`` paths, ``figures`` count, ``trends``, ``verdicts``.
 
     Raises:
-        StudyError: ``results`` is not a results directory or holds no runs.
+        StudyError: ``results`` is not a results directory or holds no runs;
+            ``out`` holds report files duavnet did not write and ``force`` is false.
     """
     try:
         import matplotlib
@@ -1392,10 +1429,19 @@ def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
     root = Path(out)
     if root.exists() and not root.is_dir():
         raise StudyError(f"--out: got {str(root)!r}, expected a report directory (it is a file)")
+    if not force:
+        check_own_out(root)
     try:
         (root / "figures").mkdir(parents=True, exist_ok=True)
-        stale = _report_figures(root / "report.md")
-        doc = build_report(manifest, df, root)
+        # only a report duavnet wrote has figures duavnet may remove
+        ours = written_from(root / "report.md") is not None
+        stale = _report_figures(root / "report.md") if ours else set()
+        try:
+            doc = build_report(manifest, df, root)
+        except (KeyError, TypeError, AttributeError, IndexError) as e:  # a hand-made manifest
+            raise StudyError(f"cannot report on {str(Path(results) / 'manifest.json')!r}: the "
+                             f"manifest lacks or mistypes an entry ({type(e).__name__}: {e})"
+                             ) from None
         meta = next(v for k, v in doc.blocks if k == "meta")
         doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
         md = root / "report.md"

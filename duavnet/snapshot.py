@@ -369,6 +369,10 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     return fig
 
 
+#: The PNG ``Software`` text of a snapshot: how a later ``--out`` knows duavnet wrote it.
+SNAPSHOT_MARK = b"duavnet snapshot"
+
+
 def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Path:
     """Write a PNG picture of one moment of a run.
 
@@ -386,14 +390,15 @@ def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Pat
             belongs to another run (see :func:`~duavnet.replay.load_trace`),
             ``at`` matches nothing, or the picture cannot be written.
     """
-    check_picture_out(out_path, trace_path, "a .png file path", suffix=".png")
+    check_picture_out(out_path, trace_path, "a .png file path", suffix=".png",
+                      marker=SNAPSHOT_MARK)
     data = load_trace(trace_path, events=False)
     f, label = resolve_at(data, at)
     fig = draw_frame(data, f, label)
     out = Path(out_path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, format="png")
+        fig.savefig(out, format="png", metadata={"Software": SNAPSHOT_MARK.decode()})
     except OSError as e:
         raise TraceError(f"cannot write snapshot {str(out)!r}: {e.strerror or e}") from None
     return out

@@ -62,9 +62,14 @@ FAIL_EXPECTATIONS = ("fails_above", "fails_below")
 PER_DUAV = "_per_duav"
 
 MANIFEST = "manifest.json"
+#: Lock file of a results directory while a study writes to it (holds who writes).
+LOCK_FILE = ".duavnet-lock"
 RUNS_DIR = "runs"
 RESULTS_FILE = "results.parquet"
 _RUN_FILE = re.compile(r"^([0-9a-f]{16})-r(\d{5})\.parquet$")
+#: A study or sweep name: it names a folder (``results/NAME``, ``reports/NAME``) and a file
+#: (``figures/NAME.png``), so no path separator, no ``..``, no leading dot or dash.
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,79}")
 
 
 # --------------------------------------------------------------------------- definition
@@ -319,6 +324,27 @@ def resolve_study(name_or_file: str) -> Path:
 def _n(count: int, word: str, plural: str = "") -> str:
     """``1 run``, ``2 runs``: a count with its noun in the right number."""
     return f"{count} {word if count == 1 else plural or word + 's'}"
+
+
+def check_name(where: str, name: Any) -> str:
+    """A study or sweep name that is safe as a file and folder name, or a StudyError.
+
+    Args:
+        where: What the name is, for the message (``"study.toml [study] name"``).
+        name: The name as given.
+
+    Returns:
+        ``name``.
+
+    Raises:
+        StudyError: Not a string of 1 to 80 letters, digits and ``_ . + = -``
+            starting with a letter, digit or ``_``, or with ``..`` in it.
+    """
+    if not isinstance(name, str) or not _SAFE_NAME.fullmatch(name) or ".." in name:
+        raise StudyError(f"{where}: got {name!r}, expected a name of 1 to 80 letters, digits "
+                         "and _ . + = - that starts with a letter, digit or _ and has no '..' "
+                         "(it names files and folders)")
+    return name
 
 
 def _check_keys(where: str, table: Mapping[str, Any], allowed: Iterable[str]) -> None:
@@ -612,7 +638,9 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     if not isinstance(meta, Mapping):
         raise StudyError(f"{source}: [study] must be a table")
     _check_keys(f"{source} [study]", meta, STUDY_KEYS)
-    name = str(meta.get("name", Path(source).stem))
+    name = check_name(f"{source} [study] name" if "name" in meta else
+                      f"{source} [study] name (not given, so the file name)",
+                      meta.get("name", Path(source).stem))
     kind = meta.get("kind", "generic")
     if kind not in STUDY_KINDS:
         hint = suggest(str(kind), list(STUDY_KINDS))
@@ -669,7 +697,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         if not isinstance(sw, Mapping):
             raise StudyError(f"{where}: expected a table")
         _check_keys(where, sw, SWEEP_KEYS)
-        sname = str(sw.get("name", sw.get("key", f"sweep{i}")))
+        sname = check_name(f"{where} name", sw.get("name", sw.get("key", f"sweep{i}")))
         where = f"{source} sweep {sname!r}"
         if sname in names:
             raise StudyError(f"{where}: duplicate sweep name")
@@ -871,7 +899,47 @@ def read_manifest(out: str | Path) -> dict[str, Any]:
     if not isinstance(study, dict) or not isinstance(study.get("name"), str):
         raise StudyError(f"{str(path)!r} is not a duavnet study manifest "
                          "(expected a JSON object with a 'study' table naming the study)")
+    check_name(f"{str(path)!r} study name", study["name"])
+    _check_manifest(str(path), manifest)
     return manifest
+
+
+def _check_manifest(where: str, manifest: dict[str, Any]) -> None:
+    """The shape :func:`run_study` writes: the tables and lists the report and resume read.
+
+    Raises:
+        StudyError: Naming the manifest and the first entry that is not as written.
+    """
+    study = manifest["study"]
+
+    def bad(what: str, expected: str) -> StudyError:
+        return StudyError(f"{where!r} is a malformed study manifest: {what} is not {expected} "
+                          "(edited by hand, or written by another program?)")
+
+    for key, kind, expected in (("sessions", list, "a list"), ("created", str, "a string")):
+        if key in manifest and not isinstance(manifest[key], kind):
+            raise bad(key, expected)
+    if not all(isinstance(s, dict) for s in manifest.get("sessions", [])):
+        raise bad("an entry of sessions", "a table")
+    for key, kind, expected in (("points", list, "a list"), ("sweeps", list, "a list"),
+                                ("base_config", dict, "a table"), ("base", dict, "a table"),
+                                ("fields", list, "a list"), ("base_point", str, "a string")):
+        if key in study and not isinstance(study[key], kind):
+            raise bad(f"study.{key}", expected)
+    for i, p in enumerate(study.get("points", [])):
+        if not (isinstance(p, dict) and isinstance(p.get("id"), str)
+                and isinstance(p.get("index"), int) and isinstance(p.get("label"), str)
+                and isinstance(p.get("overrides"), list)
+                and all(isinstance(o, list) and len(o) == 2 for o in p["overrides"])):
+            raise bad(f"study.points[{i}]", "a table of id, index, label and overrides")
+    for i, sw in enumerate(study.get("sweeps", [])):
+        if not isinstance(sw, dict):
+            raise bad(f"study.sweeps[{i}]", "a table")
+        check_name(f"{where!r} sweep name", sw.get("name"))
+        ids, xs = sw.get("point_ids"), sw.get("xs")
+        if not (isinstance(ids, list) and all(isinstance(x, str) for x in ids)
+                and isinstance(xs, list) and len(xs) == len(ids)):
+            raise bad(f"study.sweeps[{i}]", "a table with point_ids and xs of one length")
 
 
 def read_run(path: Path, columns: list[str] | None = None) -> Any:
@@ -1361,7 +1429,7 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
                              f"{str(out)!r} (runs with another time limit cannot be mixed); "
                              "choose another --out")
     elif out.is_dir():
-        others = sorted(e.name for e in out.iterdir() if e.name != RUNS_DIR)
+        others = sorted(e.name for e in out.iterdir() if e.name not in (RUNS_DIR, LOCK_FILE))
         if others:
             raise StudyError(f"--out: got {str(out)!r}, expected a new or empty directory or a "
                              f"study results directory (it holds {len(others)} other entries, "
@@ -1387,12 +1455,68 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        for f in sorted(stored.values()):  # footers only: cheap, and fails before any run
+        for key, f in sorted(stored.items()):  # two columns only: cheap, fails before any run
             try:
-                pq.read_metadata(f)
-            except (OSError, pa.ArrowException) as e:
+                t = pq.read_table(f, columns=["point", "run_index"])
+                got = (t.column("point")[0].as_py(), t.column("run_index")[0].as_py())
+            except (OSError, pa.ArrowException, KeyError, IndexError) as e:
                 raise _bad_run(f, e) from None
+            if t.num_rows != 1 or got != key:
+                raise StudyError(f"stored run {str(f)!r} holds {_n(t.num_rows, 'row')}, point "
+                                 f"{got[0]!r} run {got[1]!r}, not the point {key[0]!r} run "
+                                 f"{key[1]} its name says (copied or renamed?); move it away, "
+                                 "then --resume runs it again")
     return old
+
+
+def _lock_holder(path: Path) -> str:
+    """What the lock file says about the study that holds it."""
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+        return (f"pid {info['pid']} on {info['host']} since {info['since']} "
+                f"({info['command']})")
+    except (OSError, ValueError, KeyError, TypeError):
+        return "another process"
+
+
+@contextlib.contextmanager
+def lock_out(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the results directory ``out`` (which exists) while inside.
+
+    An advisory ``flock`` on ``out/.duavnet-lock``, which also records the
+    holder (pid, host, start time, command). The system releases it when the
+    holder ends, however it ends, so a killed study never leaves ``out``
+    locked. Where ``fcntl`` does not exist (Windows) no lock is taken.
+
+    Raises:
+        StudyError: Another process holds the lock (the message names it).
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    path = out / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise StudyError(f"--out: got {str(out)!r}, expected a writable directory (cannot "
+                         f"create {str(path)!r}: {e.strerror or e})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise StudyError(f"--out: {str(out)!r} is in use by another study: "
+                             f"{_lock_holder(path)}; wait until it ends or choose another "
+                             "--out") from None
+        info = {"pid": os.getpid(), "host": platform.node(),
+                "since": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "command": " ".join(["duavnet", *sys.argv[1:]])[:300]}
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps(info).encode())
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _config_keys(cfg: Mapping[str, Any]) -> set[str]:
@@ -1458,8 +1582,21 @@ def run_study(
             a worker or the scheduler failed (finished runs stay stored).
     """
     out = Path(out)
+    if not (out / MANIFEST).is_file():  # refuse a folder of other files before the lock file
+        check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
+    _make_dir(out, out)
+    with lock_out(out):
+        # again under the lock: another study may have written here meanwhile
+        old = check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
+        return _run_locked(study, out, old, workers, scheduler, retry_failed, progress,
+                           on_result)
+
+
+def _run_locked(study: Study, out: Path, old: dict[str, Any], workers: int,
+                scheduler: str | None, retry_failed: bool, progress: TextIO | None,
+                on_result: Callable[[dict[str, Any]], None] | None) -> StudyOutcome:
+    """:func:`run_study` once ``out`` is checked and locked."""
     runs_dir = out / RUNS_DIR
-    old = check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
     stored = stored_runs(out)
     _make_dir(runs_dir, out)
     for f in runs_dir.glob(".tmp-*"):  # half-written files of a killed study
@@ -1670,6 +1807,9 @@ def cmd_study(args: Any) -> int:
     where = args.scheduler or (f"{args.workers} local worker processes" if args.workers > 1
                                else "this process")
     check_out(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    if (out / LOCK_FILE).is_file():  # say it before the plan line, not after it
+        with lock_out(out):
+            pass
     _make_dir(out, out)
     print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}", file=sys.stderr)
     try:
@@ -1685,6 +1825,12 @@ def cmd_study(args: Any) -> int:
         raise Interrupted(signum, f"interrupted ({signal.Signals(signum).name}): {n} of "
                                   f"{_n(study.total_runs, 'run')} stored in {out}; "
                                   f"'{_continue_command(args, out)}' continues the study") from None
+    except OSError as e:  # a full disk, a folder made read-only, a removed --out
+        where = e.filename or out
+        raise StudyError(f"cannot write {str(where)!r}: {e.strerror or e}; the "
+                         f"{_n_stored(study, out)} of {_n(study.total_runs, 'run')} stored in "
+                         f"{out} are intact; when it can be written, "
+                         f"'{_continue_command(args, out)}' continues the study") from None
     print(f"study {study.name}: {_n(res.ran, 'run')} in {_fmt_duration(res.wall_s)} "
           f"({res.wall_s:.1f} s wall), {res.errors} failed, {res.skipped} already stored; "
           f"results in {out}  (next: duavnet report {out})")
@@ -1699,7 +1845,7 @@ def cmd_report(args: Any) -> int:
     out = Path(args.out) if args.out else Path("reports") / manifest["study"]["name"]
     if not args.out and not args.force:
         check_default_out(manifest, args.results, out)
-    paths = write_report(args.results, out)
+    paths = write_report(args.results, out, force=args.force)
     print(f"report written: {paths['md']} and {paths['html']} "
           f"({_n(paths['figures'], 'figure')})")
     return 0
@@ -1730,7 +1876,10 @@ Without --out the report goes to reports/NAME. If that directory already holds
 a report written from other results (another study run, e.g. the committed
 report) or one that does not say where it came from, the command stops instead
 of replacing it: give --out DIR, or --force to replace it. An explicit --out is
-always written (its figures of an older report are replaced, other files kept).
+written if it holds no report files or a report duavnet wrote (its figures of
+an older report are replaced, other files kept); report files that duavnet did
+not write (a report.md without its first line "<!-- duavnet report of ... -->")
+are replaced only with --force, and their figures are never removed.
 """
 
 
@@ -1768,7 +1917,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--out", metavar="DIR", help="output directory (default reports/NAME)")
     p.add_argument("--force", action="store_true",
                    help="replace the report in the default reports/NAME even if it was written "
-                        "from other results")
+                        "from other results, or report files duavnet did not write in --out")
     p.set_defaults(func=cmd_report)
 
 

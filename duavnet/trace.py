@@ -344,8 +344,12 @@ def read_trace(path: str | Path) -> tuple[Any, dict[str, Any]]:
     return table.to_pandas(), json.loads(raw)
 
 
+#: How far into an existing ``--out`` file :func:`check_picture_out` looks for its marker (bytes).
+_MARKER_WINDOW = 1 << 16
+
+
 def check_picture_out(out: str | Path, trace: str | Path, what: str,
-                      suffix: str | None = None) -> Path:
+                      suffix: str | None = None, marker: bytes | None = None) -> Path:
     """Check an ``--out`` of ``replay`` / ``snapshot`` before anything is read or drawn.
 
     Args:
@@ -353,14 +357,17 @@ def check_picture_out(out: str | Path, trace: str | Path, what: str,
         trace: The trace being drawn (it and its events file must not be replaced).
         what: What goes there, for the message (``"an .html file"``).
         suffix: If given, the file name must end with it (case-insensitive).
+        marker: If given, an existing ``out`` is only replaced if these bytes
+            occur in its first 64 KiB: the mark of a file duavnet wrote (as
+            ``--trace`` only replaces a duavnet trace).
 
     Returns:
         ``out`` as a Path.
 
     Raises:
         ConfigError: ``out`` is empty, a directory, the trace or its events
-            file, an existing Parquet file (a trace or study result), or lacks
-            ``suffix``.
+            file, an existing Parquet file (a trace or study result), an
+            existing file without ``marker``, or lacks ``suffix``.
     """
     from duavnet.errors import ConfigError
 
@@ -378,12 +385,16 @@ def check_picture_out(out: str | Path, trace: str | Path, what: str,
                                   f"it is the trace {str(src)!r}; refusing to overwrite it")
         try:
             with p.open("rb") as f:
-                magic = f.read(4)
+                head = f.read(_MARKER_WINDOW) if p.is_file() else b""
         except OSError:
-            magic = b""
-        if magic == b"PAR1":
+            head = b""
+        if head[:4] == b"PAR1":
             raise ConfigError("--out", text, what,
                               "it is an existing Parquet file; refusing to overwrite it")
+        if marker is not None and marker not in head:
+            raise ConfigError("--out", text, what,
+                              f"{text!r} exists and duavnet did not write it; refusing to "
+                              "overwrite it")
     if suffix is not None and p.suffix.lower() != suffix:
         raise ConfigError("--out", text, what, f"the file name must end with {suffix}")
     return p

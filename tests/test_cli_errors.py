@@ -253,7 +253,10 @@ def test_report_keeps_unrelated_figures_and_drops_its_stale_ones(ws, capsys):
     (rep / "figures").mkdir(parents=True)
     (rep / "figures" / "mine.png").write_bytes(b"user's own picture")
     (rep / "figures" / "gone.png").write_bytes(b"old report figure")
-    (rep / "report.md").write_text("![old](figures/gone.png)\n")
+    # an older report duavnet wrote (its source line), naming a figure the new one lacks
+    src = '{"study": "x", "seed": 1, "created": "", "results": "old"}'
+    (rep / "report.md").write_text(f"<!-- duavnet report of {src} -->\n\n"
+                                   "![old](figures/gone.png)\n")
     assert main(["report", str(ws / "res"), "--out", str(rep)]) == 0
     assert (rep / "figures" / "mine.png").read_bytes() == b"user's own picture"
     assert not (rep / "figures" / "gone.png").exists()

@@ -395,3 +395,26 @@ def test_real_trace_from_the_simulator(tmp_path):
     assert p["frames"] == d.n_frames and p["configHash"] == cfg.config_hash()
     snap = write_snapshot(trace, "20", tmp_path / "real.png")
     assert png_size(snap) == (864, 792)
+
+
+def test_replay_and_snapshot_replace_only_their_own_files(scenario, tmp_path, capsys):
+    """Issue 20 item 5: `replay T --out victim.toml` overwrote any non-Parquet file. Replay and
+    snapshot now replace an existing file only if duavnet wrote it (as --trace does)."""
+    from duavnet.cli import main
+
+    for cmd, name, extra in (("replay", "victim.toml", []), ("replay", "page.html", []),
+                             ("snapshot", "photo.png", ["--at", "chase"])):
+        victim = tmp_path / name
+        victim.write_bytes(b"x = 1\n" if name.endswith(".toml") else PNG_MAGIC + b"theirs")
+        before = victim.read_bytes()
+        assert main([cmd, str(scenario), "--out", str(victim), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "duavnet did not write it; refusing to overwrite it" in err[0]
+        assert victim.read_bytes() == before
+    # their own earlier output is replaced
+    page, snap = tmp_path / "r.html", tmp_path / "s.png"
+    for _ in range(2):
+        assert main(["replay", str(scenario), "--out", str(page)]) == 0
+        assert main(["snapshot", str(scenario), "--at", "chase", "--out", str(snap)]) == 0
+    assert extract_payload(page.read_text())["configHash"] == CONFIG_HASH
+    assert png_size(snap)[0] > 100

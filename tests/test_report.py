@@ -524,3 +524,41 @@ def test_default_out_keeps_a_report_of_other_results(tmp_path, monkeypatch, caps
     assert '"created": "2030-01-01T00:00:00+0000"' in (committed / "report.md").read_text()
 
 
+
+
+def test_explicit_out_never_replaces_files_duavnet_did_not_write(tmp_path, capsys):
+    """Issue 20 item 1: `report R --out V` read V/report.md that duavnet did not write, deleted
+    the figures it named, and overwrote report.md and summary.csv. Now exit 2, nothing touched,
+    unless --force, which replaces the report files but still removes no figure."""
+    from duavnet.report import written_from
+
+    out, _ = synth_results(tmp_path, ONE)
+    v = tmp_path / "V"
+    (v / "figures").mkdir(parents=True)
+    theirs = {"report.md": "![r](figures/important.png)\n", "summary.csv": "a,b\n1,2\n"}
+    for name, text in theirs.items():
+        (v / name).write_text(text)
+    (v / "figures" / "important.png").write_bytes(PNG + b"mine")
+    assert main(["report", str(out), "--out", str(v)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("duavnet: error: --out: got ")
+    assert "report.md, summary.csv, figures/ not written by duavnet" in err[0]
+    assert "--force" in err[0]
+    assert {p.name for p in v.rglob("*")} == {"report.md", "summary.csv", "figures",
+                                             "important.png"}
+    assert all((v / n).read_text() == t for n, t in theirs.items())
+    # a folder with only figures, or only a report.html, is refused as well
+    for only in ("figures/x.png", "report.html"):
+        w = tmp_path / ("W" + only.replace("/", "_"))
+        (w / only).parent.mkdir(parents=True, exist_ok=True)
+        (w / only).write_bytes(b"x")
+        assert main(["report", str(out), "--out", str(w)]) == 2
+        assert (w / only).read_bytes() == b"x"
+    capsys.readouterr()
+    # --force: the report files are replaced, the figure their report named is kept
+    assert main(["report", str(out), "--out", str(v), "--force"]) == 0
+    assert (v / "figures" / "important.png").read_bytes() == PNG + b"mine"
+    assert written_from(v / "report.md") is not None
+    # now duavnet's own report: replaced without --force
+    assert main(["report", str(out), "--out", str(v)]) == 0
+    assert (v / "figures" / "important.png").read_bytes() == PNG + b"mine"
