@@ -112,20 +112,31 @@ class ChaosRun(StaticRun):
         """Loss off, fixed latency, every UAV stopped."""
         sim = self.sim
         ch = sim.network.channel
+        self._stormy = (ch.loss, ch.latency, sim.kin.vmax.copy())
         ch.loss = NoLoss(self.cfg.channel, sim.random.channel)
         ch.latency = FixedLatency(self.cfg.channel, sim.random.channel)
         sim.kin.vmax[:] = 0.0
 
+    def storm_again(self) -> None:
+        """Back to the configured loss, latency and speeds (after :meth:`calm`)."""
+        sim = self.sim
+        ch = sim.network.channel
+        ch.loss, ch.latency, vmax = self._stormy
+        sim.kin.vmax[:] = vmax
+
+    def quiesce(self, start: float) -> float:
+        """Run until quiescence (counted from ``start``); returns the time reached."""
+        cfg = self.cfg
+        pc = cfg.protocol
+        quiet = 3 * pc.neighbor_timeout * pc.beacon_interval + 10
+        return self.run_to_quiescence(start, quiet=quiet, limit=start + 6 * cfg.khopca_max + 400)
+
     def storm_then_calm(self) -> float:
         """Run the stormy phase, calm the world, run to quiescence; returns the time reached."""
-        cfg = self.cfg
         storm = self.sc["storm"]
         self.run_until(storm)
         self.calm()
-        pc = cfg.protocol
-        quiet = 3 * pc.neighbor_timeout * pc.beacon_interval + 10
-        return self.run_to_quiescence(storm + 1.0, quiet=quiet,
-                                      limit=storm + 6 * cfg.khopca_max + 400)
+        return self.quiesce(storm + 1.0)
 
     def oracle(self):
         """The oracle's replay of this run's updates."""

@@ -9,6 +9,7 @@ and KHOPCA's weights against its fixed point on the true graph.
 
 from __future__ import annotations
 
+import chaos
 import networkx as nx
 import pytest
 from cluster_helpers import StaticRun, khopca_expected, static_config
@@ -96,3 +97,76 @@ def test_cliques_end_in_one_cluster_after_faults(sc):
     assert len(lengths) <= cfg.swarm.n_branches
     if lengths:
         assert lengths[-1] - lengths[0] <= 1
+
+
+# ---------------------------------------------------------------- storm, then calm
+def _storm_checks(run):
+    """Every SPEC 7 invariant and the KHOPCA fixed point (around the oracle's CHs)."""
+    cfg = run.cfg
+    balanced = cfg.protocol.name == "balanced"
+    if balanced or cfg.channel.loss == "none":
+        # the baseline has no repair of a one-sided link left by asymmetric loss (a
+        # parent timed out its child's beacons, the child heard all of its parent's):
+        # docs/model.md, known limitations; its weights and CHs are checked below
+        bad = run.invariants(chains=balanced)
+        assert not bad, bad
+    rep = run.oracle()
+    assert rep.divergence is None, rep.divergence
+    g = run.graph()
+    heads = rep.heads(cfg.khopca_max, set(g.nodes))
+    assert heads == {s.id for s in run.states() if s.alive and s.role == "CH"}
+    for a, b in g.edges:
+        assert not (a in heads and b in heads), f"neighbouring CHs {a}, {b}"
+    got = {s.id: s.w_k for s in run.states() if s.alive}
+    assert got == khopca_expected(g, heads, cfg.khopca_max)
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(chaos.scenarios(max_n=14))
+def test_invariants_hold_after_loss_jitter_faults_and_motion(sc):
+    """Bernoulli / Gilbert-Elliott loss, jitter, kills, cuts and drift, then calm and quiet."""
+    run = chaos.ChaosRun(sc)
+    run.storm_then_calm()
+    _storm_checks(run)
+
+
+@st.composite
+def heavy_loss(draw):
+    """A 14-22 dUAV clique, Bernoulli loss 0.1-0.5, up to 3 kills, 20-60 ticks, no motion."""
+    n = draw(st.integers(14, 22))
+    storm = draw(st.floats(20.0, 60.0))
+    kills = [{"kind": "kill", "at": draw(st.floats(2.0, storm)),
+              "node": draw(st.integers(0, n - 1))} for _ in range(draw(st.integers(0, 3)))]
+    return dict(n=n, protocol="balanced", size=50.0, n_branches=draw(st.integers(1, 4)),
+                seed=draw(st.integers(0, 2**20)), khopca_max=0, timeout=3.0, loss="bernoulli",
+                loss_p=draw(st.sampled_from([0.1, 0.2, 0.3, 0.5])),
+                jitter=draw(st.sampled_from([0.0, 0.0, 0.3])), speed=0.0, storm=storm,
+                faults=kills)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(heavy_loss())
+def test_clique_under_heavy_loss_ends_in_one_cluster_with_true_lengths(sc):
+    """The probe that exposes a CH taking stale CMs: a clique, heavy loss and kills, no motion.
+
+    ARQ re-sends reorder the CMs of a branch here (a lost CM overtaken by a
+    newer one, then re-sent). Three rounds of storm (the first with the kills,
+    the others ``storm / 2`` long), each followed by calm until quiescence;
+    after each, the CH's recorded lengths must be the true ones and every
+    survivor in its single cluster.
+    """
+    run = chaos.ChaosRun(sc)
+    t = run.storm_then_calm()
+    for rnd in range(3):
+        _storm_checks(run)
+        states = [s for s in run.states() if s.alive]
+        heads = [s for s in states if s.role == "CH"]
+        assert len(heads) == 1, (rnd, [s.id for s in heads])
+        assert all(s.cluster == heads[0].id for s in states)
+        assert sum(heads[0].branches.values()) == len(states) - 1
+        if rnd < 2:
+            run.storm_again()
+            run.run_until(t + sc["storm"] / 2)
+            run.calm()
+            t = run.quiesce(run.now + 1.0)
