@@ -105,7 +105,8 @@ def summary(rec: dict[str, Any]) -> str:
         t = _fmt(rec["mission_time"])
         lines.append(f"  result      SUCCESS: mUAV escorted out at t = {t}")
     else:
-        lines.append(f"  result      FAILED: mUAV still inside at t = {_fmt(rec['end_time'])}")
+        lines.append(f"  result      MISSION FAILED: mUAV still inside at t = "
+                     f"{_fmt(rec['end_time'])} (the time limit sim.max_time)")
     if "first_ch_time" in rec:
         lines.append(
             f"  clustering  first CH t = {_fmt(rec.get('first_ch_time'))}, converged t = "
@@ -228,6 +229,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except DuavnetError as e:
         print(f"duavnet: error: {e}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as e:  # an optional package (or a broken install): what to install
+        from duavnet.extras import missing_message
+
+        print(f"duavnet: error: {missing_message(e.name or str(e))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:  # SIGINT; a study also turns SIGTERM into one
         import signal

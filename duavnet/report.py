@@ -1017,7 +1017,7 @@ def _format_table(t: pd.DataFrame, unit: str, has: dict[str, bool]) -> pd.DataFr
     out = pd.DataFrame()
     out["x" + (f" ({unit})" if unit else "")] = [_x(x) for x in t["x"]]
     out["runs"] = t["runs"]
-    out["failed runs"] = t["failed_runs"]
+    out["errors"] = t["failed_runs"]  # runs that raised; a failed mission is a run too
     out["success"] = [f"{_pct(r)} [{_pct(lo)}, {_pct(hi)}]" for r, lo, hi in
                       zip(t["success_rate"], t["success_lo"], t["success_hi"], strict=True)]
     out["mission time mean (ticks)"] = [_f(v) for v in t["mt_mean"]]
@@ -1074,9 +1074,10 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         f"Runs per point: {n_str}{base_note} (study definition: {study['runs']}"
         f"{', base point ' + str(study.get('base_runs')) if base_note else ''}); "
         f"{len(df)} runs stored over {len(study['points'])} points, "
-        f"{int((df['status'] != 'ok').sum())} failed runs (raised an error).",
+        f"{int((df['status'] != 'ok').sum())} errors (runs that raised an exception, not "
+        "missions that failed).",
         f"Per-run time limit sim.max_time = {_x(study.get('max_time') or '-')} ticks: a run "
-        "still inside the zone then is a mission failure.",
+        "still inside the zone then is a mission failure (\"mission failed\").",
         f"Study seed {study['seed']}; run seeds = SeedSequence([study seed, point hash, run "
         "index]), independent of worker count and order.",
         f"Wall time of the study: {_f(wall, 1)} s over {len(sessions)} session(s) on "
@@ -1244,7 +1245,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         doc.p(f"Fields of interest not in the records of this version: {', '.join(missing)}.")
     errs = df[df["status"] != "ok"]
     if len(errs):
-        doc.h(2, "Failed runs")
+        doc.h(2, "Runs with errors")
         c = errs.groupby("error").size().sort_values(ascending=False).head(10)
         doc.table(pd.DataFrame({"error": c.index, "runs": c.values}))
 
@@ -1381,7 +1382,9 @@ def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
     try:
         import matplotlib
     except ImportError:
-        raise StudyError("duavnet report needs matplotlib (pip install 'duavnet[plots]')") from None
+        from duavnet.extras import missing_message
+
+        raise StudyError(missing_message("matplotlib", "duavnet report")) from None
     matplotlib.use("Agg")
     from duavnet.study import load_results, read_manifest
 

@@ -593,7 +593,8 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     Args:
         data: The parsed TOML.
         source: File name for messages.
-        runs: Override of ``study.runs`` (``--runs``).
+        runs: Override of ``study.runs`` (``--runs``); without ``base_runs``
+            it also replaces ``study.base_runs`` (N runs at every point).
         max_time: Override of ``study.max_time`` (``--max-time``, tick).
         base_runs: Override of ``study.base_runs`` (``--base-runs``).
 
@@ -621,7 +622,9 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     seed = _int(f"{source} [study] seed", meta.get("seed", 0), 0)
     n_runs = _int("--runs" if runs is not None else f"{source} [study] runs",
                   runs if runs is not None else meta.get("runs", 10), 1)
+    # --runs N means N at every point, the base too, unless --base-runs says otherwise
     n_base = (_int("--base-runs", base_runs, 1) if base_runs is not None
+              else 0 if runs is not None
               else _int(f"{source} [study] base_runs", meta.get("base_runs", 0), 0))
     mt = max_time if max_time is not None else meta.get("max_time")
     if mt is not None and (isinstance(mt, bool) or not isinstance(mt, (int, float))
@@ -1163,6 +1166,9 @@ def check_workers(workers: int, scheduler: str | None = None) -> None:
         raise StudyError(f"--workers: got {workers}, expected an integer >= 1")
     if scheduler:
         _check_scheduler(scheduler)
+        from duavnet.extras import require
+
+        require("dask.distributed", "--scheduler")  # one line, before any output
 
 
 def _stored_counts(stored: Iterable[tuple[str, int]], base_point: str) -> tuple[int, int]:
@@ -1593,11 +1599,16 @@ def cmd_study(args: Any) -> int:
             study = load_study(args.study, **plan)
         for note in notes:
             print(f"study {study.name}: {note}", file=sys.stderr)
+    from duavnet.estimate import estimate_text
+
+    stored_keys = set(stored_runs(out)) if args.resume else set()
+    workers = 1 if args.scheduler else args.workers  # a cluster's size is not known yet
     if args.dry_run:
         n_stored = _n_stored(study, out) if args.resume else 0
         print(f"study {study.name} ({study.kind}) from {study.source}: {_plan_text(study)}, "
               f"per-run max_time {_max_time_text(study)}"
               + (f"; {n_stored} already stored in {out}" if n_stored else ""))
+        print(f"  {estimate_text(study, workers, stored_keys)}")
         for s in study.sweeps:
             xs = ", ".join(label_value(x) for x in s.xs)
             print(f"  sweep {s.name}: {s.label} = [{xs}]")
@@ -1606,7 +1617,8 @@ def cmd_study(args: Any) -> int:
                                else "this process")
     check_out(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
     _make_dir(out, out)
-    print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}", file=sys.stderr)
+    print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}; "
+          f"{estimate_text(study, workers, stored_keys)}", file=sys.stderr)
     try:
         with _sigterm_interrupts():
             res = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
@@ -1678,7 +1690,8 @@ def add_commands(sub: Any) -> None:
     p.add_argument("study", nargs="?", metavar="NAME_OR_FILE",
                    help="shipped study name (see --list) or a TOML file")
     p.add_argument("--runs", type=int, metavar="N",
-                   help="runs per point (overrides the study; with --resume see below)")
+                   help="runs at every point, the base point too unless --base-runs is given "
+                        "(overrides the study; with --resume see below)")
     p.add_argument("--workers", type=int, metavar="N", default=_default_workers(),
                    help="local worker processes (default: CPU count; 1 = in this process)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
@@ -1687,7 +1700,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the stored study in --out: skip stored runs, keep its plan")
     p.add_argument("--retry-failed", action="store_true",
-                   help="with --resume, run again the runs stored as failed")
+                   help="with --resume, run again the runs stored with errors")
     p.add_argument("--base-runs", type=int, metavar="N",
                    help="runs of the base (default) point, at least --runs (overrides the study)")
     p.add_argument("--max-time", type=float, metavar="TICKS",

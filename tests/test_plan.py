@@ -1,0 +1,89 @@
+"""A study's plan: --runs N at every point, the plan and its estimate shown first, two words."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+from duavnet.cli import main, summary
+from duavnet.config import load_config
+from duavnet.estimate import TYPICAL_TICKS, estimate_s, run_cost_s, study_estimate
+from duavnet.simulation import run
+from duavnet.study import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """
+[study]
+name = "tiny"
+seed = 3
+runs = 2
+base_runs = 6
+max_time = 30
+[base.swarm]
+n_duavs = 4
+[[sweeps]]
+name = "range"
+key = "channel.range"
+values = [60, 100, 150]
+"""
+
+
+def test_paper_runs_2_dry_run_says_66_runs():
+    p = subprocess.run([sys.executable, "-m", "duavnet.cli", "study", "paper", "--runs", "2",
+                        "--dry-run"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    first, second = p.stdout.splitlines()[:2]
+    assert "33 points x 2 runs = 66 runs" in first, first
+    assert re.search(r"estimated \S+ \(at most \S+ if every run reaches its time limit\)",
+                     second), second
+    st = load_study("paper", runs=2)
+    assert st.total_runs == 66 == len(list(st.tasks()))
+    assert {st.runs_of(p.id) for p in st.points} == {2}
+
+
+def test_runs_is_per_point_unless_base_runs_says_otherwise(tmp_path):
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    # the definition: 3 points (150 is its own point, 100 the base), base 6, others 2
+    st = load_study(str(f))
+    assert [st.runs_of(p.id) for p in st.points] == [6, 2, 2] and st.total_runs == 10
+    st = load_study(str(f), runs=3)
+    assert [st.runs_of(p.id) for p in st.points] == [3, 3, 3] and st.total_runs == 9
+    st = load_study(str(f), runs=3, base_runs=5)
+    assert [st.runs_of(p.id) for p in st.points] == [5, 3, 3] and st.total_runs == 11
+
+
+def test_study_prints_plan_and_estimate_before_the_first_run(tmp_path, capsys):
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    assert main(["study", str(f), "--runs", "1", "--workers", "1", "--out",
+                 str(tmp_path / "o"), "--quiet"]) == 0
+    cap = capsys.readouterr()
+    first = cap.err.splitlines()[0]
+    assert "3 points x 1 run = 3 runs" in first and "estimated" in first, cap.err
+    assert "0 errors" in cap.out and "failed" not in cap.out
+
+
+def test_estimate_is_a_range_that_scales_with_runs_workers_and_size():
+    cfg20 = load_config(overrides=["sim.max_time=4000"])
+    cfg40 = load_config(overrides=["sim.max_time=4000", "swarm.n_duavs=40"])
+    short = load_config(overrides=["sim.max_time=100"])
+    typ, up = estimate_s([(cfg20, 10)])
+    assert typ == 10 * run_cost_s(20, TYPICAL_TICKS) and up == 10 * run_cost_s(20, 4000)
+    assert up > typ > 0
+    assert estimate_s([(cfg20, 10)], workers=2) == (typ / 2, up / 2)
+    assert estimate_s([(cfg40, 10)])[0] > typ
+    assert estimate_s([(short, 1)]) == (run_cost_s(20, 100),) * 2  # limit below typical
+    st = load_study("paper", runs=2)
+    done = {(t.point, t.run_index) for t in list(st.tasks())[:33]}  # half of it stored
+    whole, rest = study_estimate(st), study_estimate(st, stored=done)
+    assert 0 < rest[0] < whole[0] and 0 < rest[1] < whole[1]
+
+
+def test_summary_says_mission_failed_not_failed():
+    rec = run(load_config(overrides=["sim.max_time=20"]))
+    text = summary(rec)
+    assert "MISSION FAILED: mUAV still inside at t = 20.0 (the time limit" in text
