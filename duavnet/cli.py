@@ -107,12 +107,17 @@ def summary(rec: dict[str, Any]) -> str:
     else:
         lines.append(f"  result      MISSION FAILED: mUAV still inside at t = "
                      f"{_fmt(rec['end_time'])} (the time limit sim.max_time)")
+    from duavnet.explain import converged_text, glossary_lines
+
     if "first_ch_time" in rec:
         lines.append(
-            f"  clustering  first CH t = {_fmt(rec.get('first_ch_time'))}, converged t = "
-            f"{_fmt(rec.get('convergence_time'))}, clusters at end "
+            f"  clustering  first CH t = {_fmt(rec.get('first_ch_time'))}, "
+            f"{converged_text(rec)}, clusters at end "
             f"{_fmt(rec.get('clusters_end'))}, clusterless at end "
             f"{_fmt(rec.get('clusterless_end'))}")
+        if "max_branch_len" in rec:
+            lines.append(f"              longest branch {_fmt(rec['max_branch_len'])} dUAVs "
+                         f"(its leaf has w_B = {_fmt(rec['max_branch_len'])})")
     if "escort_start" in rec:
         lines.append(f"  mission     escort from t = {_fmt(rec.get('escort_start'))}, "
                      f"chase->escort {_fmt(rec.get('chase_to_escort'))}, "
@@ -133,6 +138,7 @@ def summary(rec: dict[str, Any]) -> str:
     lines.append(f"  physics     collisions {rec.get('collisions')}, min dUAV-mUAV distance "
                  f"{_fmt(rec.get('min_distance_muav'), ' u')}")
     lines.append(f"  cost        {rec['wall_time_s']:.2f} s wall, {rec['events']} events")
+    lines.extend(glossary_lines(rec))
     return "\n".join(lines)
 
 
@@ -160,10 +166,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_config_show(args: argparse.Namespace) -> int:
-    """``duavnet config show``."""
+    """``duavnet config show``: the TOML, each key's unit and meaning in a comment above it."""
     from duavnet.config import to_toml
+    from duavnet.explain import annotated_toml
 
-    print(to_toml(_load(args)), end="")
+    print(annotated_toml(to_toml(_load(args))), end="")
     return 0
 
 
@@ -197,6 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
     ps = csub.add_parser("show", help="print the full effective configuration as TOML")
     _add_config_args(ps)
     ps.set_defaults(func=cmd_config_show)
+    from duavnet.explain import cmd_config_explain
+
+    pe = csub.add_parser("explain", help="what a key (or a section) means: unit, default, docs")
+    pe.add_argument("key", metavar="KEY", help="a key such as swarm.eps_d, or a section")
+    pe.set_defaults(func=cmd_config_explain)
 
     for hook in EXTRA_COMMANDS:
         hook(sub)
