@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 
 from duavnet.channels import LATENCY_MODELS
 from duavnet.channels.base import LatencyModel
@@ -60,6 +59,8 @@ class DistanceLatency(LatencyModel):
         elif j == "exponential":
             out = out + self.rng.exponential(s, d.shape)
         elif j == "normal":
+            from scipy.special import ndtr, ndtri  # here: 0.3 s to import
+
             lo = ndtr(-out / s)  # P(jitter < -deterministic part)
             u = lo + (1.0 - lo) * self.rng.random(d.shape)
             out = np.maximum(out + s * ndtri(u), 0.0)

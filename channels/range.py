@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 
 from duavnet.channels import RANGE_MODELS
 from duavnet.channels.base import RangeModel
@@ -65,6 +64,8 @@ class LogDistance(RangeModel):
         self.n = cfg.pathloss_exponent
         self.sigma = cfg.shadowing_db
         if self.sigma > 0:
+            from scipy.special import ndtri  # here: scipy.special costs 0.3 s to import
+
             z = -float(ndtri(LOG_DISTANCE_CUTOFF))  # 3.09
             self.max_range = self.r50 * 10.0 ** (z * self.sigma / (10.0 * self.n))
         else:
@@ -79,6 +80,8 @@ class LogDistance(RangeModel):
             return (d <= self.r50).astype(float)
         with np.errstate(divide="ignore"):
             margin = 10.0 * self.n * np.log10(self.r50 / d)  # +inf at d = 0
+        from scipy.special import ndtr
+
         p = ndtr(margin / self.sigma)
         return np.where(d <= self.max_range, p, 0.0)
 

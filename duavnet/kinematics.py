@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from duavnet.noise import PerlinField
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 #: Above this many UAVs, spatial queries use a k-d tree instead of a dense matrix.
 DENSE_LIMIT = 128
@@ -191,6 +194,9 @@ class Kinematics:
 
     def _kdtree(self) -> cKDTree:
         if self._tree is None:
+            # imported here: scipy.spatial costs 0.2-0.5 s, and small swarms never need it
+            from scipy.spatial import cKDTree
+
             self._tree = cKDTree(self.pos)
         return self._tree
 
