@@ -541,7 +541,8 @@ def write_replay(
     check_picture_out(out_path, trace_path, "an .html file path", marker=_DATA_OPEN.encode())
     data = load_trace(trace_path)
     payload = replay_payload(data, max_frames=max_frames)
-    blob = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")
+    # no "<" at all inside the <script> element ("</script>", "<!--" would end or change it)
+    blob = json.dumps(payload, separators=(",", ":")).replace("<", "\\u003c")
     title = f"duavnet replay - {data.path.name}"
     html = (
         _TEMPLATE.replace("__TITLE__", _html_escape(title))
@@ -634,6 +635,8 @@ _JS = r"""
 "use strict";
 (function () {
   const D = JSON.parse(document.getElementById("duavnet-data").textContent);
+  const ESC = { "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" };
+  function esc(v) { return String(v).replace(/[&<>"']/g, (c) => ESC[c]); }
   function dec(b64, Type) {
     const s = atob(b64), u = new Uint8Array(s.length);
     for (let i = 0; i < s.length; i++) u[i] = s.charCodeAt(i);
@@ -809,12 +812,14 @@ _JS = r"""
     let rec = "";
     if (D.record.success !== undefined) rec = D.record.success ?
       "success at t = " + D.record.mission_time : "failure (t = " + D.record.end_time + ")";
-    hud.innerHTML = "<b>tick " + tt + "</b> &nbsp; phase <b>" + ph + "</b><br>" +
-      "largest cluster: " + (h >= 0 ? "CH " + h + ", " + headSize[f] + " UAVs" : "none") +
-      " &middot; clusters " + nClusters[f] + " &middot; alive dUAVs " + alive + "/" + D.n +
-      "<br>frame " + (f + 1) + "/" + F + (D.sourceFrames > F ? " (of " + D.sourceFrames +
-      " sampled)" : "") + "<br>seed " + D.seed + " &middot; config " + D.configHash +
-      (rec ? "<br>" + rec : "");
+    // everything from the trace file goes through esc(): it is text, never markup
+    hud.innerHTML = "<b>tick " + esc(tt) + "</b> &nbsp; phase <b>" + esc(ph) + "</b><br>" +
+      "largest cluster: " + (h >= 0 ? "CH " + esc(h) + ", " + esc(headSize[f]) + " UAVs" :
+      "none") + " &middot; clusters " + esc(nClusters[f]) + " &middot; alive dUAVs " +
+      esc(alive) + "/" + esc(D.n) + "<br>frame " + esc(f + 1) + "/" + esc(F) +
+      (D.sourceFrames > F ? " (of " + esc(D.sourceFrames) + " sampled)" : "") +
+      "<br>seed " + esc(D.seed) + " &middot; config " + esc(D.configHash) +
+      (rec ? "<br>" + esc(rec) : "");
     const E = D.events, lines = [];
     for (let k = 0; k < E.t.length && E.t[k] <= t; k++) {
       lines.push("t=" + E.t[k] + " " + E.kinds[E.k[k]] + (E.n[k] >= 0 ? " node " + E.n[k] : "")

@@ -900,6 +900,46 @@ def distribution_figure(mt: pd.Series, ad: dict[str, Any], title: str, path: Pat
 
 
 # --------------------------------------------------------------------------- document
+#: Markdown syntax anywhere in a line, backslash-escaped: emphasis, code, table cells,
+#: strike-through, and the "]" that would close a link or image (``](``, ``][``, ``]:``);
+#: a bare ``[62 %, 98 %]`` is no link, as no reference definition can exist (see below).
+_MD_INLINE = re.compile(r"([\\`*|~]|\](?=[(\[:]))")
+#: ``_`` is emphasis only at a word boundary (CommonMark); inside a word it stays as it is.
+_MD_UNDERSCORE = re.compile(r"(?<![A-Za-z0-9])_|_(?![A-Za-z0-9])")
+#: What starts a block at the beginning of a line: heading, quote, list item, rule, setext.
+_MD_LINE_START = re.compile(r"^(\s*)([#>+=\[-]|\d+(?=[.)](?:\s|$)))")
+
+
+def md_escape(text: str, *, block: bool = True) -> str:
+    """Text as Markdown that shows exactly this text: no markup, no HTML, no links.
+
+    ``&``, ``<`` and ``>`` become HTML entities (a Markdown renderer passes
+    raw HTML through); Markdown punctuation is backslash-escaped, and so is
+    a block marker (or a ``[`` that could start a link reference definition)
+    at the start of a line. Words such as ``swarm.n_duavs`` keep their
+    ``_``, and an interval such as ``[62 %, 98 %]`` its brackets.
+
+    Args:
+        text: Text from a study definition or computed from one.
+        block: The text starts lines of a paragraph or list item (False for
+            a table cell, a heading or a caption, where no block can start).
+
+    Returns:
+        The escaped text.
+    """
+    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    text = _MD_UNDERSCORE.sub(r"\\_", _MD_INLINE.sub(r"\\\1", text))
+    if not block:
+        return text
+    return "\n".join(_MD_LINE_START.sub(_escape_line_start, line) for line in text.split("\n"))
+
+
+def _escape_line_start(m: re.Match[str]) -> str:
+    r"""``# x`` -> ``\# x``; ``1. x`` -> ``1\. x`` (the escape goes before the punctuation)."""
+    indent, mark = m.groups()
+    return indent + (mark + "\\" if mark[0].isdigit() else "\\" + mark)
+
+
 @dataclass
 class Doc:
     """A report as blocks, rendered to Markdown and to self-contained HTML."""
@@ -927,24 +967,29 @@ class Doc:
         self.blocks.append(("fig", (path, caption)))
 
     def markdown(self) -> str:
-        """Render as Markdown (figures by relative path)."""
+        """Render as Markdown (figures by relative path); every text is :func:`md_escape` d."""
+        m = md_escape
+
+        def cell(text: str) -> str:
+            return md_escape(text, block=False).replace("\n", " ")
+
         out: list[str] = []
         for kind, v in self.blocks:
             if kind == "h":
-                out.append("#" * v[0] + " " + v[1])
+                out.append("#" * v[0] + " " + cell(v[1]))
             elif kind == "p":
-                out.append(v)
+                out.append(m(v))
             elif kind == "ul":
-                out.append("\n".join(f"- {i}" for i in v))
+                out.append("\n".join(f"- {m(i)}".replace("\n", " ") for i in v))
             elif kind == "table":
-                cols = [str(c) for c in v.columns]
+                cols = [cell(str(c)) for c in v.columns]
                 lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
                 for row in v.itertuples(index=False):
-                    lines.append("| " + " | ".join(str(c).replace("|", "\\|") for c in row)
-                                 + " |")
+                    lines.append("| " + " | ".join(cell(str(c)) for c in row) + " |")
                 out.append("\n".join(lines))
             elif kind == "fig":
                 path, cap = v
+                cap = cell(cap)
                 out.append(f"![{cap}]({path.as_posix()})\n\n*{cap}*")
         return "\n\n".join(out) + "\n"
 
@@ -1437,7 +1482,9 @@ def write_report(results: str | Path, out: str | Path, *, force: bool = False) -
         ours = written_from(root / "report.md") is not None
         stale = _report_figures(root / "report.md") if ours else set()
         try:
-            doc = build_report(manifest, df, root)
+            # labels come from the study: "$" there is a dollar sign, not matplotlib mathtext
+            with matplotlib.rc_context({"text.parse_math": False}):
+                doc = build_report(manifest, df, root)
         except (KeyError, TypeError, AttributeError, IndexError) as e:  # a hand-made manifest
             raise StudyError(f"cannot report on {str(Path(results) / 'manifest.json')!r}: the "
                              f"manifest lacks or mistypes an entry ({type(e).__name__}: {e})"

@@ -394,7 +394,11 @@ def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Pat
                       marker=SNAPSHOT_MARK)
     data = load_trace(trace_path, events=False)
     f, label = resolve_at(data, at)
-    fig = draw_frame(data, f, label)
+    import matplotlib
+
+    # the title shows trace metadata: "$" there is a dollar sign, not matplotlib mathtext
+    with matplotlib.rc_context({"text.parse_math": False}):
+        fig = draw_frame(data, f, label)
     out = Path(out_path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)

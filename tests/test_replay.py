@@ -418,3 +418,53 @@ def test_replay_and_snapshot_replace_only_their_own_files(scenario, tmp_path, ca
         assert main(["snapshot", str(scenario), "--at", "chase", "--out", str(snap)]) == 0
     assert extract_payload(page.read_text())["configHash"] == CONFIG_HASH
     assert png_size(snap)[0] > 100
+
+
+HOSTILE = {
+    "config_hash": '<img src=x onerror="window.__pwned = 1">',
+    "seed": '<b id="injected">7</b>',
+    "record": {"success": True, "mission_time": '<img src=y onerror="window.__pwned = 2">'},
+}
+
+
+def hostile_trace(tmp_path: Path) -> Path:
+    from replay_fixtures import N, _meta
+
+    meta = {**_meta(N), **HOSTILE}
+    return write_scenario_trace(tmp_path / "hostile.parquet", events=False, meta=meta)
+
+
+def test_replay_page_carries_file_text_only_as_data(tmp_path):
+    """Issue 20 item 6: the trace's text reaches the page only inside the JSON data (no "<"
+    there, so no "</script>" can end it) and the page's script escapes it before innerHTML."""
+    page = write_replay(hostile_trace(tmp_path), tmp_path / "h.html").read_text()
+    start = page.index('<script id="duavnet-data" type="application/json">')
+    data = page[start:page.index("</script>", start)].split(">", 1)[1]
+    assert "<" not in data
+    assert extract_payload(page)["configHash"] == HOSTILE["config_hash"]
+    assert page.count("onerror") == 2 and "esc(D.configHash)" in page and "esc(D.seed)" in page
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(bool(BROWSER_SKIP), reason=f"headless Chromium unavailable: {BROWSER_SKIP}")
+def test_replay_of_a_crafted_trace_runs_no_script_in_chromium(tmp_path):
+    """Issue 20 item 6: a trace whose metadata holds HTML (config hash, seed, record values)
+    ran script through innerHTML. In Chromium the text now shows literally and runs nothing."""
+    html = write_replay(hostile_trace(tmp_path), tmp_path / "hostile.html")
+    driver = chromium_driver(tmp_path / "chrome-profile")
+    try:
+        driver.set_page_load_timeout(30)
+        driver.get(html.resolve().as_uri())
+        assert driver.execute_script("return typeof window.duavnetReplay") == "object"
+        for f in (0, 250, 400):
+            driver.execute_script(f"window.duavnetReplay.seek({f})")
+            time.sleep(0.2)  # an injected <img> would fire onerror in this time
+            assert driver.execute_script("return window.__pwned === undefined")
+            assert driver.execute_script(
+                "return document.querySelectorAll('#hud img, #hud #injected').length") == 0
+            hud = driver.find_element("id", "hud").text
+            assert HOSTILE["config_hash"] in hud and HOSTILE["seed"] in hud, hud
+        assert HOSTILE["record"]["mission_time"] in hud
+        assert _console_errors(driver) == []
+    finally:
+        driver.quit()

@@ -562,3 +562,56 @@ def test_explicit_out_never_replaces_files_duavnet_did_not_write(tmp_path, capsy
     # now duavnet's own report: replaced without --force
     assert main(["report", str(out), "--out", str(v)]) == 0
     assert (v / "figures" / "important.png").read_bytes() == PNG + b"mine"
+
+
+PAYLOADS = ['<img src=x onerror=alert(1)>', "<script>alert(2)</script>",
+            "[click](javascript:alert(3))", "![i](http://example.invalid/x.png)",
+            "# not a heading", "| not | a cell", "*bold* _em_ `code` ~~s~~", "1. not a list",
+            "> not a quote", "a &lt; entity", "$\\frac{a$", "line\n- two"]
+
+
+def test_report_shows_study_text_literally(tmp_path):
+    """Issue 20 item 6 (report.md copied study text unescaped: HTML, links, markup) and item 8
+    (a sweep label with "$\\frac{a$" broke matplotlib's mathtext)."""
+    import html as html_mod
+
+    from duavnet.report import md_escape
+
+    d = json.loads(json.dumps(ONE))
+    d["study"]["description"] = PAYLOADS[0] + " " + PAYLOADS[2]
+    d["study"]["note"] = PAYLOADS[11]
+    d["sweeps"][0].update(label=PAYLOADS[10] + " " + PAYLOADS[1], unit=PAYLOADS[6],
+                          note=PAYLOADS[3] + " " + PAYLOADS[8])
+    d["sweeps"].append({"name": "pts", "label": PAYLOADS[4],
+                        "points": [{"x": 1, "label": p, "set": {"swarm.n_duavs": 20 + i}}
+                                   for i, p in enumerate(PAYLOADS[5:10])]})
+    out, _ = synth_results(tmp_path, d)
+    paths = write_report(out, tmp_path / "rep")
+    md = paths["md"].read_text()
+    body = md.split("\n", 1)[1]  # after the source line (an HTML comment duavnet writes)
+    assert "<" not in body and ">" not in body.replace("&gt;", "")
+    # links and images only for the figures: every other "](", "][", "]:" is escaped
+    assert all(m.startswith("](figures/") for m in re.findall(r"(?<!\\)\][(\[:][^)]*", body))
+    assert len(re.findall(r"(?<!\\)\]\(", body)) == body.count("](figures/") == paths["figures"]
+    assert not re.search(r"^(#+ (?!Study report|Sweep|Default|Fields|Config|Failed|Paper|"
+                         r"Resilience)|> |\d+\. )", body, re.M)
+    for p in PAYLOADS[:11]:
+        assert md_escape(p, block=False).split("\n")[0] in md, p
+    page = paths["html"].read_text()
+    for p in PAYLOADS:
+        if any(c in p for c in "<>&"):
+            assert p not in page
+    assert html_mod.escape(PAYLOADS[0]) in page and "<script>alert" not in page
+    assert paths["figures"] >= 2  # the figure with the mathtext-breaking label was drawn
+
+
+def test_md_escape_reference_cases():
+    from duavnet.report import md_escape
+
+    assert md_escape("swarm.n_duavs=10") == "swarm.n_duavs=10"
+    assert md_escape("_a_ *b*") == "\\_a\\_ \\*b\\*"
+    assert md_escape("<b>&amp;") == "&lt;b&gt;&amp;amp;"
+    assert md_escape("1. x\n# y\n  - z") == "1\\. x\n\\# y\n  \\- z"
+    assert md_escape("10.5 ± 2.0 (n = 3)") == "10.5 ± 2.0 (n = 3)"
+    assert md_escape("[a](b) | c [1, 2]") == "\\[a\\](b) \\| c [1, 2]"
+    assert md_escape("x [a]: y") == "x [a\\]: y"
