@@ -244,6 +244,9 @@ class ProtocolConfig:
             (JOIN_ACK, CM, BM_A, BM_D, LEAVE): an unacknowledged message is
             re-sent every this many ticks, for at most ``(neighbor_timeout + 1)
             * beacon_interval`` ticks; 0 turns ARQ (and its ARQ_ACKs) off (tick).
+        repair_branches: A CH with fewer than ``n_B`` branches moves a member
+            in its range that is two or more hops down to a new branch; off
+            for ablation.
     """
 
     name: str = "balanced"
@@ -253,6 +256,7 @@ class ProtocolConfig:
     join_timeout: float = 2.0
     rebalance: bool = True
     retransmit_interval: float = 0.5
+    repair_branches: bool = True
 
     def __post_init__(self) -> None:
         _check("protocol.khopca_max", self.khopca_max, self.khopca_max >= 0,

@@ -26,7 +26,10 @@ protocol grows at most ``n_B`` branches, each a chain, kept balanced:
 - merge: a CH that loses MAX (rule 4) sends BM_D to all its branches; it and
   its former members become UAVs and join the surviving cluster;
 - re-balancing (Algorithm 5) at every CH update: with ``min`` the shortest
-  branch, every branch longer than ``min + 1`` is cut at depth ``min + 2``.
+  branch, every branch longer than ``min + 1`` is cut at depth ``min + 2``;
+- branch repair (``protocol.repair_branches``): a CH with fewer than ``n_B``
+  branches moves the deepest member it hears (two or more hops down) to a new
+  branch with a re-root BM_D; that member leaves its parent and joins the CH.
 
 Every control message goes through the channel. JOIN_ACK, CM, BM_A, BM_D and
 LEAVE are protected by hop-by-hop ARQ (``protocol.retransmit_interval``);
@@ -66,6 +69,7 @@ class Balanced(KhopcaProtocol):
         pc = cfg.protocol
         self.n_b = cfg.swarm.n_branches
         self.do_rebalance = pc.rebalance
+        self.do_repair = pc.repair_branches
         self.join_timeout = pc.join_timeout
         self.max_hops = cfg.swarm.n_duavs + 1
         bi = pc.beacon_interval
@@ -89,6 +93,10 @@ class Balanced(KhopcaProtocol):
         self._refresh_t = -math.inf  # CH: last time it (re)opened its minimal branches
         #: A full CH that sees a UAV waiting re-opens its minimal branches at most this often.
         self._refresh_every = 4.0 * self.arq.budget
+        #: A CH short of n_B branches moves at most one member per this time (the
+        #: ARQ budget plus a beacon interval: the previous move has settled by then).
+        self._repair_every = self.arq.budget + bi
+        self._repair_t = -math.inf
         self._bma_t = -math.inf  # decision time of the last BM_A applied
         self._early: list[Message] = []  # UAV: BM_A/BM_D that overtook their JOIN_ACK
         self._left: tuple[int, int, float] | None = None  # cluster, depth, time
@@ -105,8 +113,9 @@ class Balanced(KhopcaProtocol):
         elif self.role == "UAV" and w == self.max_w:
             self._become_ch(now)
         if self.role == "CH":
-            if self.do_rebalance:
-                self._rebalance(now)
+            cut = self.do_rebalance and self._rebalance(now)
+            if self.do_repair and not cut:
+                self._repair(now, neighbors)
             if (len(self.branches) >= self.n_b and now - self._refresh_t >= self._refresh_every
                     and any(b.role == "UAV" for b in neighbors.values())):
                 self._steer_accepts(now)  # safety net: an opening BM_A may have been lost
@@ -240,10 +249,14 @@ class Balanced(KhopcaProtocol):
                 self.arq.send(r, "BM_A", length=m if full else 0, t=now)
                 self._open.discard(r)
 
-    def _rebalance(self, now: float) -> None:
-        """Algorithm 5: cut every branch longer than ``min + 1`` at depth ``min + 2``."""
+    def _rebalance(self, now: float) -> bool:
+        """Algorithm 5: cut every branch longer than ``min + 1`` at depth ``min + 2``.
+
+        Returns:
+            Whether some branch was cut.
+        """
         if not self.branches:
-            return
+            return False
         m = min(self.branches.values())
         cut = {}
         for r, length in self.branches.items():
@@ -254,6 +267,37 @@ class Balanced(KhopcaProtocol):
                 self._branch_t[r] = now
         if cut:
             self.node.event("rebalance", min=m, cut=cut)
+        return bool(cut)
+
+    def _repair(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
+        """Give a CH short of ``n_B`` branches a new one from its own members.
+
+        A CH with ``1 <= k < n_B`` branches, one of them recorded as two or
+        more long, and no UAV in N (a UAV would take the free slot itself)
+        sends a re-root BM_D to the deepest member of its cluster in N (ties:
+        lower id): that member leaves its parent (LEAVE up, BM_D down its chain,
+        as on a lost parent) and asks the CH, which it hears, to take it as a
+        new root; its former chain rejoins as UAVs do. At most one move per
+        ``_repair_every``; re-balancing then evens the lengths.
+        """
+        k = len(self.branches)
+        if not 0 < k < self.n_b or now - self._repair_t < self._repair_every:
+            return
+        if max(self.branches.values()) < 2:
+            return
+        me = self.node.id
+        best: Beacon | None = None
+        for b in neighbors.values():
+            if b.role == "UAV":
+                return
+            if b.role == "DUAV" and b.cluster == me and b.w_b >= 2 and (
+                    best is None or (b.w_b, -b.id) > (best.w_b, -best.id)):
+                best = b
+        if best is None:
+            return
+        self._repair_t = now
+        self.arq.send(best.id, "BM_D", depth=best.w_b, reroot=True, t=now)
+        self.node.event("repair", member=best.id, w_b=best.w_b, branches=dict(self.branches))
 
     # ================================================================ UAV
     def _try_join(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
@@ -300,6 +344,8 @@ class Balanced(KhopcaProtocol):
                 self._pending = None
         elif kind == "CM":
             self._on_cm(msg)
+        elif kind == "BM_D" and msg.data.get("reroot"):
+            self._on_reroot(msg)
         elif kind in ("BM_A", "BM_D"):
             if self._from_parent(msg):
                 self._on_bm(msg)
@@ -427,6 +473,18 @@ class Balanced(KhopcaProtocol):
                 self._send_cm(now, self.w_b)
         else:
             self._send_cm(now, self.w_b)  # shorter than the CH thought: correct it
+
+    def _on_reroot(self, msg: Message) -> None:
+        """A re-root BM_D from our CH (:meth:`_repair`): leave the parent, ask the CH."""
+        d, now = msg.data, self.node.now
+        ch = msg.src
+        if not (self.role == "DUAV" and self.cluster == ch and self.w_b == int(d["depth"])
+                and float(d["t"]) >= self._link_t):
+            return  # no longer the member the CH saw
+        self._lose_parent(now, "reroot")
+        self._token += 1
+        self._pending = (ch, self._token, now + self.join_timeout)
+        self.node.send(ch, "JOIN_REQ", token=self._token, t=now)
 
     def _on_leave(self, msg: Message) -> None:
         s, t = msg.src, float(msg.data["t"])

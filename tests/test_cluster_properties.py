@@ -88,13 +88,13 @@ def test_cliques_end_in_one_cluster_after_faults(sc):
     assert len(heads) == 1
     h = heads[0].id
     assert all(s.cluster == h for s in states)
-    # at most n_B chains, balanced within 1, holding the n - 1 members. (Fewer than
-    # n_B branches is legal: a lost root's chain may rejoin a leaf before the CH
-    # notices the loss, see docs/model.md.)
+    # n_B chains (fewer only without the members to fill them: the CH hears every
+    # member, so branch repair fills every slot), balanced within 1, holding the
+    # n - 1 members
     lengths = sorted(heads[0].branches.values())
     members = len(states) - 1
     assert sum(lengths) == members
-    assert len(lengths) <= cfg.swarm.n_branches
+    assert len(lengths) == min(cfg.swarm.n_branches, members)
     if lengths:
         assert lengths[-1] - lengths[0] <= 1
 
@@ -165,6 +165,7 @@ def test_clique_under_heavy_loss_ends_in_one_cluster_with_true_lengths(sc):
         assert len(heads) == 1, (rnd, [s.id for s in heads])
         assert all(s.cluster == heads[0].id for s in states)
         assert sum(heads[0].branches.values()) == len(states) - 1
+        assert len(heads[0].branches) == min(sc["n_branches"], len(states) - 1)
         if rnd < 2:
             run.storm_again()
             run.run_until(t + sc["storm"] / 2)
