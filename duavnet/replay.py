@@ -718,8 +718,47 @@ _JS = r"""
       [2, 6], [3, 7]];
     for (const [i, j] of e) line(v[i], v[j], "#8a8f99", 1.2);
     ctx.fillStyle = "#8a8f99"; ctx.font = "12px system-ui, sans-serif";
-    const lab = [["x", [a * 1.06, 0, 0]], ["y", [0, b * 1.06, 0]], ["z", [0, 0, c * 1.06]]];
+    const lab = [["x (u)", [a * 1.1, 0, 0]], ["y (u)", [0, b * 1.1, 0]],
+      ["z (u)", [0, 0, c * 1.06]]];
     for (const [t, p] of lab) { const q = project(p); if (q) ctx.fillText(t, q[0], q[1]); }
+    drawScale(a, b, c, g);
+  }
+  let scaleLabels = [];
+  function drawScale(a, b, c, g) {  // tick marks and values (u) along the three edges at 0
+    const out = [], off = 0.03 * Math.max(a, b, c);
+    ctx.fillStyle = "#4a4f59"; ctx.font = "11px system-ui, sans-serif";
+    ctx.textAlign = "center"; ctx.textBaseline = "middle";
+    for (let i = 0; i <= g; i++) {
+      const x = a * i / g, y = b * i / g, z = c * i / g;
+      for (const [k, at, out1] of [[0, [x, 0, 0], [x, -off, 0]], [1, [0, y, 0], [-off, y, 0]],
+        [2, [0, 0, z], [-off, -off, z]]]) {
+        if (i === 0 && k !== 0) continue;  // the origin is labelled once
+        line(at, out1, "#8a8f99", 1);
+        const q = project([2 * out1[0] - at[0], 2 * out1[1] - at[1], out1[2]]);
+        if (!q) continue;
+        const text = String(Math.round([a, b, c][k] * i / g * 10) / 10);
+        ctx.fillText(text, q[0], q[1]);
+        out.push({ axis: "xyz"[k], text: text, x: q[0], y: q[1] });
+      }
+    }
+    ctx.textAlign = "start"; ctx.textBaseline = "alphabetic";
+    scaleLabels = out;
+  }
+  function plain(v) {  // an event detail value in words: no JSON quotes or braces
+    if (v === null || v === undefined) return "-";
+    if (typeof v === "number") return String(Math.round(v * 100) / 100);
+    if (Array.isArray(v)) return "[" + v.map(plain).join(", ") + "]";
+    if (typeof v === "object") return "(" + Object.keys(v).map((k) => k + " " + plain(v[k]))
+      .join(", ") + ")";
+    return String(v);
+  }
+  function detailText(s) {  // '{"phase": "chase", "from": "x"}' -> 'phase chase, from x'
+    if (!s || s === "{}" || s === "null") return "";
+    let o;
+    try { o = JSON.parse(s); } catch (err) { return String(s); }
+    if (o === null || typeof o !== "object" || Array.isArray(o)) return plain(o);
+    return Object.keys(o).filter((k) => k !== "node").map((k) => k + " " + plain(o[k]))
+      .join(", ");
   }
   function colourOf(f, i, r) {
     if (r === ROLE.MUAV) return "#e02020";
@@ -817,8 +856,9 @@ _JS = r"""
       (rec ? "<br>" + rec : "");
     const E = D.events, lines = [];
     for (let k = 0; k < E.t.length && E.t[k] <= t; k++) {
-      lines.push("t=" + E.t[k] + " " + E.kinds[E.k[k]] + (E.n[k] >= 0 ? " node " + E.n[k] : "")
-        + (E.d[k] && E.d[k] !== "{}" && E.d[k] !== "null" ? " " + E.d[k] : ""));
+      const more = detailText(E.d[k]);
+      lines.push("t = " + plain(E.t[k]) + "  " + String(E.kinds[E.k[k]]).replace(/_/g, " ") +
+        (E.n[k] >= 0 ? ", dUAV " + E.n[k] : "") + (more ? ": " + more : ""));
       if (lines.length > 6) lines.shift();
     }
     evEl.textContent = lines.join("\n");
@@ -934,6 +974,7 @@ _JS = r"""
     seekTick: (t) => { seek(frameOf(t)); draw(); },
     isPlaying: () => playing,
     pixelStats: pixelStats,
+    scaleLabels: () => scaleLabels,
     camera: cam,
   };
   resize();
