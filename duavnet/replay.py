@@ -747,9 +747,9 @@ _JS = r"""
   function plain(v) {  // an event detail value in words: no JSON quotes or braces
     if (v === null || v === undefined) return "-";
     if (typeof v === "number") return String(Math.round(v * 100) / 100);
-    if (Array.isArray(v)) return "[" + v.map(plain).join(", ") + "]";
-    if (typeof v === "object") return "(" + Object.keys(v).map((k) => k + " " + plain(v[k]))
-      .join(", ") + ")";
+    if (Array.isArray(v)) return v.length ? "[" + v.map(plain).join(", ") + "]" : "none";
+    if (typeof v === "object") return Object.keys(v).length ? "(" + Object.keys(v).map((k) =>
+      k + " " + plain(v[k])).join(", ") + ")" : "none";
     return String(v);
   }
   function detailText(s) {  // '{"phase": "chase", "from": "x"}' -> 'phase chase, from x'

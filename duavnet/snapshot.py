@@ -349,12 +349,15 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
         f"config {data.config_hash}, seed {data.seed}", fontsize=10,
     )
     n_cl = int(np.count_nonzero(data.cluster_sizes()[f] >= 2))
+    n_ch = int(np.count_nonzero(role[:n] == ROLE_CH))
+    # say what is counted: the picture draws every CH, a lone one too
     fig.text(
-        0.02, 0.02,
-        f"clusters: {n_cl}   largest: "
+        0.02, 0.006,
+        f"clusters of 2 or more UAVs: {n_cl}   cluster heads drawn: {n_ch} (a lone CH is a "
+        "cluster of one)\nlargest: "
         + (f"CH {head}, {size[f]} UAVs" if head >= 0 else "none")
         + f"   alive dUAVs: {alive}/{n}",
-        fontsize=8, color="#444",
+        fontsize=8, color="#444", va="bottom", linespacing=1.4,
     )
     handles = [
         Line2D([], [], ls="", marker="o", ms=8, color="#111111", label="cluster head"),

@@ -25,9 +25,10 @@ SKIP = chromium_available()
 HOSTILE = "<img src=x onerror=window.pwned=1>"
 EVENTS = [
     (10.0, "ch_elected", 0, {}),
-    (60.0, "phase", 0, {"phase": "chase", "from": "cluster"}),
+    (60.0, "phase_change", 0, {"phase": "chase", "from": "cluster"}),
     (70.0, "killed", 7, {"node": 7}),
     (120.0, "merge", 4, {"winner": 0, "branches": {"1": 3, "2": 2}}),
+    (150.0, "merge", 5, {"winner": 0, "branches": {}}),
     (200.0, "note", 3, {"text": HOSTILE}),
     (240.5, "leave", 2, {"reason": "parent lost", "w_b": 2, "ch": 0}),
 ]
@@ -106,10 +107,11 @@ def test_box_has_scale_values_visible_in_the_screenshot(page):
 def test_event_log_is_words_and_escaped(page):
     log = page["log"].splitlines()
     assert log == [
-        "t = 10  ch elected, dUAV 0",
-        "t = 60  phase, dUAV 0: phase chase, from cluster",
+        # the log shows the last 6 events up to the shown tick
+        "t = 60  phase change, dUAV 0: phase chase, from cluster",
         "t = 70  killed, dUAV 7",
         "t = 120  merge, dUAV 4: winner 0, branches (1 3, 2 2)",
+        "t = 150  merge, dUAV 5: winner 0, branches none",
         f"t = 200  note, dUAV 3: text {HOSTILE}",
         "t = 240.5  leave, dUAV 2: reason parent lost, w_b 2, ch 0",
     ]

@@ -5,7 +5,9 @@ Usage (from the repository root; needs /usr/bin/chromium and chromedriver)::
     .venv/bin/python docs/images/make_images.py [--seed 1] [--trace /tmp/t.parquet]
 
 Writes ``docs/images/replay.png`` (a browser screenshot of the HTML replay at
-the "chase" moment) and ``docs/images/snapshot-{clustering,formation,chase,escort}.png``.
+the "chase" moment) and ``docs/images/snapshot-{clustering,formation,chase,escort}.png``,
+and rewrites the README's snapshot grid: in time order, each picture captioned
+with its tick, the rule that picked it and the main cluster's phase there.
 """
 
 from __future__ import annotations
@@ -20,6 +22,36 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "images"
 PHASES = ("clustering", "formation", "chase", "escort")
+#: How ``duavnet snapshot --at PHASE`` picks its moment (duavnet.snapshot), for the captions.
+RULES = {
+    "clustering": "the earliest moment with the most clusters before formation",
+    "formation": "the first moment one cluster holds more than half of the living dUAVs",
+    "chase": "the first chase moment whose main cluster kept its members for a while",
+    "escort": "the middle of the longest escort stretch",
+}
+BEGIN, END = "<!-- snapshots: written by docs/images/make_images.py -->", "<!-- /snapshots -->"
+
+
+def snapshot_block(moments: list[tuple[str, float, str]]) -> str:
+    """The README's snapshot grid: ``(phase, tick, CH phase)`` in time order, two per row."""
+    moments = sorted(moments, key=lambda m: m[1])
+    rows = []
+    for k in range(0, len(moments), 2):
+        pair = moments[k:k + 2]
+        rows.append("| " + " | ".join(
+            f"**{p}** at t = {t:g}: {RULES[p]} (main CH: {ph})" for p, t, ph in pair) + " |")
+        if k == 0:
+            rows.append("|" + "---|" * len(pair))
+        rows.append("| " + " | ".join(
+            f"![{p} at t = {t:g}](docs/images/snapshot-{p}.png)" for p, t, _ in pair) + " |")
+    return "\n".join([BEGIN, *rows, END])
+
+
+def write_readme_block(block: str, readme: Path = ROOT / "README.md") -> None:
+    """Replace the snapshot grid between the markers in the README."""
+    text = readme.read_text(encoding="utf-8")
+    i, j = text.index(BEGIN), text.index(END) + len(END)
+    readme.write_text(text[:i] + block + text[j:], encoding="utf-8")
 
 
 def main() -> int:
@@ -42,6 +74,12 @@ def main() -> int:
     for phase in PHASES:
         print(write_snapshot(args.trace, phase, OUT / f"snapshot-{phase}.png"))
     data = load_trace(args.trace, events=False)
+    shown = data.display_phase()
+    moments = []
+    for phase in PHASES:
+        f, _ = resolve_at(data, phase)
+        moments.append((phase, float(data.ticks[f]), data.phase_names[shown[f]] or "-"))
+    write_readme_block(snapshot_block(moments))
     frame, _ = resolve_at(data, args.at)
     with tempfile.TemporaryDirectory() as tmp:
         html = write_replay(args.trace, Path(tmp) / "replay.html")
