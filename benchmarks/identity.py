@@ -84,6 +84,7 @@ def _strip_wall(text: str) -> str:
         return text
     if isinstance(data, dict):
         data.pop("wall_time_s", None)
+        data.pop("write_id", None)  # a random id of each written file
         rec = data.get("record")
         if isinstance(rec, dict):
             rec.pop("wall_time_s", None)

@@ -45,6 +45,54 @@ def sum_xyz(sq: np.ndarray) -> np.ndarray:
     return out
 
 
+class PairGeometry:
+    """Every pairwise difference of the UAVs at one set of positions, squared, and its distances.
+
+    One reason: after every step the kinematics (separation, collisions,
+    neighbour queries) and the network (reach at delivery time) both need the
+    distance between every two UAVs of a small swarm; the differences and
+    their squares are computed once for both (:data:`DENSE_LIMIT`). The two
+    distance matrices are different floats, each the one its user has always
+    computed: :meth:`dense` sums the squares as ``(x + z) + y`` (the order of
+    ``sqrt(einsum("ijk,ijk->ij", diff, diff))`` on numpy's SIMD loops, checked
+    bit for bit by the tests), :meth:`axis_order` as ``(x + y) + z`` (a
+    per-message ``norm``). Entry ``[i, j]`` of the squares is
+    ``(pos[j] - pos[i])**2``, the same floats as ``(pos[i] - pos[j])**2``.
+
+    Args:
+        pos: Positions, shape ``(M, 3)`` (u); not kept.
+    """
+
+    __slots__ = ("sq", "_dense", "_axis")
+
+    def __init__(self, pos: np.ndarray) -> None:
+        sq = pos[None, :, :] - pos[:, None, :]
+        sq *= sq
+        self.sq = sq
+        self._dense: np.ndarray | None = None
+        self._axis: np.ndarray | None = None
+
+    def dense(self) -> np.ndarray:
+        """Distances ``[i, j]`` (u) as the kinematics uses them, shape ``(M, M)``."""
+        d = self._dense
+        if d is None:
+            sq = self.sq
+            d = sq[..., 0] + sq[..., 2]
+            d += sq[..., 1]
+            np.sqrt(d, out=d)
+            self._dense = d
+        return d
+
+    def axis_order(self) -> np.ndarray:
+        """Distances ``[i, j]`` (u) summed in axis order, as one message's check computes them."""
+        d = self._axis
+        if d is None:
+            d = sum_xyz(self.sq)
+            np.sqrt(d, out=d)
+            self._axis = d
+        return d
+
+
 class Kinematics:
     """State and stepping of every UAV.
 
@@ -91,6 +139,7 @@ class Kinematics:
         self.collisions = 0
         self._tree: cKDTree | None = None
         self._dense: np.ndarray | None = None
+        self._geom: PairGeometry | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
         self._triu_d: tuple[np.ndarray, np.ndarray] | None = None  # (dense matrix, its triu)
         self._others_mask: dict[int | None, np.ndarray] = {}
@@ -181,6 +230,7 @@ class Kinematics:
         """
         self._tree = None
         self._dense = None
+        self._geom = None
         self._ball = {}
         self._ball_calls = {}
         self._dense_cache = {}
@@ -188,9 +238,15 @@ class Kinematics:
 
     def _dense_d(self) -> np.ndarray:
         if self._dense is None:
-            diff = self.pos[:, None, :] - self.pos[None, :, :]
-            self._dense = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+            self._dense = self.geometry().dense()
         return self._dense
+
+    def geometry(self) -> PairGeometry:
+        """The pairwise geometry of the current positions (until the next :meth:`moved`)."""
+        g = self._geom
+        if g is None:
+            g = self._geom = PairGeometry(self.pos)
+        return g
 
     def _kdtree(self) -> cKDTree:
         if self._tree is None:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import simpy
 
-from duavnet.kinematics import DENSE_LIMIT, sum_xyz
+from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import (
     BROADCAST,
     DEFAULT_SIZE,
@@ -37,6 +37,8 @@ if TYPE_CHECKING:
 #: Relative margin around a range threshold within which a reception's
 #: distance is recomputed exactly (the cached and exact floats differ by ulps).
 THRESHOLD_MARGIN = 1e-9
+
+_any = np.logical_or.reduce
 
 #: Drop causes, in the order they are checked at delivery.
 DROP_CAUSES = ("dead", "cut", "jammed", "out_of_range", "lost")
@@ -73,6 +75,50 @@ class NetworkCounters:
         for (_, cause), n in self.dropped.items():
             out[cause] += n
         return out
+
+
+class AheadRowsDense:
+    """Per sender of a small swarm: the neighbour tables its BEACON reaches, kept across steps.
+
+    One reason: positions change at every step, but who reaches whom rarely
+    does; a sender's row (:meth:`Network._ahead_rows`) is rebuilt only when its
+    row of the reception code changed. The code ``[s, j]`` is 0 (``j`` no
+    candidate of ``s``), 1 (a candidate out of range at delivery) or 2 (a
+    receiver). Valid for one set of attached tables.
+
+    Args:
+        tables: The network's neighbour tables by id (not copied: read at rebuilds).
+        attach_count: The network's attach count they belong to.
+        n: Number of dUAVs (senders).
+    """
+
+    __slots__ = ("tables", "attach_count", "code", "out")
+
+    def __init__(self, tables: list[NeighborTable | None], attach_count: int, n: int) -> None:
+        self.tables = tables
+        self.attach_count = attach_count
+        self.code: np.ndarray | None = None
+        self.out: tuple[list[list[NeighborTable] | None], list[int]] = ([None] * n, [0] * n)
+
+    def update(self, code: np.ndarray) -> tuple[list[list[NeighborTable] | None], list[int]]:
+        """The rows for reception code ``code`` (shape ``(n, M)``, uint8)."""
+        old = self.code
+        if old is None:
+            changed = range(code.shape[0])
+        else:
+            changed = np.flatnonzero(_any(code != old, axis=1)).tolist()
+            if not changed:
+                return self.out
+        self.code = code
+        tabs, oor = list(self.out[0]), list(self.out[1])  # a new pair: the old one may be held
+        tables = self.tables
+        for k in changed:
+            row = code[k]
+            got = [tables[j] for j in np.flatnonzero(row == 2).tolist()]
+            tabs[k] = None if None in got else got
+            oor[k] = int(np.count_nonzero(row == 1))
+        self.out = (tabs, oor)
+        return self.out
 
 
 class Network:
@@ -114,15 +160,14 @@ class Network:
         self._dist_key: np.ndarray | None = None  # the kinematics' dense matrix they belong to
         self._dist: np.ndarray | None = None
         self._reach: list[list[bool]] | None = None
-        self._dist_l: list[list[float]] | None = None
         self._dist_range: Any = None  # the range model _reach belongs to
         #: BEACONs due strictly before this time may be received ahead, with no
         #: delivery event (:meth:`_receive_ahead`); the simulation sets it to its
         #: next mobility step. -inf: never.
         self.lazy_before = -math.inf
         self._ahead: Any = None  # the _ahead_rows cache and what it belongs to
+        self._ahead_dense: AheadRowsDense | None = None
         self._attach_count = 0  # bumped by attach(): the tables may have changed
-        self._has_table: tuple[int, np.ndarray] | None = None  # (attach count, mask)
         self._reach_a: np.ndarray | None = None
         self._thr: float | None = None
         self._thr_model: Any = None  # the range model _thr belongs to
@@ -304,37 +349,26 @@ class Network:
 
     def _ahead_rows_dense(self, dm: np.ndarray
                           ) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
-        """:meth:`_ahead_rows` of a small swarm, from the dense distance matrix ``dm``."""
+        """:meth:`_ahead_rows` of a small swarm, from the dense distance matrix ``dm``.
+
+        Each sender's row is rebuilt only if its receivers or out-of-range
+        candidates differ from those of the rows before (:class:`AheadRowsDense`).
+        """
         kin = self.kin
-        alive = self.alive
         rng_model = self.channel.range
         rows = self._distance_rows()
-        out: tuple[list[list[NeighborTable] | None], list[int]] | None = None
-        if rows is not None and self._reach_a is not None:
-            n = self.n
-            cand = dm[:n] <= rng_model.max_range  # == within_ids' mask, rows of the dUAVs
-            cand &= kin._others(n)[:n]
-            cand &= alive[None, :]
-            reach = self._reach_a[:n]
-            oor = np.count_nonzero(cand & ~reach, axis=1).tolist()
-            cand &= reach
-            tables = self._tables
-            has = self._has_table
-            if has is None or has[0] != self._attach_count:
-                has = self._has_table = (self._attach_count, np.array(
-                    [t is not None for t in tables] + [False] * (kin.m - n)))
-            has = has[1]
-            bad = np.logical_or.reduce(cand & ~has[None, :], axis=1).tolist()
-            r_idx, c_idx = np.nonzero(cand)
-            starts = np.zeros(n + 1, dtype=np.int64)
-            np.cumsum(np.bincount(r_idx, minlength=n), out=starts[1:])
-            st = starts.tolist()
-            cols = c_idx.tolist()
-            tabs: list[list[NeighborTable] | None] = [
-                None if bad[k] else [tables[j] for j in cols[st[k]:st[k + 1]]]  # type: ignore[misc]
-                for k in range(n)]
-            out = (tabs, oor)
-        return out
+        if rows is None or self._reach_a is None:
+            return None
+        n = self.n
+        cand = dm[:n] <= rng_model.max_range  # == within_ids' mask, rows of the dUAVs
+        cand &= kin._others(n)[:n]
+        cand &= self.alive[None, :]
+        ok = self._reach_a[:n] & cand
+        code = cand.view(np.uint8) + ok.view(np.uint8)  # 0 no candidate, 1 out of range, 2 ok
+        prev = self._ahead_dense
+        if prev is None or prev.attach_count != self._attach_count:
+            prev = self._ahead_dense = AheadRowsDense(self._tables, self._attach_count, n)
+        return prev.update(code)
 
     def _ahead_rows_large(self, ball: tuple[list[int], np.ndarray, np.ndarray]
                           ) -> tuple[list[list[NeighborTable] | None], list[int]]:
@@ -392,18 +426,12 @@ class Network:
             return None
         key = kin._dense_d()
         if key is not self._dist_key or self._dist_range is not self.channel.range:
-            pos = kin.pos
-            diff = pos[None, :, :] - pos[:, None, :]
-            diff *= diff
-            dist = sum_xyz(diff)
-            np.sqrt(dist, out=dist)
+            dist = kin.geometry().axis_order()
             self._dist = dist
             rng_model = self.channel.range
             self._reach_a = (np.asarray(rng_model.received(dist), dtype=bool)
                              if getattr(rng_model, "deterministic", False) else None)
             self._reach = None  # _reach_a as lists, made by _deliver_many when needed
-            self._dist_l = dist.tolist() if getattr(rng_model, "threshold", None) is not None \
-                else None
             self._dist_key = key
             self._dist_range = rng_model
         return self._dist, self._reach_a
@@ -423,13 +451,12 @@ class Network:
         else:
             thr = self._thr = range_model.threshold
             self._thr_model = range_model
-        dist_l = (self._dist_l if thr is not None and self._distance_rows() is not None
-                  else None)
-        if dist_l is not None:
+        rows = self._distance_rows() if thr is not None else None
+        if rows is not None:
             # The cached distance is summed in axis order, the exact one below by
             # numpy's dot: they differ by a few ulps at most, so away from the
             # threshold the cached one decides, and near it the exact one does.
-            ds = dist_l[src][dst]
+            ds = rows[0].item(src, dst)
             if ds <= thr * (1.0 - THRESHOLD_MARGIN):
                 reached = True
             elif ds > thr * (1.0 + THRESHOLD_MARGIN):

@@ -1,0 +1,82 @@
+"""The speed-ups of issue 17 against their plain reference computations, bit for bit.
+
+Each cache or shared pass has a plain path it must equal exactly: the pairwise
+geometry against the per-pair formulas it replaced, and whole runs with every
+cache entry rebuilt from scratch at each use against the default runs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from duavnet.kinematics import PairGeometry
+
+COORD = st.floats(min_value=-5e3, max_value=5e3, allow_nan=False, width=64)
+
+
+@settings(max_examples=200, deadline=None)
+@given(pos=st.integers(2, 40).flatmap(lambda m: arrays(np.float64, (m, 3), elements=COORD)))
+def test_pair_geometry_equals_the_formulas_it_replaced(pos):
+    g = PairGeometry(pos)
+    diff = pos[:, None, :] - pos[None, :, :]
+    # the kinematics' dense matrix before the shared pass
+    assert np.array_equal(g.dense(), np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)))
+    m = len(pos)
+    # the network's per-message distance: norm of pos[j] - pos[i], summed in axis order
+    ref = np.array([[np.sqrt(np.add.reduce((pos[j] - pos[i]) ** 2)) for j in range(m)]
+                    for i in range(m)])
+    assert np.array_equal(g.axis_order(), ref)
+
+
+def _record(overrides: list[str], seed: int) -> dict:
+    from duavnet.config import load_config
+    from duavnet.simulation import run
+
+    rec = run(load_config(overrides=overrides, seed=seed))
+    rec.pop("wall_time_s")
+    return rec
+
+
+def _same(a: dict, b: dict) -> list[str]:
+    return [k for k in a if not (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))]
+
+
+CASES = [
+    ([], 1),
+    (["sim.max_time=300", "protocol.name=khopca"], 2),
+    (["sim.max_time=300", "channel.loss=gilbert_elliott"], 3),
+    (["sim.max_time=500", 'faults=[{kind = "kill", at = 100.0, node = 3}, '
+      '{kind = "kill", at = 250.0, node = 0}]'], 1),
+    (["sim.max_time=300", "monitor.source=sensed", "monitor.sense_range=220"], 3),
+    (["swarm.n_duavs=60", "zone.size=[740.0, 740.0, 740.0]", "sim.max_time=60"], 0),
+]
+
+
+@pytest.mark.parametrize(("overrides", "seed"), CASES)
+def test_runs_with_every_ahead_row_rebuilt_equal_the_incremental_rows(monkeypatch, overrides,
+                                                                      seed):
+    """AheadRowsDense keeps the rows of senders whose reception code did not change;
+    rebuilding every row at every use must give the very same record."""
+    from duavnet.network import AheadRowsDense
+
+    fast = _record(overrides, seed)
+    kept = {"n": 0}
+    update = AheadRowsDense.update
+
+    def rebuild_all(self, code):
+        if self.code is not None and np.array_equal(self.code, code):
+            kept["n"] += 1  # the fast path would have kept every row
+        self.code = None
+        return update(self, code)
+
+    monkeypatch.setattr(AheadRowsDense, "update", rebuild_all)
+    slow = _record(overrides, seed)
+    assert slow.keys() == fast.keys()
+    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+    # BEACONs are received ahead (and the rows used) only with no loss and no fault schedule
+    assert (kept["n"] > 0) == (not any(o.startswith(("channel.loss", "faults"))
+                                       for o in overrides))
