@@ -21,6 +21,8 @@ from collections.abc import Callable
 DEFAULT_N = 20
 DEFAULT_SIDE = 500.0
 SCALING_NS = (100, 300, 1000)
+#: Short runs of very large swarms (dUAVs, ticks): their cost per tick.
+HUGE = ((3000, 20), (10_000, 5))
 
 
 def zone_side(n: int) -> float:
@@ -38,10 +40,12 @@ def scaled_overrides(n: int, seed: int, max_time: float | None) -> list[list]:
 
 def run_one(spec: dict) -> dict:
     """Run one mission (worker side) and return its figures."""
+    from benchmarks.cost import event_cost
     from duavnet.config import build_config
     from duavnet.simulation import run
 
     cfg = build_config({}, [tuple(o) for o in spec["overrides"]])
+    ec = event_cost()  # the unit of the issue-17 targets, in this process
     walls: list[float] = []
     cpus: list[float] = []
     rec: dict = {}
@@ -55,7 +59,9 @@ def run_one(spec: dict) -> dict:
             "wall_time_s")
     # the fastest repeat (its CPU time too): the machine's noise only ever adds time (timeit's rule)
     best = walls.index(min(walls))
+    ec = min(ec, event_cost())
     return {"wall_s": walls[best], "cpu_s": cpus[best], "wall_first_s": walls[0],
+            "event_cost_s": ec, "ec_per_tick": cpus[best] / max(float(rec["end_time"]), 1.0) / ec,
             "wall_runs_s": walls, **{k: rec.get(k) for k in keep}}
 
 
@@ -78,6 +84,11 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
               "< 0.5 s", wall < 0.5)
         t.add(name, f"CPU time (median of {len(runs)} seeds, {best} each)", f"{cpu:.3f} s",
               "< 0.5 s", cpu < 0.5)
+        ec = _median(runs, "ec_per_tick")
+        t.add(name, f"event-costs per tick (median of {len(runs)} seeds)", f"{ec:,.0f}",
+              "<= 450 (CPU per tick / CPU of one SimPy process event)", ec <= 450)
+        t.add(name, "one SimPy process event (median)",
+              f"{_median(runs, 'event_cost_s') * 1e6:.2f} us CPU", "the unit, same processes")
         t.add(name, "wall time min / max over seeds", f"{min(r['wall_s'] for r in runs):.3f} / "
               f"{max(r['wall_s'] for r in runs):.3f} s")
         if reps > 1:
@@ -120,6 +131,11 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
             t.add(name, f"wall time per tick (median of {len(runs)})",
                   f"{per_tick[n] * 1e3:.2f} ms", "" if full else "some runs ended early")
             t.add(name, "CPU time per tick (median)", f"{per_tick_cpu[n] * 1e3:.2f} ms")
+            ec = statistics.median(r["ec_per_tick"] for r in runs)
+            gated = n == 1000 and ticks == 100
+            t.add(name, "event-costs per tick (median)", f"{ec:,.0f}",
+                  "<= 20 000" if gated else ("<= 20 000 at 100 ticks" if n == 1000 else ""),
+                  (ec <= 20_000) if gated else None)
             t.add(name, "events/s (median)",
                   f"{statistics.median(r['events'] / r['wall_s'] for r in runs):,.0f}")
             t.add(name, "peak RSS (max)", f"{max(r['rss_peak_mb'] for r in runs):.0f} MB")
@@ -143,6 +159,16 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
             t.add(f"scaling {n} / {base} dUAVs", "CPU time per delivery ratio",
                   f"{per_del_cpu[n] / per_del_cpu[base]:.2f}x",
                   f"log N ratio {math.log(n) / math.log(base):.2f}x")
+
+    if "huge" in which:
+        for n, ticks_h in HUGE:
+            r = measure({"kind": "mission", "overrides": scaled_overrides(n, 0, ticks_h)})
+            raw[f"mission/huge/{n}"] = r
+            name = f"mission {n} dUAVs, zone {zone_side(n):.0f} u, {ticks_h} ticks"
+            t.add(name, "event-costs per tick", f"{r['ec_per_tick']:,.0f}",
+                  f"CPU {r['cpu_s'] / r['end_time']:.3f} s, wall {r['wall_s'] / r['end_time']:.3f}"
+                  " s per tick (world building included)")
+            t.add(name, "peak RSS", f"{r['rss_peak_mb']:.0f} MB")
 
     if "large" in which:
         n = 1000

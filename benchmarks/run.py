@@ -3,7 +3,9 @@
 Usage::
 
     .venv/bin/python -m benchmarks.run            # everything
-    .venv/bin/python -m benchmarks.run --quick    # fewer repeats and seeds
+    .venv/bin/python -m benchmarks.run --quick    # fewer repeats and seeds, no full 1000-dUAV
+                                                  # mission, no 3000/10 000-dUAV runs
+    .venv/bin/python -m benchmarks.run --only startup --baseline /tmp/base/.venv/bin/duavnet
     .venv/bin/python -m benchmarks.run --only beacon
     python benchmarks/run.py --only beacon --markdown benchmarks/RESULTS.md
 
@@ -29,7 +31,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     sys.path.insert(0, str(ROOT))
 
-SECTIONS = ("beacon", "mission", "scaling", "large")
+SECTIONS = ("beacon", "mission", "scaling", "large", "huge", "startup")
+#: Sections --quick runs when --only does not name them: not the full 1000-dUAV
+#: mission (an hour on a loaded host) nor the 3000 and 10 000-dUAV runs.
+QUICK_SKIPS = {"large", "huge"}
 
 
 # ============================================================== worker side
@@ -221,6 +226,26 @@ def bench_missions(t: Table, args: argparse.Namespace, raw: dict, which: set[str
     mission.add_rows(t, args, raw, which, measure)
 
 
+def bench_startup(t: Table, args: argparse.Namespace, raw: dict) -> None:
+    """Total CPU time of ``duavnet run --set sim.max_time=1 --json``, beside a baseline's."""
+    from benchmarks import startup
+
+    exes = {"this": Path(sys.executable).with_name("duavnet")}
+    if args.baseline:
+        exes["baseline"] = Path(args.baseline)
+    # bytecode cached, as an installed package runs (the first, untimed run of each writes it)
+    res = startup.measure(exes, repeats=3 if args.quick else 7)
+    raw["startup"] = res
+    for name, r in res.items():
+        t.add(f"start-up ({name})", "duavnet run --set sim.max_time=1: CPU (best)",
+              f"{r['cpu_best_s']:.3f} s", f"wall {r['wall_of_best_s']:.3f} s, CPU median "
+              f"{r['cpu_median_s']:.3f} s")
+    if "baseline" in res:
+        ratio = res["this"]["cpu_best_s"] / res["baseline"]["cpu_best_s"]
+        t.add("start-up", "CPU time this / baseline (best of each)", f"{ratio:.2f}x", "<= 0.5x",
+              ratio <= 0.5)
+
+
 def floor_row(t: Table, raw: dict) -> None:
     """What the default mission's deliveries alone cost at the minimal SimPy rate.
 
@@ -253,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the beacon workload")
     ap.add_argument("--ticks", type=int, default=300,
                     help="simulated ticks of the scaling missions (sim.max_time)")
+    ap.add_argument("--baseline", default="",
+                    help="duavnet executable of another installation (e.g. a git worktree of an "
+                         "older commit with its own venv): start-up timed side by side with it")
     ap.add_argument("--json", default="", help="also write the raw figures to this file")
     ap.add_argument("--markdown", default="", help="also write the table as Markdown here")
     ap.add_argument("--worker", default="", help=argparse.SUPPRESS)
@@ -262,7 +290,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(worker(json.loads(args.worker))))
         return 0
 
-    which = set(filter(None, args.only.split(","))) or set(SECTIONS)
+    which = set(filter(None, args.only.split(","))) or (
+        set(SECTIONS) - QUICK_SKIPS if args.quick else set(SECTIONS))
     unknown = which - set(SECTIONS)
     if unknown:
         ap.error(f"unknown section(s) {sorted(unknown)}; choose from {list(SECTIONS)}")
@@ -281,8 +310,10 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     if "beacon" in which:
         bench_beacon(t, args, raw)
-    if which & {"mission", "scaling", "large"}:
+    if which & {"mission", "scaling", "large", "huge"}:
         bench_missions(t, args, raw, which)
+    if "startup" in which:
+        bench_startup(t, args, raw)
     floor_row(t, raw)
     elapsed = time.perf_counter() - t0
 
