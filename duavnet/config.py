@@ -366,6 +366,7 @@ class SimConfig:
         seed: Root seed of the run.
         stable_window: Time a cluster must be stable to count as converged (tick).
         trace_every: Trace sampling period, in mobility steps.
+        check_invariants: Run the invariant monitor (:mod:`duavnet.invariants`).
     """
 
     dt: float = 1.0
@@ -373,6 +374,7 @@ class SimConfig:
     seed: int = 0
     stable_window: float = 50.0
     trace_every: int = 1
+    check_invariants: bool = False
 
     def __post_init__(self) -> None:
         _positive("sim", self, "dt", "max_time", "stable_window")

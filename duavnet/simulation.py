@@ -172,6 +172,9 @@ def _observer_classes() -> list[type[Observer]]:
         pass
     else:
         classes.append(MissionObserver)
+    from duavnet.invariants import InvariantMonitor
+
+    classes.append(InvariantMonitor)  # sim.check_invariants; records NaN when off
     return classes
 
 

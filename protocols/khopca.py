@@ -193,6 +193,9 @@ class KhopcaProtocol(ClusteringProtocol):
         self.max_w = cfg.khopca_max
         self.state_version = 0
         self.changed_at = 0.0
+        #: Called with this protocol after every change of its public state
+        #: (the invariant monitor, ``sim.check_invariants``); None: nobody watches.
+        self.watch: Callable[[KhopcaProtocol], None] | None = None
         self._fp: tuple[Any, ...] = self._fingerprint()
         budget = (pc.neighbor_timeout + 1.0) * pc.beacon_interval
         self.arq = Arq(node, pc.retransmit_interval, budget, self._gave_up)
@@ -218,6 +221,8 @@ class KhopcaProtocol(ClusteringProtocol):
         self.arq.pending.clear()
         self.state_version += 1
         self.changed_at = self.node.now
+        if self.watch is not None:
+            self.watch(self)
 
     @property
     def children(self) -> tuple[int, ...]:
@@ -242,6 +247,8 @@ class KhopcaProtocol(ClusteringProtocol):
             self._fp = fp
             self.state_version += 1
             self.changed_at = self.node.now
+            if self.watch is not None:
+                self.watch(self)
 
     def _gave_up(self, dst: int, kind: str) -> None:
         self.node.event("arq_give_up", dst=dst, msg=kind)

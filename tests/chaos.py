@@ -1,5 +1,7 @@
 """Scenario runs for the property tests: a stormy phase, then calm until quiescence.
 
+The invariant monitor (``sim.check_invariants``) runs throughout.
+
 Stormy phase (``0 <= t < storm``): the configured loss model (Bernoulli or
 Gilbert-Elliott), latency jitter, kills, link cuts, and motion (every dUAV
 drifts at a constant velocity of its own). At ``storm`` the test switches the
@@ -13,6 +15,7 @@ example prints as something one can paste back.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -22,6 +25,7 @@ from khopca_oracle import UpdateLog, replay
 
 from duavnet.channels.latency import FixedLatency
 from duavnet.channels.loss import NoLoss
+from duavnet.invariants import InvariantMonitor
 from duavnet.protocols.base import MissionBehaviour
 
 
@@ -85,9 +89,8 @@ def config(sc: dict[str, Any]):
                         protocol={"name": sc["protocol"], "khopca_max": sc["khopca_max"],
                                   "neighbor_timeout": sc["timeout"]},
                         channel=channel, faults=sc["faults"])
+    cfg = replace(cfg, sim=replace(cfg.sim, check_invariants=True))
     if sc["speed"] > 0:
-        from dataclasses import replace
-
         cfg = replace(cfg, swarm=replace(cfg.swarm, speed=sc["speed"]))
     return cfg
 
@@ -137,6 +140,11 @@ class ChaosRun(StaticRun):
         self.run_until(storm)
         self.calm()
         return self.quiesce(storm + 1.0)
+
+    def structural_violations(self) -> list[tuple[float, int, str, str]]:
+        """The invariant monitor's structural violations so far (``sim.check_invariants``)."""
+        mon = next(o for o in self.sim.observers if isinstance(o, InvariantMonitor))
+        return [e for e in mon.log if e[2] != "balance"]
 
     def oracle(self):
         """The oracle's replay of this run's updates."""

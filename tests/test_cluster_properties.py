@@ -104,6 +104,8 @@ def _storm_checks(run):
     """Every SPEC 7 invariant and the KHOPCA fixed point (around the oracle's CHs)."""
     cfg = run.cfg
     balanced = cfg.protocol.name == "balanced"
+    if balanced:  # at every instant of the storm and the calm (the baseline has no n_B, chains)
+        assert run.structural_violations() == []
     if balanced or cfg.channel.loss == "none":
         # the baseline has no repair of a one-sided link left by asymmetric loss (a
         # parent timed out its child's beacons, the child heard all of its parent's):
