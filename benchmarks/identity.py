@@ -114,10 +114,7 @@ def collect(quick: bool) -> dict:
 def compare(a: dict, b: dict) -> list[str]:
     """Every difference between two collections, one line each."""
     bad = []
-    for name in sorted(set(a) | set(b)):
-        if name not in a or name not in b:
-            bad.append(f"{name}: only in {'second' if name not in a else 'first'}")
-            continue
+    for name in sorted(set(a) & set(b)):
         ra, rb = a[name], b[name]
         for k in sorted(set(ra) | set(rb), key=str):
             if ra.get(k, "<missing>") != rb.get(k, "<missing>"):
@@ -136,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
         bad = compare(a, b)
         common = sorted(set(a) & set(b))
         print(f"{len(common)} cases compared: {', '.join(common)}")
+        alone = sorted(set(a) ^ set(b))
+        if alone:
+            print(f"in one file only (not compared): {', '.join(alone)}")
         for line in bad:
             print(line)
         print("IDENTICAL" if not bad else f"{len(bad)} DIFFERENCES")

@@ -364,6 +364,48 @@ def check_invariants(
     return bad
 
 
+class StateCache:
+    """The public state of every dUAV, re-read only where it may have changed.
+
+    One reason: between two mobility steps few of the N protocols change, and
+    reading a state (:func:`state_of`) builds a tuple and copies a dict. A
+    node's state is read again when its protocol's ``state_version`` (bumped on
+    every change of the public state) or its liveness differs from the last
+    read; the list is then what :func:`node_states` returns.
+
+    Args:
+        nodes: The simulation's nodes, by id.
+    """
+
+    __slots__ = ("nodes", "keys", "states")
+
+    def __init__(self, nodes: Sequence[Any]) -> None:
+        self.nodes = nodes
+        self.keys: list[tuple[int, bool] | None] = [None] * len(nodes)
+        self.states: list[NodeState] = []
+
+    def read(self) -> list[NodeState]:
+        """Every node's :class:`NodeState` now, indexed by id (do not modify the list)."""
+        keys = self.keys
+        states = self.states
+        if not states:
+            states.extend(node_states_of(self.nodes))
+            self.keys = [(node.protocol.state_version, node.alive) for node in self.nodes]
+            return states
+        for i, node in enumerate(self.nodes):
+            p = node.protocol
+            key = (p.state_version, node.alive)
+            if key != keys[i]:
+                keys[i] = key
+                states[i] = state_of(node.id, node.alive, p)
+        return states
+
+
+def node_states_of(nodes: Sequence[Any]) -> list[NodeState]:
+    """:func:`node_states` of a list of nodes."""
+    return [state_of(node.id, node.alive, node.protocol) for node in nodes]
+
+
 class _Segment(NamedTuple):
     t: float
     summary: Summary
@@ -406,6 +448,7 @@ class ClusterObserver(Observer):
         super().__init__(sim)
         self._protos = [node.protocol for node in sim.nodes]
         self._versioned = all(hasattr(p, "state_version") for p in self._protos)
+        self._states = StateCache(sim.nodes)
         self._fp: tuple[int, int] | None = None
         self._ev_idx = 0
         self.first_ch_event = math.nan
@@ -439,7 +482,9 @@ class ClusterObserver(Observer):
             if fp == self._fp:
                 return
             self._fp = fp
-        s = summarize(node_states(self.sim))
+            s = summarize(self._states.read())
+        else:
+            s = summarize(node_states(self.sim))
         if self.history and self.history[-1].summary == s:
             return
         self.history.append(_Segment(now, s))

@@ -237,7 +237,6 @@ class Network:
         size = MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
         if data.get("sight") is not None:  # a BEACON relaying an mUAV sighting
             size += SIGHTING_BYTES
-        msg = Message(kind, src, BROADCAST, data, now, size)
         c = self.counters
         c.sent[kind] += 1
         c.bytes_sent[kind] += size
@@ -246,13 +245,15 @@ class Network:
         loss = channel.loss
         if lat.constant and loss.never and self._const_lat is lat:
             if (kind == "BEACON" and now + self._const_delay < self.lazy_before
-                    and self._unblocked and self._receive_ahead(msg)):
-                return
+                    and self._unblocked and self._receive_ahead(src, data, now)):
+                return  # no Message: the receivers' tables got its Beacon
+            msg = Message(kind, src, BROADCAST, data, now, size)
             ids = self.kin.within_ids(src, channel.range.max_range, self.n)
             if ids:
                 deliver = self._deliver_many
                 self._later(self._const_delay, lambda _e: deliver(msg, None, ids, None))
             return
+        msg = Message(kind, src, BROADCAST, data, now, size)
         idx, dist = self.kin.within(src, channel.range.max_range, limit=self.n)
         if len(idx) == 0:
             return
@@ -269,8 +270,10 @@ class Network:
                 self._later(delay, lambda _e, dst=dst, lk=lk: self._deliver(msg, dst, lk))
 
     # ------------------------------------------------------------------ delivery
-    def _receive_ahead(self, msg: Message) -> bool:
+    def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
+
+        The BEACON is the one ``src`` sends at ``sent_at`` with payload ``data``.
 
         Exact when nothing that decides the delivery can change before it is
         due: the caller checked that the constant-latency delivery falls before
@@ -287,7 +290,6 @@ class Network:
         rng_model = self.channel.range
         if not getattr(rng_model, "deterministic", False):
             return False  # its draws belong to the delivery time
-        src = msg.src
         rows = self._ahead_rows()
         if rows is not None:
             tabs = rows[0][src]
@@ -311,7 +313,9 @@ class Network:
             c.dropped[("BEACON", "out_of_range")] += oor
         if tabs:
             c.delivered["BEACON"] += len(tabs)
-            expect_all(tabs, Beacon.received(msg, msg.sent_at + self._const_delay))
+            d = data  # == Beacon.received(msg, heard_at), without the Message
+            expect_all(tabs, Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"],
+                                    d["accept"], sent_at + self._const_delay, d.get("sight")))
         return True
 
     def _ahead_rows(self) -> tuple[list[list[NeighborTable] | None], list[int]] | None:

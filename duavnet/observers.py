@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.kinematics import sum_xyz
+from duavnet.kinematics import DENSE_LIMIT, sum_xyz
 
 _all = np.logical_and.reduce
 _any = np.logical_or.reduce
@@ -53,11 +53,14 @@ class PhysicsObserver(Observer):
         kin = self.sim.kin
         n = self.sim.n
         alive = kin.alive[:n]
-        diff = kin.pos[:n] - kin.pos[n]
-        diff *= diff
-        # == np.linalg.norm(pos[:n] - pos[n], axis=1) (sqrt of add.reduce of the squares)
-        d = sum_xyz(diff)
-        np.sqrt(d, out=d)
+        if kin.m <= DENSE_LIMIT:  # the step's shared pass has them: row n, the same floats
+            d = kin.geometry().axis_order()[n, :n]
+        else:
+            diff = kin.pos[:n] - kin.pos[n]
+            diff *= diff
+            # == np.linalg.norm(pos[:n] - pos[n], axis=1) (sqrt of add.reduce of the squares)
+            d = sum_xyz(diff)
+            np.sqrt(d, out=d)
         if not _all(alive):
             if not _any(alive):
                 return

@@ -80,3 +80,37 @@ def test_runs_with_every_ahead_row_rebuilt_equal_the_incremental_rows(monkeypatc
     # BEACONs are received ahead (and the rows used) only with no loss and no fault schedule
     assert (kept["n"] > 0) == (not any(o.startswith(("channel.loss", "faults"))
                                        for o in overrides))
+
+
+@pytest.mark.parametrize(("overrides", "seed"), [
+    (["sim.max_time=400"], 2),
+    (["sim.max_time=300", "protocol.name=khopca"], 3),
+    (["sim.max_time=400", "channel.loss=bernoulli", "channel.loss_p=0.3",
+      'faults=[{kind = "kill", at = 50.0, node = 1}, {kind = "kill", at = 200.0, node = 4}]'], 4),
+])
+def test_state_cache_equals_reading_every_state_at_every_step(overrides, seed):
+    """ClusterObserver's StateCache re-reads only nodes whose state_version or
+    liveness moved; at every step it must equal a full read (node_states)."""
+    from duavnet.clusters import StateCache, node_states
+    from duavnet.config import load_config
+    from duavnet.observers import Observer
+    from duavnet.simulation import Simulation
+
+    sim = Simulation(load_config(overrides=overrides, seed=seed))
+    steps = {"n": 0, "reread": 0}
+
+    class Check(Observer):
+        def __init__(self, sim):
+            super().__init__(sim)
+            self.cache = StateCache(sim.nodes)
+
+        def observe(self, now):
+            before = list(self.cache.keys)
+            assert self.cache.read() == node_states(self.sim)
+            steps["n"] += 1
+            steps["reread"] += sum(a != b for a, b in zip(before, self.cache.keys))
+
+    sim.observers.append(Check(sim))
+    sim.run()
+    assert steps["n"] > 100
+    assert 0 < steps["reread"] < steps["n"] * sim.n / 2  # it did skip most reads

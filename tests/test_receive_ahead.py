@@ -85,8 +85,8 @@ def _run(monkeypatch, ahead: bool, overrides: list[str], seed: int,
     calls = []
     real = Network._receive_ahead
 
-    def spy(self, msg):
-        ok = real(self, msg)
+    def spy(self, *args):
+        ok = real(self, *args)
         calls.append(ok)
         return ok
 
