@@ -148,6 +148,66 @@ def run_duavnet(w: Workload) -> tuple[float, float, float, int]:
     return t1 - t0, t2 - t1, c2 - c1, count[0]
 
 
+def run_duavnet_tables(w: Workload) -> tuple[float, float, float, int]:
+    """duavnet as a mission runs it: BEACONs go straight into the neighbour tables.
+
+    As :func:`run_duavnet`, but each node's table is attached to the network
+    (what :class:`duavnet.node.Node` does): a BEACON is stored as one shared
+    :class:`~duavnet.messages.Beacon` record in every receiver's table with no
+    per-reception callback, on duavnet's :class:`~duavnet.simulation.CountingEnvironment`.
+    Positions never change, so every BEACON may be received ahead
+    (``Network.lazy_before`` is +inf: no mobility step comes); the tables are
+    read at the end inside the timed loop, which stores every pending
+    reception. Deliveries are counted by the network's counters, and every
+    table must then hold a record of each of its neighbours, the last it sent.
+    """
+    from duavnet.channels import make_channel
+    from duavnet.config import ChannelConfig
+    from duavnet.kinematics import Kinematics
+    from duavnet.neighbors import NeighborTable
+    from duavnet.network import Network
+    from duavnet.rng import RunRandom
+    from duavnet.simulation import CountingEnvironment
+
+    t0 = time.perf_counter()
+    n = w.n
+    rr = RunRandom(w.seed)
+    env = CountingEnvironment()
+    kin = Kinematics(
+        positions=w.pos, eps=np.full(n, 40.0), vmax=np.full(n, 0.8),
+        wobble_radius=np.zeros(n), wobble_frequency=np.full(n, 0.005),
+        body_radius=0.0, separation_c=0.0, horizon=float(w.ticks + 1), rng=rr.wobble,
+    )
+    channel = make_channel(ChannelConfig(range=RANGE, latency=LATENCY), rr.channel)
+    net = Network(env, kin, channel, n)
+    net.lazy_before = math.inf
+    tables = [NeighborTable(3.0) for _ in range(n)]
+    for i in range(n):
+        net.attach(i, lambda _msg: None, table=tables[i])
+    ticks = w.ticks
+    pos = kin.pos
+
+    def sender(i: int, phase: float):
+        yield env.timeout(phase)
+        for k in range(ticks):
+            net.broadcast(i, "BEACON", _payload(i, pos[i].copy()))
+            if k < ticks - 1:
+                yield env.timeout(1.0)
+
+    for i in range(n):
+        env.process(sender(i, float(w.phase[i])))
+    t1 = time.perf_counter()
+    c1 = time.process_time()
+    env.run()
+    end = env.now + 1.0
+    held = sum(len(tab.current(end)) for tab in tables)
+    c2 = time.process_time()
+    t2 = time.perf_counter()
+    assert not net.counters.dropped, f"unexpected drops {net.counters.dropped}"
+    assert held == sum(len(x) for x in neighbour_lists(w)), "a table misses a neighbour"
+    return t1 - t0, t2 - t1, c2 - c1, net.counters.delivered["BEACON"]
+
+
 # -------------------------------------------------------------------- wsnsimpy
 def run_wsnsimpy(w: Workload, setup: str = "add_node") -> tuple[float, float, float, int]:
     """wsnsimpy 1.0.1: ``Simulator`` (timescale 0), ``Node`` subclass, ``send(BROADCAST_ADDR)``.
@@ -278,4 +338,5 @@ def run_simpy(w: Workload) -> tuple[float, float, float, int]:
     return t1 - t0, t2 - t1, c2 - c1, count[0]
 
 
-IMPLEMENTATIONS = {"duavnet": run_duavnet, "wsnsimpy": run_wsnsimpy, "simpy": run_simpy}
+IMPLEMENTATIONS = {"duavnet": run_duavnet_tables, "duavnet (callback)": run_duavnet,
+                   "wsnsimpy": run_wsnsimpy, "simpy": run_simpy}

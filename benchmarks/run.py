@@ -161,7 +161,7 @@ def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
     (timed and reported) and with the identical direct construction after.
     """
     ns = (200, 1000)
-    impls = ("duavnet", "wsnsimpy", "simpy")
+    impls = ("duavnet", "duavnet (callback)", "wsnsimpy", "simpy")
     rate: dict[tuple[str, int], float] = {}
     cpu_rate: dict[tuple[str, int], float] = {}
     for n in ns:
@@ -204,17 +204,18 @@ def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
                       f"{statistics.median(r['setup_s'] for r in runs):.3f} s")
             t.add(name, "peak RSS of the measurement process",
                   f"{max(r['rss_peak_mb'] for r in runs):.0f} MB")
-        t.add(f"beacon N={n}", "deliveries, every run of all three", f"{expected:,}",
+        t.add(f"beacon N={n}", "deliveries, every run of all four", f"{expected:,}",
               f"= 10 x sum(degree), mean degree {degree:.2f}", True)
     for n in ns:
-        gated = n == 1000
-        for clock, rt in (("wall", rate), ("CPU", cpu_rate)):
-            r_w = rt[("duavnet", n)] / rt[("wsnsimpy", n)]
-            r_s = rt[("duavnet", n)] / rt[("simpy", n)]
-            t.add(f"beacon N={n} ratio", f"duavnet / wsnsimpy deliveries/s ({clock})",
-                  f"{r_w:.2f}x", ">= 5x" if gated else "", (r_w >= 5.0) if gated else None)
-            t.add(f"beacon N={n} ratio", f"duavnet / minimal SimPy deliveries/s ({clock})",
-                  f"{r_s:.2f}x", ">= 0.5x" if gated else "", (r_s >= 0.5) if gated else None)
+        for impl in ("duavnet", "duavnet (callback)"):
+            gated = n == 1000 and impl == "duavnet"
+            for clock, rt in (("wall", rate), ("CPU", cpu_rate)):
+                r_w = rt[(impl, n)] / rt[("wsnsimpy", n)]
+                r_s = rt[(impl, n)] / rt[("simpy", n)]
+                t.add(f"beacon N={n} ratio", f"{impl} / wsnsimpy deliveries/s ({clock})",
+                      f"{r_w:.2f}x", ">= 10x" if gated else "", (r_w >= 10.0) if gated else None)
+                t.add(f"beacon N={n} ratio", f"{impl} / minimal SimPy deliveries/s ({clock})",
+                      f"{r_s:.2f}x", ">= 1.5x" if gated else "", (r_s >= 1.5) if gated else None)
 
 
 def bench_missions(t: Table, args: argparse.Namespace, raw: dict, which: set[str]) -> None:
