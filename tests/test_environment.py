@@ -165,6 +165,15 @@ def _record(monkeypatch, overrides: list[str], seed: int, plain: bool) -> dict:
       "channel.jitter_scale=0.1"], 3),
     # sightings relayed by BEACONs: the nodes read their tables at every beacon
     (["sim.max_time=300", "monitor.source=sensed", "monitor.sense_range=220"], 3),
+    # issue 17's variants: the KHOPCA baseline, bursty loss, faults (kills, a cut, jamming:
+    # the blocked per-receiver path), and a swarm above the dense limit (k-d tree rows)
+    (["sim.max_time=300", "protocol.name=khopca"], 4),
+    (["sim.max_time=300", "channel.loss=gilbert_elliott"], 5),
+    (["sim.max_time=400", "channel.loss=bernoulli", "channel.loss_p=0.1",
+      'faults=[{kind = "kill", at = 150.0, node = 3}, {kind = "cut_link", at = 50.0, '
+      'until = 200.0, nodes = [1, 2]}, {kind = "jam", at = 100.0, until = 300.0, '
+      'center = [250.0, 150.0, 250.0], radius = 60.0}]'], 1),
+    (["swarm.n_duavs=140", "zone.size=[950.0, 950.0, 950.0]", "sim.max_time=30"], 0),
 ])
 def test_run_on_plain_simpy_equals_the_fast_paths(monkeypatch, overrides, seed):
     """A whole mission on a plain simpy.Environment, where every node loop is a
