@@ -3,7 +3,9 @@
 Usage::
 
     .venv/bin/python -m benchmarks.run            # everything
-    .venv/bin/python -m benchmarks.run --quick    # fewer repeats and seeds
+    .venv/bin/python -m benchmarks.run --quick    # fewer repeats and seeds, no full 1000-dUAV
+                                                  # mission, no 3000/10 000-dUAV runs
+    .venv/bin/python -m benchmarks.run --only startup --baseline /tmp/base/.venv/bin/duavnet
     .venv/bin/python -m benchmarks.run --only beacon
     python benchmarks/run.py --only beacon --markdown benchmarks/RESULTS.md
 
@@ -29,7 +31,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     sys.path.insert(0, str(ROOT))
 
-SECTIONS = ("beacon", "mission", "scaling", "large")
+SECTIONS = ("beacon", "mission", "scaling", "large", "huge", "startup")
+#: Sections --quick runs when --only does not name them: not the full 1000-dUAV
+#: mission (an hour on a loaded host) nor the 3000 and 10 000-dUAV runs.
+QUICK_SKIPS = {"large", "huge"}
 
 
 # ============================================================== worker side
@@ -156,7 +161,7 @@ def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
     (timed and reported) and with the identical direct construction after.
     """
     ns = (200, 1000)
-    impls = ("duavnet", "wsnsimpy", "simpy")
+    impls = ("duavnet", "duavnet (callback)", "wsnsimpy", "simpy")
     rate: dict[tuple[str, int], float] = {}
     cpu_rate: dict[tuple[str, int], float] = {}
     for n in ns:
@@ -199,17 +204,18 @@ def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
                       f"{statistics.median(r['setup_s'] for r in runs):.3f} s")
             t.add(name, "peak RSS of the measurement process",
                   f"{max(r['rss_peak_mb'] for r in runs):.0f} MB")
-        t.add(f"beacon N={n}", "deliveries, every run of all three", f"{expected:,}",
+        t.add(f"beacon N={n}", "deliveries, every run of all four", f"{expected:,}",
               f"= 10 x sum(degree), mean degree {degree:.2f}", True)
     for n in ns:
-        gated = n == 1000
-        for clock, rt in (("wall", rate), ("CPU", cpu_rate)):
-            r_w = rt[("duavnet", n)] / rt[("wsnsimpy", n)]
-            r_s = rt[("duavnet", n)] / rt[("simpy", n)]
-            t.add(f"beacon N={n} ratio", f"duavnet / wsnsimpy deliveries/s ({clock})",
-                  f"{r_w:.2f}x", ">= 5x" if gated else "", (r_w >= 5.0) if gated else None)
-            t.add(f"beacon N={n} ratio", f"duavnet / minimal SimPy deliveries/s ({clock})",
-                  f"{r_s:.2f}x", ">= 0.5x" if gated else "", (r_s >= 0.5) if gated else None)
+        for impl in ("duavnet", "duavnet (callback)"):
+            gated = n == 1000 and impl == "duavnet"
+            for clock, rt in (("wall", rate), ("CPU", cpu_rate)):
+                r_w = rt[(impl, n)] / rt[("wsnsimpy", n)]
+                r_s = rt[(impl, n)] / rt[("simpy", n)]
+                t.add(f"beacon N={n} ratio", f"{impl} / wsnsimpy deliveries/s ({clock})",
+                      f"{r_w:.2f}x", ">= 10x" if gated else "", (r_w >= 10.0) if gated else None)
+                t.add(f"beacon N={n} ratio", f"{impl} / minimal SimPy deliveries/s ({clock})",
+                      f"{r_s:.2f}x", ">= 1.5x" if gated else "", (r_s >= 1.5) if gated else None)
 
 
 def bench_missions(t: Table, args: argparse.Namespace, raw: dict, which: set[str]) -> None:
@@ -219,6 +225,26 @@ def bench_missions(t: Table, args: argparse.Namespace, raw: dict, which: set[str
         t.add("mission", "skipped", str(e))
         return
     mission.add_rows(t, args, raw, which, measure)
+
+
+def bench_startup(t: Table, args: argparse.Namespace, raw: dict) -> None:
+    """Total CPU time of ``duavnet run --set sim.max_time=1 --json``, beside a baseline's."""
+    from benchmarks import startup
+
+    exes = {"this": Path(sys.executable).with_name("duavnet")}
+    if args.baseline:
+        exes["baseline"] = Path(args.baseline)
+    # bytecode cached, as an installed package runs (the first, untimed run of each writes it)
+    res = startup.measure(exes, repeats=3 if args.quick else 7)
+    raw["startup"] = res
+    for name, r in res.items():
+        t.add(f"start-up ({name})", "duavnet run --set sim.max_time=1: CPU (best)",
+              f"{r['cpu_best_s']:.3f} s", f"wall {r['wall_of_best_s']:.3f} s, CPU median "
+              f"{r['cpu_median_s']:.3f} s")
+    if "baseline" in res:
+        ratio = res["this"]["cpu_best_s"] / res["baseline"]["cpu_best_s"]
+        t.add("start-up", "CPU time this / baseline (best of each)", f"{ratio:.2f}x", "<= 0.5x",
+              ratio <= 0.5)
 
 
 def floor_row(t: Table, raw: dict) -> None:
@@ -253,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the beacon workload")
     ap.add_argument("--ticks", type=int, default=300,
                     help="simulated ticks of the scaling missions (sim.max_time)")
+    ap.add_argument("--baseline", default="",
+                    help="duavnet executable of another installation (e.g. a git worktree of an "
+                         "older commit with its own venv): start-up timed side by side with it")
     ap.add_argument("--json", default="", help="also write the raw figures to this file")
     ap.add_argument("--markdown", default="", help="also write the table as Markdown here")
     ap.add_argument("--worker", default="", help=argparse.SUPPRESS)
@@ -262,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(worker(json.loads(args.worker))))
         return 0
 
-    which = set(filter(None, args.only.split(","))) or set(SECTIONS)
+    which = set(filter(None, args.only.split(","))) or (
+        set(SECTIONS) - QUICK_SKIPS if args.quick else set(SECTIONS))
     unknown = which - set(SECTIONS)
     if unknown:
         ap.error(f"unknown section(s) {sorted(unknown)}; choose from {list(SECTIONS)}")
@@ -281,8 +311,10 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     if "beacon" in which:
         bench_beacon(t, args, raw)
-    if which & {"mission", "scaling", "large"}:
+    if which & {"mission", "scaling", "large", "huge"}:
         bench_missions(t, args, raw, which)
+    if "startup" in which:
+        bench_startup(t, args, raw)
     floor_row(t, raw)
     elapsed = time.perf_counter() - t0
 

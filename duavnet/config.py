@@ -249,6 +249,9 @@ class ProtocolConfig:
             (JOIN_ACK, CM, BM_A, BM_D, LEAVE): an unacknowledged message is
             re-sent every this many ticks, for at most ``(neighbor_timeout + 1)
             * beacon_interval`` ticks; 0 turns ARQ (and its ARQ_ACKs) off (tick).
+        repair_branches: A CH with fewer than ``n_B`` branches moves a member
+            in its range that is two or more hops down to a new branch; off
+            for ablation.
     """
 
     name: str = "balanced"
@@ -258,6 +261,7 @@ class ProtocolConfig:
     join_timeout: float = 2.0
     rebalance: bool = True
     retransmit_interval: float = 0.5
+    repair_branches: bool = True
 
     def __post_init__(self) -> None:
         _check("protocol.khopca_max", self.khopca_max, self.khopca_max >= 0,
@@ -391,6 +395,7 @@ class SimConfig:
         seed: Root seed of the run.
         stable_window: Time a cluster must be stable to count as converged (tick).
         trace_every: Trace sampling period, in mobility steps.
+        check_invariants: Run the invariant monitor (:mod:`duavnet.invariants`).
     """
 
     dt: float = 1.0
@@ -398,6 +403,7 @@ class SimConfig:
     seed: int = 0
     stable_window: float = 50.0
     trace_every: int = 1
+    check_invariants: bool = False
 
     def __post_init__(self) -> None:
         _positive("sim", self, "dt", "max_time", "stable_window")

@@ -538,10 +538,11 @@ def write_replay(
     Raises:
         TraceError: The trace is missing or invalid, or the output cannot be written.
     """
-    check_picture_out(out_path, trace_path, "an .html file path")
+    check_picture_out(out_path, trace_path, "an .html file path", marker=_DATA_OPEN.encode())
     data = load_trace(trace_path)
     payload = replay_payload(data, max_frames=max_frames)
-    blob = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")
+    # no "<" at all inside the <script> element ("</script>", "<!--" would end or change it)
+    blob = json.dumps(payload, separators=(",", ":")).replace("<", "\\u003c")
     title = f"duavnet replay - {data.path.name}"
     html = (
         _TEMPLATE.replace("__TITLE__", _html_escape(title))
@@ -634,6 +635,8 @@ _JS = r"""
 "use strict";
 (function () {
   const D = JSON.parse(document.getElementById("duavnet-data").textContent);
+  const ESC = { "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" };
+  function esc(v) { return String(v).replace(/[&<>"']/g, (c) => ESC[c]); }
   function dec(b64, Type) {
     const s = atob(b64), u = new Uint8Array(s.length);
     for (let i = 0; i < s.length; i++) u[i] = s.charCodeAt(i);
@@ -718,8 +721,47 @@ _JS = r"""
       [2, 6], [3, 7]];
     for (const [i, j] of e) line(v[i], v[j], "#8a8f99", 1.2);
     ctx.fillStyle = "#8a8f99"; ctx.font = "12px system-ui, sans-serif";
-    const lab = [["x", [a * 1.06, 0, 0]], ["y", [0, b * 1.06, 0]], ["z", [0, 0, c * 1.06]]];
+    const lab = [["x (u)", [a * 1.1, 0, 0]], ["y (u)", [0, b * 1.1, 0]],
+      ["z (u)", [0, 0, c * 1.06]]];
     for (const [t, p] of lab) { const q = project(p); if (q) ctx.fillText(t, q[0], q[1]); }
+    drawScale(a, b, c, g);
+  }
+  let scaleLabels = [];
+  function drawScale(a, b, c, g) {  // tick marks and values (u) along the three edges at 0
+    const out = [], off = 0.03 * Math.max(a, b, c);
+    ctx.fillStyle = "#4a4f59"; ctx.font = "11px system-ui, sans-serif";
+    ctx.textAlign = "center"; ctx.textBaseline = "middle";
+    for (let i = 0; i <= g; i++) {
+      const x = a * i / g, y = b * i / g, z = c * i / g;
+      for (const [k, at, out1] of [[0, [x, 0, 0], [x, -off, 0]], [1, [0, y, 0], [-off, y, 0]],
+        [2, [0, 0, z], [-off, -off, z]]]) {
+        if (i === 0 && k !== 0) continue;  // the origin is labelled once
+        line(at, out1, "#8a8f99", 1);
+        const q = project([2 * out1[0] - at[0], 2 * out1[1] - at[1], out1[2]]);
+        if (!q) continue;
+        const text = String(Math.round([a, b, c][k] * i / g * 10) / 10);
+        ctx.fillText(text, q[0], q[1]);
+        out.push({ axis: "xyz"[k], text: text, x: q[0], y: q[1] });
+      }
+    }
+    ctx.textAlign = "start"; ctx.textBaseline = "alphabetic";
+    scaleLabels = out;
+  }
+  function plain(v) {  // an event detail value in words: no JSON quotes or braces
+    if (v === null || v === undefined) return "-";
+    if (typeof v === "number") return String(Math.round(v * 100) / 100);
+    if (Array.isArray(v)) return v.length ? "[" + v.map(plain).join(", ") + "]" : "none";
+    if (typeof v === "object") return Object.keys(v).length ? "(" + Object.keys(v).map((k) =>
+      k + " " + plain(v[k])).join(", ") + ")" : "none";
+    return String(v);
+  }
+  function detailText(s) {  // '{"phase": "chase", "from": "x"}' -> 'phase chase, from x'
+    if (!s || s === "{}" || s === "null") return "";
+    let o;
+    try { o = JSON.parse(s); } catch (err) { return String(s); }
+    if (o === null || typeof o !== "object" || Array.isArray(o)) return plain(o);
+    return Object.keys(o).filter((k) => k !== "node").map((k) => k + " " + plain(o[k]))
+      .join(", ");
   }
   function colourOf(f, i, r) {
     if (r === ROLE.MUAV) return "#e02020";
@@ -809,16 +851,19 @@ _JS = r"""
     let rec = "";
     if (D.record.success !== undefined) rec = D.record.success ?
       "success at t = " + D.record.mission_time : "failure (t = " + D.record.end_time + ")";
-    hud.innerHTML = "<b>tick " + tt + "</b> &nbsp; phase <b>" + ph + "</b><br>" +
-      "largest cluster: " + (h >= 0 ? "CH " + h + ", " + headSize[f] + " UAVs" : "none") +
-      " &middot; clusters " + nClusters[f] + " &middot; alive dUAVs " + alive + "/" + D.n +
-      "<br>frame " + (f + 1) + "/" + F + (D.sourceFrames > F ? " (of " + D.sourceFrames +
-      " sampled)" : "") + "<br>seed " + D.seed + " &middot; config " + D.configHash +
-      (rec ? "<br>" + rec : "");
+    // everything from the trace file goes through esc(): it is text, never markup
+    hud.innerHTML = "<b>tick " + esc(tt) + "</b> &nbsp; phase <b>" + esc(ph) + "</b><br>" +
+      "largest cluster: " + (h >= 0 ? "CH " + esc(h) + ", " + esc(headSize[f]) + " UAVs" :
+      "none") + " &middot; clusters " + esc(nClusters[f]) + " &middot; alive dUAVs " +
+      esc(alive) + "/" + esc(D.n) + "<br>frame " + esc(f + 1) + "/" + esc(F) +
+      (D.sourceFrames > F ? " (of " + esc(D.sourceFrames) + " sampled)" : "") +
+      "<br>seed " + esc(D.seed) + " &middot; config " + esc(D.configHash) +
+      (rec ? "<br>" + esc(rec) : "");
     const E = D.events, lines = [];
     for (let k = 0; k < E.t.length && E.t[k] <= t; k++) {
-      lines.push("t=" + E.t[k] + " " + E.kinds[E.k[k]] + (E.n[k] >= 0 ? " node " + E.n[k] : "")
-        + (E.d[k] && E.d[k] !== "{}" && E.d[k] !== "null" ? " " + E.d[k] : ""));
+      const more = detailText(E.d[k]);
+      lines.push("t = " + plain(E.t[k]) + "  " + String(E.kinds[E.k[k]]).replace(/_/g, " ") +
+        (E.n[k] >= 0 ? ", dUAV " + E.n[k] : "") + (more ? ": " + more : ""));
       if (lines.length > 6) lines.shift();
     }
     evEl.textContent = lines.join("\n");
@@ -934,6 +979,7 @@ _JS = r"""
     seekTick: (t) => { seek(frameOf(t)); draw(); },
     isPlaying: () => playing,
     pixelStats: pixelStats,
+    scaleLabels: () => scaleLabels,
     camera: cam,
   };
   resize();

@@ -737,173 +737,50 @@ def comparison_sentence(sweep: dict[str, Any], table: pd.DataFrame, other: dict[
 
 
 # --------------------------------------------------------------------------- figures
-def _figure(nrows: int, ncols: int, w: float, h: float) -> Any:
-    from matplotlib.figure import Figure
-
-    return Figure(figsize=(w, h), dpi=100, layout="constrained")
-
-
-def _save(fig: Any, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", metadata={"Software": None})
-    return path
-
-
-def _xaxis(ax: Any, sweep: dict[str, Any], xs: Sequence[Any]) -> list[float]:
-    unit = sweep.get("unit", "")
-    ax.set_xlabel(f"{sweep['label']} ({unit})" if unit else sweep["label"])
-    if _numeric(xs):
-        if sweep.get("log_x"):
-            ax.set_xscale("log")
-        return [float(x) for x in xs]
-    pos = list(range(len(xs)))
-    ax.set_xticks(pos, [_x(x) for x in xs])
-    return [float(p) for p in pos]
-
-
-def _ci_plot(ax: Any, xp: list[float], mean: Any, lo: Any, hi: Any, label: str,
-             marker: str = "o") -> None:
-    mean, lo, hi = (np.asarray(v, dtype=float) for v in (mean, lo, hi))
-    err = np.vstack([mean - lo, hi - mean])
-    err = np.clip(np.where(np.isfinite(err), err, 0.0), 0.0, None)
-    ax.errorbar(xp, mean, yerr=err, marker=marker, capsize=3, label=label)
-
-
-def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str],
-                 causes: Sequence[str], title: str, path: Path) -> Path:
-    """Six panels along one sweep: mission time, success, clusterless, restore, messages, drops."""
-    fig = _figure(2, 3, 15, 8.5)
-    axs = fig.subplots(2, 3, sharex=True)
-    xs = list(table["x"])
-    xp = _xaxis(axs[0, 0], sweep, xs)
-    for ax in axs.flat[1:]:
-        _xaxis(ax, sweep, xs)
-    for ax in axs.flat:
-        ax.tick_params(labelbottom=True)
-
-    ax = axs[0, 0]
-    _ci_plot(ax, xp, table["mt_mean"], table["mt_lo"], table["mt_hi"], "mean, 95 % CI (t)")
-    ax.plot(xp, table["mt_median"], "s--", label="median", alpha=0.8)
-    ax.set_ylabel("mission time (ticks)")
-    ax.set_title("mission time of successful runs")
-    ax.legend(fontsize=8)
-
-    ax = axs[0, 1]
-    _ci_plot(ax, xp, 100 * table["success_rate"], 100 * table["success_lo"],
-             100 * table["success_hi"], "success, 95 % Wilson CI")
-    ax.set_ylim(-5, 105)
-    ax.set_ylabel("success rate (%)")
-    ax.set_title("success rate")
-    ax.legend(fontsize=8)
-
-    for ax, key, ylab, ttl in (
-        (axs[0, 2], "clusterless", "clusterless dUAVs at end (dUAVs)", "clusterless dUAVs"),
-        (axs[1, 0], "restore", "mean time to restore balance (ticks)",
-         "time to restore balance"),
-    ):
-        if f"{key}_mean" in table and table[f"{key}_mean"].notna().any():
-            _ci_plot(ax, xp, table[f"{key}_mean"], table[f"{key}_lo"], table[f"{key}_hi"],
-                     "mean, 95 % CI (t)")
-            ax.legend(fontsize=8)
-        else:
-            empty = ("not recorded" if f"{key}_mean" not in table else
-                     "no balance violation ended" if key == "restore" else "no value")
-            ax.text(0.5, 0.5, empty, ha="center", va="center", transform=ax.transAxes)
-        ax.set_ylabel(ylab)
-        ax.set_title(ttl)
-
-    width = _bar_width(xp)
-    for ax, cols, names, ylab, ttl in (
-        (axs[1, 1], [f"sent_{k}_per_duav" for k in kinds], list(kinds),
-         "messages sent per dUAV (messages)", "message overhead by type"),
-        (axs[1, 2], [f"dropped_{c}_per_duav" for c in causes], list(causes),
-         "dropped receptions per dUAV (receptions)", "drops by cause"),
-    ):
-        bottom = np.zeros(len(xp))
-        drawn = 0
-        for c, nm in zip(cols, names, strict=True):
-            if c in table:
-                v = table[c].fillna(0).to_numpy(dtype=float)
-                ax.bar(xp, v, width=width, bottom=bottom, label=nm)
-                bottom += v
-                drawn += 1
-        if drawn:
-            ax.legend(fontsize=7, ncols=2)
-        else:
-            ax.text(0.5, 0.5, "none", ha="center", va="center", transform=ax.transAxes)
-        ax.set_ylabel(ylab)
-        ax.set_title(ttl)
-    fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
-
-
-def _bar_width(xp: list[float]) -> float:
-    if len(xp) < 2:
-        return 0.6
-    return 0.6 * float(np.min(np.diff(sorted(xp))))
-
-
-def verdict_figure(sweeps: Sequence[dict[str, Any]], tables: Sequence[pd.DataFrame],
-                   title: str, path: Path) -> Path:
-    """Per condition: success rate and mission time relative to baseline, with the rule's lines."""
-    fig = _figure(len(sweeps), 2, 11, 3.0 * len(sweeps) + 0.6)
-    axs = np.asarray(fig.subplots(len(sweeps), 2)).reshape(len(sweeps), 2)
-    for (a1, a2), sw, t in zip(axs, sweeps, tables, strict=True):
-        a2.sharex(a1)
-        xp = _xaxis(a1, sw, list(t["x"]))
-        _xaxis(a2, sw, list(t["x"]))
-        b_s, b_t = float(t["success_rate"].iloc[0]), float(t["mt_mean"].iloc[0])
-        _ci_plot(a1, xp, 100 * t["success_rate"], 100 * t["success_lo"], 100 * t["success_hi"],
-                 "success, 95 % Wilson CI")
-        a1.axhline(100 * b_s - VERDICT_SUCCESS_POINTS, ls="--", c="r",
-                   label=f"baseline - {_f(VERDICT_SUCCESS_POINTS, 0)} points")
-        a1.set_ylim(-5, 105)
-        a1.set_ylabel("success rate (%)")
-        a1.set_title(sw["label"], fontsize=9)
-        a1.legend(fontsize=7)
-        if math.isfinite(b_t) and b_t:
-            rel = [100 * (t[c] / b_t - 1) for c in ("mt_mean", "mt_lo", "mt_hi")]
-            _ci_plot(a2, xp, *rel, "mean mission time, 95 % CI")
-            a2.axhline(100 * VERDICT_TIME_FACTOR, ls="--", c="r",
-                       label=f"+{_f(100 * VERDICT_TIME_FACTOR, 0)} % rule")
-            a2.axhline(0, c="0.6", lw=0.8)
-            a2.legend(fontsize=7)
-        else:
-            a2.text(0.5, 0.5, "no successful baseline run", ha="center", va="center",
-                    transform=a2.transAxes)
-        a2.set_ylabel("mission time vs baseline (%)")
-        a2.set_title(sw["label"], fontsize=9)
-    fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
-
-
-def distribution_figure(mt: pd.Series, ad: dict[str, Any], title: str, path: Path) -> Path:
-    """Histogram with the fitted normal density, and a normal Q-Q plot of mission time."""
-    from scipy import stats
-
-    fig = _figure(1, 2, 11, 4.5)
-    a1, a2 = fig.subplots(1, 2)
-    x = mt.dropna().to_numpy(dtype=float)
-    a1.hist(x, bins="auto", density=True, alpha=0.7, label=f"{len(x)} successful runs")
-    if len(x) > 1 and np.ptp(x) > 0:
-        g = np.linspace(x.min(), x.max(), 200)
-        a1.plot(g, stats.norm.pdf(g, x.mean(), x.std(ddof=1)), "r-",
-                label="normal, fitted mean and s.d.")
-        (osm, osr), (sl, ic, _) = stats.probplot(x, dist="norm")
-        a2.plot(osm, osr, "o", ms=3)
-        a2.plot(osm, sl * np.asarray(osm) + ic, "r-")
-    a1.set_xlabel("mission time (ticks)")
-    a1.set_ylabel("density (1/tick)")
-    a1.legend(fontsize=8)
-    a1.set_title(f"A\u00b2 = {_f(ad['statistic'], 3)}, p = {_f(ad['pvalue'], 3)}")
-    a2.set_xlabel("standard normal quantile")
-    a2.set_ylabel("ordered mission time (ticks)")
-    a2.set_title("normal Q-Q plot")
-    fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+# drawn by duavnet.figures, imported where used (it uses this module's text helpers)
 
 
 # --------------------------------------------------------------------------- document
+#: Markdown syntax anywhere in a line, backslash-escaped: emphasis, code, table cells,
+#: strike-through, and the "]" that would close a link or image (``](``, ``][``, ``]:``);
+#: a bare ``[62 %, 98 %]`` is no link, as no reference definition can exist (see below).
+_MD_INLINE = re.compile(r"([\\`*|~]|\](?=[(\[:]))")
+#: ``_`` is emphasis only at a word boundary (CommonMark); inside a word it stays as it is.
+_MD_UNDERSCORE = re.compile(r"(?<![A-Za-z0-9])_|_(?![A-Za-z0-9])")
+#: What starts a block at the beginning of a line: heading, quote, list item, rule, setext.
+_MD_LINE_START = re.compile(r"^(\s*)([#>+=\[-]|\d+(?=[.)](?:\s|$)))")
+
+
+def md_escape(text: str, *, block: bool = True) -> str:
+    """Text as Markdown that shows exactly this text: no markup, no HTML, no links.
+
+    ``&``, ``<`` and ``>`` become HTML entities (a Markdown renderer passes
+    raw HTML through); Markdown punctuation is backslash-escaped, and so is
+    a block marker (or a ``[`` that could start a link reference definition)
+    at the start of a line. Words such as ``swarm.n_duavs`` keep their
+    ``_``, and an interval such as ``[62 %, 98 %]`` its brackets.
+
+    Args:
+        text: Text from a study definition or computed from one.
+        block: The text starts lines of a paragraph or list item (False for
+            a table cell, a heading or a caption, where no block can start).
+
+    Returns:
+        The escaped text.
+    """
+    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    text = _MD_UNDERSCORE.sub(r"\\_", _MD_INLINE.sub(r"\\\1", text))
+    if not block:
+        return text
+    return "\n".join(_MD_LINE_START.sub(_escape_line_start, line) for line in text.split("\n"))
+
+
+def _escape_line_start(m: re.Match[str]) -> str:
+    r"""``# x`` -> ``\# x``; ``1. x`` -> ``1\. x`` (the escape goes before the punctuation)."""
+    indent, mark = m.groups()
+    return indent + (mark + "\\" if mark[0].isdigit() else "\\" + mark)
+
+
 @dataclass
 class Doc:
     """A report as blocks, rendered to Markdown and to self-contained HTML."""
@@ -931,24 +808,29 @@ class Doc:
         self.blocks.append(("fig", (path, caption)))
 
     def markdown(self) -> str:
-        """Render as Markdown (figures by relative path)."""
+        """Render as Markdown (figures by relative path); every text is :func:`md_escape` d."""
+        m = md_escape
+
+        def cell(text: str) -> str:
+            return md_escape(text, block=False).replace("\n", " ")
+
         out: list[str] = []
         for kind, v in self.blocks:
             if kind == "h":
-                out.append("#" * v[0] + " " + v[1])
+                out.append("#" * v[0] + " " + cell(v[1]))
             elif kind == "p":
-                out.append(v)
+                out.append(m(v))
             elif kind == "ul":
-                out.append("\n".join(f"- {i}" for i in v))
+                out.append("\n".join(f"- {m(i)}".replace("\n", " ") for i in v))
             elif kind == "table":
-                cols = [str(c) for c in v.columns]
+                cols = [cell(str(c)) for c in v.columns]
                 lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
                 for row in v.itertuples(index=False):
-                    lines.append("| " + " | ".join(str(c).replace("|", "\\|") for c in row)
-                                 + " |")
+                    lines.append("| " + " | ".join(cell(str(c)) for c in row) + " |")
                 out.append("\n".join(lines))
             elif kind == "fig":
                 path, cap = v
+                cap = cell(cap)
                 out.append(f"![{cap}]({path.as_posix()})\n\n*{cap}*")
         return "\n\n".join(out) + "\n"
 
@@ -1021,7 +903,7 @@ def _format_table(t: pd.DataFrame, unit: str, has: dict[str, bool]) -> pd.DataFr
     out = pd.DataFrame()
     out["x" + (f" ({unit})" if unit else "")] = [_x(x) for x in t["x"]]
     out["runs"] = t["runs"]
-    out["failed runs"] = t["failed_runs"]
+    out["errors"] = t["failed_runs"]  # runs that raised; a failed mission is a run too
     out["success"] = [f"{_pct(r)} [{_pct(lo)}, {_pct(hi)}]" for r, lo, hi in
                       zip(t["success_rate"], t["success_lo"], t["success_hi"], strict=True)]
     out["mission time mean (ticks)"] = [_f(v) for v in t["mt_mean"]]
@@ -1048,6 +930,8 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     Returns:
         The document.
     """
+    from duavnet.figures import distribution_figure, sweep_figure, verdict_figure
+
     study = manifest["study"]
     name, kind = study["name"], study.get("kind", "generic")
     base_hash = study.get("base_config_hash", "")
@@ -1078,9 +962,10 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         f"Runs per point: {n_str}{base_note} (study definition: {study['runs']}"
         f"{', base point ' + str(study.get('base_runs')) if base_note else ''}); "
         f"{len(df)} runs stored over {len(study['points'])} points, "
-        f"{int((df['status'] != 'ok').sum())} failed runs (raised an error).",
+        f"{int((df['status'] != 'ok').sum())} errors (runs that raised an exception, not "
+        "missions that failed).",
         f"Per-run time limit sim.max_time = {_x(study.get('max_time') or '-')} ticks: a run "
-        "still inside the zone then is a mission failure.",
+        "still inside the zone then is a mission failure (\"mission failed\").",
         f"Study seed {study['seed']}; run seeds = SeedSequence([study seed, point hash, run "
         "index]), independent of worker count and order.",
         f"Wall time of the study: {_f(wall, 1)} s over {len(sessions)} session(s) on "
@@ -1249,7 +1134,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         doc.p(f"Fields of interest not in the records of this version: {', '.join(missing)}.")
     errs = df[df["status"] != "ok"]
     if len(errs):
-        doc.h(2, "Failed runs")
+        doc.h(2, "Runs with errors")
         c = errs.groupby("error").size().sort_values(ascending=False).head(10)
         doc.table(pd.DataFrame({"error": c.index, "runs": c.values}))
 
@@ -1370,23 +1255,62 @@ def check_default_out(manifest: dict[str, Any], results: str | Path, out: str | 
                      f"{what}; give --out DIR for another directory, or --force to replace it")
 
 
-def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
+#: The files a report consists of, beside ``figures/*.png``.
+REPORT_FILES = ("report.md", "report.html", "summary.csv")
+
+
+def check_own_out(out: str | Path) -> None:
+    """Refuse a report directory whose report files duavnet did not write.
+
+    A ``report.md`` that duavnet wrote starts with its source line (see
+    :func:`report_source`); it vouches for the ``report.html``,
+    ``summary.csv`` and ``figures/*.png`` beside it. Without one, the
+    directory may hold none of these files (nor a non-empty ``figures``),
+    since they would be replaced or removed.
+
+    Args:
+        out: The report directory.
+
+    Raises:
+        StudyError: ``out`` holds report files, or figures, but no ``report.md``
+            written by duavnet.
+    """
+    out = Path(out)
+    if written_from(out / "report.md") is not None:
+        return
+    theirs = [n for n in REPORT_FILES if (out / n).exists()]
+    figs = out / "figures"
+    if figs.is_dir() and any(figs.iterdir()):
+        theirs.append("figures/")
+    if theirs:
+        raise StudyError(f"--out: got {str(out)!r}, which holds {', '.join(theirs)} not written "
+                         "by duavnet (report.md has no duavnet source line); refusing to replace "
+                         "them: choose another --out, or --force to replace them")
+
+
+def write_report(results: str | Path, out: str | Path, *, force: bool = False) -> dict[str, Any]:
     """Write ``report.md``, ``report.html``, ``figures/*.png`` and ``summary.csv``.
 
     Args:
         results: A study results directory.
         out: The report directory (created).
+        force: Replace report files there even if duavnet did not write them
+            (:func:`check_own_out`); the figures such a ``report.md`` refers to
+            are still never removed.
 
     Returns:
         ``md``, ``html``, ``csv`` paths, ``figures`` count, ``trends``, ``verdicts``.
 
     Raises:
-        StudyError: ``results`` is not a results directory or holds no runs.
+        StudyError: ``results`` is not a results directory or holds no runs;
+            ``out`` holds report files duavnet did not write and ``force`` is false.
     """
     try:
         import matplotlib
     except ImportError:
-        raise StudyError("duavnet report needs matplotlib (pip install 'duavnet[plots]')") from None
+        from duavnet.extras import missing_message
+
+        raise StudyError(missing_message("matplotlib", "duavnet report")) from None
     matplotlib.use("Agg")
     from duavnet.study import load_results, read_manifest
 
@@ -1397,10 +1321,21 @@ def write_report(results: str | Path, out: str | Path) -> dict[str, Any]:
     root = Path(out)
     if root.exists() and not root.is_dir():
         raise StudyError(f"--out: got {str(root)!r}, expected a report directory (it is a file)")
+    if not force:
+        check_own_out(root)
     try:
         (root / "figures").mkdir(parents=True, exist_ok=True)
-        stale = _report_figures(root / "report.md")
-        doc = build_report(manifest, df, root)
+        # only a report duavnet wrote has figures duavnet may remove
+        ours = written_from(root / "report.md") is not None
+        stale = _report_figures(root / "report.md") if ours else set()
+        try:
+            # labels come from the study: "$" there is a dollar sign, not matplotlib mathtext
+            with matplotlib.rc_context({"text.parse_math": False}):
+                doc = build_report(manifest, df, root)
+        except (KeyError, TypeError, AttributeError, IndexError) as e:  # a hand-made manifest
+            raise StudyError(f"cannot report on {str(Path(results) / 'manifest.json')!r}: the "
+                             f"manifest lacks or mistypes an entry ({type(e).__name__}: {e})"
+                             ) from None
         meta = next(v for k, v in doc.blocks if k == "meta")
         doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
         md = root / "report.md"

@@ -349,12 +349,15 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
         f"config {data.config_hash}, seed {data.seed}", fontsize=10,
     )
     n_cl = int(np.count_nonzero(data.cluster_sizes()[f] >= 2))
+    n_ch = int(np.count_nonzero(role[:n] == ROLE_CH))
+    # say what is counted: the picture draws every CH, a lone one too
     fig.text(
-        0.02, 0.02,
-        f"clusters: {n_cl}   largest: "
+        0.02, 0.006,
+        f"clusters of 2 or more UAVs: {n_cl}   cluster heads drawn: {n_ch} (a lone CH is a "
+        "cluster of one)\nlargest: "
         + (f"CH {head}, {size[f]} UAVs" if head >= 0 else "none")
         + f"   alive dUAVs: {alive}/{n}",
-        fontsize=8, color="#444",
+        fontsize=8, color="#444", va="bottom", linespacing=1.4,
     )
     handles = [
         Line2D([], [], ls="", marker="o", ms=8, color="#111111", label="cluster head"),
@@ -367,6 +370,10 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.85)
     fig.subplots_adjust(left=0.0, right=0.97, bottom=0.04, top=0.92)
     return fig
+
+
+#: The PNG ``Software`` text of a snapshot: how a later ``--out`` knows duavnet wrote it.
+SNAPSHOT_MARK = b"duavnet snapshot"
 
 
 def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Path:
@@ -386,14 +393,19 @@ def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Pat
             belongs to another run (see :func:`~duavnet.replay.load_trace`),
             ``at`` matches nothing, or the picture cannot be written.
     """
-    check_picture_out(out_path, trace_path, "a .png file path", suffix=".png")
+    check_picture_out(out_path, trace_path, "a .png file path", suffix=".png",
+                      marker=SNAPSHOT_MARK)
     data = load_trace(trace_path, events=False)
     f, label = resolve_at(data, at)
-    fig = draw_frame(data, f, label)
+    import matplotlib
+
+    # the title shows trace metadata: "$" there is a dollar sign, not matplotlib mathtext
+    with matplotlib.rc_context({"text.parse_math": False}):
+        fig = draw_frame(data, f, label)
     out = Path(out_path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, format="png")
+        fig.savefig(out, format="png", metadata={"Software": SNAPSHOT_MARK.decode()})
     except OSError as e:
         raise TraceError(f"cannot write snapshot {str(out)!r}: {e.strerror or e}") from None
     return out

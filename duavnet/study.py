@@ -62,9 +62,14 @@ FAIL_EXPECTATIONS = ("fails_above", "fails_below")
 PER_DUAV = "_per_duav"
 
 MANIFEST = "manifest.json"
+#: Lock file of a results directory while a study writes to it (holds who writes).
+LOCK_FILE = ".duavnet-lock"
 RUNS_DIR = "runs"
 RESULTS_FILE = "results.parquet"
 _RUN_FILE = re.compile(r"^([0-9a-f]{16})-r(\d{5})\.parquet$")
+#: A study or sweep name: it names a folder (``results/NAME``, ``reports/NAME``) and a file
+#: (``figures/NAME.png``), so no path separator, no ``..``, no leading dot or dash.
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,79}")
 
 
 # --------------------------------------------------------------------------- definition
@@ -319,6 +324,27 @@ def resolve_study(name_or_file: str) -> Path:
 def _n(count: int, word: str, plural: str = "") -> str:
     """``1 run``, ``2 runs``: a count with its noun in the right number."""
     return f"{count} {word if count == 1 else plural or word + 's'}"
+
+
+def check_name(where: str, name: Any) -> str:
+    """A study or sweep name that is safe as a file and folder name, or a StudyError.
+
+    Args:
+        where: What the name is, for the message (``"study.toml [study] name"``).
+        name: The name as given.
+
+    Returns:
+        ``name``.
+
+    Raises:
+        StudyError: Not a string of 1 to 80 letters, digits and ``_ . + = -``
+            starting with a letter, digit or ``_``, or with ``..`` in it.
+    """
+    if not isinstance(name, str) or not _SAFE_NAME.fullmatch(name) or ".." in name:
+        raise StudyError(f"{where}: got {name!r}, expected a name of 1 to 80 letters, digits "
+                         "and _ . + = - that starts with a letter, digit or _ and has no '..' "
+                         "(it names files and folders)")
+    return name
 
 
 def _check_keys(where: str, table: Mapping[str, Any], allowed: Iterable[str]) -> None:
@@ -593,7 +619,8 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     Args:
         data: The parsed TOML.
         source: File name for messages.
-        runs: Override of ``study.runs`` (``--runs``).
+        runs: Override of ``study.runs`` (``--runs``); without ``base_runs``
+            it also replaces ``study.base_runs`` (N runs at every point).
         max_time: Override of ``study.max_time`` (``--max-time``, tick).
         base_runs: Override of ``study.base_runs`` (``--base-runs``).
 
@@ -612,7 +639,9 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     if not isinstance(meta, Mapping):
         raise StudyError(f"{source}: [study] must be a table")
     _check_keys(f"{source} [study]", meta, STUDY_KEYS)
-    name = str(meta.get("name", Path(source).stem))
+    name = check_name(f"{source} [study] name" if "name" in meta else
+                      f"{source} [study] name (not given, so the file name)",
+                      meta.get("name", Path(source).stem))
     kind = meta.get("kind", "generic")
     if kind not in STUDY_KINDS:
         hint = suggest(str(kind), list(STUDY_KINDS))
@@ -621,7 +650,9 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     seed = _int(f"{source} [study] seed", meta.get("seed", 0), 0)
     n_runs = _int("--runs" if runs is not None else f"{source} [study] runs",
                   runs if runs is not None else meta.get("runs", 10), 1)
+    # --runs N means N at every point, the base too, unless --base-runs says otherwise
     n_base = (_int("--base-runs", base_runs, 1) if base_runs is not None
+              else 0 if runs is not None
               else _int(f"{source} [study] base_runs", meta.get("base_runs", 0), 0))
     mt = max_time if max_time is not None else meta.get("max_time")
     if mt is not None and (isinstance(mt, bool) or not isinstance(mt, (int, float))
@@ -669,7 +700,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         if not isinstance(sw, Mapping):
             raise StudyError(f"{where}: expected a table")
         _check_keys(where, sw, SWEEP_KEYS)
-        sname = str(sw.get("name", sw.get("key", f"sweep{i}")))
+        sname = check_name(f"{where} name", sw.get("name", sw.get("key", f"sweep{i}")))
         where = f"{source} sweep {sname!r}"
         if sname in names:
             raise StudyError(f"{where}: duplicate sweep name")
@@ -871,7 +902,47 @@ def read_manifest(out: str | Path) -> dict[str, Any]:
     if not isinstance(study, dict) or not isinstance(study.get("name"), str):
         raise StudyError(f"{str(path)!r} is not a duavnet study manifest "
                          "(expected a JSON object with a 'study' table naming the study)")
+    check_name(f"{str(path)!r} study name", study["name"])
+    _check_manifest(str(path), manifest)
     return manifest
+
+
+def _check_manifest(where: str, manifest: dict[str, Any]) -> None:
+    """The shape :func:`run_study` writes: the tables and lists the report and resume read.
+
+    Raises:
+        StudyError: Naming the manifest and the first entry that is not as written.
+    """
+    study = manifest["study"]
+
+    def bad(what: str, expected: str) -> StudyError:
+        return StudyError(f"{where!r} is a malformed study manifest: {what} is not {expected} "
+                          "(edited by hand, or written by another program?)")
+
+    for key, kind, expected in (("sessions", list, "a list"), ("created", str, "a string")):
+        if key in manifest and not isinstance(manifest[key], kind):
+            raise bad(key, expected)
+    if not all(isinstance(s, dict) for s in manifest.get("sessions", [])):
+        raise bad("an entry of sessions", "a table")
+    for key, kind, expected in (("points", list, "a list"), ("sweeps", list, "a list"),
+                                ("base_config", dict, "a table"), ("base", dict, "a table"),
+                                ("fields", list, "a list"), ("base_point", str, "a string")):
+        if key in study and not isinstance(study[key], kind):
+            raise bad(f"study.{key}", expected)
+    for i, p in enumerate(study.get("points", [])):
+        if not (isinstance(p, dict) and isinstance(p.get("id"), str)
+                and isinstance(p.get("index"), int) and isinstance(p.get("label"), str)
+                and isinstance(p.get("overrides"), list)
+                and all(isinstance(o, list) and len(o) == 2 for o in p["overrides"])):
+            raise bad(f"study.points[{i}]", "a table of id, index, label and overrides")
+    for i, sw in enumerate(study.get("sweeps", [])):
+        if not isinstance(sw, dict):
+            raise bad(f"study.sweeps[{i}]", "a table")
+        check_name(f"{where!r} sweep name", sw.get("name"))
+        ids, xs = sw.get("point_ids"), sw.get("xs")
+        if not (isinstance(ids, list) and all(isinstance(x, str) for x in ids)
+                and isinstance(xs, list) and len(xs) == len(ids)):
+            raise bad(f"study.sweeps[{i}]", "a table with point_ids and xs of one length")
 
 
 def read_run(path: Path, columns: list[str] | None = None) -> Any:
@@ -979,7 +1050,7 @@ class Progress:
         new = self.done - self.start_done
         left = (self.total - self.done) * elapsed / new if new else math.inf
         succ = f", success {100 * self.successes / self.ok:.0f} %" if self.ok else ""
-        return (f"study {self.name}: {self.done}/{self.total} runs, {self.errors} failed"
+        return (f"study {self.name}: {self.done}/{self.total} runs, {self.errors} errors"
                 f"{succ}, {_fmt_duration(elapsed)} elapsed, {_fmt_duration(left)} left")
 
     def update(self, row: dict[str, Any]) -> None:
@@ -1015,9 +1086,66 @@ class _Infrastructure(StudyError):
     """A worker or the scheduler failed (not a run): the study stops, --resume continues."""
 
 
+class _StopRequest:
+    """The SIGINT or SIGTERM that asked the running study to stop (``signum`` 0: none yet).
+
+    The signal handler of :func:`_stop_on_signals` sets it and raises
+    :class:`Interrupted`; the run loops also check it after every stored run
+    (and while they wait), because a handler that runs inside a finalizer
+    (``__del__``, e.g. of pyarrow's ParquetWriter) has its exception ignored
+    by Python, and the study would otherwise run to completion.
+    """
+
+    def __init__(self) -> None:
+        self.signum = 0
+
+    def check(self) -> None:
+        """Raise :class:`Interrupted` if a stop signal arrived."""
+        if self.signum:
+            raise Interrupted(self.signum)
+
+
+_STOP = _StopRequest()
+
+
 def _run_inline(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None]) -> None:
     for t in tasks:
+        _STOP.check()
         sink(execute_run(t))
+
+
+#: Seconds between two checks, by a worker process, that the study process still lives.
+_PARENT_POLL_S = 1.0
+
+
+def _exit_with_parent() -> None:
+    """Worker initializer: end this worker process as soon as the study process dies.
+
+    A SIGKILL of the study leaves no chance to stop its workers, and an idle
+    worker waits on its task queue forever (it holds the queue's write end
+    itself, so it never sees an end of file). A daemon thread waits on the
+    parent's sentinel (a pipe the parent holds open, ready when it dies; see
+    :func:`multiprocessing.parent_process`), or polls :func:`os.getppid` where
+    there is none, and then ends the process at once.
+    """
+    import multiprocessing
+    import threading
+
+    parent = multiprocessing.parent_process()
+    sentinel = getattr(parent, "sentinel", None)
+    ppid = os.getppid()
+
+    def watch() -> None:
+        if sentinel is not None:
+            from multiprocessing.connection import wait
+
+            wait([sentinel])
+        else:  # pragma: no cover - every start method of CPython >= 3.8 passes one
+            while os.getppid() == ppid:
+                time.sleep(_PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="duavnet-parent-watch", daemon=True).start()
 
 
 def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
@@ -1028,7 +1156,8 @@ def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
     ctx = multiprocessing.get_context("spawn")
     pending = iter(tasks)
     window = 2 * workers
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                             initializer=_exit_with_parent) as pool:
         inflight: dict[Any, RunTask] = {}
         try:
             while True:
@@ -1039,7 +1168,8 @@ def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
                     inflight[pool.submit(execute_run, t)] = t
                 if not inflight:
                     break
-                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                done, _ = wait(inflight, timeout=0.5, return_when=FIRST_COMPLETED)
+                _STOP.check()
                 for f in done:
                     t = inflight.pop(f)
                     try:
@@ -1163,6 +1293,9 @@ def check_workers(workers: int, scheduler: str | None = None) -> None:
         raise StudyError(f"--workers: got {workers}, expected an integer >= 1")
     if scheduler:
         _check_scheduler(scheduler)
+        from duavnet.extras import require
+
+        require("dask.distributed", "--scheduler")  # one line, before any output
 
 
 def _stored_counts(stored: Iterable[tuple[str, int]], base_point: str) -> tuple[int, int]:
@@ -1302,7 +1435,7 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
                              f"{str(out)!r} (runs with another time limit cannot be mixed); "
                              "choose another --out")
     elif out.is_dir():
-        others = sorted(e.name for e in out.iterdir() if e.name != RUNS_DIR)
+        others = sorted(e.name for e in out.iterdir() if e.name not in (RUNS_DIR, LOCK_FILE))
         if others:
             raise StudyError(f"--out: got {str(out)!r}, expected a new or empty directory or a "
                              f"study results directory (it holds {len(others)} other entries, "
@@ -1328,12 +1461,68 @@ def check_out(study: Study, out: str | Path, *, workers: int = 1, scheduler: str
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        for f in sorted(stored.values()):  # footers only: cheap, and fails before any run
+        for key, f in sorted(stored.items()):  # two columns only: cheap, fails before any run
             try:
-                pq.read_metadata(f)
-            except (OSError, pa.ArrowException) as e:
+                t = pq.read_table(f, columns=["point", "run_index"])
+                got = (t.column("point")[0].as_py(), t.column("run_index")[0].as_py())
+            except (OSError, pa.ArrowException, KeyError, IndexError) as e:
                 raise _bad_run(f, e) from None
+            if t.num_rows != 1 or got != key:
+                raise StudyError(f"stored run {str(f)!r} holds {_n(t.num_rows, 'row')}, point "
+                                 f"{got[0]!r} run {got[1]!r}, not the point {key[0]!r} run "
+                                 f"{key[1]} its name says (copied or renamed?); move it away, "
+                                 "then --resume runs it again")
     return old
+
+
+def _lock_holder(path: Path) -> str:
+    """What the lock file says about the study that holds it."""
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+        return (f"pid {info['pid']} on {info['host']} since {info['since']} "
+                f"({info['command']})")
+    except (OSError, ValueError, KeyError, TypeError):
+        return "another process"
+
+
+@contextlib.contextmanager
+def lock_out(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the results directory ``out`` (which exists) while inside.
+
+    An advisory ``flock`` on ``out/.duavnet-lock``, which also records the
+    holder (pid, host, start time, command). The system releases it when the
+    holder ends, however it ends, so a killed study never leaves ``out``
+    locked. Where ``fcntl`` does not exist (Windows) no lock is taken.
+
+    Raises:
+        StudyError: Another process holds the lock (the message names it).
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    path = out / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise StudyError(f"--out: got {str(out)!r}, expected a writable directory (cannot "
+                         f"create {str(path)!r}: {e.strerror or e})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise StudyError(f"--out: {str(out)!r} is in use by another study: "
+                             f"{_lock_holder(path)}; wait until it ends or choose another "
+                             "--out") from None
+        info = {"pid": os.getpid(), "host": platform.node(),
+                "since": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "command": " ".join(["duavnet", *sys.argv[1:]])[:300]}
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps(info).encode())
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _config_keys(cfg: Mapping[str, Any]) -> set[str]:
@@ -1399,8 +1588,21 @@ def run_study(
             a worker or the scheduler failed (finished runs stay stored).
     """
     out = Path(out)
+    if not (out / MANIFEST).is_file():  # refuse a folder of other files before the lock file
+        check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
+    _make_dir(out, out)
+    with lock_out(out):
+        # again under the lock: another study may have written here meanwhile
+        old = check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
+        return _run_locked(study, out, old, workers, scheduler, retry_failed, progress,
+                           on_result)
+
+
+def _run_locked(study: Study, out: Path, old: dict[str, Any], workers: int,
+                scheduler: str | None, retry_failed: bool, progress: TextIO | None,
+                on_result: Callable[[dict[str, Any]], None] | None) -> StudyOutcome:
+    """:func:`run_study` once ``out`` is checked and locked."""
     runs_dir = out / RUNS_DIR
-    old = check_out(study, out, workers=workers, scheduler=scheduler, resume=resume)
     stored = stored_runs(out)
     _make_dir(runs_dir, out)
     for f in runs_dir.glob(".tmp-*"):  # half-written files of a killed study
@@ -1431,7 +1633,11 @@ def run_study(
                            json.dumps(manifest, indent=1, default=str).encode(), fsync=True)
 
     save_manifest()
-    prog = Progress(study.name, len(all_tasks), done_before, progress)
+    from duavnet.progress import study_progress
+
+    # a live bar on a terminal, else a line every 5 % (Progress)
+    prog = (study_progress(study.name, len(all_tasks), done_before, progress)
+            or Progress(study.name, len(all_tasks), done_before, progress))
     t0 = time.monotonic()
     errors = 0
     loads: list[float] = []
@@ -1447,6 +1653,7 @@ def run_study(
         prog.update(row)
         if on_result is not None:
             on_result(row)
+        _STOP.check()  # the run is stored: now a stop signal may end the study
 
     try:
         if not todo:
@@ -1507,12 +1714,16 @@ class Interrupted(KeyboardInterrupt):
 
 
 @contextlib.contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """While inside, SIGTERM raises :class:`Interrupted` as SIGINT raises KeyboardInterrupt.
+def _stop_on_signals() -> Iterator[None]:
+    """While inside, SIGINT and SIGTERM stop the study: :class:`Interrupted` with the signal.
 
-    Both then take one path: the runs stored so far stay, the worker processes
-    are stopped, the manifest records the session. A second SIGTERM during that
-    clean-up is ignored (SIGKILL still ends the process).
+    Both handlers are installed explicitly, also where SIGINT was inherited as
+    ignored (a study started with ``&`` from a script), and both take one path:
+    the runs stored so far stay, the worker processes are stopped, the manifest
+    records the session. The handler records the signal in :data:`_STOP`,
+    which the run loops check, and raises; further signals during the clean-up
+    are ignored (SIGKILL still ends the process). The previous handlers are
+    restored on the way out.
     """
     import signal
     import threading
@@ -1521,15 +1732,20 @@ def _sigterm_interrupts() -> Iterator[None]:
         yield
         return
 
-    def on_term(signum: int, frame: Any) -> None:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    def on_signal(signum: int, frame: Any) -> None:
+        if _STOP.signum:
+            return
+        _STOP.signum = signum
         raise Interrupted(signum)
 
-    old = signal.signal(signal.SIGTERM, on_term)
+    _STOP.signum = 0
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
+        _STOP.signum = 0
 
 
 def _plan_text(study: Study) -> str:
@@ -1589,11 +1805,16 @@ def cmd_study(args: Any) -> int:
             study = load_study(args.study, **plan)
         for note in notes:
             print(f"study {study.name}: {note}", file=sys.stderr)
+    from duavnet.estimate import estimate_text
+
+    stored_keys = set(stored_runs(out)) if args.resume else set()
+    workers = 1 if args.scheduler else args.workers  # a cluster's size is not known yet
     if args.dry_run:
         n_stored = _n_stored(study, out) if args.resume else 0
         print(f"study {study.name} ({study.kind}) from {study.source}: {_plan_text(study)}, "
               f"per-run max_time {_max_time_text(study)}"
               + (f"; {n_stored} already stored in {out}" if n_stored else ""))
+        print(f"  {estimate_text(study, workers, stored_keys)}")
         for s in study.sweeps:
             xs = ", ".join(label_value(x) for x in s.xs)
             print(f"  sweep {s.name}: {s.label} = [{xs}]")
@@ -1601,10 +1822,14 @@ def cmd_study(args: Any) -> int:
     where = args.scheduler or (f"{args.workers} local worker processes" if args.workers > 1
                                else "this process")
     check_out(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    if (out / LOCK_FILE).is_file():  # say it before the plan line, not after it
+        with lock_out(out):
+            pass
     _make_dir(out, out)
-    print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}", file=sys.stderr)
+    print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}; "
+          f"{estimate_text(study, workers, stored_keys)}", file=sys.stderr)
     try:
-        with _sigterm_interrupts():
+        with _stop_on_signals():
             res = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, retry_failed=args.retry_failed,
                             progress=None if args.quiet else sys.stderr)
@@ -1616,8 +1841,14 @@ def cmd_study(args: Any) -> int:
         raise Interrupted(signum, f"interrupted ({signal.Signals(signum).name}): {n} of "
                                   f"{_n(study.total_runs, 'run')} stored in {out}; "
                                   f"'{_continue_command(args, out)}' continues the study") from None
+    except OSError as e:  # a full disk, a folder made read-only, a removed --out
+        where = e.filename or out
+        raise StudyError(f"cannot write {str(where)!r}: {e.strerror or e}; the "
+                         f"{_n_stored(study, out)} of {_n(study.total_runs, 'run')} stored in "
+                         f"{out} are intact; when it can be written, "
+                         f"'{_continue_command(args, out)}' continues the study") from None
     print(f"study {study.name}: {_n(res.ran, 'run')} in {_fmt_duration(res.wall_s)} "
-          f"({res.wall_s:.1f} s wall), {res.errors} failed, {res.skipped} already stored; "
+          f"({res.wall_s:.1f} s wall), {res.errors} errors, {res.skipped} already stored; "
           f"results in {out}  (next: duavnet report {out})")
     return 0
 
@@ -1630,7 +1861,7 @@ def cmd_report(args: Any) -> int:
     out = Path(args.out) if args.out else Path("reports") / manifest["study"]["name"]
     if not args.out and not args.force:
         check_default_out(manifest, args.results, out)
-    paths = write_report(args.results, out)
+    paths = write_report(args.results, out, force=args.force)
     print(f"report written: {paths['md']} and {paths['html']} "
           f"({_n(paths['figures'], 'figure')})")
     return 0
@@ -1661,7 +1892,10 @@ Without --out the report goes to reports/NAME. If that directory already holds
 a report written from other results (another study run, e.g. the committed
 report) or one that does not say where it came from, the command stops instead
 of replacing it: give --out DIR, or --force to replace it. An explicit --out is
-always written (its figures of an older report are replaced, other files kept).
+written if it holds no report files or a report duavnet wrote (its figures of
+an older report are replaced, other files kept); report files that duavnet did
+not write (a report.md without its first line "<!-- duavnet report of ... -->")
+are replaced only with --force, and their figures are never removed.
 """
 
 
@@ -1674,7 +1908,8 @@ def add_commands(sub: Any) -> None:
     p.add_argument("study", nargs="?", metavar="NAME_OR_FILE",
                    help="shipped study name (see --list) or a TOML file")
     p.add_argument("--runs", type=int, metavar="N",
-                   help="runs per point (overrides the study; with --resume see below)")
+                   help="runs at every point, the base point too unless --base-runs is given "
+                        "(overrides the study; with --resume see below)")
     p.add_argument("--workers", type=int, metavar="N", default=_default_workers(),
                    help="local worker processes (default: CPU count; 1 = in this process)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
@@ -1683,7 +1918,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the stored study in --out: skip stored runs, keep its plan")
     p.add_argument("--retry-failed", action="store_true",
-                   help="with --resume, run again the runs stored as failed")
+                   help="with --resume, run again the runs stored with errors")
     p.add_argument("--base-runs", type=int, metavar="N",
                    help="runs of the base (default) point, at least --runs (overrides the study)")
     p.add_argument("--max-time", type=float, metavar="TICKS",
@@ -1699,7 +1934,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--out", metavar="DIR", help="output directory (default reports/NAME)")
     p.add_argument("--force", action="store_true",
                    help="replace the report in the default reports/NAME even if it was written "
-                        "from other results")
+                        "from other results, or report files duavnet did not write in --out")
     p.set_defaults(func=cmd_report)
 
 
