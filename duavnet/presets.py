@@ -5,11 +5,11 @@ file and ``--set`` overrides (``duavnet run --preset literal``,
 ``load_config(preset="literal")``).
 
 - ``literal``: the model as first implemented from SPEC 3-11 before revision 2
-  (SPEC 13): the drifting mUAV moved by separation, every clusterless dUAV
-  chasing alone, a lone parent-less dUAV hovering, the chase cap kept during escort
-  (CH at its pole) and a
-  neighbour timeout of 3 beacons. With it, the record of a seed is the one of
-  duavnet before revision 2 (the revision's new record fields aside).
+  (SPEC 13, commit 4253393): the drifting mUAV moved by separation, every
+  clusterless dUAV chasing alone, a lone parent-less dUAV hovering, the chase
+  cap kept during escort (CH at its pole), a neighbour timeout of 3 beacons and
+  no branch repair (``protocol.repair_branches``, added later). With it, the
+  record of a seed is the one of 4253393 (the new record fields aside).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mission.escort_formation": "cap",
         "mission.standoff": 0.0,
         "protocol.neighbor_timeout": 3.0,
+        "protocol.repair_branches": False,
     },
 }
 
