@@ -475,8 +475,7 @@ class PaperMission(MissionBehaviour):
         k = self.axis(x, m)
         enclose = (self.phase == ESCORT and self.escort_dir is not None
                    and self.mc.escort_formation == "enclose")
-        if enclose or (self.mc.escort_axis == "escort" and self.phase == ESCORT
-                       and self.escort_dir is not None):
+        if self.mc.escort_axis == "escort" and self.phase == ESCORT and self.escort_dir is not None:
             k = self.escort_dir.copy()
         if self._v is None or self._k is None:
             v = reference_perpendicular(k)
