@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from duavnet.config import Config
+from duavnet.config import DEPLOYMENT_FILE_MAX, Config, read_regular
 from duavnet.errors import ConfigError
 
 _KEY = "swarm.deployment_file"
@@ -139,11 +139,22 @@ def _os_error(e: OSError) -> str:
     return (e.strerror or str(e)).rstrip(".")
 
 
-def _read_npy(text: str, path: Path, readable: str) -> np.ndarray:
+def _read(text: str, path: Path, readable: str) -> bytes:
+    """The file's bytes: a regular file of at most :data:`DEPLOYMENT_FILE_MAX` bytes."""
     try:
-        pts = np.load(path, allow_pickle=False)
+        return read_regular(path, DEPLOYMENT_FILE_MAX)
     except OSError as e:
         raise ConfigError(_KEY, text, readable, _os_error(e)) from None
+    except ValueError as e:
+        raise ConfigError(_KEY, text, readable, str(e)) from None
+
+
+def _read_npy(text: str, path: Path, readable: str) -> np.ndarray:
+    import io
+
+    data = _read(text, path, readable)
+    try:
+        pts = np.load(io.BytesIO(data), allow_pickle=False)
     except (ValueError, EOFError) as e:
         raise ConfigError(_KEY, text, readable,
                           f"not a .npy array of numbers: {str(e).rstrip('.')}") from None
@@ -156,10 +167,9 @@ def _read_npy(text: str, path: Path, readable: str) -> np.ndarray:
 def _read_csv(text: str, path: Path, readable: str,
               n: int) -> tuple[np.ndarray, list[int]]:
     """Rows of a CSV file and the file line of each row (1-based)."""
+    data = _read(text, path, readable)
     try:
-        content = path.read_text(encoding="utf-8-sig")
-    except OSError as e:
-        raise ConfigError(_KEY, text, readable, _os_error(e)) from None
+        content = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise ConfigError(_KEY, text, readable,
                           f"byte {e.object[e.start]:#04x} at offset {e.start} is not UTF-8 "

@@ -6,6 +6,29 @@ the command line turns it into a one-line message and exit status 2.
 
 from __future__ import annotations
 
+#: Longest value shown in a message (characters of its repr).
+SHOWN_MAX = 200
+
+
+def shown(value: object) -> str:
+    """``repr(value)`` for a one-line message: shortened if long, never raising.
+
+    Args:
+        value: Any value a user gave.
+
+    Returns:
+        Its repr, cut to about :data:`SHOWN_MAX` characters with the full length
+        said; a placeholder if it cannot be shown (too deep, or an integer of
+        more digits than Python converts).
+    """
+    try:
+        text = repr(value)
+    except (RecursionError, ValueError):
+        return f"<a {type(value).__name__} too large or too deep to show>"
+    if len(text) > SHOWN_MAX:
+        text = f"{text[:SHOWN_MAX - 40]}...{text[-10:]} ({len(text)} characters)"
+    return text
+
 
 class DuavnetError(Exception):
     """Base class of every error raised deliberately by duavnet."""
@@ -26,7 +49,7 @@ class ConfigError(DuavnetError, ValueError):
         self.value = value
         self.expected = expected
         self.hint = hint
-        msg = f"{key}: got {value!r}, expected {expected}"
+        msg = f"{key}: got {shown(value)}, expected {expected}"
         if hint:
             msg += f" ({hint})"
         super().__init__(msg)

@@ -36,7 +36,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from duavnet.atomic import atomic_write, atomic_write_bytes
-from duavnet.errors import ConfigError, StudyError
+from duavnet.errors import ConfigError, StudyError, shown
 from duavnet.registry import suggest
 
 #: Keys allowed in a study file's ``[study]`` table.
@@ -62,6 +62,8 @@ FAIL_EXPECTATIONS = ("fails_above", "fails_below")
 PER_DUAV = "_per_duav"
 
 MANIFEST = "manifest.json"
+#: Most runs in one study's plan (each is a file in ``OUT/runs``; the plan is built whole).
+MAX_RUNS = 1_000_000
 #: Lock file of a results directory while a study writes to it (holds who writes).
 LOCK_FILE = ".duavnet-lock"
 RUNS_DIR = "runs"
@@ -418,15 +420,25 @@ def _check_compares(source: str, sweeps: list[Sweep]) -> None:
                              f"{list(s.xs)} (it has {list(other.xs)}); nothing to compare")
 
 
-def _int(where: str, v: Any, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise StudyError(f"{where}: got {v!r}, expected an integer >= {lo}")
+def _int(where: str, v: Any, lo: int, hi: int = 2**63 - 1) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise StudyError(f"{where}: got {shown(v)}, expected an integer in [{lo}, {hi}]"
+                         if isinstance(v, int) and v > hi else
+                         f"{where}: got {shown(v)}, expected an integer >= {lo}")
     return v
 
 
+def _finite(v: int | float) -> bool:
+    """Whether ``v`` is a finite float (an int too large for a float is not)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def _number(where: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise StudyError(f"{where}: got {v!r}, expected a number")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+        raise StudyError(f"{where}: got {shown(v)}, expected a number")
     return float(v)
 
 
@@ -648,13 +660,14 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
                          f"{list(STUDY_KINDS)}" + (f" ({hint})" if hint else ""))
     seed = _int(f"{source} [study] seed", meta.get("seed", 0), 0)
     n_runs = _int("--runs" if runs is not None else f"{source} [study] runs",
-                  runs if runs is not None else meta.get("runs", 10), 1)
-    n_base = (_int("--base-runs", base_runs, 1) if base_runs is not None
-              else _int(f"{source} [study] base_runs", meta.get("base_runs", 0), 0))
+                  runs if runs is not None else meta.get("runs", 10), 1, MAX_RUNS)
+    n_base = (_int("--base-runs", base_runs, 1, MAX_RUNS) if base_runs is not None
+              else _int(f"{source} [study] base_runs", meta.get("base_runs", 0), 0, MAX_RUNS))
     mt = max_time if max_time is not None else meta.get("max_time")
     if mt is not None and (isinstance(mt, bool) or not isinstance(mt, (int, float))
-                           or not math.isfinite(mt) or mt <= 0):
-        raise StudyError(f"{source} [study] max_time: got {mt!r}, expected a number > 0 (tick)")
+                           or not _finite(mt) or mt <= 0):
+        raise StudyError(f"{source} [study] max_time: got {shown(mt)}, expected a number > 0 "
+                         "(tick)")
     fields_ = meta.get("fields", ["success", "mission_time"])
     if not isinstance(fields_, list) or not all(isinstance(f, str) for f in fields_):
         raise StudyError(f"{source} [study] fields: expected a list of record field names")
@@ -755,6 +768,12 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     _check_compares(source, sweeps)
     if not points:
         raise StudyError(f"{source}: the study has no points (no sweeps and include_base = false)")
+    total = len(points) * n_runs + max(0, n_base - n_runs) * bool(base_point)
+    if total > MAX_RUNS:
+        what = "--runs" if runs is not None else f"{source} [study] runs"
+        raise StudyError(f"{what}: got {n_runs}, expected a plan of at most {MAX_RUNS} runs "
+                         f"({len(points)} points x {n_runs} runs = {total}; one file per run "
+                         "is stored, and the plan is held in memory)")
     names_to_check[:0] = [(f"{source} [study] fields", f) for f in fields_]
     field_names = _field_names(configs[0])
     if field_names is not None:
@@ -795,6 +814,9 @@ def load_study(name_or_file: str, runs: int | None = None,
                          f"{e.start})") from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"study file {str(path)!r} is not valid TOML: {e}") from None
+    except (ValueError, RecursionError):  # an int of > 4300 digits; nesting
+        raise StudyError(f"study file {str(path)!r} is not valid TOML of plain values (a "
+                         "number too large or tables nested too deep)") from None
     return parse_study(data, source=str(path), runs=runs, max_time=max_time,
                        base_runs=base_runs)
 
@@ -893,8 +915,10 @@ def read_manifest(out: str | Path) -> dict[str, Any]:
     except FileNotFoundError:
         raise StudyError(f"{str(out)!r} is not a study results directory "
                          f"(no {MANIFEST}; run 'duavnet study' first)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError
         raise StudyError(f"cannot read {str(path)!r}: {e}") from None
+    except RecursionError:
+        raise StudyError(f"cannot read {str(path)!r}: nested too deep to be a manifest") from None
     study = manifest.get("study") if isinstance(manifest, dict) else None
     if not isinstance(study, dict) or not isinstance(study.get("name"), str):
         raise StudyError(f"{str(path)!r} is not a duavnet study manifest "
