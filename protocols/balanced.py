@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from duavnet.formation import norm3
 from duavnet.messages import Beacon, Message
@@ -100,6 +100,10 @@ class Balanced(KhopcaProtocol):
         self._bma_t = -math.inf  # decision time of the last BM_A applied
         self._early: list[Message] = []  # UAV: BM_A/BM_D that overtook their JOIN_ACK
         self._left: tuple[int, int, float] | None = None  # cluster, depth, time
+        #: Children (CH: roots) this node dropped with a BM_D: id -> (drop time, last BM_D).
+        self._former: dict[int, tuple[float, float]] = {}
+        #: How long a dropped child is watched for still beaconing as ours.
+        self._former_window = 4.0 * self.arq.budget
 
     # ================================================================ update
     def _update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
@@ -141,6 +145,56 @@ class Balanced(KhopcaProtocol):
                 reason = self._child_gone(r, neighbors)
                 if reason:
                     self._lose_root(now, r, reason)
+        if self._former and self.role != "UAV":
+            self._remind_former(now, neighbors)
+
+    def _gave_up(self, dst: int, kind: str, data: dict[str, Any]) -> None:
+        """ARQ gave up on a message: re-send it if its tree link still exists.
+
+        All re-sends of a message can be lost while the link is up (its
+        beacons get through, the neighbour timeout does not fire): a CM lost
+        for good leaves the CH with a wrong length, a BM_D or BM_A lost for
+        good leaves a branch uncut or unopened, and nothing else would
+        correct them. So a CM to the current parent, and a BM_A or BM_D to the
+        current child or root, start a new ARQ round with the same content
+        (its decision time ``t`` makes a copy that arrives after newer news
+        harmless). A message to a node that is no tree neighbour any more is
+        dropped (the link loss is handled by the beacon checks).
+        """
+        super()._gave_up(dst, kind, data)
+        if not self.node.alive:
+            return
+        if (kind == "CM" and self.role == "DUAV" and dst == self.parent) or (
+                kind in ("BM_A", "BM_D") and not data.get("reroot")
+                and (dst == self.child or (self.role == "CH" and dst in self.branches))):
+            self.arq.send(dst, kind, **data)
+
+    def _remind_former(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
+        """Tell a dropped child again that it is dropped, if it still beacons as ours.
+
+        The BM_D sent when a child is dropped can be lost for good (its ARQ
+        gives up after the budget) while the child still hears our beacons,
+        which look as before; the child would then never notice (the invariant
+        monitor's ``detached``). Once the first BM_D's ARQ is over, a beacon of
+        the dropped child heard since that still shows a member of our
+        cluster one level down gets it a new BM_D (at most once per ARQ
+        budget, for ``_former_window``). A node that has joined someone else
+        at that depth ignores a BM_D that is not from its parent.
+        """
+        budget = self.arq.budget
+        for c, (since, sent) in list(self._former.items()):
+            if now - since > self._former_window or c == self.child or c in self.branches:
+                del self._former[c]
+                continue
+            b = neighbors.get(c)
+            if b is None or b.heard_at <= sent + budget:
+                continue
+            if b.role == "DUAV" and b.cluster == self.cluster and b.w_b == self.w_b + 1:
+                self.arq.send(c, "BM_D", depth=self.w_b + 1, t=now)
+                self._former[c] = (since, now)
+                self.node.event("remind", child=c, w_b=self.w_b)
+            else:
+                del self._former[c]  # it has let go
 
     def _child_gone(self, c: int, neighbors: Mapping[int, Beacon]) -> str:
         b = neighbors.get(c)
@@ -168,6 +222,7 @@ class Balanced(KhopcaProtocol):
         self._early.clear()
         self._bma_t = -math.inf
         self._link_t = self._linked_at = -math.inf
+        self._former.clear()
 
     def _become_ch(self, now: float) -> None:
         self._reset()
@@ -199,6 +254,7 @@ class Balanced(KhopcaProtocol):
         old = self.child
         assert old is not None
         self.arq.send(old, "BM_D", depth=self.w_b + 1, t=now)
+        self._former[old] = (now, now)
         self.child = None
         self.accept = False
         self._child_t.pop(old, None)
@@ -207,6 +263,7 @@ class Balanced(KhopcaProtocol):
 
     def _lose_root(self, now: float, r: int, reason: str) -> None:
         self.arq.send(r, "BM_D", depth=1, t=now)
+        self._former[r] = (now, now)
         self._drop_root(r)
         self.node.event("child_lost", reason=reason, child=r, w_b=0)
 
@@ -467,6 +524,7 @@ class Balanced(KhopcaProtocol):
         if self.child is not None:
             self.arq.send(self.child, "BM_D", depth=k, t=now)
             if self.w_b == k - 1:
+                self._former[self.child] = (now, now)
                 self._child_t.pop(self.child, None)
                 self.child = None
                 self.accept = False

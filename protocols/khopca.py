@@ -88,11 +88,13 @@ class Arq:
         node: The sending node.
         interval: Retransmission interval (tick); 0 disables ARQ.
         budget: Time after the first send at which the sender gives up (tick).
-        on_give_up: Called with ``(dst, kind)`` when a message is abandoned.
+        on_give_up: Called with ``(dst, kind, data)`` when a message is
+            abandoned (``data`` without its ``seq``).
     """
 
     def __init__(self, node: NodeAPI, interval: float, budget: float,
-                 on_give_up: Callable[[int, str], None] | None = None) -> None:
+                 on_give_up: Callable[[int, str, dict[str, Any]], None] | None = None
+                 ) -> None:
         self.node = node
         self.interval = interval
         self.budget = budget
@@ -135,7 +137,7 @@ class Arq:
         if node.now >= give_up_at - 1e-9:
             del self.pending[seq]
             if self.on_give_up is not None:
-                self.on_give_up(dst, kind)
+                self.on_give_up(dst, kind, {k: v for k, v in data.items() if k != "seq"})
             return
         node.send(dst, kind, **data)
         self._arm(seq)
@@ -250,7 +252,7 @@ class KhopcaProtocol(ClusteringProtocol):
             if self.watch is not None:
                 self.watch(self)
 
-    def _gave_up(self, dst: int, kind: str) -> None:
+    def _gave_up(self, dst: int, kind: str, data: dict[str, Any]) -> None:
         self.node.event("arq_give_up", dst=dst, msg=kind)
 
     def _update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
