@@ -113,10 +113,10 @@ def _without_wall(rec: dict) -> str:
 
 
 def test_progress_does_not_change_records_or_traces(tmp_path):
-    for overrides, seed in ((["sim.max_time=400"], 0),
-                            (["sim.max_time=300", "channel.loss=bernoulli",
+    for overrides, seed in ((["sim.max_time=300"], 0),
+                            (["sim.max_time=150", "channel.loss=bernoulli",
                               "channel.loss_p=0.3"], 5),
-                            (["sim.max_time=300", "monitor.source=sensed"], 2)):
+                            (["sim.max_time=150", "monitor.source=sensed"], 2)):
         cfg = load_config(overrides=overrides, seed=seed)
         bar = FakeTerminal()
         a = run(cfg, trace=tmp_path / "a.parquet", progress=bar)

@@ -27,7 +27,13 @@ def test_readme_has_the_api_and_plugin_examples():
     assert any("LOSS_MODELS.register" in b for b in blocks)
 
 
-@pytest.mark.parametrize("i", range(len(python_blocks())))
+def _block_params() -> list:
+    """One parameter per block; the API loop (20 full missions, minutes) is a slow test."""
+    return [pytest.param(i, marks=pytest.mark.slow) if "for seed in range" in b else i
+            for i, b in enumerate(python_blocks())]
+
+
+@pytest.mark.parametrize("i", _block_params())
 def test_readme_python_block_runs(i):
     code = python_blocks()[i]
     if "LOSS_MODELS.register" in code:
