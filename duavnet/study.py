@@ -982,7 +982,7 @@ class Progress:
         new = self.done - self.start_done
         left = (self.total - self.done) * elapsed / new if new else math.inf
         succ = f", success {100 * self.successes / self.ok:.0f} %" if self.ok else ""
-        return (f"study {self.name}: {self.done}/{self.total} runs, {self.errors} errors"
+        return (f"study {self.name}: {self.done}/{self.total} runs, {_n(self.errors, 'error')}"
                 f"{succ}, {_fmt_duration(elapsed)} elapsed, {_fmt_duration(left)} left")
 
     def update(self, row: dict[str, Any]) -> None:
@@ -1633,7 +1633,7 @@ def cmd_study(args: Any) -> int:
                                   f"{_n(study.total_runs, 'run')} stored in {out}; "
                                   f"'{_continue_command(args, out)}' continues the study") from None
     print(f"study {study.name}: {_n(res.ran, 'run')} in {_fmt_duration(res.wall_s)} "
-          f"({res.wall_s:.1f} s wall), {res.errors} errors, {res.skipped} already stored; "
+          f"({res.wall_s:.1f} s wall), {_n(res.errors, 'error')}, {res.skipped} already stored; "
           f"results in {out}  (next: duavnet report {out})")
     return 0
 
