@@ -2,7 +2,8 @@
 
 The estimate is a rough cost model, not a measurement: a run costs about
 :data:`MS_PER_DUAV_TICK` milliseconds of one core per dUAV and simulated tick,
-plus :data:`RUN_OVERHEAD_S` per run for building the world and storing the row.
+plus :data:`RUN_OVERHEAD_S` per run for building the world and storing the row,
+and :data:`WORKERS_START_S` once for starting worker processes.
 The cost per dUAV-tick is calibrated on the committed studies (2 workers on a
 shared 2-core machine: paper 1060 runs in 818 s, estimated 795 s; resilience
 700 runs in 608 s, estimated 525 s; sensing 300 runs in 259 s, estimated
@@ -28,6 +29,8 @@ MS_PER_DUAV_TICK = 0.05
 TYPICAL_TICKS = 1400.0
 #: Per-run cost besides the simulation: building the world, writing the row (s).
 RUN_OVERHEAD_S = 0.1
+#: Starting the worker processes (spawn: each imports duavnet and numpy/scipy) (s).
+WORKERS_START_S = 3.0
 
 
 def run_cost_s(n_duavs: int, ticks: float) -> float:
@@ -53,7 +56,8 @@ def estimate_s(runs: Iterable[tuple[Any, int]], workers: int = 1) -> tuple[float
         typical += count * run_cost_s(n, min(TYPICAL_TICKS, limit))
         upper += count * run_cost_s(n, limit)
     w = max(int(workers), 1)
-    return typical / w, upper / w
+    start = WORKERS_START_S if w > 1 and upper > 0 else 0.0
+    return start + typical / w, start + upper / w
 
 
 def study_estimate(study: Any, workers: int = 1, stored: set[tuple[str, int]] | None = None

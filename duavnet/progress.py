@@ -166,7 +166,7 @@ class StudyBar:
         self.t0 = self._t_last = time.monotonic()
         self._lock = threading.Lock()
         self.bar = _tqdm(stream, total=total, initial=done, desc=f"study {name}",
-                         unit="run", mininterval=0,
+                         unit="run", mininterval=0, postfix=self.postfix(),
                          bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} runs "
                                     "[{elapsed}{postfix}]")
         self._stop = threading.Event()
@@ -175,7 +175,7 @@ class StudyBar:
         self._clock.start()
 
     def postfix(self) -> str:
-        """``, 0 errors, success 95 %, about 1m20s left`` (the part after the elapsed time)."""
+        """``0 errors, success 95 %, about 1m20s left`` (the part after the elapsed time)."""
         new = self.done - self.start_done
         now = time.monotonic()
         if new:
@@ -186,7 +186,7 @@ class StudyBar:
             left = "?"
         succ = f", success {100 * self.successes / self.ok:.0f} %" if self.ok else ""
         word = "error" if self.errors == 1 else "errors"
-        return f", {self.errors} {word}{succ}, about {left} left"
+        return f"{self.errors} {word}{succ}, about {left} left"  # tqdm puts ", " before it
 
     def _redraw(self) -> None:
         with self._lock:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from duavnet.cli import main, summary
 from duavnet.config import load_config
-from duavnet.estimate import TYPICAL_TICKS, estimate_s, run_cost_s, study_estimate
+from duavnet.estimate import TYPICAL_TICKS, WORKERS_START_S, estimate_s, run_cost_s, study_estimate
 from duavnet.simulation import run
 from duavnet.study import load_study
 
@@ -74,7 +74,9 @@ def test_estimate_is_a_range_that_scales_with_runs_workers_and_size():
     typ, up = estimate_s([(cfg20, 10)])
     assert typ == 10 * run_cost_s(20, TYPICAL_TICKS) and up == 10 * run_cost_s(20, 4000)
     assert up > typ > 0
-    assert estimate_s([(cfg20, 10)], workers=2) == (typ / 2, up / 2)
+    # two workers halve the runs' time and add the processes' start
+    assert estimate_s([(cfg20, 10)], workers=2) == (WORKERS_START_S + typ / 2,
+                                                    WORKERS_START_S + up / 2)
     assert estimate_s([(cfg40, 10)])[0] > typ
     assert estimate_s([(short, 1)]) == (run_cost_s(20, 100),) * 2  # limit below typical
     st = load_study("paper", runs=2)
