@@ -5,6 +5,15 @@ Random static deployments (cliques and multi-hop), seeds, n_B 1-6, swarm sizes
 until no protocol state changed for a while and no control message awaits its
 ARQ acknowledgement; then the invariants are checked against the true tree,
 and KHOPCA's weights against its fixed point on the true graph.
+
+Storm scenarios (``tests/chaos.py``): Bernoulli and Gilbert-Elliott loss,
+latency jitter, kills, link cuts and drifting dUAVs, then calm (loss off,
+fixed latency, stopped) until quiescence. The invariant monitor runs
+throughout (zero structural violations at every instant), the oracle's
+replay must match the simulator, and at the end every SPEC 7 invariant and
+the KHOPCA fixed point around the oracle's own CHs hold. The static tests
+run fewer examples than before the storm tests came (60 and 40, was 120 and
+80) so the file's time stays about the same.
 """
 
 from __future__ import annotations
@@ -52,7 +61,7 @@ def _run(sc):
 
 
 @pytest.mark.slow
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_invariants_hold_at_quiescence(sc):
     cfg, run = _run(sc)
@@ -76,7 +85,7 @@ def test_invariants_hold_at_quiescence(sc):
 
 
 @pytest.mark.slow
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_cliques_end_in_one_cluster_after_faults(sc):
     """In a clique (everyone in range) every survivor ends in one single balanced cluster."""
