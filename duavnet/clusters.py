@@ -169,24 +169,25 @@ def structure(states: Sequence[NodeState]) -> Structure:
             st.members[h].append(x)
     for v in st.members.values():
         v.sort()
-    # true heights (post-order over linked subtrees of clustered nodes)
+    # true heights: 1 + the highest linked child (0 without one). A CH's linked
+    # subtree is a tree (a node has one parent link, and a node below a CH
+    # reaches it), so its nodes in breadth-first order, reversed, come after
+    # all their children.
+    kids = st.kids
     height: dict[int, int] = {}
-
-    def h_of(v: int) -> int:
-        stack = [(v, False)]
-        while stack:
-            u, done = stack.pop()
-            if done:
-                height[u] = 1 + max((height[c] for c in st.kids.get(u, ())), default=0)
-                continue
-            if u in height:
-                continue
-            stack.append((u, True))
-            stack.extend((c, False) for c in st.kids.get(u, ()) if c not in height)
-        return height[v]
-
     for h in st.members:
-        st.true_branches[h] = {r: h_of(r) for r in st.kids.get(h, ())}
+        roots = kids.get(h, ())
+        order = list(roots)
+        k = 0
+        while k < len(order):
+            below = kids.get(order[k])
+            if below is not None:
+                order.extend(below)
+            k += 1
+        for u in reversed(order):
+            below = kids.get(u)
+            height[u] = 1 if below is None else 1 + max([height[c] for c in below])
+        st.true_branches[h] = {r: height[r] for r in roots}
     return st
 
 

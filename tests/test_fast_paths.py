@@ -114,3 +114,51 @@ def test_state_cache_equals_reading_every_state_at_every_step(overrides, seed):
     sim.run()
     assert steps["n"] > 100
     assert 0 < steps["reread"] < steps["n"] * sim.n / 2  # it did skip most reads
+
+
+def _heights_reference(st):
+    """structure()'s true branch lengths as computed before issue 17 (memoised post-order)."""
+    height: dict[int, int] = {}
+
+    def h_of(v: int) -> int:
+        stack = [(v, False)]
+        while stack:
+            u, done = stack.pop()
+            if done:
+                height[u] = 1 + max((height[c] for c in st.kids.get(u, ())), default=0)
+                continue
+            if u in height:
+                continue
+            stack.append((u, True))
+            stack.extend((c, False) for c in st.kids.get(u, ()) if c not in height)
+        return height[v]
+
+    return {h: {r: h_of(r) for r in st.kids.get(h, ())} for h in st.members}
+
+
+@st.composite
+def _states(draw):
+    from duavnet.clusters import NodeState
+
+    n = draw(st.integers(1, 30))
+    out = []
+    for i in range(n):
+        parent = draw(st.one_of(st.none(), st.integers(-1, n)))
+        kids = tuple(sorted(set(draw(st.lists(st.integers(0, n - 1), max_size=4)))))
+        role = draw(st.sampled_from(["UAV", "DUAV", "CH", "CH"]))
+        if role == "CH":  # as every protocol keeps it (a CH with a parent link could loop)
+            parent = None
+        out.append(NodeState(i, draw(st.booleans()) or draw(st.booleans()), role, parent, kids,
+                             {}, 0, 0, -1, False))
+    return out
+
+
+@settings(max_examples=400, deadline=None)
+@given(states=_states())
+def test_true_branch_lengths_equal_the_memoised_post_order(states):
+    from duavnet.clusters import structure
+
+    got = structure(states)
+    ref = _heights_reference(got)
+    assert [(h, list(b.items())) for h, b in got.true_branches.items()] == \
+        [(h, list(b.items())) for h, b in ref.items()]
