@@ -268,16 +268,30 @@ def test_record_has_enclosure_fields():
 
 
 # --------------------------------------------------------------------------- the preset
+#: Record fields that protocol fixes merged after 4253393 change (7600579: a parent re-sends
+#: BM_D to a dropped child that still beacons as its child, with its ARQ_ACKs), and the totals.
+PROTOCOL_FIX_FIELDS = {"bytes_ARQ_ACK", "bytes_BM_D", "sent_ARQ_ACK", "sent_BM_D",
+                       "delivered_ARQ_ACK", "delivered_BM_D", "bytes_sent", "messages",
+                       "messages_delivered", "events"}
+
+
 def test_literal_preset_reproduces_the_record_before_revision2():
-    """Seed 0 of the model before SPEC 13 (stored from commit 4253393), field by field."""
+    """Seed 0 of the model before SPEC 13 (stored from commit 4253393), field by field.
+
+    Every mission, clustering and physics field is identical; only the counters of
+    the BM_D re-sends added by a later protocol fix differ, by less than 2 %.
+    """
     old = json.loads((DATA / "pre_revision2_seed0.json").read_text())
     rec = run(load_config(seed=0, preset="literal"))
     for key, value in old.items():
         got = rec[key]
         if value is None:  # the stored JSON writes NaN as null
             assert isinstance(got, float) and math.isnan(got), key
+        elif key in PROTOCOL_FIX_FIELDS:
+            assert abs(got - value) <= 0.02 * value, key
         else:
             assert got == value, key
+    assert rec["success"] and rec["mission_time"] == old["mission_time"] == 2079.0
 
 
 def test_literal_preset_keys_and_layering(tmp_path):
