@@ -106,26 +106,33 @@ def _tqdm(file: Any, **kwargs: Any) -> Any:
 class RunProgress(Observer):
     """The bar of one run: ticks done out of ``sim.max_time``, phase, time left at most.
 
-    Added to :attr:`duavnet.simulation.Simulation.observers`; it is called after
+    Drawn as soon as it is made, before the world is built (which takes a
+    while for a large swarm); :meth:`attach` then adds it to
+    :attr:`duavnet.simulation.Simulation.observers`, where it is called after
     each mobility step, redraws at most every :data:`REDRAW_S` seconds and
     contributes no record field.
 
     Args:
-        sim: The simulation shown.
+        cfg: The run's configuration.
         stream: Where to draw (stderr by default).
     """
 
-    def __init__(self, sim: Simulation, stream: TextIO | None = None) -> None:
-        super().__init__(sim)
-        self.max_time = float(sim.cfg.sim.max_time)
+    def __init__(self, cfg: Any, stream: TextIO | None = None) -> None:
+        self.sim: Simulation | None = None  # set by attach
+        self.max_time = float(cfg.sim.max_time)
         self._last = 0.0
         self.bar = _tqdm(
             stream if stream is not None else sys.stderr, total=self.max_time,
-            desc=f"run seed {sim.cfg.sim.seed}, {sim.n} dUAVs", unit="tick", leave=False,
-            mininterval=REDRAW_S,
-            postfix="phase clustering",
+            desc=f"run seed {cfg.sim.seed}, {cfg.swarm.n_duavs} dUAVs", unit="tick",
+            leave=False, mininterval=REDRAW_S, postfix="building the world",
             bar_format=("{desc}: {percentage:3.0f}%|{bar}| t = {n:.0f}/{total:.0f} ticks"
                         "{postfix} [{elapsed}, at most {remaining} left]"))
+
+    def attach(self, sim: Simulation) -> None:
+        """Follow ``sim`` (built, not yet run) from its first mobility step on."""
+        self.sim = sim
+        sim.observers.append(self)
+        self.bar.set_postfix_str("phase clustering", refresh=True)
 
     def observe(self, now: float) -> None:
         """Redraw with the simulated time ``now`` (tick), at most every REDRAW_S seconds."""
@@ -232,18 +239,16 @@ def study_progress(name: str, total: int, done: int, stream: TextIO | None) -> A
     return StudyBar(name, total, done, stream)
 
 
-def run_progress(sim: Simulation, progress: bool | TextIO | None) -> RunProgress | None:
-    """Attach a run bar to ``sim`` if ``progress`` asks for one.
+def run_progress(cfg: Any, progress: bool | TextIO | None) -> RunProgress | None:
+    """A run bar, drawn at once, if ``progress`` asks for one; attach it to the simulation.
 
     Args:
-        sim: A simulation not yet run.
+        cfg: The run's configuration.
         progress: False/None for none, True for stderr, or a stream to draw on.
 
     Returns:
-        The bar (close it after the run), or None.
+        The bar (:meth:`RunProgress.attach` it, close it after the run), or None.
     """
     if progress is None or progress is False:
         return None
-    bar = RunProgress(sim, None if progress is True else progress)
-    sim.observers.append(bar)
-    return bar
+    return RunProgress(cfg, None if progress is True else progress)

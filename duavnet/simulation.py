@@ -329,11 +329,13 @@ def run(cfg: Config, trace: str | Path | None = None,
         from duavnet.trace import check_trace_out
 
         check_trace_out(trace)  # a bad path fails before the run, not after it
-    sim = Simulation(cfg, trace=trace is not None)
     from duavnet.progress import run_progress
 
-    bar = run_progress(sim, progress)
+    bar = run_progress(cfg, progress)  # drawn before the world is built
     try:
+        sim = Simulation(cfg, trace=trace is not None)
+        if bar is not None:
+            bar.attach(sim)
         record = sim.run()
     finally:
         if bar is not None:

@@ -77,8 +77,9 @@ def test_run_bar_appears_at_tick_zero_on_a_pty_before_the_summary():
     assert first is not None and first < FIRST_BAR_WAIT_S, err[-500:]
     text = err.decode("utf-8", "replace")
     frames = [f for f in text.split("\r") if "ticks" in f]
-    # the first frame is drawn before the first mobility step: t = 0 of 300, phase clustering
-    assert "t = 0/300 ticks" in frames[0] and "phase clustering" in frames[0], frames[:2]
+    # the first frame is drawn before the world is built, the next before the first step
+    assert "t = 0/300 ticks, building the world" in frames[0], frames[:2]
+    assert "t = 0/300 ticks, phase clustering" in frames[1], frames[:2]
     assert any("at most" in f and "left" in f for f in frames)
     assert "duavnet run  seed 0" in out and "0/300 ticks" not in out
     print(f"first bar {first:.2f} s after the command started")
