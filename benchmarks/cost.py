@@ -68,10 +68,13 @@ def mission_cost(overrides: list[list], repeats: int = 2) -> dict:
         cpus.append(time.process_time() - c0)
         walls.append(time.perf_counter() - t0)
     ec = min(ec, event_cost())
+    import resource
+
     ticks = float(rec["end_time"])
     cpu = min(cpus)
     return {"cpu_s": cpu, "wall_s": min(walls), "ticks": ticks, "event_cost_s": ec,
-            "ec_per_tick": cpu / ticks / ec, "events": rec["events"]}
+            "ec_per_tick": cpu / ticks / ec, "events": rec["events"],
+            "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
 
 def _worker(spec: str) -> None:
@@ -119,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:9s} event-costs/tick median {med[name]:9.1f}  per seed "
               + " ".join(f"{r['ec_per_tick']:.0f}" for r in runs)
               + f"  (event cost {statistics.median(r['event_cost_s'] for r in runs) * 1e6:.2f} us,"
-              f" CPU/tick {statistics.median(r['cpu_s'] / r['ticks'] for r in runs) * 1e3:.3f} ms)")
+              f" CPU/tick {statistics.median(r['cpu_s'] / r['ticks'] for r in runs) * 1e3:.3f} ms,"
+              f" peak RSS {max(r['rss_peak_mb'] for r in runs):.0f} MB)")
     if "baseline" in med:
         print(f"ratio this/baseline: {med['this'] / med['baseline']:.3f}")
     return 0
