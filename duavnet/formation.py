@@ -26,6 +26,9 @@ import math
 
 import numpy as np
 
+from duavnet.vec3 import dot3
+from duavnet.vec3 import norm3 as _norm3
+
 #: Below this norm a vector is treated as zero.
 TINY = 1e-12
 #: ``|k x z|`` below which the reference perpendicular switches from z to x.
@@ -43,8 +46,8 @@ def norm3(v: np.ndarray) -> float:
     For a contiguous 1-D float64 array numpy's norm is ``sqrt(v.dot(v))``;
     anything else goes through ``np.linalg.norm`` itself.
     """
-    if type(v) is _ndarray and v.dtype is _F64 and v.strides == (8,):
-        return _sqrt(v.dot(v))
+    if len(v) == 3:  # the plain-order sum, not BLAS: the same on every CPU (duavnet.vec3)
+        return _norm3(v)
     return float(np.linalg.norm(v))
 
 
@@ -57,6 +60,8 @@ def _floats(v: np.ndarray) -> list[float]:
 
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
     """``float(np.dot(a, b))``; ``a.dot(b)`` (the same call) when ``a`` is an array."""
+    if len(a) == 3:  # the plain-order sum, not BLAS: the same on every CPU (duavnet.vec3)
+        return dot3(a, b)
     return float(a.dot(b) if type(a) is _ndarray else np.dot(a, b))
 
 

@@ -13,12 +13,12 @@ Index convention: dUAVs are ``0..N-1``, the mUAV is ``N``.
 from __future__ import annotations
 
 import itertools
-import math
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from duavnet.noise import PerlinField
+from duavnet.vec3 import norm3
 
 #: Above this many UAVs, spatial queries use a k-d tree instead of a dense matrix.
 DENSE_LIMIT = 128
@@ -385,8 +385,8 @@ class Kinematics:
     def distance(self, i: int, j: int) -> float:
         """Current distance between UAVs ``i`` and ``j`` (u)."""
         d = self.pos[i] - self.pos[j]
-        # == float(np.linalg.norm(d)) bit for bit (norm is sqrt(d.dot(d)) for a 1-D vector)
-        return math.sqrt(float(d.dot(d)))
+        # norm3: the plain-order sum, not BLAS (see duavnet.vec3)
+        return norm3(d)
 
     def distances_from(self, i: int, idx: np.ndarray | list[int]) -> np.ndarray:
         """Current distances from UAV ``i`` to UAVs ``idx`` (u).

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from duavnet.registry import Registry
+from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
     from duavnet.config import Config
@@ -109,7 +110,7 @@ class Evader(MuavBehaviour):
         away = kin.pos[me] - kin.pos[idx]
         w = (1.0 - d / r) / np.maximum(d, 1e-9)
         v = (away * w[:, None]).sum(axis=0)
-        n = float(np.linalg.norm(v))
+        n = norm3(v)
         return v / n * self.vmax if n > 1e-12 else np.zeros(3)
 
 
@@ -126,6 +127,6 @@ class GoalSeeker(Evader):
     def own_force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:
         """Evasion plus ``goal_weight`` times move-to(goal)."""
         d = self.goal - kin.pos[me]
-        n = float(np.linalg.norm(d))
+        n = norm3(d)
         pull = d / n * min(self.vmax, n) if n > 1e-12 else np.zeros(3)
         return super().own_force(t, kin, me) + self.cfg.muav.goal_weight * pull

@@ -29,6 +29,7 @@ from duavnet.messages import (
     Message,
 )
 from duavnet.neighbors import NeighborTable, expect_all, hear_all
+from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
     from duavnet.channels.base import Channel
@@ -436,11 +437,11 @@ class Network:
                 reached = False
             else:
                 diff = pos[dst] - pos[src]
-                reached = math.sqrt(float(diff.dot(diff))) <= thr
+                reached = norm3(diff) <= thr
         else:
             diff = pos[dst] - pos[src]
-            # == np.linalg.norm(diff) bit for bit (sqrt(diff.dot(diff)) for a 1-D vector)
-            reached = range_model.received_one(math.sqrt(float(diff.dot(diff))))
+            # norm3: the plain-order sum, not BLAS (see duavnet.vec3)
+            reached = range_model.received_one(norm3(diff))
         if not reached:
             return "out_of_range"
         if lost:

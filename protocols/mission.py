@@ -43,6 +43,7 @@ from duavnet.formation import (
 from duavnet.observers import Observer
 from duavnet.protocols import MISSIONS
 from duavnet.protocols.base import MissionBehaviour
+from duavnet.vec3 import dot3, row_norms3
 
 if TYPE_CHECKING:
     from duavnet.messages import Message
@@ -82,7 +83,7 @@ def move_to_rows(x: np.ndarray, target: np.ndarray, vmax: np.ndarray) -> np.ndar
         The steering of every row, shape ``(K, 3)`` (u/tick).
     """
     d = target - x
-    n = np.sqrt(np.vecdot(d, d))  # == sqrt(d_i . d_i) of every row, as d.dot(d)
+    n = row_norms3(d)  # == norm3 of every row (duavnet.vec3: not BLAS)
     if np.isnan(n).any():  # min() and np.minimum treat NaN differently: row by row
         return np.array([move_to(xi, ti, vi) for xi, ti, vi in zip(x, target, vmax.tolist(),
                                                                     strict=True)])
@@ -113,7 +114,7 @@ def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: floa
     n = muav - x
     v = predicted - x
     nh = unit(n)
-    v_p = v - nh * v.dot(nh)
+    v_p = v - nh * dot3(v, nh)
     return w0 * v_p + w1 * n
 
 
@@ -307,7 +308,7 @@ class PaperMission(MissionBehaviour):
             return goal
         r_hat = rel / dist
         back = -e
-        cos_b = float(np.dot(r_hat, back))
+        cos_b = dot3(r_hat, back)
         if cos_b >= math.cos(DETOUR_ANGLE):
             return goal
         tangent = back - r_hat * cos_b
@@ -601,8 +602,8 @@ class MissionObserver(Observer):
                     targets.append(mi.target)
         if ids:
             d = sim.kin.pos[ids] - np.array(targets)
-            # == [norm3(pos[i] - target_i) ...] bit for bit (vecdot is the row dot)
-            errs = np.sqrt(np.vecdot(d, d)).tolist()
+            # == [norm3(pos[i] - target_i) ...] bit for bit
+            errs = row_norms3(d).tolist()
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
             self._members_sum += len(errs)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import subprocess
 import sys
@@ -67,8 +68,11 @@ def test_records_do_not_depend_on_numpy_simd_paths():
 
 @pytest.mark.slow
 @pytest.mark.skipif(not _has_x86_v3(), reason="needs an x86-64 CPU with AVX2 and FMA")
-@pytest.mark.parametrize("core", ["Sandybridge", "Haswell"])
-def test_records_do_not_depend_on_these_openblas_kernels(core):
+@pytest.mark.parametrize("core", ["Prescott", "Sandybridge", "Haswell"])
+def test_records_do_not_depend_on_the_openblas_kernel(core):
+    """Prescott's ddot rounds differently (below); with the hot path's 3-vector dot products
+    computed by duavnet.vec3 instead of BLAS the record is the same under every kernel (before,
+    Prescott changed 2 fields of this record and 58 of a 200-dUAV 600-tick one)."""
     assert record(OPENBLAS_CORETYPE=core) == record()
 
 
@@ -77,8 +81,8 @@ def test_records_do_not_depend_on_these_openblas_kernels(core):
 def test_the_dot_product_of_3_vectors_depends_on_the_openblas_kernel():
     """The known cause, measured: OpenBLAS's Prescott ddot kernel rounds 15 % of these dot
     products differently from the Sandybridge, Haswell and Zen kernels, which all give the
-    plain sum ``(a0 b0 + a1 b1) + a2 b2``. Records therefore depend on the kernel OpenBLAS
-    picks for the CPU, until the 3-vector dot products of the hot path stop using BLAS."""
+    plain sum ``(a0 b0 + a1 b1) + a2 b2``: the reason the hot path computes its 3-vector dot
+    products with duavnet.vec3 instead of numpy's dot (BLAS)."""
     rng = np.random.default_rng(1)
     a, b = rng.normal(size=(20000, 3)) * 100, rng.normal(size=(20000, 3)) * 100
     plain = np.array([(x[0] * y[0] + x[1] * y[1]) + x[2] * y[2]
@@ -89,10 +93,16 @@ def test_the_dot_product_of_3_vectors_depends_on_the_openblas_kernel():
     assert dots(OPENBLAS_CORETYPE="Prescott") != want
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known bound (docs/model.md, 'Records across CPU "
-                   "types'): the hot path's 3-vector dot products go through BLAS ddot, "
-                   "whose Prescott kernel rounds differently")
-@pytest.mark.skipif(not _has_x86_v3(), reason="needs an x86-64 CPU with AVX2 and FMA")
-def test_records_do_not_depend_on_the_prescott_kernel():
-    assert record(OPENBLAS_CORETYPE="Prescott") == record()
+def test_vec3_is_the_plain_sum_the_common_kernels_return():
+    """duavnet.vec3 computes ``(a0 b0 + a1 b1) + a2 b2`` in IEEE double arithmetic: exactly
+    the Python float sum, for arrays, lists and tuples, and the row-wise version likewise."""
+    from duavnet.vec3 import dot3, norm3, row_norms3
+
+    rng = np.random.default_rng(2)
+    a, b = rng.normal(size=(2000, 3)) * 100, rng.normal(size=(2000, 3)) * 100
+    for x, y in zip(a, b, strict=True):
+        p, q = x.tolist(), y.tolist()
+        want = (p[0] * q[0] + p[1] * q[1]) + p[2] * q[2]
+        assert dot3(x, y) == dot3(p, tuple(q)) == want
+        assert norm3(x) == math.sqrt((p[0] * p[0] + p[1] * p[1]) + p[2] * p[2])
+    assert row_norms3(a).tolist() == [norm3(x) for x in a]

@@ -1,0 +1,49 @@
+"""Dot products and norms of 3-vectors that round alike on every CPU.
+
+numpy computes ``a.dot(b)``, ``np.dot``, ``np.vecdot`` and the norm of a 1-D
+array through BLAS (``ddot``), and OpenBLAS picks its kernel by the CPU type
+at run time: the Nehalem, Sandybridge, Haswell and Zen kernels return the plain
+sum ``(a0 b0 + a1 b1) + a2 b2`` for a 3-vector, the Prescott kernel rounds 15 %
+of them differently (docs/model.md, "Records across CPU types"), and a swarm
+amplifies such a last-bit difference into another record within a few hundred
+ticks. These functions compute that plain sum with IEEE double arithmetic,
+without BLAS, so they return what the plain-order kernels return, on any CPU.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+_ndarray = np.ndarray
+_sqrt = math.sqrt
+
+
+def dot3(a: np.ndarray | Sequence[float], b: np.ndarray | Sequence[float]) -> float:
+    """``(a0 b0 + a1 b1) + a2 b2`` of two 3-vectors, in IEEE double arithmetic.
+
+    Args:
+        a: A 3-vector (array, list or tuple).
+        b: Another.
+
+    Returns:
+        The dot product (the unit's square, e.g. u^2).
+    """
+    a0, a1, a2 = a.tolist() if type(a) is _ndarray else a
+    b0, b1, b2 = b.tolist() if type(b) is _ndarray else b
+    return float((a0 * b0 + a1 * b1) + a2 * b2)
+
+
+def norm3(v: np.ndarray | Sequence[float]) -> float:
+    """``sqrt(dot3(v, v))``: the Euclidean length of a 3-vector (its unit)."""
+    v0, v1, v2 = v.tolist() if type(v) is _ndarray else v
+    return _sqrt(float((v0 * v0 + v1 * v1) + v2 * v2))
+
+
+def row_norms3(d: np.ndarray) -> np.ndarray:
+    """The :func:`norm3` of every row of a ``(K, 3)`` array, vectorised (its unit)."""
+    d = np.asarray(d, dtype=float)
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    return np.sqrt((x * x + y * y) + z * z)
