@@ -31,16 +31,36 @@ values = [60, 100, 150]
 """
 
 
-def test_paper_runs_2_dry_run_says_66_runs():
+def _paper_points() -> int:
+    """Points of the shipped paper study, counted from its TOML: the base point plus every
+    sweep value that differs from the default configuration (the base is shared)."""
+    import tomllib
+
+    from duavnet.config import Config
+
+    data = tomllib.loads((ROOT / "studies" / "paper.toml").read_text())
+    cfg = Config()
+    moved = set()
+    for sw in data["sweeps"]:
+        section, name = sw["key"].split(".")
+        default = getattr(getattr(cfg, section), name)
+        moved |= {(sw["key"], v) for v in sw["values"] if v != default}
+    return 1 + len(moved)
+
+
+def test_paper_runs_2_dry_run_says_points_times_2_runs():
+    # 33 points x 2 = 66 runs when the issue was written (the full paper grid); the
+    # revised paper study keeps a subset of each sweep, so the count comes from the file
+    n = _paper_points()
     p = subprocess.run([sys.executable, "-m", "duavnet.cli", "study", "paper", "--runs", "2",
                         "--dry-run"], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert p.returncode == 0, p.stderr
     first, second = p.stdout.splitlines()[:2]
-    assert "33 points x 2 runs = 66 runs" in first, first
+    assert f"{n} points x 2 runs = {2 * n} runs" in first, first
     assert re.search(r"estimated \S+ \(at most \S+ if every run reaches its time limit\)",
                      second), second
     st = load_study("paper", runs=2)
-    assert st.total_runs == 66 == len(list(st.tasks()))
+    assert st.total_runs == 2 * n == len(list(st.tasks()))
     assert {st.runs_of(p.id) for p in st.points} == {2}
 
 
@@ -80,7 +100,8 @@ def test_estimate_is_a_range_that_scales_with_runs_workers_and_size():
     assert estimate_s([(cfg40, 10)])[0] > typ
     assert estimate_s([(short, 1)]) == (run_cost_s(20, 100),) * 2  # limit below typical
     st = load_study("paper", runs=2)
-    done = {(t.point, t.run_index) for t in list(st.tasks())[:33]}  # half of it stored
+    tasks = list(st.tasks())
+    done = {(t.point, t.run_index) for t in tasks[: len(tasks) // 2]}  # half of it stored
     whole, rest = study_estimate(st), study_estimate(st, stored=done)
     assert 0 < rest[0] < whole[0] and 0 < rest[1] < whole[1]
 
