@@ -197,10 +197,10 @@ def test_shipped_ablation():
 
     assert "khopca" in PROTOCOLS
     st = load_study("ablation")
-    assert [s.key for s in st.sweeps] == ["protocol.name", "protocol.rebalance",
-                                          "mission.prediction", "", "mission.clusterless_chase",
-                                          ""]
-    assert [s.name for s in st.sweeps][3:] == ["model", "clusterless_chase", "no_network"]
+    # SPEC 13: the committed run has the revision's sweeps only (the file keeps the
+    # earlier ones commented out)
+    assert [s.name for s in st.sweeps] == ["model", "no_network"]
+    assert [len(s.point_ids) for s in st.sweeps] == [2, 4]
 
 
 # ----------------------------------------------------------------------------- running
