@@ -108,7 +108,7 @@ def test_state_cache_equals_reading_every_state_at_every_step(overrides, seed):
             before = list(self.cache.keys)
             assert self.cache.read() == node_states(self.sim)
             steps["n"] += 1
-            steps["reread"] += sum(a != b for a, b in zip(before, self.cache.keys))
+            steps["reread"] += sum(a != b for a, b in zip(before, self.cache.keys, strict=True))
 
     sim.observers.append(Check(sim))
     sim.run()
