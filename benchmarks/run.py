@@ -330,9 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.markdown:
         Path(args.markdown).write_text(
             "# duavnet benchmark results\n\n"
-            "Measured with `.venv/bin/python -m benchmarks.run"
-            + (f" --only {args.only}" if args.only else "")
-            + (" --quick" if args.quick else "") + "`.\n\n"
+            "Measured with `.venv/bin/python -m benchmarks.run "
+            + " ".join(a for a in (argv if argv is not None else sys.argv[1:])) + "`.\n\n"
             + "```\n" + header + "\n```\n\n" + t.markdown() + "\n")
     return 0 if all(r[4] != "FAIL" for r in t.rows) else 1
 
