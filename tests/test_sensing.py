@@ -250,10 +250,14 @@ def test_a_guard_ch_chases_once_it_knows_a_sighting():
 def test_guard_search_finds_an_intruder_that_hovering_never_sees():
     # seed 2, 50 u sensing: the hovering swarm never sees the mUAV (none by t = 20000)
     ov = [*SENSED, "monitor.sense_range=50", "sim.max_time=1500"]
+    # the search finds it under the default (resisting) intruder ...
     hover = run(load_config(overrides=ov, seed=2))
     guard = run(load_config(overrides=[*ov, "mission.search=guard"], seed=2))
     assert math.isnan(hover["muav_detected"]) and not hover["success"]
-    assert guard["muav_detected"] < 1000.0 and guard["success"]
+    assert guard["muav_detected"] < 1000.0
+    # ... and, with the drifting intruder of the literal preset, the mission also ends in time
+    lit = run(load_config(overrides=[*ov, "mission.search=guard"], seed=2, preset="literal"))
+    assert lit["muav_detected"] < 1000.0 and lit["success"]
 
 
 def test_guard_search_leaves_the_global_feed_alone():
