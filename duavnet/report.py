@@ -220,7 +220,7 @@ def field_values(rows: pd.DataFrame, name: str) -> pd.Series | None:
         rows: Runs (a frame of records).
         name: Field name.
     """
-    from duavnet.study import PER_DUAV
+    from duavnet.study.constants import PER_DUAV
 
     if name in rows:
         col = rows[name]
@@ -386,7 +386,7 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         ``not measurable``).
     """
     from duavnet.registry import suggest
-    from duavnet.study import EXPECTATIONS, FAIL_EXPECTATIONS
+    from duavnet.study.constants import EXPECTATIONS, FAIL_EXPECTATIONS
 
     metric, expect = check["metric"], check["expect"]
     if expect not in EXPECTATIONS:  # a manifest written before definitions were checked
@@ -495,7 +495,7 @@ def check_claim(paper: dict[str, Any]) -> str:
     "mission time increases from 2 on"; ``fails_above`` with ``at = 60`` reads
     "the mission fails above 60".
     """
-    from duavnet.study import FAIL_EXPECTATIONS
+    from duavnet.study.constants import FAIL_EXPECTATIONS
 
     if paper.get("claim"):
         return str(paper["claim"])
@@ -701,7 +701,7 @@ def comparison_sentence(sweep: dict[str, Any], table: pd.DataFrame, other: dict[
     """
     from scipy import stats
 
-    from duavnet.study import label_value
+    from duavnet.study.parse import label_value
 
     unit = sweep.get("unit", "")
     theirs = {label_value(x): other_table.iloc[i] for i, x in enumerate(other_table["x"])}
@@ -1312,7 +1312,7 @@ def write_report(results: str | Path, out: str | Path, *, force: bool = False) -
 
         raise StudyError(missing_message("matplotlib", "duavnet report")) from None
     matplotlib.use("Agg")
-    from duavnet.study import load_results, read_manifest
+    from duavnet.study.storage import load_results, read_manifest
 
     manifest = read_manifest(results)
     df = load_results(results)

@@ -24,6 +24,8 @@ def test_wheel_contains_subpackages(tmp_path):
     assert "duavnet/protocols/balanced.py" in names
     assert "duavnet/channels/__init__.py" in names
     assert "duavnet/channels/loss.py" in names
+    assert "duavnet/study/__init__.py" in names
+    assert "duavnet/study/runner.py" in names
     assert "duavnet/py.typed" in names
     assert not any(n.startswith(("protocols/", "channels/")) for n in names)
 

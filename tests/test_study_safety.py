@@ -226,7 +226,7 @@ def test_write_error_during_a_study_names_the_path_and_keeps_stored_runs(tmp_pat
     """Issue 20 item 8: a full disk during a study (ENOSPC on the third run's file)."""
     import errno
 
-    import duavnet.study as study_mod
+    import duavnet.study.runner as study_mod
 
     write_row = study_mod.write_row
     n = []

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-import duavnet.study as study_mod
+import duavnet.study.runner as study_mod
 from duavnet.cli import main
 from duavnet.study import load_results, load_study, run_seed, stored_runs
 

@@ -1,0 +1,208 @@
+"""The ``duavnet study`` and ``duavnet report`` commands."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from duavnet.errors import StudyError
+from duavnet.study.constants import LOCK_FILE, MANIFEST
+from duavnet.study.definition import Study, shipped_studies
+from duavnet.study.executors import Interrupted, _stop_on_signals, check_workers
+from duavnet.study.parse import _n, label_value, load_study
+from duavnet.study.progress import _fmt_duration
+from duavnet.study.resume import check_out, resume_plan
+from duavnet.study.runner import _make_dir, lock_out, run_study
+from duavnet.study.storage import read_manifest, stored_runs
+
+
+def _plan_text(study: Study) -> str:
+    """``33 points x 1 run (base point 100) = 132 runs``."""
+    extra = (f" (base point {study.runs_of(study.base_point)})"
+             if study.base_point and study.runs_of(study.base_point) > study.runs else "")
+    return (f"{_n(len(study.points), 'point')} x {_n(study.runs, 'run')}{extra} = "
+            f"{_n(study.total_runs, 'run')}")
+
+
+def _max_time_text(study: Study) -> str:
+    """The per-run time limit of the plan, and the sweeps that set their own."""
+    from duavnet.config import build_config
+
+    if study.max_time is not None:
+        text = label_value(study.max_time)
+    else:
+        text = f"{label_value(build_config(study.base, []).sim.max_time)} (from the base)"
+    swept = []
+    for s in study.sweeps:
+        vals = [dict(study.point(pid).overrides).get("sim.max_time") for pid in s.point_ids]
+        if any(v is not None for v in vals):
+            swept.append(f"sweep {s.name!r}: "
+                         + ", ".join("base" if v is None else label_value(v) for v in vals))
+    return text + (f", except where swept ({'; '.join(swept)})" if swept else "")
+
+
+def _n_stored(study: Study, out: Path) -> int:
+    """How many runs of ``study``'s points are stored in ``out``."""
+    ids = {p.id for p in study.points}
+    return sum(pid in ids for pid, _ in stored_runs(out))
+
+
+def _continue_command(args: Any, out: Path) -> str:
+    import shlex
+
+    return f"duavnet study {shlex.quote(args.study)} --out {shlex.quote(str(out))} --resume"
+
+
+def cmd_study(args: Any) -> int:
+    """``duavnet study``."""
+    if args.list or not args.study:
+        for name, path in shipped_studies().items():
+            print(f"{name:12s} {path}")
+        return 0
+    if args.retry_failed and not args.resume:
+        raise StudyError("--retry-failed: expected together with --resume (it re-runs the "
+                         "failed runs of a stored study)")
+    check_workers(args.workers, args.scheduler)
+    study = load_study(args.study, runs=args.runs, max_time=args.max_time,
+                       base_runs=args.base_runs)
+    out = Path(args.out) if args.out else Path("results") / study.name
+    given = {"runs": args.runs, "base_runs": args.base_runs, "max_time": args.max_time}
+    if args.resume and (out / MANIFEST).is_file():
+        plan, notes = resume_plan(out, study, **given)
+        if plan != given:
+            study = load_study(args.study, **plan)
+        for note in notes:
+            print(f"study {study.name}: {note}", file=sys.stderr)
+    from duavnet.estimate import estimate_text
+
+    stored_keys = set(stored_runs(out)) if args.resume else set()
+    workers = 1 if args.scheduler else args.workers  # a cluster's size is not known yet
+    if args.dry_run:
+        n_stored = _n_stored(study, out) if args.resume else 0
+        print(f"study {study.name} ({study.kind}) from {study.source}: {_plan_text(study)}, "
+              f"per-run max_time {_max_time_text(study)}"
+              + (f"; {n_stored} already stored in {out}" if n_stored else ""))
+        print(f"  {estimate_text(study, workers, stored_keys)}")
+        for s in study.sweeps:
+            xs = ", ".join(label_value(x) for x in s.xs)
+            print(f"  sweep {s.name}: {s.label} = [{xs}]")
+        return 0
+    where = args.scheduler or (f"{args.workers} local worker processes" if args.workers > 1
+                               else "this process")
+    check_out(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    if (out / LOCK_FILE).is_file():  # say it before the plan line, not after it
+        with lock_out(out):
+            pass
+    _make_dir(out, out)
+    print(f"study {study.name}: {_plan_text(study)} on {where} -> {out}; "
+          f"{estimate_text(study, workers, stored_keys)}", file=sys.stderr)
+    try:
+        with _stop_on_signals():
+            res = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume, retry_failed=args.retry_failed,
+                            progress=None if args.quiet else sys.stderr)
+    except KeyboardInterrupt as e:
+        import signal
+
+        signum = getattr(e, "signum", signal.SIGINT)
+        n = _n_stored(study, out)
+        raise Interrupted(signum, f"interrupted ({signal.Signals(signum).name}): {n} of "
+                                  f"{_n(study.total_runs, 'run')} stored in {out}; "
+                                  f"'{_continue_command(args, out)}' continues the study") from None
+    except OSError as e:  # a full disk, a folder made read-only, a removed --out
+        where = e.filename or out
+        raise StudyError(f"cannot write {str(where)!r}: {e.strerror or e}; the "
+                         f"{_n_stored(study, out)} of {_n(study.total_runs, 'run')} stored in "
+                         f"{out} are intact; when it can be written, "
+                         f"'{_continue_command(args, out)}' continues the study") from None
+    print(f"study {study.name}: {_n(res.ran, 'run')} in {_fmt_duration(res.wall_s)} "
+          f"({res.wall_s:.1f} s wall), {_n(res.errors, 'error')}, {res.skipped} already stored; "
+          f"results in {out}  (next: duavnet report {out})")
+    return 0
+
+
+def cmd_report(args: Any) -> int:
+    """``duavnet report``."""
+    from duavnet.report import check_default_out, write_report
+
+    manifest = read_manifest(args.results)
+    out = Path(args.out) if args.out else Path("reports") / manifest["study"]["name"]
+    if not args.out and not args.force:
+        check_default_out(manifest, args.results, out)
+    paths = write_report(args.results, out, force=args.force)
+    print(f"report written: {paths['md']} and {paths['html']} "
+          f"({_n(paths['figures'], 'figure')})")
+    return 0
+
+
+def _default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+_STUDY_EPILOG = """\
+--resume continues the study stored in --out (default results/NAME):
+  * without --runs / --base-runs / --max-time it continues the stored plan
+    (runs per point, base point runs, max_time), whatever the definition's
+    values are now;
+  * a larger --runs or --base-runs extends the plan: the new runs are appended
+    with the seeds the seed rule gives them (the stored ones are kept);
+  * a smaller one may shorten a plan that is not finished, but never below the
+    runs already stored: a --runs that would hide stored runs is an error;
+  * --max-time must equal the stored time limit (another limit makes other
+    points); to change it, choose another --out.
+SIGINT (Ctrl-C) and SIGTERM stop a study the same way: the runs stored so far
+stay, the worker processes stop, the exit status is 130 or 143, and --resume
+continues it.
+"""
+
+_REPORT_EPILOG = """\
+Without --out the report goes to reports/NAME. If that directory already holds
+a report written from other results (another study run, e.g. the committed
+report) or one that does not say where it came from, the command stops instead
+of replacing it: give --out DIR, or --force to replace it. An explicit --out is
+written if it holds no report files or a report duavnet wrote (its figures of
+an older report are replaced, other files kept); report files that duavnet did
+not write (a report.md without its first line "<!-- duavnet report of ... -->")
+are replaced only with --force, and their figures are never removed.
+"""
+
+
+def add_commands(sub: Any) -> None:
+    """Add ``study`` and ``report`` to the ``duavnet`` subcommand parsers."""
+    import argparse
+
+    p = sub.add_parser("study", help="run a parameter study (sweeps x runs) and store results",
+                       epilog=_STUDY_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("study", nargs="?", metavar="NAME_OR_FILE",
+                   help="shipped study name (see --list) or a TOML file")
+    p.add_argument("--runs", type=int, metavar="N",
+                   help="runs at every point, the base point too unless --base-runs is given "
+                        "(overrides the study; with --resume see below)")
+    p.add_argument("--workers", type=int, metavar="N", default=_default_workers(),
+                   help="local worker processes (default: CPU count; 1 = in this process)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on a Dask distributed cluster (needs duavnet[distributed])")
+    p.add_argument("--out", metavar="DIR", help="results directory (default results/NAME)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the stored study in --out: skip stored runs, keep its plan")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="with --resume, run again the runs stored with errors")
+    p.add_argument("--base-runs", type=int, metavar="N",
+                   help="runs of the base (default) point, at least --runs (overrides the study)")
+    p.add_argument("--max-time", type=float, metavar="TICKS",
+                   help="per-run sim.max_time (overrides the study)")
+    p.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
+    p.add_argument("--list", action="store_true", help="list the shipped studies")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("report", help="write report.md + report.html from study results",
+                       epilog=_REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("results", metavar="RESULTS_DIR", help="a study results directory")
+    p.add_argument("--out", metavar="DIR", help="output directory (default reports/NAME)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the report in the default reports/NAME even if it was written "
+                        "from other results, or report files duavnet did not write in --out")
+    p.set_defaults(func=cmd_report)

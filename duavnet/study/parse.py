@@ -1,0 +1,534 @@
+"""Reading and checking a study definition (TOML) into a :class:`Study`."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from duavnet.errors import ConfigError, StudyError, shown
+from duavnet.registry import suggest
+from duavnet.study.constants import (
+    _SAFE_NAME,
+    CHECK_KEYS,
+    EXPECTATIONS,
+    FAIL_EXPECTATIONS,
+    MAX_RUNS,
+    PAPER_KEYS,
+    PER_DUAV,
+    POINT_KEYS,
+    STUDY_KEYS,
+    STUDY_KINDS,
+    SWEEP_KEYS,
+)
+from duavnet.study.definition import Point, Study, Sweep, resolve_study
+
+
+def _n(count: int, word: str, plural: str = "") -> str:
+    """``1 run``, ``2 runs``: a count with its noun in the right number."""
+    return f"{count} {word if count == 1 else plural or word + 's'}"
+
+
+def check_name(where: str, name: Any) -> str:
+    """A study or sweep name that is safe as a file and folder name, or a StudyError.
+
+    Args:
+        where: What the name is, for the message (``"study.toml [study] name"``).
+        name: The name as given.
+
+    Returns:
+        ``name``.
+
+    Raises:
+        StudyError: Not a string of 1 to 80 letters, digits and ``_ . + = -``
+            starting with a letter, digit or ``_``, or with ``..`` in it.
+    """
+    if not isinstance(name, str) or not _SAFE_NAME.fullmatch(name) or ".." in name:
+        raise StudyError(f"{where}: got {name!r}, expected a name of 1 to 80 letters, digits "
+                         "and _ . + = - that starts with a letter, digit or _ and has no '..' "
+                         "(it names files and folders)")
+    return name
+
+
+def _check_keys(where: str, table: Mapping[str, Any], allowed: Iterable[str]) -> None:
+    allowed = list(allowed)
+    for k in table:
+        if k not in allowed:
+            hint = suggest(k, allowed)
+            raise StudyError(f"{where}: unknown key {k!r}, expected one of {allowed}"
+                             + (f" ({hint})" if hint else ""))
+
+
+def _flatten(where: str, table: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    """Dotted pairs of a ``set`` table; nested tables and quoted dotted keys both work."""
+    if not isinstance(table, Mapping):
+        raise StudyError(f"{where}: 'set' must be a table of key = value overrides")
+    out: list[tuple[str, Any]] = []
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if key == "faults":
+            out.append((key, list(v) if isinstance(v, (list, tuple)) else v))
+        elif isinstance(v, Mapping):
+            out.extend(_flatten(where, v, key + "."))
+        else:
+            out.append((key, v))
+    return out
+
+
+def label_value(v: Any) -> str:
+    """How an x value is named in point labels and matched across sweeps (``compare``).
+
+    ``50.0`` is ``50``, booleans are ``true`` / ``false``.
+    """
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float) and v.is_integer():
+        return str(int(v)) if abs(v) < 1e15 else repr(v)
+    return str(v)
+
+
+def _compare_name(where: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise StudyError(f"{where}: compare: got {v!r}, expected the name of another sweep "
+                         "(a string)")
+    return v
+
+
+def _check_compares(source: str, sweeps: list[Sweep]) -> None:
+    """Each ``compare`` names another sweep with the same unit (and key) and a shared x value."""
+    by_name = {s.name: s for s in sweeps}
+    for s in sweeps:
+        if not s.compare:
+            continue
+        where = f"{source} sweep {s.name!r}: compare"
+        other = by_name.get(s.compare)
+        if other is None or other is s:
+            others = [n for n in by_name if n != s.name]
+            if not others:
+                raise StudyError(f"{where}: got {s.compare!r}, expected the name of another "
+                                 "sweep, but the study has no other sweep")
+            hint = suggest(s.compare, others)
+            raise StudyError(f"{where}: got {s.compare!r}, expected the name of another sweep "
+                             f"of this study (one of {others})" + (f" ({hint})" if hint else ""))
+        if other.unit != s.unit:
+            raise StudyError(f"{where}: sweep {s.compare!r} is in unit {other.unit!r}, this "
+                             f"sweep in {s.unit!r}; expected sweeps of one unit")
+        if s.key and other.key and s.key != other.key:
+            raise StudyError(f"{where}: sweep {s.compare!r} sweeps {other.key}, this sweep "
+                             f"{s.key}; expected sweeps of one key")
+        if not set(map(label_value, s.xs)) & set(map(label_value, other.xs)):
+            raise StudyError(f"{where}: sweep {s.compare!r} has none of this sweep's x values "
+                             f"{list(s.xs)} (it has {list(other.xs)}); nothing to compare")
+
+
+def _int(where: str, v: Any, lo: int, hi: int = 2**63 - 1) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise StudyError(f"{where}: got {shown(v)}, expected an integer in [{lo}, {hi}]"
+                         if isinstance(v, int) and v > hi else
+                         f"{where}: got {shown(v)}, expected an integer >= {lo}")
+    return v
+
+
+def _finite(v: int | float) -> bool:
+    """Whether ``v`` is a finite float (an int too large for a float is not)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
+def _number(where: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+        raise StudyError(f"{where}: got {shown(v)}, expected a number")
+    return float(v)
+
+
+def _numeric_xs(xs: Iterable[Any]) -> bool:
+    return all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
+
+
+#: Why a study does not take ``sim.seed`` from its definition.
+_SEED_RULE = ("every run gets its own sim.seed from [study] seed, the point and the run index; "
+              "for other seeds change [study] seed, for more of them give more runs")
+
+
+def _no_seed(where: str, pairs: Iterable[tuple[str, Any]]) -> None:
+    """Reject ``sim.seed`` among a point's overrides: the study sets it per run."""
+    for k, _ in pairs:
+        if k == "sim.seed":
+            raise StudyError(f"{where}: got key 'sim.seed', expected a configuration key other "
+                             f"than sim.seed ({_SEED_RULE})")
+
+
+def _parse_paper(where: str, paper: Any) -> tuple[dict[str, Any], list[tuple[str, str]]]:
+    """Validate a sweep's ``paper`` table (claim, figure, checks).
+
+    Args:
+        where: The sweep, for messages.
+        paper: The table as written.
+
+    Returns:
+        The table (JSON-ready) and the ``(where, metric)`` of every check, whose
+        names are checked against the record fields once the points are built.
+
+    Raises:
+        StudyError: Unknown keys, a check without ``metric`` or ``expect``, an
+            unknown expectation (with a "did you mean"), ``at`` missing for
+            ``fails_above`` / ``fails_below`` or given for another expectation,
+            ``at`` / ``from`` not a number.
+    """
+    if not isinstance(paper, Mapping):
+        raise StudyError(f"{where}: 'paper' must be a table (claim, figure, checks)")
+    _check_keys(f"{where} paper", paper, PAPER_KEYS)
+    for k in ("claim", "figure"):
+        if k in paper and not isinstance(paper[k], str):
+            raise StudyError(f"{where} paper {k}: got {paper[k]!r}, expected a string")
+    checks = paper.get("checks", [])
+    if not isinstance(checks, list):
+        raise StudyError(f"{where} paper checks: got {checks!r}, expected an array of tables "
+                         "{metric = ..., expect = ...}")
+    metrics: list[tuple[str, str]] = []
+    for j, c in enumerate(checks):
+        cw = f"{where} paper checks[{j}]"
+        if not isinstance(c, Mapping):
+            raise StudyError(f"{cw}: got {c!r}, expected a table {{metric = ..., expect = ...}}")
+        _check_keys(cw, c, CHECK_KEYS)
+        if "expect" not in c:
+            raise StudyError(f"{cw} expect: missing, expected one of {list(EXPECTATIONS)}")
+        expect = c["expect"]
+        if expect not in EXPECTATIONS:
+            hint = suggest(str(expect), EXPECTATIONS)
+            raise StudyError(f"{cw} expect: got {expect!r}, expected one of {list(EXPECTATIONS)}"
+                             + (f" ({hint})" if hint else ""))
+        metric = c.get("metric")
+        if not isinstance(metric, str) or not metric:
+            raise StudyError(f"{cw} metric: got {metric!r}, expected the name of a record field, "
+                             "e.g. 'mission_time'")
+        if expect in FAIL_EXPECTATIONS:
+            if "at" not in c:
+                raise StudyError(f"{cw} at: missing, expected the x value beyond which the "
+                                 f"mission fails ({expect!r} needs it)")
+            _number(f"{cw} at", c["at"])
+            if metric != "success":
+                raise StudyError(f"{cw} metric: got {metric!r}, expected 'success' ({expect!r} "
+                                 "tests the success rate)")
+        elif "at" in c:
+            raise StudyError(f"{cw} at: got {c['at']!r}, expected no 'at' with expect = "
+                             f"{expect!r} (only {' and '.join(FAIL_EXPECTATIONS)} use it)")
+        if "from" in c:
+            _number(f"{cw} from", c["from"])
+        metrics.append((f"{cw} metric", metric))
+    return json.loads(json.dumps(paper)), metrics
+
+
+def _check_paper_xs(where: str, paper: Mapping[str, Any], xs: list[Any]) -> None:
+    """``at`` and ``from`` compare x values with a number: the sweep's must be numbers."""
+    if _numeric_xs(xs):
+        return
+    for j, c in enumerate(paper.get("checks", [])):
+        for k in ("at", "from"):
+            if k in c:
+                raise StudyError(f"{where} paper checks[{j}] {k}: got {c[k]!r}, but the sweep's "
+                                 f"x values {xs} are not all numbers; expected a sweep with "
+                                 "numeric x values to compare with")
+
+
+def record_fields(cfg: Any) -> dict[str, Any]:
+    """The fields of a run record of ``cfg``, each with its value before the run starts.
+
+    A run record has the same keys whatever happens in the run (see
+    :mod:`duavnet.record`): the simulation's own fields, every observer's,
+    and per registered message kind and drop cause. They are read from a
+    :class:`~duavnet.simulation.Simulation` that is built but not run.
+
+    Args:
+        cfg: A validated configuration.
+
+    Returns:
+        Field name to value (NaN where a run would define it).
+    """
+    from duavnet.record import build_record
+    from duavnet.simulation import Simulation
+
+    return build_record(Simulation(cfg))
+
+
+class _FieldNames:
+    """The record field names a study definition may name (``fields``, check metrics).
+
+    Valid: every field of a record, and ``<numeric field>_per_duav`` (the
+    report divides by ``swarm.n_duavs``). A per-kind field (``sent_<KIND>``,
+    ``delivered_<KIND>``, ``bytes_<KIND>``, ``dropped_<KIND>_<cause>``) of a
+    kind that is not registered and not close to a registered one is let
+    through: a protocol may send kinds it never registered, and only the runs
+    tell (the report says so if none of them has it).
+    """
+
+    _KIND = re.compile(r"[A-Z][A-Z0-9_]*")
+
+    def __init__(self, rec: Mapping[str, Any]) -> None:
+        from duavnet.network import DROP_CAUSES
+
+        self.names = set(rec)
+        self.names |= {k + PER_DUAV for k, v in rec.items()
+                       if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        self.kinds = sorted(k[5:] for k in rec if k.startswith("sent_"))
+        self.causes = tuple(DROP_CAUSES)
+
+    def _kind(self, name: str) -> str | None:
+        base = name[:-len(PER_DUAV)] if name.endswith(PER_DUAV) else name
+        kind = None
+        for prefix in ("sent_", "delivered_", "bytes_"):
+            if base.startswith(prefix):
+                kind = base[len(prefix):]
+        if base.startswith("dropped_"):
+            for c in self.causes:
+                if base.endswith("_" + c):
+                    kind = base[len("dropped_"):-len(c) - 1]
+        return kind if kind and self._KIND.fullmatch(kind) else None
+
+    def check(self, where: str, name: Any) -> None:
+        """Raise a :class:`StudyError` with a "did you mean" unless ``name`` can be a field."""
+        if isinstance(name, str) and name in self.names:
+            return
+        if isinstance(name, str):
+            kind = self._kind(name)
+            if kind is not None and not suggest(kind, self.kinds):
+                return
+        hint = suggest(str(name), sorted(self.names))
+        raise StudyError(f"{where}: got {name!r}, expected the name of a run record field (a key "
+                         f"of 'duavnet run --json') or of one with the suffix {PER_DUAV} (divided "
+                         "by swarm.n_duavs)" + (f" ({hint})" if hint else ""))
+
+
+def _field_names(cfg: Any) -> _FieldNames | None:
+    """The field names of the records of ``cfg`` (a point of the study).
+
+    If no simulation can be built from it (e.g. a missing deployment file,
+    which its runs will record as their error), those of the default
+    configuration: record keys do not depend on the configuration's values.
+    None if neither builds.
+    """
+    from duavnet.config import build_config
+
+    for make in (lambda: cfg, lambda: build_config({}, [])):
+        try:
+            return _FieldNames(record_fields(make()))
+        except Exception:  # noqa: BLE001 - the runs will record what is wrong
+            continue
+    return None  # pragma: no cover - the default configuration always builds
+
+
+def parse_study(data: Mapping[str, Any], source: str = "<study>",
+                runs: int | None = None, max_time: float | None = None,
+                base_runs: int | None = None) -> Study:
+    """Validate a study definition and build its plan.
+
+    Every point's configuration is built (and so validated) here, before any
+    run starts, and so are the names the report will look up: ``fields`` and
+    the metrics of ``checks`` must be run record fields (see
+    :func:`record_fields`), and ``expect`` one of :data:`EXPECTATIONS`.
+
+    Args:
+        data: The parsed TOML.
+        source: File name for messages.
+        runs: Override of ``study.runs`` (``--runs``); without ``base_runs``
+            it also replaces ``study.base_runs`` (N runs at every point).
+        max_time: Override of ``study.max_time`` (``--max-time``, tick).
+        base_runs: Override of ``study.base_runs`` (``--base-runs``).
+
+    Returns:
+        The study.
+
+    Raises:
+        StudyError: Unknown or malformed keys, bad values, invalid configurations,
+            ``sim.seed`` among the overrides or in ``[base]`` (the study seeds
+            every run), unknown field or metric names, unknown expectations.
+    """
+    from duavnet.config import build_config
+
+    _check_keys(source, data, ("study", "base", "sweeps"))
+    meta = data.get("study", {})
+    if not isinstance(meta, Mapping):
+        raise StudyError(f"{source}: [study] must be a table")
+    _check_keys(f"{source} [study]", meta, STUDY_KEYS)
+    name = check_name(f"{source} [study] name" if "name" in meta else
+                      f"{source} [study] name (not given, so the file name)",
+                      meta.get("name", Path(source).stem))
+    kind = meta.get("kind", "generic")
+    if kind not in STUDY_KINDS:
+        hint = suggest(str(kind), list(STUDY_KINDS))
+        raise StudyError(f"{source} [study] kind: got {kind!r}, expected one of "
+                         f"{list(STUDY_KINDS)}" + (f" ({hint})" if hint else ""))
+    seed = _int(f"{source} [study] seed", meta.get("seed", 0), 0)
+    n_runs = _int("--runs" if runs is not None else f"{source} [study] runs",
+                  runs if runs is not None else meta.get("runs", 10), 1, MAX_RUNS)
+    # --runs N means N at every point, the base too, unless --base-runs says otherwise
+    n_base = (_int("--base-runs", base_runs, 1, MAX_RUNS) if base_runs is not None
+              else 0 if runs is not None
+              else _int(f"{source} [study] base_runs", meta.get("base_runs", 0), 0, MAX_RUNS))
+    mt = max_time if max_time is not None else meta.get("max_time")
+    if mt is not None and (isinstance(mt, bool) or not isinstance(mt, (int, float))
+                           or not _finite(mt) or mt <= 0):
+        raise StudyError(f"{source} [study] max_time: got {shown(mt)}, expected a number > 0 "
+                         "(tick)")
+    fields_ = meta.get("fields", ["success", "mission_time"])
+    if not isinstance(fields_, list) or not all(isinstance(f, str) for f in fields_):
+        raise StudyError(f"{source} [study] fields: expected a list of record field names")
+    base = data.get("base", {})
+    if not isinstance(base, Mapping):
+        raise StudyError(f"{source}: [base] must be a configuration table")
+    base = json.loads(json.dumps(base))  # plain, picklable, JSON-ready
+    if isinstance(base.get("sim"), Mapping) and "seed" in base["sim"]:
+        raise StudyError(f"{source} [base] sim.seed: got {base['sim']['seed']!r}, expected no "
+                         f"sim.seed in a study's base ({_SEED_RULE})")
+    base_pairs = [] if mt is None else [("sim.max_time", float(mt))]
+
+    points: dict[str, Point] = {}
+    configs: list[Any] = []
+    names_to_check: list[tuple[str, Any]] = []
+
+    def add_point(where: str, label: str, pairs: list[tuple[str, Any]]) -> str:
+        _no_seed(where, pairs)
+        try:
+            cfg = build_config(base, [*base_pairs, *pairs])
+        except ConfigError as e:
+            raise StudyError(f"{where}: {e}") from None
+        pid = cfg.config_hash()
+        if pid not in points:
+            points[pid] = Point(pid, len(points), label, tuple(pairs))
+            configs.append(cfg)
+        return pid
+
+    base_point = ""
+    if meta.get("include_base", True):
+        base_point = add_point(f"{source} [base]", "base", [])
+
+    raw_sweeps = data.get("sweeps", [])
+    if not isinstance(raw_sweeps, list):
+        raise StudyError(f"{source}: sweeps must be an array of tables [[sweeps]]")
+    sweeps: list[Sweep] = []
+    names: set[str] = set()
+    for i, sw in enumerate(raw_sweeps):
+        where = f"{source} sweeps[{i}]"
+        if not isinstance(sw, Mapping):
+            raise StudyError(f"{where}: expected a table")
+        _check_keys(where, sw, SWEEP_KEYS)
+        sname = check_name(f"{where} name", sw.get("name", sw.get("key", f"sweep{i}")))
+        where = f"{source} sweep {sname!r}"
+        if sname in names:
+            raise StudyError(f"{where}: duplicate sweep name")
+        names.add(sname)
+        common = _flatten(where, sw.get("set", {}))
+        xs: list[Any] = []
+        pids: list[str] = []
+        key = str(sw.get("key", ""))
+        if key == "sim.seed":
+            raise StudyError(f"{where} key: got 'sim.seed', expected another configuration key "
+                             f"(sweeping sim.seed means nothing: {_SEED_RULE})")
+        if ("values" in sw) == ("points" in sw):
+            raise StudyError(f"{where}: give either key + values or points")
+        if "values" in sw:
+            if not key:
+                raise StudyError(f"{where}: 'values' needs a 'key' (dotted config key)")
+            values = sw["values"]
+            if not isinstance(values, list) or not values:
+                raise StudyError(f"{where}: 'values' must be a non-empty list")
+            for v in values:
+                # with the sweep's own settings the value alone would not tell the point
+                label = f"{key}={label_value(v)}"
+                if common:
+                    label = f"{sname}: {label}"
+                pids.append(add_point(f"{where} value {v!r}", label, [*common, (key, v)]))
+                xs.append(v)
+        else:
+            raw_points = sw["points"]
+            if not isinstance(raw_points, list) or not raw_points:
+                raise StudyError(f"{where}: 'points' must be a non-empty array of tables")
+            for j, pt in enumerate(raw_points):
+                pw = f"{where} point {j}"
+                if not isinstance(pt, Mapping):
+                    raise StudyError(f"{pw}: expected a table with x, label, set")
+                _check_keys(pw, pt, POINT_KEYS)
+                x = pt.get("x", j)
+                label = str(pt.get("label", f"{sname}={label_value(x)}"))
+                pids.append(add_point(pw, label, [*common, *_flatten(pw, pt.get("set", {}))]))
+                xs.append(x)
+        if "baseline_x" in sw:
+            if not base_point:
+                raise StudyError(f"{where}: baseline_x needs the base point (include_base = true)")
+            xs.insert(0, sw["baseline_x"])
+            pids.insert(0, base_point)
+        paper, metrics = _parse_paper(where, sw.get("paper", {}))
+        _check_paper_xs(where, paper, xs)
+        names_to_check.extend(metrics)
+        sweeps.append(Sweep(
+            name=sname, label=str(sw.get("label", key or sname)), unit=str(sw.get("unit", "")),
+            key=key, xs=tuple(xs), point_ids=tuple(pids), paper=paper,
+            verdict=bool(sw.get("verdict", kind == "resilience")),
+            log_x=bool(sw.get("log_x", False)), note=str(sw.get("note", "")),
+            compare=_compare_name(where, sw.get("compare", "")),
+        ))
+    _check_compares(source, sweeps)
+    if not points:
+        raise StudyError(f"{source}: the study has no points (no sweeps and include_base = false)")
+    total = len(points) * n_runs + max(0, n_base - n_runs) * bool(base_point)
+    if total > MAX_RUNS:
+        what = "--runs" if runs is not None else f"{source} [study] runs"
+        raise StudyError(f"{what}: got {n_runs}, expected a plan of at most {MAX_RUNS} runs "
+                         f"({len(points)} points x {n_runs} runs = {total}; one file per run "
+                         "is stored, and the plan is held in memory)")
+    names_to_check[:0] = [(f"{source} [study] fields", f) for f in fields_]
+    field_names = _field_names(configs[0])
+    if field_names is not None:
+        for where, field_name in names_to_check:
+            field_names.check(where, field_name)
+    return Study(
+        name=name, description=str(meta.get("description", "")), kind=str(kind), source=source,
+        seed=seed, runs=n_runs, max_time=None if mt is None else float(mt),
+        fields=tuple(fields_), base=base, base_point=base_point,
+        points=tuple(points.values()), sweeps=tuple(sweeps), note=str(meta.get("note", "")),
+        base_runs=n_base if base_point else 0,
+    )
+
+
+def load_study(name_or_file: str, runs: int | None = None,
+               max_time: float | None = None, base_runs: int | None = None) -> Study:
+    """Load and validate a study by shipped name or file path.
+
+    Args:
+        name_or_file: ``paper``, ``resilience``, ``ablation`` or a TOML path.
+        runs: Override of the runs per point.
+        max_time: Override of the per-run time limit (tick).
+        base_runs: Override of the runs of the base point.
+
+    Returns:
+        The study.
+
+    Raises:
+        StudyError: Unknown study, unreadable or invalid file.
+    """
+    path = resolve_study(name_or_file)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is tolerated
+    except OSError as e:
+        raise StudyError(f"cannot read study file {str(path)!r}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise StudyError(f"study file {str(path)!r} is not UTF-8 text (byte offset "
+                         f"{e.start})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise StudyError(f"study file {str(path)!r} is not valid TOML: {e}") from None
+    except (ValueError, RecursionError):  # an int of > 4300 digits; nesting
+        raise StudyError(f"study file {str(path)!r} is not valid TOML of plain values (a "
+                         "number too large or tables nested too deep)") from None
+    return parse_study(data, source=str(path), runs=runs, max_time=max_time,
+                       base_runs=base_runs)
