@@ -23,7 +23,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from duavnet.report import VERDICT_SUCCESS_POINTS, VERDICT_TIME_FACTOR, _f, _numeric, _x
+from duavnet.report.constants import VERDICT_SUCCESS_POINTS, VERDICT_TIME_FACTOR
+from duavnet.report.tables import _numeric
+from duavnet.report.verdicts import _f, _x
 
 #: Fewest values of a point for which a 95 % interval is drawn.
 MIN_N_INTERVAL = 3

@@ -26,6 +26,7 @@ def test_wheel_contains_subpackages(tmp_path):
     assert "duavnet/channels/loss.py" in names
     assert "duavnet/study/__init__.py" in names
     assert "duavnet/study/runner.py" in names
+    assert "duavnet/report/verdicts.py" in names
     assert "duavnet/py.typed" in names
     assert not any(n.startswith(("protocols/", "channels/")) for n in names)
 
