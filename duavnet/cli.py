@@ -222,9 +222,11 @@ EXTRA_COMMANDS: list[Callable[[Any], None]] = []
 
 
 def _study_commands(sub: Any) -> None:
+    from duavnet.report.command import add_commands as add_report_command
     from duavnet.study import add_commands
 
     add_commands(sub)
+    add_report_command(sub)
 
 
 EXTRA_COMMANDS.append(_study_commands)

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import duavnet.figures as figures
+import duavnet.report.figures as figures
 from duavnet.figures import NO_INTERVAL, axis_label, sweep_order
 
 PNG = b"\x89PNG\r\n\x1a\n"

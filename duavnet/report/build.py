@@ -45,7 +45,7 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
     Returns:
         The document.
     """
-    from duavnet.figures import distribution_figure, sweep_figure, verdict_figure
+    from duavnet.report.figures import distribution_figure, sweep_figure, verdict_figure
 
     study = manifest["study"]
     name, kind = study["name"], study.get("kind", "generic")

@@ -13,7 +13,7 @@ configuration hash and the run index, so results do not depend on the number of
 workers, on the scheduler or on the order in which runs finish.
 """
 
-from duavnet.study.commands import add_commands, cmd_report, cmd_study
+from duavnet.study.commands import add_commands, cmd_study
 from duavnet.study.constants import (
     CHECK_KEYS,
     EXPECTATIONS,
@@ -85,7 +85,6 @@ __all__ = [
     "STUDY_KINDS",
     "SWEEP_KEYS",
     "check_name",
-    "cmd_report",
     "cmd_study",
     "consolidate",
     "lock_out",

@@ -1,4 +1,4 @@
-"""The ``duavnet study`` and ``duavnet report`` commands."""
+"""The ``duavnet study`` command."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from duavnet.study.parse import _n, label_value, load_study
 from duavnet.study.progress import _fmt_duration
 from duavnet.study.resume import check_out, resume_plan
 from duavnet.study.runner import _make_dir, lock_out, run_study
-from duavnet.study.storage import read_manifest, stored_runs
+from duavnet.study.storage import stored_runs
 
 
 def _plan_text(study: Study) -> str:
@@ -123,20 +123,6 @@ def cmd_study(args: Any) -> int:
     return 0
 
 
-def cmd_report(args: Any) -> int:
-    """``duavnet report``."""
-    from duavnet.report import check_default_out, write_report
-
-    manifest = read_manifest(args.results)
-    out = Path(args.out) if args.out else Path("reports") / manifest["study"]["name"]
-    if not args.out and not args.force:
-        check_default_out(manifest, args.results, out)
-    paths = write_report(args.results, out, force=args.force)
-    print(f"report written: {paths['md']} and {paths['html']} "
-          f"({_n(paths['figures'], 'figure')})")
-    return 0
-
-
 def _default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
@@ -157,20 +143,8 @@ stay, the worker processes stop, the exit status is 130 or 143, and --resume
 continues it.
 """
 
-_REPORT_EPILOG = """\
-Without --out the report goes to reports/NAME. If that directory already holds
-a report written from other results (another study run, e.g. the committed
-report) or one that does not say where it came from, the command stops instead
-of replacing it: give --out DIR, or --force to replace it. An explicit --out is
-written if it holds no report files or a report duavnet wrote (its figures of
-an older report are replaced, other files kept); report files that duavnet did
-not write (a report.md without its first line "<!-- duavnet report of ... -->")
-are replaced only with --force, and their figures are never removed.
-"""
-
-
 def add_commands(sub: Any) -> None:
-    """Add ``study`` and ``report`` to the ``duavnet`` subcommand parsers."""
+    """Add ``study`` to the ``duavnet`` subcommand parsers."""
     import argparse
 
     p = sub.add_parser("study", help="run a parameter study (sweeps x runs) and store results",
@@ -197,12 +171,3 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--list", action="store_true", help="list the shipped studies")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=cmd_study)
-
-    p = sub.add_parser("report", help="write report.md + report.html from study results",
-                       epilog=_REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("results", metavar="RESULTS_DIR", help="a study results directory")
-    p.add_argument("--out", metavar="DIR", help="output directory (default reports/NAME)")
-    p.add_argument("--force", action="store_true",
-                   help="replace the report in the default reports/NAME even if it was written "
-                        "from other results, or report files duavnet did not write in --out")
-    p.set_defaults(func=cmd_report)
