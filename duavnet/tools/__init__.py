@@ -1,0 +1,1 @@
+"""Developer tools of duavnet (``python -m duavnet.tools.imports``)."""
