@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from duavnet.vec3 import dot3
+from duavnet.vec3 import cross_dots3, dot3
 from duavnet.vec3 import norm3 as _norm3
 
 #: Below this norm a vector is treated as zero.
@@ -281,7 +281,7 @@ def free_angles(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     """
     if len(bearings) == 0:
         return np.full(len(dirs), math.pi)
-    cos = (dirs @ bearings.T).max(axis=1)
+    cos = cross_dots3(dirs, bearings).max(axis=1)  # not BLAS: alike on every CPU
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 

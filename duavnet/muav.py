@@ -34,7 +34,7 @@ import numpy as np
 
 from duavnet.formation import free_angles, sphere_directions
 from duavnet.registry import Registry
-from duavnet.vec3 import norm3
+from duavnet.vec3 import cross_dots3, norm3
 
 if TYPE_CHECKING:
     from duavnet.config import Config
@@ -215,7 +215,7 @@ class Resister(MuavBehaviour):
         score = free_angles(np.vstack([bear, *faces]) if faces else bear, dirs)
         close = d < self.avoid
         if close.any():
-            blocked = (dirs @ bear[close].T > 0.0).any(axis=1)
+            blocked = (cross_dots3(dirs, bear[close]) > 0.0).any(axis=1)
             if blocked.all():
                 return np.zeros(3), True
             score = np.where(blocked, -np.inf, score)
@@ -241,7 +241,7 @@ class Resister(MuavBehaviour):
         idx, _ = kin.within(me, self.cfg.muav.sense_range, limit=me)
         if len(idx) == 0:
             d = self.goal - anchor
-            n = float(np.linalg.norm(d))
+            n = norm3(d)
             if n < 1e-12:
                 return np.zeros(3)
             f = d / n * min(self.vmax, n) * self.cfg.muav.goal_weight

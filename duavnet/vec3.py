@@ -47,3 +47,22 @@ def row_norms3(d: np.ndarray) -> np.ndarray:
     d = np.asarray(d, dtype=float)
     x, y, z = d[:, 0], d[:, 1], d[:, 2]
     return np.sqrt((x * x + y * y) + z * z)
+
+
+def cross_dots3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b.T`` for rows of 3-vectors, as the plain-order sum of each pair, without BLAS.
+
+    ``a @ b.T`` goes through BLAS ``dgemm``, whose kernel (and whether it fuses a
+    multiply into an add) depends on the CPU type; this is
+    ``(a0 b0 + a1 b1) + a2 b2`` for every pair, elementwise, so it rounds alike on
+    every CPU.
+
+    Args:
+        a: Shape ``(D, 3)``.
+        b: Shape ``(K, 3)``.
+
+    Returns:
+        Shape ``(D, K)``: the dot product of every row of ``a`` with every row of ``b``.
+    """
+    return ((a[:, 0, None] * b[None, :, 0] + a[:, 1, None] * b[None, :, 1])
+            + a[:, 2, None] * b[None, :, 2])
