@@ -14,11 +14,14 @@ from duavnet.config import load_config
 from duavnet.formation import norm3
 from duavnet.messages import MESSAGE_SIZES, SIGHTING_BYTES, Sighting
 from duavnet.network import Network
+from duavnet.presets import PRESETS
 from duavnet.simulation import Simulation, run
 
-#: Sensed monitoring; the searches are tested against the drifting mUAV of SPEC 11 as first
-#: written (the resisting one of SPEC 13 flees from a guard).
-SENSED = ["monitor.source=sensed", "muav.behaviour=drifter"]
+#: Sensed monitoring, in the model before SPEC 13 (the ``literal`` preset: drifting mUAV,
+#: lone CHs chasing), where the searches were built and measured.
+SENSED = ["monitor.source=sensed",
+          *(f"{k}={str(v).lower() if isinstance(v, bool) else v}"
+            for k, v in PRESETS["literal"].items())]
 
 
 def _place(sim: Simulation, i: int, pos: list[float]) -> None:
