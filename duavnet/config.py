@@ -366,7 +366,8 @@ class SimConfig:
         seed: Root seed of the run.
         stable_window: Time a cluster must be stable to count as converged (tick).
         trace_every: Trace sampling period, in mobility steps.
-        check_invariants: Run the invariant monitor (:mod:`duavnet.invariants`).
+        check_invariants: Run the invariant monitor (:mod:`duavnet.invariants`);
+            on by default (it costs about 1.4 % per tick).
     """
 
     dt: float = 1.0
@@ -374,7 +375,7 @@ class SimConfig:
     seed: int = 0
     stable_window: float = 50.0
     trace_every: int = 1
-    check_invariants: bool = False
+    check_invariants: bool = True
 
     def __post_init__(self) -> None:
         _positive("sim", self, "dt", "max_time", "stable_window")

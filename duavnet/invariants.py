@@ -1,4 +1,4 @@
-"""Invariant monitor (``sim.check_invariants``): SPEC 6-7 checked inside any run.
+"""Invariant monitor (``sim.check_invariants``, on by default): SPEC 6-7 checked inside any run.
 
 Two kinds of invariants, over the protocols' public state:
 
@@ -72,7 +72,8 @@ def off_record() -> dict[str, Any]:
 class InvariantMonitor(Observer):
     """Checks the invariants of the module docstring during a run.
 
-    Off (``sim.check_invariants = false``) it does nothing and records NaN.
+    Off (``sim.check_invariants = false``, or a protocol without the ``watch``
+    hook) it does nothing and records NaN.
 
     Args:
         sim: The simulation; its protocols must offer the ``watch`` hook
@@ -86,7 +87,9 @@ class InvariantMonitor(Observer):
     def __init__(self, sim: Simulation) -> None:
         super().__init__(sim)
         cfg = sim.cfg
-        self.enabled = bool(cfg.sim.check_invariants)
+        # a protocol without the watch hook (a plugin's) cannot be checked per event
+        self.enabled = bool(cfg.sim.check_invariants) and all(
+            hasattr(node.protocol, "watch") for node in sim.nodes)
         if not self.enabled:
             self.observe = _off_observe  # type: ignore[method-assign]
             return
