@@ -425,7 +425,11 @@ class Balanced(KhopcaProtocol):
             pass  # our own parent, dissolving: taking it as a child would close a cycle
         elif self.role == "CH":
             if c in self.branches:
+                # its JOIN_ACK was lost, or it left (LEAVE lost) and asks afresh: either
+                # way it is a childless UAV now, so the branch is 1 long from now on
                 ok = True
+                self.branches[c] = 1
+                self._branch_t[c] = now
             elif len(self.branches) < self.n_b:
                 ok = True
                 self.branches[c] = 1
@@ -437,7 +441,8 @@ class Balanced(KhopcaProtocol):
                     self._open.add(c)
         elif self.role == "DUAV":
             if self.child == c:
-                ok = True
+                ok = True  # as for a CH's root: the branch ends at c again; tell the CH
+                self._send_cm(now, self.w_b + 1)
             elif self.accept and self.child is None:
                 ok = True
                 self.child = c

@@ -80,3 +80,32 @@ def test_cm_lost_for_good_is_sent_again_and_the_ch_learns_the_true_length():
     assert [e for e in run.sim.events if e[1] == "arq_give_up" and e[2] == chain[-2]
             and e[3]["msg"] == "CM"]
     assert not run.invariants()  # the CH's lengths are the true ones again
+
+
+def test_a_member_that_left_and_asks_again_resets_the_branch_length():
+    """Its LEAVE was lost, its chain dissolved; it asks its old parent again as a UAV.
+
+    The parent still lists it and answers as to a lost JOIN_ACK; the branch
+    now ends at it, so the CH must record that (found by the monitor's quiet
+    check at loss 0.3: a CH kept recording 2 for a root that came back alone).
+    """
+    from cluster_helpers import FakeNode, message, static_config
+
+    from duavnet.protocols.balanced import Balanced
+
+    cfg = static_config(8, n_branches=2)
+    node = FakeNode(0, cfg)
+    ch = Balanced(node)
+    ch.role, ch.cluster, ch.w_k = "CH", 0, cfg.khopca_max
+    ch.branches, ch._branch_t, ch._child_t = {5: 3, 6: 3}, {5: 1.0, 6: 1.0}, {5: 0.5, 6: 0.5}
+    node.env.run(until=4.0)
+    ch.on_message(message("JOIN_REQ", 5, 0, token=7, t=4.0))
+    assert [m[0] for m in node.take("JOIN_ACK")] == [5]
+    assert ch.branches == {5: 1, 6: 3} and ch._branch_t[5] == 4.0
+    ch.on_message(message("CM", 5, 0, length=3, t=2.0, hops=3))  # an older CM, late
+    assert ch.branches[5] == 1
+    pnode = FakeNode(4, cfg)
+    p = Balanced(pnode)
+    p.role, p.parent, p.cluster, p.w_b, p.child = "DUAV", 2, 0, 2, 6
+    p.on_message(message("JOIN_REQ", 6, 4, token=1, t=0.0))
+    assert [(m[0], m[2]["length"]) for m in pnode.take("CM")] == [(2, 3)]
