@@ -245,8 +245,9 @@ class ProtocolConfig:
             re-sent every this many ticks, for at most ``(neighbor_timeout + 1)
             * beacon_interval`` ticks; 0 turns ARQ (and its ARQ_ACKs) off (tick).
         repair_branches: A CH with fewer than ``n_B`` branches moves a member
-            in its range that is two or more hops down to a new branch; off
-            for ablation.
+            in its range that is two or more hops down to a new branch; off by
+            default (a guard-search mission that succeeds without it fails
+            with it, docs/model.md).
     """
 
     name: str = "balanced"
@@ -256,7 +257,7 @@ class ProtocolConfig:
     join_timeout: float = 2.0
     rebalance: bool = True
     retransmit_interval: float = 0.5
-    repair_branches: bool = True
+    repair_branches: bool = False
 
     def __post_init__(self) -> None:
         _check("protocol.khopca_max", self.khopca_max, self.khopca_max >= 0,

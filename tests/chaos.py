@@ -87,7 +87,7 @@ def config(sc: dict[str, Any]):
         channel.update(latency_model="distance", jitter="uniform", jitter_scale=sc["jitter"])
     cfg = static_config(sc["n"], size=sc["size"], n_branches=sc["n_branches"], seed=sc["seed"],
                         protocol={"name": sc["protocol"], "khopca_max": sc["khopca_max"],
-                                  "neighbor_timeout": sc["timeout"]},
+                                  "neighbor_timeout": sc["timeout"], "repair_branches": True},
                         channel=channel, faults=sc["faults"])
     cfg = replace(cfg, sim=replace(cfg.sim, check_invariants=True))
     if sc["speed"] > 0:

@@ -50,7 +50,8 @@ def scenarios(draw):
 
 def _run(sc):
     cfg = static_config(sc["n"], size=sc["size"], n_branches=sc["n_branches"], seed=sc["seed"],
-                        protocol={"khopca_max": sc["khopca_max"]}, faults=sc["faults"])
+                        protocol={"khopca_max": sc["khopca_max"], "repair_branches": True},
+                        faults=sc["faults"])
     run = StaticRun(cfg)
     last_fault = max((f.until if f.kind == "cut_link" else f.at for f in cfg.faults),
                      default=0.0)
