@@ -72,8 +72,8 @@ def off_record() -> dict[str, Any]:
 class InvariantMonitor(Observer):
     """Checks the invariants of the module docstring during a run.
 
-    Off (``sim.check_invariants = false``, or a protocol without the ``watch``
-    hook) it does nothing and records NaN.
+    Off (``sim.check_invariants = false``, a protocol other than ``balanced``,
+    or one without the ``watch`` hook) it does nothing and records NaN.
 
     Args:
         sim: The simulation; its protocols must offer the ``watch`` hook
@@ -87,8 +87,10 @@ class InvariantMonitor(Observer):
     def __init__(self, sim: Simulation) -> None:
         super().__init__(sim)
         cfg = sim.cfg
-        # a protocol without the watch hook (a plugin's) cannot be checked per event
-        self.enabled = bool(cfg.sim.check_invariants) and all(
+        # a protocol without the watch hook (a plugin's) cannot be checked per event; the
+        # plain-KHOPCA baseline re-derives its tree from beacons every update (no
+        # handshake), so its depths lag by design: SPEC 7's invariants are the balanced tree's
+        self.enabled = bool(cfg.sim.check_invariants) and cfg.protocol.name == "balanced" and all(
             hasattr(node.protocol, "watch") for node in sim.nodes)
         if not self.enabled:
             self.observe = _off_observe  # type: ignore[method-assign]
