@@ -19,44 +19,58 @@ Statistics:
       statistic and a Monte Carlo p-value (fixed seed, 9999 samples).
 """
 
-from duavnet.report.build import _sensed_points, build_report
-from duavnet.report.constants import (
-    AD_SAMPLES,
-    AD_SEED,
-    CONFIDENCE,
-    FAIL_RATE,
-    FLAT_FRACTION,
-    VERDICT_SUCCESS_POINTS,
-    VERDICT_TIME_FACTOR,
-)
-from duavnet.report.document import Doc, md_escape
-from duavnet.report.provenance import (
-    REPORT_FILES,
-    check_default_out,
-    check_own_out,
-    report_source,
-    written_from,
-)
-from duavnet.report.statistics import Slope, anderson_normal, mean_ci, slope_test, wilson
-from duavnet.report.tables import (
-    _numeric,
-    drop_causes,
-    field_values,
-    message_kinds,
-    point_stats,
-    sweep_rows,
-    sweep_table,
-)
-from duavnet.report.verdicts import (
-    _f,
-    _x,
-    ablation_sentences,
-    check_claim,
-    check_trend,
-    comparison_sentence,
-    resilience_verdict,
-)
-from duavnet.report.write import write_report
+# Names are loaded on first use (PEP 562): `duavnet report` pulls in pandas, while
+# `duavnet run`, which builds the report subcommand's parser, must not (tests/test_startup.py).
+_WHERE = {
+    'AD_SAMPLES': 'duavnet.report.constants',
+    'AD_SEED': 'duavnet.report.constants',
+    'CONFIDENCE': 'duavnet.report.constants',
+    'Doc': 'duavnet.report.document',
+    'FAIL_RATE': 'duavnet.report.constants',
+    'FLAT_FRACTION': 'duavnet.report.constants',
+    'REPORT_FILES': 'duavnet.report.provenance',
+    'Slope': 'duavnet.report.statistics',
+    'VERDICT_SUCCESS_POINTS': 'duavnet.report.constants',
+    'VERDICT_TIME_FACTOR': 'duavnet.report.constants',
+    '_f': 'duavnet.report.verdicts',
+    '_numeric': 'duavnet.report.tables',
+    '_sensed_points': 'duavnet.report.build',
+    '_x': 'duavnet.report.verdicts',
+    'ablation_sentences': 'duavnet.report.verdicts',
+    'anderson_normal': 'duavnet.report.statistics',
+    'build_report': 'duavnet.report.build',
+    'check_claim': 'duavnet.report.verdicts',
+    'check_default_out': 'duavnet.report.provenance',
+    'check_own_out': 'duavnet.report.provenance',
+    'check_trend': 'duavnet.report.verdicts',
+    'comparison_sentence': 'duavnet.report.verdicts',
+    'drop_causes': 'duavnet.report.tables',
+    'field_values': 'duavnet.report.tables',
+    'md_escape': 'duavnet.report.document',
+    'mean_ci': 'duavnet.report.statistics',
+    'message_kinds': 'duavnet.report.tables',
+    'point_stats': 'duavnet.report.tables',
+    'report_source': 'duavnet.report.provenance',
+    'resilience_verdict': 'duavnet.report.verdicts',
+    'slope_test': 'duavnet.report.statistics',
+    'sweep_rows': 'duavnet.report.tables',
+    'sweep_table': 'duavnet.report.tables',
+    'wilson': 'duavnet.report.statistics',
+    'write_report': 'duavnet.report.write',
+    'written_from': 'duavnet.report.provenance',
+}
+
+
+def __getattr__(name: str) -> object:
+    """Import ``name`` from its module on first use."""
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "AD_SAMPLES",
