@@ -203,3 +203,33 @@ def message(kind: str, src: int, dst: int, **data: Any):
     from duavnet.messages import Message
 
     return Message(kind, src, dst, data, float(data.get("t", 0.0)), 0)
+
+
+def frozen_sim(*overrides: str, n: int = 4) -> tuple[Simulation, list[Frozen]]:
+    """A world of ``n`` dUAVs in one range whose protocols are :class:`Frozen` (set by hand)."""
+    from duavnet.config import load_config
+
+    sim = Simulation(load_config(overrides=[f"swarm.n_duavs={n}", "channel.range=1000",
+                                            *overrides]))
+    protos = []
+    for node in sim.nodes:
+        p = Frozen(node)
+        node.protocol = p
+        node.mission.protocol = p
+        node._proto_kinds = frozenset()
+        protos.append(p)
+    return sim, protos
+
+
+def place(sim: Simulation, i: int, pos: Any) -> None:
+    """Put UAV ``i`` at ``pos`` (its anchor follows) and drop the cached geometry."""
+    sim.kin.pos[i] = pos
+    sim.kin.anchor[i] = np.asarray(pos, float) - sim.kin.offset[i]
+    sim.kin.moved()
+
+
+def set_muav(sim: Simulation, pos: Any, prev: Any = None, t: float = 0.0) -> None:
+    """Put the mUAV at ``pos`` and make it the monitor's latest sample (``prev`` one tick back)."""
+    place(sim, sim.n, pos)
+    sim.monitor.latest = (t, np.asarray(pos, float))
+    sim.monitor.previous = None if prev is None else (t - 1.0, np.asarray(prev, float))

@@ -6,27 +6,14 @@ import math
 
 import numpy as np
 import pytest
-from cluster_helpers import Frozen
+from cluster_helpers import frozen_sim, place, set_muav
 
 from duavnet.config import load_config
 from duavnet.formation import formation_radius, predict, unit
 from duavnet.messages import Beacon
 from duavnet.protocols.mission import CHASE, CLUSTER, ESCORT, chase_force, move_to
-from duavnet.simulation import Simulation, run
+from duavnet.simulation import run
 from duavnet.trace import read_trace
-
-
-def _sim(*overrides, n=4):
-    cfg = load_config(overrides=[f"swarm.n_duavs={n}", "channel.range=1000", *overrides])
-    sim = Simulation(cfg)
-    protos = []
-    for node in sim.nodes:
-        p = Frozen(node)
-        node.protocol = p
-        node.mission.protocol = p
-        node._proto_kinds = frozenset()
-        protos.append(p)
-    return sim, protos
 
 
 def _chain(protos, ch, chain):
@@ -42,30 +29,17 @@ def _chain(protos, ch, chain):
     protos[chain[-1]].child = None
 
 
-def _place(sim, i, pos):
-    sim.kin.pos[i] = pos
-    sim.kin.anchor[i] = np.asarray(pos, float) - sim.kin.offset[i]
-    sim.kin._dense = None
-    sim.kin._tree = None
-
-
-def _set_muav(sim, pos, prev=None, t=0.0):
-    _place(sim, sim.n, pos)
-    sim.monitor.latest = (t, np.asarray(pos, float))
-    sim.monitor.previous = None if prev is None else (t - 1.0, np.asarray(prev, float))
-
-
 def _line_world(sim, protos):
     """CH 0 at (100, 100, 250), chain 1-2-3 beside it, mUAV at (300, 100, 250)."""
     _chain(protos, 0, [1, 2, 3])
     for i in range(4):
-        _place(sim, i, [100.0 - 40.0 * i, 100.0, 250.0])
-    _set_muav(sim, [300.0, 100.0, 250.0])
+        place(sim, i, [100.0 - 40.0 * i, 100.0, 250.0])
+    set_muav(sim, [300.0, 100.0, 250.0])
 
 
 # --------------------------------------------------------------------------- ROTATION chain
 def test_rotation_forwarded_down_the_branch_with_hop_latency():
-    sim, protos = _sim("channel.latency=0.05")
+    sim, protos = frozen_sim("channel.latency=0.05")
     _line_world(sim, protos)
     ch = sim.nodes[0].mission
     ch.phase = CHASE
@@ -100,7 +74,7 @@ def test_rotation_forwarded_down_the_branch_with_hop_latency():
 def test_lost_rotation_keeps_last_target_then_timeout_follows_parent():
     cut = ('faults=[{kind = "cut_link", at = 0.5, until = 100.0, nodes = [1, 2]}]')
     cfg_over = ["mission.formation_timeout=5.0"]
-    sim, protos = _sim(*cfg_over)
+    sim, protos = frozen_sim(*cfg_over)
     _line_world(sim, protos)
     from duavnet.config import parse_override
 
@@ -116,7 +90,7 @@ def test_lost_rotation_keeps_last_target_then_timeout_follows_parent():
     sim.env.run(until=0.4)
     first = {i: sim.nodes[i].mission.target.copy() for i in (1, 2, 3)}
     # the CH moves; the new ROTATION reaches node 1 but is lost on the cut link 1-2
-    _place(sim, 0, [100.0, 160.0, 250.0])
+    place(sim, 0, [100.0, 160.0, 250.0])
     sim.env.run(until=1.0)
     ch.send_rotation(1.0)
     sim.env.run(until=1.5)
@@ -139,7 +113,7 @@ def test_lost_rotation_keeps_last_target_then_timeout_follows_parent():
 
 
 def test_rotation_from_a_non_parent_is_ignored():
-    sim, protos = _sim()
+    sim, protos = frozen_sim()
     _line_world(sim, protos)
     sim.nodes[1].send(3, "ROTATION", frac=0.5, k=np.array([1.0, 0, 0]), v=np.array([0, 0, 1.0]),
                       r_f=50.0, ch_pos=np.zeros(3), phase=ESCORT, time=0.0, ch=0)
@@ -149,7 +123,7 @@ def test_rotation_from_a_non_parent_is_ignored():
 
 
 def test_branches_get_distinct_stable_meridians():
-    sim, protos = _sim(n=7)
+    sim, protos = frozen_sim(n=7)
     p = protos
     p[0].role, p[0].cluster = "CH", 0
     p[0].branches = {}
@@ -161,8 +135,8 @@ def test_branches_get_distinct_stable_meridians():
             parent = i
         p[0].branches[root] = 2
     for i in range(7):
-        _place(sim, i, [250.0 + 10 * i, 100.0, 250.0])
-    _set_muav(sim, [250.0, 300.0, 250.0])
+        place(sim, i, [250.0 + 10 * i, 100.0, 250.0])
+    set_muav(sim, [250.0, 300.0, 250.0])
     ch = sim.nodes[0].mission
     ch.send_rotation(0.0)
     sim.env.run(until=0.5)
@@ -185,15 +159,15 @@ def test_branches_get_distinct_stable_meridians():
 
 # --------------------------------------------------------------------------- phases
 def test_phase_hysteresis_and_fixed_escort_direction():
-    sim, protos = _sim()
+    sim, protos = frozen_sim()
     _chain(protos, 0, [1, 2, 3])
     x = np.array([250.0, 100.0, 250.0])
-    _place(sim, 0, x)
+    place(sim, 0, x)
     ch = sim.nodes[0].mission
     r_f = formation_radius(40.0, 3)
 
     def at(dist, t):
-        _set_muav(sim, x + np.array([0.0, 1.0, 0.0]) * dist)
+        set_muav(sim, x + np.array([0.0, 1.0, 0.0]) * dist)
         ch.force(t)
         return ch.phase
 
@@ -221,11 +195,12 @@ def nearest_face(p):
 
 @pytest.mark.parametrize("detour", [True, False])
 def test_escort_force_steers_behind_the_muav(detour):
-    sim, protos = _sim("mission.escort_push=0.7", f"mission.escort_detour={str(detour).lower()}")
+    sim, protos = frozen_sim("mission.escort_push=0.7",
+                             f"mission.escort_detour={str(detour).lower()}")
     _chain(protos, 0, [1, 2, 3])
     m = np.array([250.0, 60.0, 250.0])  # nearest face: -y, so e = -y
-    _place(sim, 0, [250.0, 90.0, 250.0])  # behind the mUAV w.r.t. e
-    _set_muav(sim, m)
+    place(sim, 0, [250.0, 90.0, 250.0])  # behind the mUAV w.r.t. e
+    set_muav(sim, m)
     ch = sim.nodes[0].mission
     ch.force(1.0)
     assert ch.phase == ESCORT
@@ -234,7 +209,7 @@ def test_escort_force_steers_behind_the_muav(detour):
     assert ch.force(2.0) == pytest.approx(move_to(sim.kin.pos[0], goal, 0.8))
     # a CH in front of the mUAV (between it and the exit face) goes round it
     x = np.array([250.0, 20.0, 250.0])
-    _place(sim, 0, x)
+    place(sim, 0, x)
     f = ch.force(3.0)
     if not detour:
         assert f == pytest.approx(move_to(x, goal, 0.8))
@@ -253,10 +228,10 @@ def test_escort_force_steers_behind_the_muav(detour):
 
 
 def test_role_change_resets_phase_and_target():
-    sim, protos = _sim()
+    sim, protos = frozen_sim()
     _chain(protos, 0, [1, 2, 3])
-    _place(sim, 0, [250.0, 200.0, 250.0])
-    _set_muav(sim, [250.0, 250.0, 250.0])
+    place(sim, 0, [250.0, 200.0, 250.0])
+    set_muav(sim, [250.0, 250.0, 250.0])
     ch = sim.nodes[0].mission
     ch.force(1.0)
     assert ch.phase == ESCORT
@@ -270,10 +245,10 @@ def test_role_change_resets_phase_and_target():
 def test_ch_without_branches_only_chases():
     """With ``mission.clusterless_chase`` (SPEC 9 as first written; tests/test_revision2.py
     has the default, where it stands aside)."""
-    sim, protos = _sim("mission.clusterless_chase=true")
+    sim, protos = frozen_sim("mission.clusterless_chase=true")
     protos[0].role, protos[0].cluster = "CH", 0
-    _place(sim, 0, [250.0, 240.0, 250.0])
-    _set_muav(sim, [250.0, 250.0, 250.0])
+    place(sim, 0, [250.0, 240.0, 250.0])
+    set_muav(sim, [250.0, 250.0, 250.0])
     ch = sim.nodes[0].mission
     for t in range(1, 5):
         ch.force(float(t))
@@ -283,14 +258,14 @@ def test_ch_without_branches_only_chases():
 
 @pytest.mark.parametrize("prediction", [True, False])
 def test_chase_force_is_algorithm_6(prediction):
-    sim, protos = _sim(f"mission.prediction={str(prediction).lower()}",
+    sim, protos = frozen_sim(f"mission.prediction={str(prediction).lower()}",
                        "mission.prediction_factor=20", "mission.w0=1.0", "mission.w1=1.0")
     protos[0].role, protos[0].cluster = "CH", 0
     protos[0].branches = {1: 1}  # r_F = 28 u: the mUAV stays far, the CH chases
     x = np.array([100.0, 20.0, 250.0])
-    _place(sim, 0, x)
+    place(sim, 0, x)
     m, prev = np.array([300.0, 400.0, 250.0]), np.array([299.0, 400.0, 250.0])
-    _set_muav(sim, m, prev)
+    set_muav(sim, m, prev)
     f = sim.nodes[0].mission.force(1.0)
     n = m - x
     n_hat = n / np.linalg.norm(n)
@@ -308,9 +283,10 @@ def test_chase_force_is_algorithm_6(prediction):
 
 
 def test_parentless_uav_flocks_or_hovers():
-    sim, protos = _sim("mission.standoff=0")  # the search with N empty: tests/test_revision2.py
+    # the search with N empty: tests/test_revision2.py
+    sim, protos = frozen_sim("mission.standoff=0")
     node = sim.nodes[0]
-    _place(sim, 0, [100.0, 100.0, 100.0])
+    place(sim, 0, [100.0, 100.0, 100.0])
     assert not node.mission.force(1.0).any()  # N empty: hover
     node.table.heard(Beacon(1, np.array([200.0, 100.0, 100.0]), 0, "UAV", -1, 0, False, 1.0))
     node.table.heard(Beacon(2, np.array([100.0, 300.0, 100.0]), 0, "UAV", -1, 0, False, 1.0))

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cluster_helpers import Frozen
+from cluster_helpers import frozen_sim, place, set_muav
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
@@ -20,7 +20,7 @@ from duavnet.kinematics import Kinematics
 from duavnet.muav import BEHAVIOURS
 from duavnet.presets import PRESETS
 from duavnet.protocols.mission import CLUSTER, ESCORT, move_to
-from duavnet.simulation import Simulation, run
+from duavnet.simulation import run
 
 DATA = Path(__file__).parent / "data"
 CENTRE = np.array([250.0, 250.0, 250.0])
@@ -158,37 +158,12 @@ def test_one_pursuer_cannot_escort_the_resister_but_can_the_drifter():
 
 
 # --------------------------------------------------------------------------- mission
-def _sim(*overrides, n=4):
-    cfg = load_config(overrides=[f"swarm.n_duavs={n}", "channel.range=1000", *overrides])
-    sim = Simulation(cfg)
-    protos = []
-    for node in sim.nodes:
-        p = Frozen(node)
-        node.protocol = p
-        node.mission.protocol = p
-        node._proto_kinds = frozenset()
-        protos.append(p)
-    return sim, protos
-
-
-def _place(sim, i, pos):
-    sim.kin.pos[i] = pos
-    sim.kin.anchor[i] = np.asarray(pos, float) - sim.kin.offset[i]
-    sim.kin.moved()
-
-
-def _set_muav(sim, pos):
-    _place(sim, sim.n, pos)
-    sim.monitor.latest = (0.0, np.asarray(pos, float))
-    sim.monitor.previous = None
-
-
 def test_clusterless_ch_stands_aside_and_searches():
-    sim, protos = _sim()
+    sim, protos = frozen_sim()
     protos[0].role, protos[0].cluster = "CH", 0  # a CH without branches: clusterless
     x = np.array([250.0, 240.0, 250.0])
-    _place(sim, 0, x)
-    _set_muav(sim, CENTRE)
+    place(sim, 0, x)
+    set_muav(sim, CENTRE)
     mi = sim.nodes[0].mission
     for t in range(1, 4):
         f = mi.force(float(t))
@@ -200,26 +175,26 @@ def test_clusterless_ch_stands_aside_and_searches():
 
 
 def test_clusterless_chase_restores_the_lone_chaser():
-    sim, protos = _sim("mission.clusterless_chase=true")
+    sim, protos = frozen_sim("mission.clusterless_chase=true")
     protos[0].role, protos[0].cluster = "CH", 0
-    _place(sim, 0, [250.0, 100.0, 250.0])
-    _set_muav(sim, CENTRE)
+    place(sim, 0, [250.0, 100.0, 250.0])
+    set_muav(sim, CENTRE)
     mi = sim.nodes[0].mission
     f = mi.force(1.0)
     assert mi.phase == "chase" and f[1] > 0  # toward the mUAV
 
 
 def test_lone_uav_hovers_with_standoff_zero():
-    sim, _ = _sim("mission.standoff=0")
-    _place(sim, 0, [100.0, 100.0, 100.0])
-    _set_muav(sim, CENTRE)
+    sim, _ = frozen_sim("mission.standoff=0")
+    place(sim, 0, [100.0, 100.0, 100.0])
+    set_muav(sim, CENTRE)
     assert not sim.nodes[0].mission.force(1.0).any()
 
 
 def test_enclosing_escort_targets_surround_the_muav():
     """ROTATION in escort: a cap of radius escort_radius whose pole is the push point."""
     n = 10
-    sim, protos = _sim(n=n)
+    sim, protos = frozen_sim(n=n)
     chain = list(range(1, n))
     protos[0].role, protos[0].cluster = "CH", 0
     protos[0].branches = {1: len(chain)}
@@ -230,8 +205,8 @@ def test_enclosing_escort_targets_surround_the_muav():
         protos[parent].child = i
         parent = i
     m = np.array([250.0, 420.0, 250.0])  # nearest face +y: e = +y
-    _set_muav(sim, m)
-    _place(sim, 0, m - [0.0, 60.0, 0.0])
+    set_muav(sim, m)
+    place(sim, 0, m - [0.0, 60.0, 0.0])
     ch = sim.nodes[0].mission
     ch.force(1.0)
     assert ch.phase == ESCORT and ch.escort_dir == pytest.approx([0.0, 1.0, 0.0])
