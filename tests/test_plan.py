@@ -34,9 +34,7 @@ values = [60, 100, 150]
 def _paper_points() -> int:
     """Points of the shipped paper study, counted from its TOML: the base point plus every
     sweep value that differs from the default configuration (the base is shared)."""
-    import tomllib
-
-    from duavnet.config import Config
+    from duavnet.config import Config, tomllib  # tomli on Python 3.10
 
     data = tomllib.loads((ROOT / "studies" / "paper.toml").read_text())
     cfg = Config()
