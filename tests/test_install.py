@@ -134,6 +134,9 @@ def test_plain_pip_install_runs_run_report_and_snapshot(tmp_path):
     assert path.startswith(str(venv)) and no_dask == "True"  # installed, and no extras
     p = cli("run", "--set", "sim.max_time=50", "--trace", "t.parquet")
     assert p.returncode == 0 and "duavnet run  seed 0" in p.stdout, p.stderr
+    p = cli("replay", "t.parquet", "--out", "r.html")  # its page comes from package data
+    assert p.returncode == 0, p.stderr
+    assert '<script id="duavnet-data"' in (work / "r.html").read_text(encoding="utf-8")
     p = cli("snapshot", "t.parquet", "--at", "clustering", "--out", "s.png")
     assert p.returncode == 0, p.stderr
     assert (work / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -468,3 +468,27 @@ def test_replay_of_a_crafted_trace_runs_no_script_in_chromium(tmp_path):
         assert _console_errors(driver) == []
     finally:
         driver.quit()
+
+
+def test_replay_assets_are_package_data_found_by_importlib_resources():
+    """The page's HTML/CSS/JS ship as package data: pyproject globs cover every asset file."""
+    import fnmatch
+    from importlib import resources
+
+    from duavnet.config import tomllib
+    from duavnet.replay import _DATA_OPEN, ASSET_FILES, ASSETS, _page_template
+
+    root = Path(__file__).resolve().parents[1]
+    globs = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-data"]["duavnet"]
+    on_disk = sorted(p.name for p in (root / "duavnet" / ASSETS).iterdir())
+    assert on_disk == sorted(ASSET_FILES)
+    for name in on_disk:
+        assert any(fnmatch.fnmatch(f"{ASSETS}/{name}", g) for g in globs), name
+        found = resources.files("duavnet") / ASSETS / name
+        assert found.is_file() and found.read_text(encoding="utf-8") == (
+            root / "duavnet" / ASSETS / name).read_text(encoding="utf-8")
+    page = _page_template()
+    for slot in ("__TITLE__", "__DATA__", "__JS__"):
+        assert page.count(slot) == 1, slot
+    assert "__CSS__" not in page and _DATA_OPEN + "__DATA__</script>" in page
