@@ -167,7 +167,7 @@ def _observer_classes() -> list[type[Observer]]:
     else:
         classes.append(ClusterObserver)
     try:
-        from duavnet.protocols.mission import MissionObserver
+        from duavnet.protocols.mission_observer import MissionObserver
     except ImportError:
         pass
     else:

@@ -1,0 +1,196 @@
+"""The mission fields of the run record: phases, formation and enclosure (SPEC 12, 13).
+
+:class:`MissionObserver` reads the mission state of every node after each
+mobility step (never changes it) and contributes the mission fields to the
+run record. The behaviour it observes is :mod:`duavnet.protocols.mission`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from duavnet.formation import largest_gap
+from duavnet.observers import Observer
+from duavnet.protocols.mission import CHASE, ESCORT, PaperMission
+from duavnet.vec3 import row_norms3
+
+if TYPE_CHECKING:
+    from duavnet.simulation import Simulation
+
+
+class MissionObserver(Observer):
+    """Mission fields of the run record (stable keys, NaN when undefined).
+
+    Fields:
+        escort_start: First time the main cluster's CH is in escort (tick); also
+            published as ``sim.escort_start`` for other observers.
+        time_chase / time_escort: Time the main cluster's CH spent in chase /
+            escort (tick). The main cluster is the one with most live members
+            at each step (ties: lower CH id).
+        chase_to_escort / escort_to_chase: Phase transitions made by all CHs.
+        formation_error: Mean distance of the main cluster's members with a
+            fresh ROTATION target to that target, over steps (u).
+        formation_members: Mean number of such members per step.
+        escort_axis: Escort direction of the main CH at the end (``"+y"`` ...),
+            or ``""`` if it was not escorting.
+        main_cluster_size_end: Live dUAVs in the main cluster at the end.
+        muav_detected: When a dUAV first got an mUAV sample (tick): 0 with
+            ``monitor.source = "global"``; NaN if never (``sensed``).
+        sighting_age_mean: Mean over steps of the mean age of the mUAV samples
+            the live CHs act on (tick), over the CHs that know one and the
+            steps where one does.
+        enclosure_gap_escort_start: Largest angular gap (deg) of the live dUAVs
+            within ``mission.enclosure_radius`` of the mUAV, seen from the mUAV,
+            at escort start (:func:`~duavnet.formation.largest_gap`; 360 with
+            fewer than two such dUAVs); NaN without escort.
+        enclosed_fraction: Fraction of the main CH's escort time during which the
+            mUAV was enclosed (that gap below 180 deg: no half-space free of
+            dUAVs); NaN without escort.
+        captured: The mUAV left the zone while enclosed.
+    """
+
+    def __init__(self, sim: Simulation) -> None:
+        super().__init__(sim)
+        self.escort_start = math.nan
+        self.time_chase = 0.0
+        self.time_escort = 0.0
+        self._last = 0.0
+        self._err_sum = 0.0
+        self._err_steps = 0
+        self._members_sum = 0
+        self._main: int | None = None
+        self._main_size = 0
+        self._age_sum = 0.0
+        self._age_steps = 0
+        self.gap_escort_start = math.nan
+        self.time_enclosed = 0.0
+        self.captured = False
+        self._enc_r = sim.cfg.mission.enclosure_radius
+
+    def enclosure_gap(self) -> float:
+        """Largest angular gap (rad) of the live dUAVs within the enclosure radius of the mUAV."""
+        sim = self.sim
+        kin = sim.kin
+        idx, d = kin.within(sim.n, self._enc_r, limit=sim.n)
+        if len(idx) < 2:
+            return 2.0 * math.pi
+        rel = kin.pos[idx] - kin.pos[sim.n]
+        return largest_gap(rel / np.maximum(d, 1e-9)[:, None])
+
+    def main_cluster(self) -> tuple[int | None, int]:
+        """Id and size of the live cluster with most members (CH included)."""
+        counts: dict[int, int] = {}
+        heads = set()
+        get = counts.get
+        for node in self.sim.nodes:
+            if not node.alive:
+                continue
+            p = node.protocol
+            if p.role == "CH":
+                heads.add(node.id)
+            c = p.cluster
+            if c >= 0:
+                counts[c] = get(c, 0) + 1
+        best: int | None = None
+        size = 0
+        for ch in sorted(heads):
+            c = counts.get(ch, 1)
+            if c > size:
+                best, size = ch, c
+        return best, size
+
+    def observe(self, now: float) -> None:
+        """Accumulate phase times and formation error of the main cluster."""
+        dt = now - self._last
+        self._last = now
+        main, size = self.main_cluster()
+        self._main, self._main_size = main, size
+        if main is None:
+            return
+        sim = self.sim
+        self._observe_age(now, main)
+        mission = sim.nodes[main].mission
+        if mission.phase == CHASE:
+            self.time_chase += dt
+        elif mission.phase == ESCORT:
+            self.time_escort += dt
+            gap = self.enclosure_gap()
+            if gap < math.pi:
+                self.time_enclosed += dt
+            if math.isnan(self.escort_start):
+                self.escort_start = now
+                sim.escort_start = now
+                self.gap_escort_start = math.degrees(gap)
+        if sim.outside_zone():
+            self.captured = self.enclosure_gap() < math.pi
+        ids = []
+        targets = []
+        for node in sim.nodes:
+            if node.alive and node.protocol.cluster == main and node.id != main:
+                mi = node.mission
+                if isinstance(mi, PaperMission) and mi.has_target(now):
+                    ids.append(node.id)
+                    targets.append(mi.target)
+        if ids:
+            d = sim.kin.pos[ids] - np.array(targets)
+            # == [norm3(pos[i] - target_i) ...] bit for bit
+            errs = row_norms3(d).tolist()
+            self._err_sum += sum(errs) / len(errs)
+            self._err_steps += 1
+            self._members_sum += len(errs)
+
+    def _observe_age(self, now: float, main: int) -> None:
+        """Add this step's mean age of the samples the CHs act on (if any CH knows one)."""
+        monitor = self.sim.monitor
+        nodes = self.sim.nodes
+        if not monitor.sensed:  # one shared feed: every CH acts on the main CH's sample
+            self._age_sum += monitor.age(now, nodes[main])
+            self._age_steps += 1
+            return
+        ages = []
+        for node in nodes:
+            if node.alive and node.protocol.role == "CH":
+                a = monitor.age(now, node)
+                if a == a:  # not NaN: it knows a sample
+                    ages.append(a)
+        if ages:
+            self._age_sum += sum(ages) / len(ages)
+            self._age_steps += 1
+
+    def record(self) -> dict[str, Any]:
+        """The mission fields (see the class docstring)."""
+        c2e = e2c = 0
+        for node in self.sim.nodes:
+            mi = node.mission
+            if isinstance(mi, PaperMission):
+                c2e += mi.chase_to_escort
+                e2c += mi.escort_to_chase
+        axis = ""
+        if self._main is not None:
+            mi = self.sim.nodes[self._main].mission
+            e = getattr(mi, "escort_dir", None)
+            if e is not None:
+                i = int(np.argmax(np.abs(e)))
+                axis = ("+" if e[i] > 0 else "-") + "xyz"[i]
+        steps = self._err_steps
+        return {
+            "escort_start": self.escort_start,
+            "time_chase": self.time_chase,
+            "time_escort": self.time_escort,
+            "chase_to_escort": c2e,
+            "escort_to_chase": e2c,
+            "formation_error": self._err_sum / steps if steps else math.nan,
+            "formation_members": self._members_sum / steps if steps else math.nan,
+            "escort_axis": axis,
+            "main_cluster_size_end": self._main_size,
+            "muav_detected": self.sim.monitor.first_seen,
+            "sighting_age_mean": (self._age_sum / self._age_steps if self._age_steps
+                                  else math.nan),
+            "enclosure_gap_escort_start": self.gap_escort_start,
+            "enclosed_fraction": (self.time_enclosed / self.time_escort if self.time_escort
+                                  else math.nan),
+            "captured": self.captured,
+        }
