@@ -5,6 +5,11 @@ configuration is built from defaults, then a TOML file, then ``--set`` overrides
 every value is type-checked and range-checked at this public edge, so the
 simulation trusts it inside. See ``docs/model.md`` for the reason of every
 default.
+
+Split by concept: :mod:`duavnet.bounds` (how far each key may go),
+:mod:`duavnet.config_keys` (key lookup with did-you-mean, coercion, value checks),
+:mod:`duavnet.config_text` (files, TOML, ``--set``, presets, TOML output). Their
+public names are importable from here as well.
 """
 
 from __future__ import annotations
@@ -13,293 +18,31 @@ import dataclasses
 import hashlib
 import json
 import math
-import sys
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
+# The bounds and the configuration text were split out of this module; their public
+# names stay importable from duavnet.config (each module's __all__).
+from duavnet.bounds import *  # noqa: F403
+from duavnet.bounds import DEPTH_MAX, _Nested, check_bounds, check_plain
+from duavnet.config_keys import (
+    _NO_VALUE,
+    _check,
+    _coerce,
+    _non_negative,
+    _one_of,
+    _point_or_empty,
+    _positive,
+    _probability,
+    keys_of,
+    section_hint,
+    split_key,
+)
+from duavnet.config_text import *  # noqa: F403
+from duavnet.config_text import _relative_to_file, _with_preset, parse_override, read_toml
 from duavnet.errors import ConfigError, UnknownNameError
-from duavnet.registry import suggest
-
-# --------------------------------------------------------------------------- bounds
-# What the model can run. The checks of each section below say what a value
-# means (a length > 0, a probability); these bounds say how far it may go, so a
-# value that passes never hangs, exhausts memory or overflows a run. The reason
-# of every bound is in docs/model.md, section "Bounds of the configuration".
-
-#: Largest length: zone edges, coordinates, distances, ranges, noise (u).
-LENGTH_MAX = 1e7
-#: Largest time: sim.max_time and every delay, timeout or period (tick).
-TIME_MAX = 1e7
-#: Shortest period of a repeating process: beacons, samples, steps, retries (tick).
-PERIOD_MIN = 1e-3
-#: Smallest non-zero magnitude of a real value (in its key's unit).
-TINY = 1e-9
-#: Largest swarm, and most branches of a cluster head.
-N_MAX = 10_000
-#: Largest dimensionless weight or factor.
-WEIGHT_MAX = 1e6
-#: Largest wobble noise table, ``8 * 3 * (n_duavs + 1) * (max_time * frequency + 4)`` (bytes).
-WOBBLE_TABLE_MAX = 1 << 29
-#: Deepest nesting of a value (a fault table's ``center`` list is 3 deep).
-DEPTH_MAX = 4
-#: Largest integer (a seed must fit the int64 of records and traces).
-INT_MAX = 2**63 - 1
-#: Longest string (a path or a name) and longest list (characters, items).
-STR_MAX = 4096
-LIST_MAX = 10_000
-
-#: ``key: (lo, hi)``: a non-zero value must lie in ``[lo, hi]`` (each coordinate of a point
-#: key, which is a position: no lower bound); zero, where a section allows it, means "off"
-#: or "none". One place for every
-#: numeric key; :func:`check_bounds` applies it, docs/model.md gives the reasons.
-BOUNDS: dict[str, tuple[float, float]] = {
-    "zone.size": (1.0, LENGTH_MAX),
-    "swarm.n_duavs": (1, N_MAX),
-    "swarm.n_branches": (1, N_MAX),
-    "swarm.eps_d": (TINY, LENGTH_MAX),
-    "swarm.wobble_radius": (TINY, LENGTH_MAX),
-    "swarm.wobble_frequency": (TINY, 1.0),
-    "swarm.speed": (TINY, LENGTH_MAX),
-    "swarm.body_radius": (TINY, LENGTH_MAX),
-    "swarm.separation_c": (TINY, LENGTH_MAX),
-    "swarm.side_fraction": (TINY, 1.0),
-    "muav.eps_m": (TINY, LENGTH_MAX),
-    "muav.wobble_radius": (TINY, LENGTH_MAX),
-    "muav.wobble_frequency": (TINY, 1.0),
-    "muav.speed": (TINY, LENGTH_MAX),
-    "muav.sense_range": (TINY, LENGTH_MAX),
-    "muav.goal": (0.0, LENGTH_MAX),
-    "muav.goal_weight": (TINY, WEIGHT_MAX),
-    "muav.avoid_range": (TINY, LENGTH_MAX),
-    "muav.start": (0.0, LENGTH_MAX),
-    "channel.range": (TINY, LENGTH_MAX),
-    "channel.pathloss_exponent": (0.1, 10.0),
-    "channel.shadowing_db": (TINY, 100.0),
-    "channel.latency": (TINY, TIME_MAX),
-    "channel.propagation_speed": (TINY, 1e12),
-    "channel.jitter_scale": (TINY, TIME_MAX),
-    "channel.loss_p": (TINY, 1.0),
-    "channel.ge_p_good_to_bad": (TINY, 1.0),
-    "channel.ge_p_bad_to_good": (TINY, 1.0),
-    "channel.ge_loss_good": (TINY, 1.0),
-    "channel.ge_loss_bad": (TINY, 1.0),
-    "protocol.khopca_max": (2, 1_000_000),
-    "protocol.beacon_interval": (PERIOD_MIN, TIME_MAX),
-    "protocol.neighbor_timeout": (TINY, WEIGHT_MAX),
-    "protocol.join_timeout": (PERIOD_MIN, TIME_MAX),
-    "protocol.retransmit_interval": (PERIOD_MIN, TIME_MAX),
-    "mission.beta": (TINY, math.pi),
-    "mission.beta_escort": (TINY, math.pi),
-    "mission.formation_interval": (PERIOD_MIN, TIME_MAX),
-    "mission.formation_timeout": (TINY, TIME_MAX),
-    "mission.prediction_factor": (TINY, WEIGHT_MAX),
-    "mission.w0": (TINY, WEIGHT_MAX),
-    "mission.w1": (TINY, WEIGHT_MAX),
-    "mission.escort_push": (TINY, WEIGHT_MAX),
-    "mission.escort_radius": (TINY, LENGTH_MAX),
-    "mission.enclosure_radius": (TINY, LENGTH_MAX),
-    "mission.standoff": (TINY, LENGTH_MAX),
-    "mission.guard_point": (0.0, LENGTH_MAX),
-    "monitor.interval": (PERIOD_MIN, TIME_MAX),
-    "monitor.noise": (TINY, LENGTH_MAX),
-    "monitor.delay": (TINY, TIME_MAX),
-    "monitor.sense_range": (TINY, LENGTH_MAX),
-    "sim.dt": (PERIOD_MIN, TIME_MAX),
-    "sim.max_time": (PERIOD_MIN, TIME_MAX),
-    "sim.seed": (1, INT_MAX),
-    "sim.stable_window": (TINY, TIME_MAX),
-    "sim.trace_every": (1, 1_000_000_000),
-}
-
-
-def _bound_text(lo: float, hi: float) -> str:
-    """``[1e-09, 1e+07]`` for real bounds, ``[1, 10000]`` for integer ones."""
-    if isinstance(lo, float) or isinstance(hi, float):
-        return f"[{lo:g}, {hi:g}]"
-    return f"[{lo}, {hi}]"
-
-
-def _in_bounds(key: str, value: Any, lo: float, hi: float) -> None:
-    """A non-zero ``value`` (every coordinate of a point) must lie in ``[lo, hi]``."""
-    for v in value if isinstance(value, tuple) else (value,):
-        if v != 0 and not lo <= v <= hi:
-            raise ConfigError(key, value, f"0 or a value in {_bound_text(lo, hi)}"
-                              if lo > 0 and _zero_allowed(key) else
-                              f"a value in {_bound_text(lo, hi)}",
-                              "the bound of what a run can do; see docs/model.md, "
-                              "\"Bounds of the configuration\"")
-
-
-def _zero_allowed(key: str) -> bool:
-    """Whether the section's own check lets ``key`` be 0 (so the message offers it)."""
-    section, name = key.split(".")
-    if section not in SECTIONS:  # a fault's field: its own check decides
-        return False
-    try:
-        SECTIONS[section](**{name: type(getattr(SECTIONS[section](), name))(0)})
-    except (ConfigError, TypeError, ValueError):
-        return False
-    return True
-
-
-def check_bounds(cfg: Config) -> None:
-    """Check every key of :data:`BOUNDS`, the wobble table size and the faults' numbers.
-
-    Raises:
-        ConfigError: The first key out of its bound.
-    """
-    for key, (lo, hi) in BOUNDS.items():
-        _in_bounds(key, cfg.get(key), lo, hi)
-    n, t = cfg.swarm.n_duavs, cfg.sim.max_time
-    freq = max(cfg.swarm.wobble_frequency, cfg.muav.wobble_frequency)
-    table = 8 * 3 * (n + 1) * (t * freq + 4)
-    if table > WOBBLE_TABLE_MAX:
-        most = (WOBBLE_TABLE_MAX / (24 * (n + 1)) - 4) / freq
-        raise ConfigError("sim.max_time", t, f"at most {most:.6g} with swarm.n_duavs = {n} "
-                          f"and a wobble_frequency of {freq:g} (the wobble noise table "
-                          f"would take {table / 2**20:.0f} MiB, more than "
-                          f"{WOBBLE_TABLE_MAX // 2**20} MiB)")
-    for i, f in enumerate(cfg.faults):
-        _in_bounds(f"faults[{i}].at", f.at, TINY, TIME_MAX)
-        if math.isfinite(f.until):
-            _in_bounds(f"faults[{i}].until", f.until, TINY, TIME_MAX)
-        if f.kind == "jam":
-            _in_bounds(f"faults[{i}].radius", f.radius, TINY, LENGTH_MAX)
-            for c in f.center:
-                if abs(c) > LENGTH_MAX:
-                    raise ConfigError(f"faults[{i}].center", list(f.center),
-                                      f"coordinates in [-{LENGTH_MAX:g}, {LENGTH_MAX:g}]")
-
-
-def check_plain(key: str, value: Any) -> None:
-    """Reject a raw value no key can take, before anything converts it.
-
-    Deeper than :data:`DEPTH_MAX`, an integer beyond :data:`INT_MAX`, a
-    string or list longer than :data:`STR_MAX` / :data:`LIST_MAX`: each would
-    otherwise overflow a float, exhaust the stack or memory, or flood a message.
-
-    Raises:
-        ConfigError: Naming ``key`` and what is wrong.
-    """
-    stack: list[tuple[Any, int]] = [(value, 1)]
-    while stack:
-        v, depth = stack.pop()
-        if isinstance(v, bool):
-            continue
-        if isinstance(v, int) and abs(v) > INT_MAX:
-            raise ConfigError(key, v, f"an integer of magnitude at most 2**63 - 1 "
-                                      f"(this one has {v.bit_length()} bits)")
-        if isinstance(v, str) and len(v) > STR_MAX:
-            raise ConfigError(key, v, f"a string of at most {STR_MAX} characters "
-                                      f"({len(v)} given)")
-        if isinstance(v, (list, tuple, Mapping)):
-            if depth >= DEPTH_MAX:
-                raise ConfigError(key, _Nested(), f"a value nested at most {DEPTH_MAX - 1} "
-                                                  "deep")
-            if len(v) > LIST_MAX:
-                raise ConfigError(key, _Nested(len(v)), f"at most {LIST_MAX} items")
-            items = v.values() if isinstance(v, Mapping) else v
-            stack.extend((x, depth + 1) for x in items)
-
-
-#: Largest configuration file, and largest deployment file (bytes).
-CONFIG_FILE_MAX = 1 << 20
-DEPLOYMENT_FILE_MAX = 1 << 24
-
-
-def read_regular(path: str | Path, cap: int) -> bytes:
-    """The content of a regular file of at most ``cap`` bytes.
-
-    The file is opened without blocking and checked before it is read, so a
-    FIFO, a device such as ``/dev/zero`` or a huge file is refused at once
-    instead of blocking or filling the memory.
-
-    Args:
-        path: The file.
-        cap: Most bytes accepted.
-
-    Returns:
-        The bytes.
-
-    Raises:
-        OSError: The file cannot be opened (its ``strerror`` says why), or is a directory.
-        ValueError: It is not a regular file, or it is larger than ``cap``
-            (the message says which).
-    """
-    import os
-    import stat
-
-    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    try:
-        mode = os.fstat(fd).st_mode
-        if stat.S_ISDIR(mode):
-            raise IsADirectoryError(21, "Is a directory", str(path))
-        if not stat.S_ISREG(mode):
-            raise ValueError("it is not a regular file (a FIFO, device or socket)")
-        chunks: list[bytes] = []
-        size = 0
-        while size <= cap:
-            chunk = os.read(fd, min(1 << 20, cap + 1 - size))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-        if size > cap:
-            raise ValueError(f"it is larger than {cap // 1024} KiB")
-        return b"".join(chunks)
-    finally:
-        os.close(fd)
-
-
-class _Nested:
-    """How a value too deep or too long to print shows in a message."""
-
-    def __init__(self, n: int = 0) -> None:
-        self.n = n
-
-    def __repr__(self) -> str:
-        return f"a list of {self.n} items" if self.n else "a value nested deeper"
-
-
-def _check(key: str, value: Any, ok: bool, expected: str) -> None:
-    if not ok:
-        raise ConfigError(key, value, expected)
-
-
-def _one_of(key: str, value: str, choices: Iterable[str]) -> None:
-    """``value`` must be one of ``choices``; a misspelt one gets a "did you mean"."""
-    choices = list(choices)
-    if value not in choices:
-        raise UnknownNameError(key, value, f"one of {choices}", suggest(value, choices))
-
-
-def _point_or_empty(key: str, value: tuple[float, ...]) -> None:
-    _check(key, value, len(value) in (0, 3), "[] or three coordinates [x, y, z]")
-
-
-def _positive(section: str, obj: Any, *names: str) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        _check(f"{section}.{n}", v, math.isfinite(v) and v > 0, "a number > 0")
-
-
-def _non_negative(section: str, obj: Any, *names: str) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        _check(f"{section}.{n}", v, math.isfinite(v) and v >= 0, "a number >= 0")
-
-
-def _probability(section: str, obj: Any, *names: str) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        _check(f"{section}.{n}", v, 0.0 <= v <= 1.0, "a probability in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -748,135 +491,14 @@ def _validate_names(cfg: Config) -> None:
     LOSS_MODELS.get(cfg.channel.loss)
 
 
-_NO_VALUE = object()
-
-
 def all_keys() -> list[str]:
     """Every public dotted configuration key."""
-    return [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls)]
+    return keys_of(SECTIONS)
 
 
 def _split_key(key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
     """Split a dotted key; an unknown one raises with the value it was given."""
-    shown = key if value is _NO_VALUE else _UnknownKey(key, value)
-    if key.startswith("faults[") or key.startswith("faults."):
-        raise UnknownNameError(key, shown, "a key section.name",
-                               "faults are set as a whole: [[faults]] tables in a --config "
-                               "file, or --set 'faults=[{kind = \"kill\", at = 5, node = 3}]'")
-    if "." not in key:
-        raise UnknownNameError(key, shown, "a dotted key section.name", suggest(key, all_keys()))
-    section, name = key.split(".", 1)
-    if section not in SECTIONS:
-        raise UnknownNameError(key, shown, f"a key in one of {sorted(SECTIONS)}",
-                               suggest(key, all_keys()))
-    names = [f.name for f in fields(SECTIONS[section])]
-    if not name:  # "swarm.": no name to match, so list them instead of guessing one
-        raise UnknownNameError(key, shown, f"a key of [{section}]: one of {names}")
-    if name not in names:
-        raise UnknownNameError(key, shown, f"a key of [{section}]", suggest(key, all_keys()))
-    return section, name
-
-
-def _section_hint(name: str, content: Any) -> str:
-    """The hint for an unknown top-level name ``name`` of a configuration file."""
-    if name == "study" or name == "sweeps":
-        return "this looks like a study definition: run it with `duavnet study FILE`"
-    if not isinstance(content, Mapping):  # a key written outside its [section]
-        owners = [f"{s}.{name}" for s, cls in SECTIONS.items()
-                  if name in {f.name for f in fields(cls)}]
-        if owners:
-            return f"did you mean {owners[0]!r}? write it under [{owners[0].split('.')[0]}]"
-        hint = suggest(name, all_keys())
-        if hint:
-            return hint
-    return suggest(name, sorted(SECTIONS))
-
-
-class _UnknownKey:
-    """How an unknown key and its value show in an error: ``unknown key (= 3)``."""
-
-    def __init__(self, key: str, value: Any) -> None:
-        self.key, self.value = key, value
-
-    def __repr__(self) -> str:
-        return f"unknown key ({self.key} = {self.value!r})"
-
-
-def _coerce(key: str, value: Any, default: Any) -> Any:
-    """Coerce ``value`` to the type of ``default``, or raise ConfigError."""
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(key, value, "true or false")
-    if isinstance(default, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if isinstance(value, float) and value.is_integer() and abs(value) <= INT_MAX:
-            return int(value)
-        raise ConfigError(key, value, "an integer")
-    if isinstance(default, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            v = _finite(key, value)
-            return v
-        raise ConfigError(key, value, "a number")
-    if isinstance(default, str):
-        if isinstance(value, str):
-            return value
-        raise ConfigError(key, value, "a string")
-    if isinstance(default, tuple):
-        if isinstance(value, (int, float)) and not isinstance(value, bool) and len(default) == 3:
-            return (_finite(key, value),) * 3
-        if isinstance(value, (list, tuple)) and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
-        ):
-            return tuple(_finite(key, v) for v in value)
-        raise ConfigError(key, value, "a list of numbers")
-    raise ConfigError(key, value, f"a value like {default!r}")  # pragma: no cover
-
-
-def _finite(key: str, value: int | float) -> float:
-    """``value`` as a finite float, or a ConfigError (``inf``, ``nan``, an int too large)."""
-    try:
-        v = float(value)
-    except OverflowError:
-        v = math.inf
-    if not math.isfinite(v):
-        raise ConfigError(key, value, "a finite number")
-    return v
-
-
-def parse_value(text: str) -> Any:
-    """Parse a ``--set`` value: a TOML literal if it is one, else a bare string.
-
-    Args:
-        text: The text right of ``=``.
-
-    Returns:
-        The parsed value (int, float, bool, list or str).
-    """
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except (tomllib.TOMLDecodeError, ValueError):  # ValueError: an int of > 4300 digits
-        return text
-    except RecursionError:
-        return _Nested()
-
-
-def parse_override(item: str) -> tuple[str, Any]:
-    """Split ``key=value`` into the key and its parsed value."""
-    key, eq, text = item.partition("=")
-    if not eq or not key.strip():
-        raise ConfigError("--set", item, "key=value, e.g. swarm.n_duavs=30")
-    key, text = key.strip(), text.strip()
-    if key == "faults":  # a TOML array of inline tables, nothing else makes sense
-        try:
-            return key, tomllib.loads(f"v = {text}")["v"]
-        except (tomllib.TOMLDecodeError, ValueError, RecursionError) as e:
-            raise ConfigError("faults", text, 'a TOML array of inline tables, e.g. '
-                              '[{kind="kill", at=200.0, node=3}]',
-                              str(e) if isinstance(e, tomllib.TOMLDecodeError) else
-                              "nested too deep or a number too large") from None
-    return key, parse_value(text)
+    return split_key(SECTIONS, key, value)
 
 
 def build_config(
@@ -904,7 +526,7 @@ def build_config(
     for section, content in data.items():
         if section not in SECTIONS:
             raise UnknownNameError(section, section, f"a section in {sorted(SECTIONS)}",
-                                   _section_hint(section, content))
+                                   section_hint(SECTIONS, section, content))
         if not isinstance(content, Mapping):
             raise ConfigError(section, content, "a table of keys")
         for name, value in content.items():
@@ -962,90 +584,11 @@ def load_config(
     """
     data: dict[str, Any] = {}
     if path is not None:
-        p = Path(path)
-        try:
-            text = read_regular(p, CONFIG_FILE_MAX).decode("utf-8-sig")
-        except OSError as e:
-            raise ConfigError("--config", str(path), "a readable TOML file",
-                              e.strerror or "") from None
-        except UnicodeDecodeError as e:
-            raise ConfigError("--config", str(path), "a UTF-8 encoded TOML file",
-                              f"byte {e.object[e.start]:#04x} at offset {e.start} "
-                              "is not UTF-8") from None
-        except ValueError as e:  # not a regular file, or too large
-            raise ConfigError("--config", str(path), "a readable TOML file", str(e)) from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError("--config", str(path), "valid TOML", str(e)) from None
-        except (ValueError, RecursionError):  # an int of > 4300 digits; nesting
-            raise ConfigError("--config", str(path), "valid TOML of plain values",
-                              "a number too large or tables nested too deep") from None
-        _relative_to_file(data, p)
+        data = read_toml(Path(path))
+        _relative_to_file(data, Path(path))
     if preset is not None:
         data = _with_preset(preset, data)
     pairs = [parse_override(o) for o in overrides]
     if seed is not None:
         pairs.append(("sim.seed", seed))
     return build_config(data, pairs)
-
-
-def _with_preset(name: str, data: dict[str, Any]) -> dict[str, Any]:
-    """Nested ``data`` laid over the overrides of preset ``name``."""
-    from duavnet.presets import preset_overrides
-
-    out: dict[str, Any] = {}
-    for key, value in preset_overrides(name):
-        section, field_name = key.split(".", 1)
-        out.setdefault(section, {})[field_name] = value
-    for section, content in data.items():
-        if isinstance(content, Mapping) and isinstance(out.get(section), dict):
-            out[section] = {**out[section], **content}
-        else:
-            out[section] = content
-    return out
-
-
-#: Keys whose relative path in a configuration file is relative to that file's folder.
-PATH_KEYS = ("swarm.deployment_file",)
-
-
-def _relative_to_file(data: dict[str, Any], path: Path) -> None:
-    """Make the relative :data:`PATH_KEYS` of TOML ``data`` relative to ``path``'s folder."""
-    for key in PATH_KEYS:
-        section, name = key.split(".")
-        table = data.get(section)
-        if not isinstance(table, dict):
-            continue
-        value = table.get(name)
-        if isinstance(value, str) and value and not Path(value).is_absolute():
-            table[name] = str(path.parent.absolute() / value)
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(v)  # pragma: no cover
-
-
-def to_toml(cfg: Config) -> str:
-    """Render the full effective configuration as TOML (round-trips via load)."""
-    d = cfg.to_dict()
-    out: list[str] = [f"# duavnet configuration, hash {cfg.config_hash()}"]
-    for section in SECTIONS:
-        out.append(f"\n[{section}]")
-        for k, v in d[section].items():
-            out.append(f"{k} = {_toml_value(v)}")
-    for fault in d["faults"]:
-        out.append("\n[[faults]]")
-        for k, v in fault.items():
-            if v is None or v == [] or v == ():
-                continue
-            out.append(f"{k} = {_toml_value(v)}")
-    return "\n".join(out) + "\n"

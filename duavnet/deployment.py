@@ -5,11 +5,15 @@ from __future__ import annotations
 import hashlib
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from duavnet.config import DEPLOYMENT_FILE_MAX, Config, read_regular
+from duavnet.config_text import DEPLOYMENT_FILE_MAX, read_regular
 from duavnet.errors import ConfigError
+
+if TYPE_CHECKING:
+    from duavnet.config import Config
 
 _KEY = "swarm.deployment_file"
 #: Attribute of a :class:`~duavnet.config.Config` caching its loaded ``file`` positions.

@@ -131,10 +131,10 @@ def explain(key: str) -> str:
     section, name = key.split(".", 1)
     lines = [key]
     if section != "faults":
-        from duavnet.config import _toml_value
+        from duavnet.config_text import toml_value
 
         default = getattr(getattr(Config(), section), name)
-        lines.append(f"  default  {_toml_value(default)}")
+        lines.append(f"  default  {toml_value(default)}")
     else:
         lines.append("  in       [[faults]] tables (see examples/faults.toml)")
     unit_text = UNIT_WORDS.get(unit, unit) if unit else "none (a count, name, flag or ratio)"
