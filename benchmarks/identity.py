@@ -10,7 +10,11 @@ digest of a trace to a JSON file; ``--compare`` then lists every difference::
     /tmp/base/.venv/bin/python benchmarks/identity.py --out /tmp/old.json
     .venv/bin/python benchmarks/identity.py --compare /tmp/old.json /tmp/new.json
 
-``--quick`` drops the longer runs (for a check after each step).
+``--quick`` drops the longer runs (for a check after each step). ``--matrix``
+runs instead every configuration of :data:`MATRIX` at each of the seeds 0-4,
+each with its trace (``sim.trace_every = 5``): records and trace digests::
+
+    .venv/bin/python benchmarks/identity.py --matrix --out /tmp/new.json
 """
 
 from __future__ import annotations
@@ -46,6 +50,19 @@ CASES: dict[str, tuple[list[str], int, bool]] = {
     "n300": (["swarm.n_duavs=300", "zone.size=[1233.0, 1233.0, 1233.0]", "sim.max_time=25"], 0,
              False),
 }
+
+#: name -> overrides of the seed matrix (``--matrix``: seeds 0-4 each, records and traces)
+MATRIX: dict[str, list[str]] = {
+    "default": [],
+    "khopca": ["protocol.name=khopca"],
+    "bernoulli-0.3": ["channel.loss=bernoulli", "channel.loss_p=0.3"],
+    "gilbert-elliott": ["channel.loss=gilbert_elliott"],
+    "n40": ["swarm.n_duavs=40"],
+    "kill": ['faults=[{kind = "kill", at = 300.0, node = 0}]'],
+    "clusterless-chase": ["mission.clusterless_chase=true"],
+    "drifter": ["muav.behaviour=drifter"],
+}
+MATRIX_SEEDS = range(5)
 
 
 def _clean(rec: dict) -> dict:
@@ -111,6 +128,27 @@ def collect(quick: bool) -> dict:
     return out
 
 
+def collect_matrix() -> dict:
+    """Every :data:`MATRIX` configuration at every seed of :data:`MATRIX_SEEDS`, traced.
+
+    Returns:
+        ``"NAME-sSEED"`` -> cleaned record, and ``"NAME-sSEED-trace"`` -> trace digest.
+    """
+    from duavnet.config import load_config
+    from duavnet.simulation import run
+
+    out: dict = {}
+    with tempfile.TemporaryDirectory() as d:
+        for name, overrides in MATRIX.items():
+            for seed in MATRIX_SEEDS:
+                path = Path(d) / f"{name}-{seed}.parquet"
+                cfg = load_config(overrides=[*overrides, "sim.trace_every=5"], seed=seed)
+                out[f"{name}-s{seed}"] = _clean(run(cfg, trace=path))
+                out[f"{name}-s{seed}-trace"] = _trace_digest(path)
+                print(name, seed, "done", file=sys.stderr)
+    return out
+
+
 def compare(a: dict, b: dict) -> list[str]:
     """Every difference between two collections, one line each."""
     bad = []
@@ -126,6 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path)
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--matrix", action="store_true",
+                   help="the seed matrix (MATRIX x seeds 0-4, traced) instead of CASES")
     p.add_argument("--compare", nargs=2, type=Path, metavar=("A", "B"))
     args = p.parse_args(argv)
     if args.compare:
@@ -140,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
             print(line)
         print("IDENTICAL" if not bad else f"{len(bad)} DIFFERENCES")
         return 1 if bad else 0
-    data = collect(args.quick)
+    data = collect_matrix() if args.matrix else collect(args.quick)
     text = json.dumps(data, sort_keys=True, indent=1)
     if args.out:
         args.out.write_text(text)

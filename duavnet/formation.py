@@ -26,8 +26,7 @@ import math
 
 import numpy as np
 
-from duavnet.vec3 import cross_dots3, dot3
-from duavnet.vec3 import norm3 as _norm3
+from duavnet.vec3 import cross_dots3, dot3, norm3
 
 #: Below this norm a vector is treated as zero.
 TINY = 1e-12
@@ -40,20 +39,16 @@ _ndarray = np.ndarray
 _sqrt = math.sqrt
 
 
-def norm3(v: np.ndarray) -> float:
-    """``float(np.linalg.norm(v))`` bit for bit, without its per-call overhead.
+def _floats(v: np.ndarray | tuple[float, ...]) -> list[float] | tuple[float, ...]:
+    """``np.asarray(v, dtype=float).tolist()``, without the conversion for a float64 array.
 
-    For a contiguous 1-D float64 array numpy's norm is ``sqrt(v.dot(v))``;
-    anything else goes through ``np.linalg.norm`` itself.
+    A tuple is returned as it is: the callers pass tuples of floats only
+    (e.g. a ROTATION's frame, :func:`rodrigues_floats`).
     """
-    if len(v) == 3:  # the plain-order sum, not BLAS: the same on every CPU (duavnet.vec3)
-        return _norm3(v)
-    return float(np.linalg.norm(v))
-
-
-def _floats(v: np.ndarray) -> list[float]:
-    """``np.asarray(v, dtype=float).tolist()``, without the conversion for a float64 array."""
-    if type(v) is _ndarray and v.dtype is _F64:
+    t = type(v)
+    if t is tuple:
+        return v
+    if t is _ndarray and v.dtype is _F64:
         return v.tolist()
     return np.asarray(v, dtype=float).tolist()
 
@@ -100,15 +95,31 @@ def rodrigues(v: np.ndarray, k: np.ndarray, theta: float) -> np.ndarray:
 
     ``v cos t + (k x v) sin t + k (k . v)(1 - cos t)``.
     """
+    return np.array(rodrigues_floats(v, k, theta))
+
+
+def rodrigues_floats(v: np.ndarray | tuple[float, float, float],
+                     k: np.ndarray | tuple[float, float, float],
+                     theta: float) -> tuple[float, float, float]:
+    """:func:`rodrigues` as a tuple of three floats (no array made), the same floats.
+
+    Args:
+        v: The vector to rotate (array or tuple).
+        k: Unit axis (array or tuple).
+        theta: Angle (rad).
+
+    Returns:
+        The rotated vector's ``(x, y, z)``.
+    """
     c, s = math.cos(theta), math.sin(theta)
-    kv = _dot(k, v)
+    k0, k1, k2 = _floats(k)
+    v0, v1, v2 = _floats(v)
+    kv = (k0 * v0 + k1 * v1) + k2 * v2  # == dot3(k, v)
     # == v * c + (k x v) * s + k * kv * (1 - c) elementwise, bit for bit, in floats
-    k0, k1, k2 = (k if type(k) is _ndarray else np.asarray(k)).tolist()
-    v0, v1, v2 = (v if type(v) is _ndarray else np.asarray(v)).tolist()
     omc = 1.0 - c
-    return np.array([v0 * c + (k1 * v2 - k2 * v1) * s + k0 * kv * omc,
-                     v1 * c + (k2 * v0 - k0 * v2) * s + k1 * kv * omc,
-                     v2 * c + (k0 * v1 - k1 * v0) * s + k2 * kv * omc])
+    return (v0 * c + (k1 * v2 - k2 * v1) * s + k0 * kv * omc,
+            v1 * c + (k2 * v0 - k0 * v2) * s + k1 * kv * omc,
+            v2 * c + (k0 * v1 - k1 * v0) * s + k2 * kv * omc)
 
 
 def reference_perpendicular(k: np.ndarray) -> np.ndarray:
@@ -266,7 +277,73 @@ def sphere_directions(n: int) -> np.ndarray:
     z = 1.0 - 2.0 * i / n
     r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
     phi = i * math.pi * (3.0 - math.sqrt(5.0))  # the golden angle
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    out = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    out.flags.writeable = False  # shared candidate grids (DirectionColumns keeps their rows)
+    return out
+
+
+class DirectionColumns:
+    """The x, y and z coordinates of a read-only set of candidate directions, each contiguous.
+
+    One reason: :func:`free_angles` multiplies every bearing with every
+    candidate's coordinates, and a contiguous row per coordinate makes that
+    an inner loop over the candidates; the grids (:func:`sphere_directions`)
+    are module constants, so their rows are made once per array. Arrays that
+    can still be written to are never kept (their rows are made per call).
+    """
+
+    _kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    @classmethod
+    def of(cls, dirs: np.ndarray) -> np.ndarray:
+        """``dirs.T`` as a C-contiguous ``(3, D)`` array (kept for a read-only ``dirs``)."""
+        ent = cls._kept.get(id(dirs))
+        if ent is not None and ent[0] is dirs:
+            return ent[1]
+        cols = np.ascontiguousarray(np.asarray(dirs, dtype=float).T)
+        if type(dirs) is _ndarray and not dirs.flags.writeable and dirs.base is None:
+            cls._kept[id(dirs)] = (dirs, cols)  # holds dirs: its id is not reused
+        return cols
+
+
+def bearing_dots(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """``cross_dots3(dirs, bearings).T``, bit for bit, laid out to run along the candidates.
+
+    Entry ``[j, d]`` is ``(b0 d0 + b1 d1) + b2 d2`` of bearing ``j`` and
+    candidate ``d`` (IEEE products commute, so it is the same float as
+    :func:`~duavnet.vec3.cross_dots3`'s ``[d, j]``); shape ``(K, D)``, so that
+    every operation is an inner loop over the ``D`` candidates.
+
+    Args:
+        bearings: Shape ``(K, 3)``.
+        dirs: Candidate directions, shape ``(D, 3)``.
+
+    Returns:
+        Shape ``(K, D)``.
+    """
+    dx, dy, dz = DirectionColumns.of(dirs)
+    bt = np.asarray(bearings, dtype=float).T
+    t = bt[0][:, None] * dx
+    t2 = bt[1][:, None] * dy
+    t += t2
+    np.multiply(bt[2][:, None], dz, out=t2)
+    t += t2
+    return t
+
+
+def facing_any(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """Per candidate direction: whether it points toward any bearing (a positive dot).
+
+    ``(cross_dots3(dirs, bearings) > 0).any(axis=1)``, computed as :func:`bearing_dots`.
+
+    Args:
+        bearings: Unit vectors, shape ``(K, 3)``, ``K >= 1``.
+        dirs: Candidate directions, shape ``(D, 3)``.
+
+    Returns:
+        Shape ``(D,)``, bool.
+    """
+    return np.logical_or.reduce(bearing_dots(bearings, dirs) > 0.0, axis=0)
 
 
 def free_angles(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
@@ -279,6 +356,17 @@ def free_angles(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     Returns:
         Shape ``(D,)``: ``min_j angle(dirs_d, bearings_j)``; pi everywhere when ``K = 0``.
     """
+    if len(bearings) == 0:
+        return np.full(len(dirs), math.pi)
+    # == free_angles_reference bit for bit: the same dots, and max is exact in any order
+    cos = np.maximum.reduce(bearing_dots(bearings, dirs), axis=0)
+    np.minimum(cos, 1.0, out=cos)
+    np.maximum(cos, -1.0, out=cos)  # == np.clip(cos, -1, 1)
+    return np.arccos(cos, out=cos)
+
+
+def free_angles_reference(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """:func:`free_angles` as written first (the plain reference path the tests compare)."""
     if len(bearings) == 0:
         return np.full(len(dirs), math.pi)
     cos = cross_dots3(dirs, bearings).max(axis=1)  # not BLAS: alike on every CPU

@@ -32,9 +32,9 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from duavnet.formation import free_angles, sphere_directions
+from duavnet.formation import facing_any, free_angles, sphere_directions
 from duavnet.registry import Registry
-from duavnet.vec3 import cross_dots3, norm3
+from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
     from duavnet.config import Config
@@ -215,7 +215,7 @@ class Resister(MuavBehaviour):
         score = free_angles(np.vstack([bear, *faces]) if faces else bear, dirs)
         close = d < self.avoid
         if close.any():
-            blocked = (cross_dots3(dirs, bear[close]) > 0.0).any(axis=1)
+            blocked = facing_any(bear[close], dirs)  # (dirs . b > 0).any(), plain-order dots
             if blocked.all():
                 return np.zeros(3), True
             score = np.where(blocked, -np.inf, score)

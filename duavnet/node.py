@@ -68,6 +68,15 @@ class Node:
         if self.alive:
             self.sim.network.unicast(self.id, dst, kind, data)
 
+    def forward(self, dst: int, msg: Message) -> None:
+        """Unicast a received message's kind and payload on to ``dst``.
+
+        The payload dict is passed on as it is, not copied: every hop of a
+        forwarded message shares it, and no receiver writes to it.
+        """
+        if self.alive:
+            self.sim.network.unicast(self.id, dst, msg.kind, msg.data)
+
     def broadcast(self, kind: str, **data: Any) -> None:
         """Broadcast through the channel."""
         if self.alive:

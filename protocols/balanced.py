@@ -44,10 +44,10 @@ import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
-from duavnet.formation import norm3
 from duavnet.messages import Beacon, Message
 from duavnet.protocols import PROTOCOLS
 from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol
+from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
     from duavnet.protocols.base import NodeAPI

@@ -52,6 +52,10 @@ class NodeAPI(TypingProtocol):
         """Unicast a message through the channel."""
         ...
 
+    def forward(self, dst: int, msg: Message) -> None:
+        """Unicast a received message's kind and payload (shared, not copied) on to ``dst``."""
+        ...
+
     def broadcast(self, kind: str, **data: Any) -> None:
         """Broadcast a message to everyone in range through the channel."""
         ...

@@ -34,17 +34,16 @@ from duavnet.formation import (
     largest_gap,
     member_target,
     nearest_face_normal,
-    norm3,
     predict,
     reference_perpendicular,
-    rodrigues,
+    rodrigues_floats,
     transport,
     unit,
 )
 from duavnet.observers import Observer
 from duavnet.protocols import MISSIONS
 from duavnet.protocols.base import MissionBehaviour
-from duavnet.vec3 import dot3, row_norms3
+from duavnet.vec3 import dot3, norm3, row_norms3
 
 if TYPE_CHECKING:
     from duavnet.messages import Message
@@ -491,10 +490,11 @@ class PaperMission(MissionBehaviour):
             pole = m - k * (self.mc.escort_push * self.eps_m)
         beta = self.mc.beta_escort if self.phase == ESCORT else self.mc.beta
         n_slots = max(self.n_branches, len(self.protocol.branches))
+        k_f, pole_f = tuple(k.tolist()), tuple(pole.tolist())  # the frame sent in plain floats
         for root, slot in self._branch_slots().items():
-            v_i = rodrigues(v, k, 2.0 * math.pi * slot / n_slots)
-            node.send(root, "ROTATION", frac=beta / max_len, k=k, v=v_i, r_f=r_f, ch_pos=pole,
-                      phase=self.phase, time=now, ch=node.id)
+            v_i = rodrigues_floats(v, k_f, 2.0 * math.pi * slot / n_slots)
+            node.send(root, "ROTATION", frac=beta / max_len, k=k_f, v=v_i, r_f=r_f,
+                      ch_pos=pole_f, phase=self.phase, time=now, ch=node.id)
 
     def on_message(self, msg: Message) -> None:
         """ROTATION from the parent: compute own target, then forward to the child."""
@@ -511,7 +511,7 @@ class PaperMission(MissionBehaviour):
         self.target = member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
                                     d["frac"] * proto.w_b)
         if proto.child is not None:
-            self.node.send(proto.child, "ROTATION", **d)
+            self.node.forward(proto.child, msg)
 
 
 class _RotationClock:

@@ -156,3 +156,65 @@ def test_prediction_two_samples():
     assert predict(latest, prev, 1.0, 20.0) == pytest.approx([30.0, -10.0, 0.0])
     assert predict(latest, prev, 2.0, 20.0) == pytest.approx([20.0, -5.0, 0.0])
     assert predict(latest, None, 0.0, 20.0) == pytest.approx(latest)
+
+
+_bearing_sets = st.lists(st.tuples(*[st.floats(-1.0, 1.0, allow_nan=False)] * 3),
+                         min_size=1, max_size=40)
+
+
+@settings(max_examples=60, deadline=None)
+@given(_bearing_sets, st.sampled_from(["grid", "random", "writable"]))
+def test_free_angles_and_facing_equal_the_plain_reference_bit_for_bit(raw, which):
+    from duavnet.formation import (
+        GAP_DIRECTIONS,
+        facing_any,
+        free_angles,
+        free_angles_reference,
+    )
+    from duavnet.vec3 import cross_dots3
+
+    b = np.array(raw, dtype=float)
+    if which == "grid":
+        dirs = GAP_DIRECTIONS
+    else:
+        dirs = np.random.default_rng(len(raw)).normal(size=(37, 3))
+        if which == "random":
+            dirs.flags.writeable = False
+    assert free_angles(b, dirs).tobytes() == free_angles_reference(b, dirs).tobytes()
+    expected = [any(float(x) > 0.0 for x in row) for row in cross_dots3(dirs, b)]
+    assert facing_any(b, dirs).tolist() == expected
+
+
+def test_direction_grids_are_read_only_and_a_written_array_is_not_kept():
+    from duavnet.formation import GAP_DIRECTIONS, free_angles, sphere_directions
+
+    assert not GAP_DIRECTIONS.flags.writeable
+    with pytest.raises(ValueError):
+        sphere_directions(10)[0, 0] = 1.0
+    dirs = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    b = np.array([[1.0, 0.0, 0.0]])
+    assert free_angles(b, dirs).tolist() == [0.0, math.pi / 2]
+    dirs[0] = [-1.0, 0.0, 0.0]  # a caller's array may change between calls
+    assert free_angles(b, dirs).tolist() == [math.pi, math.pi / 2]
+
+
+_vec = st.tuples(*[st.floats(-1e3, 1e3, allow_nan=False)] * 3)
+
+
+@settings(max_examples=100, deadline=None)
+@given(_vec, _vec, st.floats(-7.0, 7.0), _vec, st.floats(0.0, 500.0), st.floats(0.0, 3.2))
+def test_rotation_frame_in_floats_equals_the_numpy_formula_bit_for_bit(v, k, theta, ch, r_f,
+                                                                       alpha):
+    from duavnet.formation import rodrigues_floats
+    from duavnet.vec3 import dot3
+
+    va, ka = np.array(v), np.array(k)
+    c, s = math.cos(theta), math.sin(theta)
+    expected = va * c + np.cross(ka, va) * s + ka * dot3(ka, va) * (1.0 - c)
+    got = rodrigues_floats(v, k, theta)
+    assert type(got) is tuple
+    assert np.array(got).tobytes() == expected.tobytes()
+    assert rodrigues(va, ka, theta).tobytes() == expected.tobytes()
+    # a member's target from the frame as floats (a ROTATION's payload) or as arrays
+    assert (member_target(ch, k, got, r_f, alpha).tobytes()
+            == member_target(np.array(ch), ka, expected, r_f, alpha).tobytes())

@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from duavnet.config import load_config
-from duavnet.formation import norm3
 from duavnet.messages import MESSAGE_SIZES, SIGHTING_BYTES, Sighting
 from duavnet.network import Network
 from duavnet.presets import PRESETS
 from duavnet.simulation import Simulation, run
+from duavnet.vec3 import norm3
 
 #: Sensed monitoring, in the model before SPEC 13 (the ``literal`` preset: drifting mUAV,
 #: lone CHs chasing), where the searches were built and measured.
