@@ -128,8 +128,14 @@ def collect(quick: bool) -> dict:
     return out
 
 
-def collect_matrix() -> dict:
+def collect_matrix(names: list[str] | None = None, seeds: list[int] | None = None,
+                   out_path: Path | None = None) -> dict:
     """Every :data:`MATRIX` configuration at every seed of :data:`MATRIX_SEEDS`, traced.
+
+    Args:
+        names: Only these configurations (default all).
+        seeds: Only these seeds (default :data:`MATRIX_SEEDS`).
+        out_path: Rewrite this JSON file after every run (a long check keeps what it did).
 
     Returns:
         ``"NAME-sSEED"`` -> cleaned record, and ``"NAME-sSEED-trace"`` -> trace digest.
@@ -140,12 +146,16 @@ def collect_matrix() -> dict:
     out: dict = {}
     with tempfile.TemporaryDirectory() as d:
         for name, overrides in MATRIX.items():
-            for seed in MATRIX_SEEDS:
+            if names and name not in names:
+                continue
+            for seed in (MATRIX_SEEDS if seeds is None else seeds):
                 path = Path(d) / f"{name}-{seed}.parquet"
                 cfg = load_config(overrides=[*overrides, "sim.trace_every=5"], seed=seed)
                 out[f"{name}-s{seed}"] = _clean(run(cfg, trace=path))
                 out[f"{name}-s{seed}-trace"] = _trace_digest(path)
                 print(name, seed, "done", file=sys.stderr)
+                if out_path is not None:
+                    out_path.write_text(json.dumps(out, sort_keys=True, indent=1))
     return out
 
 
@@ -166,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--matrix", action="store_true",
                    help="the seed matrix (MATRIX x seeds 0-4, traced) instead of CASES")
+    p.add_argument("--only", nargs="+", metavar="NAME", help="--matrix: only these configurations")
+    p.add_argument("--seeds", nargs="+", type=int, help="--matrix: only these seeds")
     p.add_argument("--compare", nargs=2, type=Path, metavar=("A", "B"))
     args = p.parse_args(argv)
     if args.compare:
@@ -180,7 +192,8 @@ def main(argv: list[str] | None = None) -> int:
             print(line)
         print("IDENTICAL" if not bad else f"{len(bad)} DIFFERENCES")
         return 1 if bad else 0
-    data = collect_matrix() if args.matrix else collect(args.quick)
+    data = (collect_matrix(args.only, args.seeds, args.out) if args.matrix
+            else collect(args.quick))
     text = json.dumps(data, sort_keys=True, indent=1)
     if args.out:
         args.out.write_text(text)
