@@ -100,6 +100,6 @@ def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
 
 
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
-    """``table.expect(beacon)`` for every table, in one call."""
+    """``table.expect(beacon)`` for every table, in one call (no method call per table)."""
     for tab in tables:
-        tab.expect(beacon)
+        tab._pending.append(beacon)  # == tab.expect(beacon)

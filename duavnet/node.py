@@ -170,7 +170,7 @@ class Node:
 
     def _beacon_once(self) -> bool:
         """Update the protocol, then beacon; False if the node died in the update."""
-        now = self.env.now
+        now = self.env._now  # == env.now, without the property
         protocol = self.protocol
         protocol.on_update(now, self.table.current(now))
         if not self.alive:
