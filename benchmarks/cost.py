@@ -25,7 +25,6 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def event_cost(n_procs: int = 200, ticks: int = 50, repeats: int = 3) -> float:
@@ -86,7 +85,8 @@ def mission_cost(overrides: list[list], repeats: int = 2) -> dict:
     return {"cpu_s": cpu, "wall_s": walls[best], "ticks": ticks, "event_cost_s": ec,
             "ec_per_tick": cpu / ticks / ec, "build_cpu_s": build,
             "ec_per_tick_run": (cpu - build) / ticks / ec, "events": rec["events"],
-            "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+            "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "duavnet": str(Path(sys.modules["duavnet"].__file__).parent.parent)}
 
 
 def _worker(spec: str) -> None:
@@ -146,6 +146,9 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps({"overrides": overrides, "runs": res}, indent=1))
     med, med_run = {}, {}
     for name, runs in res.items():
+        trees = sorted({r["duavnet"] for r in runs})
+        print(f"{name:9s} = {pythons[name]} (duavnet from {', '.join(trees)})")
+    for name, runs in res.items():
         med[name] = statistics.median(r["ec_per_tick"] for r in runs)
         med_run[name] = statistics.median(r["ec_per_tick_run"] for r in runs)
         print(f"{name:9s} event-costs/tick median {med[name]:9.1f}  per seed "
@@ -163,6 +166,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    if __package__ in (None, ""):
-        sys.path.insert(0, str(ROOT))
+    # No sys.path change: a worker started with another version's interpreter must
+    # import that version's duavnet (its editable install), not this tree's.
     sys.exit(main())
