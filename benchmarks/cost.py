@@ -26,7 +26,6 @@ import time
 from pathlib import Path
 
 
-
 def event_cost(n_procs: int = 200, ticks: int = 50, repeats: int = 3) -> float:
     """CPU seconds of one SimPy process event (best of ``repeats``).
 
