@@ -43,9 +43,12 @@ PERIOD_MIN = 1e-3
 TINY = 1e-9
 #: Largest swarm, and most branches of a cluster head.
 N_MAX = 10_000
+#: Most intruders (``muav.count``).
+INTRUDERS_MAX = 1000
 #: Largest dimensionless weight or factor.
 WEIGHT_MAX = 1e6
-#: Largest wobble noise table, ``8 * 3 * (n_duavs + 1) * (max_time * frequency + 4)`` (bytes).
+#: Largest wobble noise table, ``8 * 3 * (n_duavs + muav.count) * (max_time * frequency + 4)``
+#: (bytes).
 WOBBLE_TABLE_MAX = 1 << 29
 #: Deepest nesting of a value (a fault table's ``center`` list is 3 deep).
 DEPTH_MAX = 4
@@ -79,6 +82,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "muav.goal_weight": (TINY, WEIGHT_MAX),
     "muav.avoid_range": (TINY, LENGTH_MAX),
     "muav.start": (0.0, LENGTH_MAX),
+    "muav.count": (1, INTRUDERS_MAX),
     "channel.range": (TINY, LENGTH_MAX),
     "channel.pathloss_exponent": (0.1, 10.0),
     "channel.shadowing_db": (TINY, 100.0),
@@ -107,6 +111,9 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "mission.enclosure_radius": (TINY, LENGTH_MAX),
     "mission.standoff": (TINY, LENGTH_MAX),
     "mission.guard_point": (0.0, LENGTH_MAX),
+    "mission.assign_interval": (PERIOD_MIN, TIME_MAX),
+    "mission.assign_timeout": (TINY, TIME_MAX),
+    "mission.assign_hops": (1, 1000),
     "monitor.interval": (PERIOD_MIN, TIME_MAX),
     "monitor.noise": (TINY, LENGTH_MAX),
     "monitor.delay": (TINY, TIME_MAX),
@@ -159,9 +166,10 @@ def check_bounds(cfg: Config) -> None:
         _in_bounds(key, cfg.get(key), lo, hi)
     n, t = cfg.swarm.n_duavs, cfg.sim.max_time
     freq = max(cfg.swarm.wobble_frequency, cfg.muav.wobble_frequency)
-    table = 8 * 3 * (n + 1) * (t * freq + 4)
+    m = n + cfg.muav.count  # every UAV has its wobble noise
+    table = 8 * 3 * m * (t * freq + 4)
     if table > WOBBLE_TABLE_MAX:
-        most = (WOBBLE_TABLE_MAX / (24 * (n + 1)) - 4) / freq
+        most = (WOBBLE_TABLE_MAX / (24 * m) - 4) / freq
         raise ConfigError("sim.max_time", t, f"at most {most:.6g} with swarm.n_duavs = {n} "
                           f"and a wobble_frequency of {freq:g} (the wobble noise table "
                           f"would take {table / 2**20:.0f} MiB, more than "
@@ -405,6 +413,12 @@ class MuavConfig:
         goal_weight: Weight of the pull to ``goal`` (``resister``, ``goal_seeker``).
         avoid_range: ``resister`` never heads toward a dUAV nearer than this (u).
         start: Start anchor; empty means the zone centre (u).
+        count: Number of intruders (mUAVs), each with this behaviour; 1 is the
+            paper's single mUAV (docs/model.md, "Several intruders").
+        starts: Start anchor of every intruder, ``[[x, y, z], ...]`` of length
+            ``count``; empty: intruder 0 at ``start``, the others drawn
+            uniformly in the zone at least ``max(wobble_radius, eps_m)`` from
+            every face (u).
     """
 
     eps_m: float = 60.0
@@ -417,6 +431,8 @@ class MuavConfig:
     goal_weight: float = 0.5
     avoid_range: float = 100.0
     start: tuple[float, ...] = ()
+    count: int = 1
+    starts: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
         _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range",
@@ -424,6 +440,13 @@ class MuavConfig:
         _non_negative("muav", self, "wobble_radius", "goal_weight")
         for name in ("goal", "start"):
             _point_or_empty(f"muav.{name}", getattr(self, name))
+        _check("muav.count", self.count, self.count >= 1, "an integer >= 1")
+        starts = [list(p) for p in self.starts]
+        _check("muav.starts", starts, not self.starts or len(self.starts) == self.count,
+               f"[] or a list of muav.count = {self.count} points [x, y, z] "
+               f"({len(self.starts)} given)")
+        _check("muav.starts", starts, all(len(p) == 3 for p in self.starts),
+               "a list of points of three coordinates [[x, y, z], ...]")
 
 
 @dataclass(frozen=True)
@@ -517,6 +540,8 @@ class ProtocolConfig:
 ESCORT_FORMATIONS = ("enclose", "cap")
 #: Values of ``mission.search``.
 SEARCH_MODES = ("hover", "guard")
+#: Values of ``mission.assignment``.
+ASSIGNMENTS = ("decentralised", "centralised")
 
 
 @dataclass(frozen=True)
@@ -559,6 +584,14 @@ class MissionConfig:
             ``monitor.source = "sensed"``): ``hover`` (stay, the default) or
             ``guard`` (fly to ``guard_point`` at top speed and hold there).
         guard_point: The point a ``guard`` CH holds; empty means the zone centre (u).
+        assignment: How clusters are assigned to intruders when ``muav.count > 1``:
+            ``decentralised`` (every CH chooses from what it knows and announces
+            it in CLAIM messages) or ``centralised`` (an out-of-band optimal
+            assignment, the baseline).
+        assign_interval: Period of a CH's CLAIM, and of the centralised
+            assignment (tick).
+        assign_hops: Hops a CLAIM travels (the CH's broadcast, then relays).
+        assign_timeout: Age after which a heard CLAIM is forgotten (tick).
     """
 
     name: str = "paper"
@@ -580,8 +613,16 @@ class MissionConfig:
     standoff: float = 200.0
     search: str = "hover"
     guard_point: tuple[float, ...] = ()
+    assignment: str = "decentralised"
+    assign_interval: float = 5.0
+    assign_hops: int = 3
+    assign_timeout: float = 15.0
 
     def __post_init__(self) -> None:
+        _one_of("mission.assignment", self.assignment, ASSIGNMENTS)
+        _positive("mission", self, "assign_interval", "assign_timeout")
+        _check("mission.assign_hops", self.assign_hops, self.assign_hops >= 1,
+               "an integer >= 1")
         _one_of("mission.escort_axis", self.escort_axis, ["muav", "escort"])
         _one_of("mission.escort_formation", self.escort_formation, ESCORT_FORMATIONS)
         _positive("mission", self, "escort_radius", "enclosure_radius")
@@ -656,6 +697,14 @@ class SimConfig:
                f"no mobility step)")
 
 
+#: Keys added after the single-intruder model was frozen (several intruders,
+#: docs/model.md): :meth:`Config.to_dict` and so the config hash leave them out
+#: while at their defaults.
+LATE_KEYS = ("muav.count", "muav.starts", "mission.assignment", "mission.assign_interval",
+             "mission.assign_hops", "mission.assign_timeout")
+#: Keys whose value is a list of points ``[[x, y, z], ...]``.
+POINT_LIST_KEYS = ("muav.starts",)
+
 SECTIONS: dict[str, type] = {
     "zone": ZoneConfig,
     "swarm": SwarmConfig,
@@ -687,6 +736,12 @@ class Config:
         zone = self.zone
         zone.check_inside("muav.start", self.muav.start)
         zone.check_inside("muav.goal", self.muav.goal)
+        for i, p in enumerate(self.muav.starts):
+            zone.check_inside(f"muav.starts[{i}]", p)
+        if self.muav.count > 1 and self.monitor.source != "global":
+            raise ConfigError("muav.count", self.muav.count,
+                              "1 with monitor.source = 'sensed' (a BEACON relays the "
+                              "sighting of one intruder); set monitor.source = 'global'")
         zone.check_inside("mission.guard_point", self.mission.guard_point)
         check_bounds(self)
 
@@ -696,7 +751,21 @@ class Config:
         return self.protocol.khopca_max or 2 * self.swarm.n_duavs
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain nested dict (tuples as lists), suitable for JSON/TOML."""
+        """Plain nested dict (tuples as lists), suitable for JSON/TOML.
+
+        The keys of :data:`LATE_KEYS` are left out while at their defaults, so
+        that a configuration that does not use them has the dict, hash and
+        trace metadata it had before they existed; :meth:`full_dict` has them all.
+        """
+        d = self.full_dict()
+        for key in LATE_KEYS:
+            section, name = key.split(".")
+            if getattr(getattr(self, section), name) == getattr(SECTIONS[section](), name):
+                del d[section][name]
+        return d
+
+    def full_dict(self) -> dict[str, Any]:
+        """Every key, as :meth:`to_dict` (for ``config show``)."""
         d = dataclasses.asdict(self)
         return json.loads(json.dumps(d))
 
@@ -823,6 +892,14 @@ def _coerce(key: str, value: Any, default: Any) -> Any:
         if isinstance(value, str):
             return value
         raise ConfigError(key, value, "a string")
+    if key in POINT_LIST_KEYS:
+        if isinstance(value, (list, tuple)) and all(
+            isinstance(p, (list, tuple)) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
+            for p in value
+        ):
+            return tuple(tuple(_finite(key, v) for v in p) for p in value)
+        raise ConfigError(key, value, "a list of points [[x, y, z], ...]")
     if isinstance(default, tuple):
         if isinstance(value, (int, float)) and not isinstance(value, bool) and len(default) == 3:
             return (_finite(key, value),) * 3
@@ -1036,7 +1113,7 @@ def _toml_value(v: Any) -> str:
 
 def to_toml(cfg: Config) -> str:
     """Render the full effective configuration as TOML (round-trips via load)."""
-    d = cfg.to_dict()
+    d = cfg.full_dict()
     out: list[str] = [f"# duavnet configuration, hash {cfg.config_hash()}"]
     for section in SECTIONS:
         out.append(f"\n[{section}]")

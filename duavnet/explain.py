@@ -39,6 +39,9 @@ MESSAGES: dict[str, str] = {
     "ARQ_ACK": "hop-by-hop acknowledgement of a control message (protocol.retransmit_interval)",
     "ROTATION": "formation update from the CH down every branch: each member's target on the "
                 "formation cap (mission.formation_interval)",
+    "CLAIM": "several intruders: a CH announces the intruder its cluster chases and its "
+             "distance to it (mission.assign_interval)",
+    "CLAIM_FWD": "a CLAIM relayed by a dUAV, mission.assign_hops hops from its CH at most",
 }
 #: Terms of the summary and the trace.
 TERMS: dict[str, str] = {

@@ -35,13 +35,17 @@ class Monitor:
         env: SimPy environment.
         cfg: Monitor configuration.
         kin: Kinematics (reads the mUAV position).
-        muav: Index of the mUAV in the kinematics.
-        rng: The run's ``monitor`` stream.
+        muav: Index of the mUAV (the intruder this monitor follows) in the kinematics.
+        rng: The run's ``monitor`` stream (an intruder's own, :meth:`RunRandom.intruder`).
+        n_duavs: Number of dUAVs (kinematics indices below it); None: ``muav``.
     """
 
     def __init__(self, env: simpy.Environment, cfg: MonitorConfig, kin: Kinematics,
-                 muav: int, rng: np.random.Generator) -> None:
+                 muav: int, rng: np.random.Generator, n_duavs: int | None = None) -> None:
         self.env = env
+        self.n_duavs = muav if n_duavs is None else n_duavs
+        #: The intruder has left the zone and is out of the mission (several intruders).
+        self.gone = False
         self.cfg = cfg
         self.kin = kin
         self.muav = muav
@@ -52,7 +56,7 @@ class Monitor:
         #: Whether samples reach only the dUAVs within ``sense_range`` (``source = "sensed"``).
         self.sensed = cfg.source == "sensed"
         #: ``sensed``: the latest sample each dUAV observed itself (by id), or None.
-        self.direct: list[Sighting | None] = [None] * muav
+        self.direct: list[Sighting | None] = [None] * self.n_duavs
         #: When a dUAV first got a sample (tick): 0 with ``global``, NaN while nobody has.
         self.first_seen = math.nan if self.sensed else 0.0
         if self.sensed:
@@ -72,7 +76,7 @@ class Monitor:
 
     def _in_sight(self) -> list[int]:
         """Ids of the live dUAVs within ``sense_range`` of the mUAV now (the kinematics' query)."""
-        return self.kin.within_ids(self.muav, self.cfg.sense_range, self.muav)
+        return self.kin.within_ids(self.muav, self.cfg.sense_range, self.n_duavs)
 
     def _observe(self, t: float, ps: list[np.ndarray], who: list[int]) -> None:
         """The dUAVs ``who`` observed their samples ``ps`` of time ``t`` (if still alive)."""

@@ -59,6 +59,8 @@ class MuavBehaviour:
         self.rng = rng
         self.zone = np.asarray(cfg.zone.size, dtype=float)
         self.vmax = cfg.muav.speed
+        #: The dUAVs are the kinematics indices below this (the intruders follow).
+        self.n_duavs = cfg.swarm.n_duavs
 
     def own_force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:
         """The behaviour's force before the border rule (u/tick)."""
@@ -119,7 +121,7 @@ class Evader(MuavBehaviour):
     def own_force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:
         """Top-speed flight away from the weighted sensed dUAVs."""
         r = self.cfg.muav.sense_range
-        idx, d = kin.within(me, r, limit=me)
+        idx, d = kin.within(me, r, limit=self.n_duavs)
         if len(idx) == 0:
             return np.zeros(3)
         away = kin.pos[me] - kin.pos[idx]
@@ -238,7 +240,7 @@ class Resister(MuavBehaviour):
         """Own force (border rule applied) plus the yield when boxed in (u/tick)."""
         x = kin.pos[me]
         anchor = kin.anchor[me]
-        idx, _ = kin.within(me, self.cfg.muav.sense_range, limit=me)
+        idx, _ = kin.within(me, self.cfg.muav.sense_range, limit=self.n_duavs)
         if len(idx) == 0:
             d = self.goal - anchor
             n = norm3(d)

@@ -18,7 +18,11 @@ STREAMS: tuple[str, ...] = (
     "monitor",
     "protocol",
     "muav",
+    "intruders",
 )
+#: What an intruder other than intruder 0 draws from its own streams
+#: (:meth:`RunRandom.intruder`); intruder 0 uses ``muav`` and ``monitor``.
+INTRUDER_STREAMS: tuple[str, ...] = ("muav", "monitor", "start")
 
 
 class RunRandom:
@@ -36,10 +40,27 @@ class RunRandom:
             seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         )
         children = self.seed_seq.spawn(len(STREAMS))
+        self._seqs = dict(zip(STREAMS, children, strict=True))
         self._streams = {
             name: np.random.Generator(np.random.PCG64(ss))
             for name, ss in zip(STREAMS, children, strict=True)
         }
+
+    def intruder(self, j: int, what: str) -> np.random.Generator:
+        """The ``what`` stream of intruder ``j`` (``muav.count > 1``).
+
+        Intruder 0 has the run's ``muav`` and ``monitor`` streams (so one intruder
+        draws what the single mUAV drew) and draws no start. Intruder ``j >= 1``
+        has children of the ``intruders`` stream's SeedSequence with the spawn key
+        ``(j, INTRUDER_STREAMS.index(what))``: independent of every other stream,
+        the same whatever the intruder count and call order.
+        """
+        if j == 0 and what in ("muav", "monitor"):
+            return self._streams[what]
+        base = self._seqs["intruders"]
+        ss = np.random.SeedSequence(base.entropy, spawn_key=(*base.spawn_key, j,
+                                                             INTRUDER_STREAMS.index(what)))
+        return np.random.Generator(np.random.PCG64(ss))
 
     def __getitem__(self, name: str) -> np.random.Generator:
         return self._streams[name]

@@ -197,15 +197,22 @@ class Simulation:
         self.n = n
         self.zone = np.asarray(cfg.zone.size, dtype=float)
         self._zone_l = self.zone.tolist()
-        start = np.asarray(cfg.zone.point_or_centre(cfg.muav.start), dtype=float)
-        positions = np.vstack([deploy(cfg, self.random.deployment), start[None, :]])
         sw, mu = cfg.swarm, cfg.muav
+        k = mu.count  # intruders: kinematics indices n .. n + k - 1 (duavnet.intruders)
+        if k == 1:
+            start = np.asarray(cfg.zone.point_or_centre(mu.start), dtype=float)[None, :]
+        else:
+            from duavnet.intruders import intruder_starts
+
+            start = intruder_starts(cfg, self.random)
+        positions = np.vstack([deploy(cfg, self.random.deployment), start])
         self.kin = Kinematics(
             positions,
-            eps=np.r_[np.full(n, sw.eps_d), mu.eps_m],
-            vmax=np.r_[np.full(n, sw.speed), mu.speed],
-            wobble_radius=np.r_[np.full(n, sw.wobble_radius), mu.wobble_radius],
-            wobble_frequency=np.r_[np.full(n, sw.wobble_frequency), mu.wobble_frequency],
+            eps=np.r_[np.full(n, sw.eps_d), np.full(k, mu.eps_m)],
+            vmax=np.r_[np.full(n, sw.speed), np.full(k, mu.speed)],
+            wobble_radius=np.r_[np.full(n, sw.wobble_radius), np.full(k, mu.wobble_radius)],
+            wobble_frequency=np.r_[np.full(n, sw.wobble_frequency),
+                                   np.full(k, mu.wobble_frequency)],
             body_radius=sw.body_radius,
             separation_c=sw.separation_c,
             horizon=cfg.sim.max_time,
@@ -223,9 +230,19 @@ class Simulation:
         self.monitor = Monitor(self.env, cfg.monitor, self.kin, n, self.random.monitor)
         self.muav = BEHAVIOURS.get(mu.behaviour)(cfg, self.random.muav)
         if self.muav.steers_clear:  # it avoids the dUAVs itself (duavnet.muav)
-            self.kin.steers_clear = n
+            self.kin.steers_clear = n if k == 1 else list(range(n, n + k))  # type: ignore
+        #: The intruders of ``muav.count > 1`` (:mod:`duavnet.intruders`); None for one.
+        self.intruders = None
+        if k > 1:
+            from duavnet.intruders import Intruders
+
+            self.intruders = Intruders(self)
         self.nodes = [Node(self, i) for i in range(n)]
         self.observers = [cls(self) for cls in _observer_classes()]
+        if self.intruders is not None:
+            from duavnet.intruders import IntrudersObserver
+
+            self.observers.append(IntrudersObserver(self))
         self.tracer = None
         if trace:
             from duavnet.trace import TraceRecorder
@@ -250,7 +267,9 @@ class Simulation:
         self.events.append((self.env.now, kind, int(detail.get("node", -1)), detail))
 
     def outside_zone(self) -> bool:
-        """Whether the mUAV's position is outside the flight zone."""
+        """Whether the mUAV is outside the flight zone (several: every one, or escorted)."""
+        if self.intruders is not None:
+            return self.intruders.all_outside()
         x0, x1, x2 = self.kin.pos[self.n].tolist()
         z0, z1, z2 = self._zone_l
         return x0 < 0 or x1 < 0 or x2 < 0 or x0 > z0 or x1 > z1 or x2 > z2
@@ -260,7 +279,7 @@ class Simulation:
         env, kin, n = self.env, self.kin, self.n
         dt = self.cfg.sim.dt
         max_time = self.cfg.sim.max_time
-        desired = np.zeros((n + 1, 3))
+        desired = np.zeros((kin.m, 3))
         nodes = self.nodes
         network = self.network
         # positions change only at steps: a BEACON due before the next one may be
@@ -279,12 +298,14 @@ class Simulation:
                 for m in live:
                     type(m).forces([m], now, desired)
             desired[n] = self.muav.force(now, kin, n)
+            if self.intruders is not None:
+                self.intruders.forces(now, desired)
             kin.step(now, dt, desired)
             for obs in self.observers:
                 obs.observe(now)
             if self.tracer is not None:
                 self.tracer.sample(now)
-            if self.outside_zone():
+            if self.outside_zone() if self.intruders is None else self.intruders.exits(now):
                 self.success = True
                 self.mission_time = now
                 self._done.succeed()
@@ -301,6 +322,8 @@ class Simulation:
         if self.fault_schedule is not None:
             self.fault_schedule.start()
         env.process(self.monitor.process())
+        if self.intruders is not None:
+            self.intruders.start()
         for node in self.nodes:
             node.start()
         env.process(self._mobility())

@@ -6,7 +6,10 @@ run); ``OUT.events.parquet`` holds the protocol and fault events. The schema
 metadata key ``duavnet`` of both files holds the configuration, its hash, the
 seed, the zone and the run record as JSON, plus the run identity that ties the
 two files together: ``write_id`` (a token new at every write) and ``trace``
-(the file name of the trace). :func:`duavnet.replay.load_trace` refuses a pair
+(the file name of the trace). With several intruders (``muav.count > 1``) every
+intruder has its rows (kind ``muav``) and the column ``intruder`` holds the
+intruder each leading CH chases (-1 for every other row); one-intruder traces
+have no such column. :func:`duavnet.replay.load_trace` refuses a pair
 whose identity differs, and :func:`check_trace_out` refuses to replace an
 events file that belongs to another trace.
 """
@@ -118,7 +121,7 @@ class TraceRecorder:
         self._last_frame = now
         sim = self.sim
         n = sim.n
-        m = n + 1
+        m = sim.kin.m  # n dUAVs, then the intruder(s) (muav.count)
         role = []
         cluster = np.full(m, -1, dtype=np.int32)
         parent = np.full(m, -1, dtype=np.int32)
@@ -133,16 +136,24 @@ class TraceRecorder:
             w_b[node.id] = p.w_b
             w_k[node.id] = p.w_k
             phase.append(node.mission.phase)
-        role.append("MUAV")
-        phase.append("")
+        role += ["MUAV"] * (m - n)
+        phase += [""] * (m - n)
         pos = sim.kin.pos.astype(np.float32)
+        extra: dict[str, np.ndarray] = {}
+        if m - n > 1:  # several intruders: the intruder each leading CH chases, else -1
+            target = np.full(m, -1, dtype=np.int16)
+            for node in sim.nodes:
+                a = getattr(node.mission, "assign", None)
+                if node.alive and a is not None and a.leads() and a.chosen:
+                    target[node.id] = node.mission.intruder
+            extra["intruder"] = target
         self._chunks.append({
             "t": np.full(m, now, dtype=np.float64),
             "id": np.arange(m, dtype=np.int32),
-            "kind": np.array(["duav"] * n + ["muav"]),
+            "kind": np.array(["duav"] * n + ["muav"] * (m - n)),
             "x": pos[:, 0].copy(), "y": pos[:, 1].copy(), "z": pos[:, 2].copy(),
             "role": np.array(role), "cluster": cluster, "parent": parent,
-            "w_b": w_b, "w_k": w_k, "phase": np.array(phase),
+            "w_b": w_b, "w_k": w_k, "phase": np.array(phase), **extra,
         })
 
     def write(self, path: Path, record: dict[str, Any]) -> Path:

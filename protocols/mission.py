@@ -160,6 +160,15 @@ class PaperMission(MissionBehaviour):
         self._rot_parent: int | None = None
         self._rot: dict[str, Any] | None = None
         self._role = protocol.role
+        #: The intruder this dUAV acts on (``muav.count > 1``: its CH's choice, see
+        #: :mod:`duavnet.protocols.assignment`); always 0 with one intruder.
+        self.intruder = 0
+        self.assign: Any = None
+        if cfg.muav.count > 1:
+            from duavnet.protocols.assignment import KINDS, Assigner
+
+            self.assign = Assigner(self)
+            self.kinds = PaperMission.kinds | KINDS
 
     # ------------------------------------------------------------------ helpers
     def max_branch(self) -> int:
@@ -178,6 +187,17 @@ class PaperMission(MissionBehaviour):
             and self.protocol.parent == self._rot_parent
             and now - self._rot_time <= self.mc.formation_timeout
         )
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray | None, float] | None:
+        """The node's estimate of the intruder it acts on (the mUAV with one intruder)."""
+        if self.assign is None:
+            return self.node.muav_estimate()
+        return self.assign.estimate()
+
+    def restart_chase(self, now: float) -> None:
+        """A CH's new intruder: an escort of the old one ends, the chase starts again."""
+        if self.phase == ESCORT:
+            self._set_phase(CHASE, now, self.node.position)
 
     def _set_phase(self, new: str, now: float, muav: np.ndarray) -> None:
         old = self.phase
@@ -270,7 +290,7 @@ class PaperMission(MissionBehaviour):
             if self.phase != CLUSTER:
                 self._set_phase(CLUSTER, now, x)
             return self._flock()
-        est = node.muav_estimate()
+        est = self.estimate()
         if est is None:  # sensed monitoring and no sighting known yet: search
             if self.guard is None:
                 return np.zeros(3)  # mission.search = "hover"
@@ -354,7 +374,7 @@ class PaperMission(MissionBehaviour):
         nbrs = self.node.neighbors()
         if not nbrs:
             standoff = self.mc.standoff
-            est = self.node.muav_estimate() if standoff > 0.0 else None
+            est = self.estimate() if standoff > 0.0 else None
             if est is None:
                 return np.zeros(3)
             x = self.node.position
@@ -378,6 +398,8 @@ class PaperMission(MissionBehaviour):
         """
         env = self.node.env
         interval = self.mc.formation_interval
+        if self.assign is not None:
+            self.assign.start()
         yield env.timeout(0.5 * interval)
         while self.node.alive:
             self._rotation_step(env.now)
@@ -394,6 +416,8 @@ class PaperMission(MissionBehaviour):
         """
         env = self.node.env
         self._interval = interval = self.mc.formation_interval
+        if self.assign is not None:
+            self.assign.start()
         if self._can_share_clock():
             key = ("rotation_clock", interval)
             clock = env.shared.get(key)
@@ -466,7 +490,7 @@ class PaperMission(MissionBehaviour):
     def send_rotation(self, now: float) -> None:
         """Send one ROTATION to the root of every branch (CH only)."""
         node = self.node
-        est = node.muav_estimate()
+        est = self.estimate()
         if est is None:  # no sighting known: no axis, no ROTATION
             return
         x = node.position.copy()
@@ -497,6 +521,8 @@ class PaperMission(MissionBehaviour):
     def on_message(self, msg: Message) -> None:
         """ROTATION from the parent: compute own target, then forward to the child."""
         if msg.kind != "ROTATION":
+            if self.assign is not None:  # CLAIM, CLAIM_FWD
+                self.assign.on_message(msg)
             return
         proto = self.protocol
         if self._sync_role() != "DUAV" or msg.src != proto.parent:
