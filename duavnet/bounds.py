@@ -19,9 +19,9 @@ if TYPE_CHECKING:
     from duavnet.config import Config
 
 __all__ = [
-    "BOUNDS", "DEPTH_MAX", "INT_MAX", "LENGTH_MAX", "LIST_MAX", "N_MAX", "PERIOD_MIN",
-    "STR_MAX", "TIME_MAX", "TINY", "WEIGHT_MAX", "WOBBLE_TABLE_MAX", "check_bounds",
-    "check_plain",
+    "BOUNDS", "DEPTH_MAX", "INT_MAX", "INTRUDERS_MAX", "LENGTH_MAX", "LIST_MAX", "N_MAX",
+    "PERIOD_MIN", "STR_MAX", "TIME_MAX", "TINY", "WEIGHT_MAX", "WOBBLE_TABLE_MAX",
+    "check_bounds", "check_plain",
 ]
 
 # What the model can run. The checks of each section (duavnet.config) say what a value
@@ -39,9 +39,12 @@ PERIOD_MIN = 1e-3
 TINY = 1e-9
 #: Largest swarm, and most branches of a cluster head.
 N_MAX = 10_000
+#: Most intruders (``muav.count``).
+INTRUDERS_MAX = 1000
 #: Largest dimensionless weight or factor.
 WEIGHT_MAX = 1e6
-#: Largest wobble noise table, ``8 * 3 * (n_duavs + 1) * (max_time * frequency + 4)`` (bytes).
+#: Largest wobble noise table, ``8 * 3 * (n_duavs + muav.count) * (max_time * frequency + 4)``
+#: (bytes).
 WOBBLE_TABLE_MAX = 1 << 29
 #: Deepest nesting of a value (a fault table's ``center`` list is 3 deep).
 DEPTH_MAX = 4
@@ -75,6 +78,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "muav.goal_weight": (TINY, WEIGHT_MAX),
     "muav.avoid_range": (TINY, LENGTH_MAX),
     "muav.start": (0.0, LENGTH_MAX),
+    "muav.count": (1, INTRUDERS_MAX),
     "channel.range": (TINY, LENGTH_MAX),
     "channel.pathloss_exponent": (0.1, 10.0),
     "channel.shadowing_db": (TINY, 100.0),
@@ -103,6 +107,9 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "mission.enclosure_radius": (TINY, LENGTH_MAX),
     "mission.standoff": (TINY, LENGTH_MAX),
     "mission.guard_point": (0.0, LENGTH_MAX),
+    "mission.assign_interval": (PERIOD_MIN, TIME_MAX),
+    "mission.assign_timeout": (TINY, TIME_MAX),
+    "mission.assign_hops": (1, 1000),
     "monitor.interval": (PERIOD_MIN, TIME_MAX),
     "monitor.noise": (TINY, LENGTH_MAX),
     "monitor.delay": (TINY, TIME_MAX),
@@ -159,9 +166,10 @@ def check_bounds(cfg: Config) -> None:
         _in_bounds(key, getattr(getattr(cfg, section), name), lo, hi, getattr(cfg, section))
     n, t = cfg.swarm.n_duavs, cfg.sim.max_time
     freq = max(cfg.swarm.wobble_frequency, cfg.muav.wobble_frequency)
-    table = 8 * 3 * (n + 1) * (t * freq + 4)
+    m = n + cfg.muav.count  # every UAV has its wobble noise
+    table = 8 * 3 * m * (t * freq + 4)
     if table > WOBBLE_TABLE_MAX:
-        most = (WOBBLE_TABLE_MAX / (24 * (n + 1)) - 4) / freq
+        most = (WOBBLE_TABLE_MAX / (24 * m) - 4) / freq
         raise ConfigError("sim.max_time", t, f"at most {most:.6g} with swarm.n_duavs = {n} "
                           f"and a wobble_frequency of {freq:g} (the wobble noise table "
                           f"would take {table / 2**20:.0f} MiB, more than "

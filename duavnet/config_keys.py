@@ -16,6 +16,9 @@ from duavnet.bounds import INT_MAX
 from duavnet.errors import ConfigError, UnknownNameError
 from duavnet.registry import suggest
 
+#: Keys whose value is a list of points ``[[x, y, z], ...]``.
+POINT_LIST_KEYS = ("muav.starts",)
+
 
 def _check(key: str, value: Any, ok: bool, expected: str) -> None:
     if not ok:
@@ -131,6 +134,14 @@ def _coerce(key: str, value: Any, default: Any) -> Any:
         if isinstance(value, str):
             return value
         raise ConfigError(key, value, "a string")
+    if key in POINT_LIST_KEYS:
+        if isinstance(value, (list, tuple)) and all(
+            isinstance(p, (list, tuple)) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
+            for p in value
+        ):
+            return tuple(tuple(_finite(key, v) for v in p) for p in value)
+        raise ConfigError(key, value, "a list of points [[x, y, z], ...]")
     if isinstance(default, tuple):
         if isinstance(value, (int, float)) and not isinstance(value, bool) and len(default) == 3:
             return (_finite(key, value),) * 3

@@ -194,7 +194,7 @@ def toml_value(v: Any) -> str:
 
 def to_toml(cfg: Config) -> str:
     """Render the full effective configuration as TOML (round-trips via load)."""
-    d = cfg.to_dict()
+    d = cfg.full_dict()
     out: list[str] = [f"# duavnet configuration, hash {cfg.config_hash()}"]
     for section in (s for s in d if s != "faults"):  # the sections, in their order
         out.append(f"\n[{section}]")
