@@ -8,13 +8,16 @@ transmission; randomness comes from the run's ``channel`` stream only.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from duavnet.plugins import Channel  # the composition the network uses (core)
+
 if TYPE_CHECKING:
     from duavnet.config import ChannelConfig
+
+__all__ = ["Channel", "LatencyModel", "LossModel", "RangeModel"]
 
 
 class RangeModel(ABC):
@@ -91,11 +94,3 @@ class LossModel(ABC):
     def lost(self, src: int, dst: np.ndarray, t: float) -> np.ndarray:
         """Boolean mask: which of the links ``src -> dst[i]`` lose this message at ``t``."""
 
-
-@dataclass
-class Channel:
-    """A range, a latency and a loss model, used together by the network."""
-
-    range: RangeModel
-    latency: LatencyModel
-    loss: LossModel

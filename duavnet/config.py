@@ -43,6 +43,7 @@ from duavnet.config_keys import (
 from duavnet.config_text import *  # noqa: F403
 from duavnet.config_text import _relative_to_file, _with_preset, parse_override, read_toml
 from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.plugins import LATENCY_MODELS, LOSS_MODELS, MISSIONS, PROTOCOLS, RANGE_MODELS
 
 
 @dataclass(frozen=True)
@@ -478,10 +479,8 @@ class Config:
 
 
 def _validate_names(cfg: Config) -> None:
-    """Check plugin names against their registries (imports lazily)."""
-    from duavnet.channels import LATENCY_MODELS, LOSS_MODELS, RANGE_MODELS
+    """Check plugin names against their registries (:mod:`duavnet.plugins`)."""
     from duavnet.muav import BEHAVIOURS
-    from duavnet.protocols import MISSIONS, PROTOCOLS
 
     PROTOCOLS.get(cfg.protocol.name)
     MISSIONS.get(cfg.mission.name)

@@ -14,6 +14,7 @@ import numpy as np
 
 from duavnet.messages import Beacon, Message, Sighting
 from duavnet.neighbors import NeighborTable
+from duavnet.plugins import MISSIONS, PROTOCOLS
 
 if TYPE_CHECKING:
     from duavnet.protocols.base import ClusteringProtocol, MissionBehaviour
@@ -29,8 +30,6 @@ class Node:
     """
 
     def __init__(self, sim: Simulation, node_id: int) -> None:
-        from duavnet.protocols import MISSIONS, PROTOCOLS
-
         self.sim = sim
         self.id = node_id
         self.env = sim.env

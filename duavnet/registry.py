@@ -2,13 +2,16 @@
 
 Protocols, channel models and mUAV behaviours are registered by name and chosen
 by name in the configuration, in the manner of Gymnasium's environment registry.
+A registry may name the modules that fill it (``plugins``); it imports them the
+first time it is asked, so the core reaches the plugins only through here.
 """
 
 from __future__ import annotations
 
 import difflib
-from collections.abc import Callable, Iterator
-from typing import Generic, TypeVar
+import importlib
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Generic, TypeVar
 
 from duavnet.errors import UnknownNameError
 
@@ -34,18 +37,49 @@ def suggest(name: str, choices: list[str] | tuple[str, ...]) -> str:
     return f"did you mean {by_lower[close[0]]!r}?" if close else ""
 
 
+def load_object(ref: str) -> Any:
+    """The object an entry-point style reference names: ``"package.module:attr"``.
+
+    Args:
+        ref: A module name, optionally followed by ``:`` and an attribute of it.
+
+    Returns:
+        The module, or its attribute.
+
+    Raises:
+        ImportError: The module (or one it imports) cannot be imported.
+        AttributeError: The module has no such attribute.
+    """
+    module, _, attr = ref.partition(":")
+    obj = importlib.import_module(module)
+    return getattr(obj, attr) if attr else obj
+
+
 class Registry(Generic[T]):
     """A mapping from names to plugin factories.
 
     Args:
         kind: Human-readable plugin kind, used in error messages.
         key: The configuration key that selects a plugin of this kind.
+        plugins: Modules that register into this registry when imported; they
+            are imported at the first lookup (any method but :meth:`register`
+            and :meth:`add`). An import error propagates: a broken plugin is
+            never a silently missing name.
     """
 
-    def __init__(self, kind: str, key: str) -> None:
+    def __init__(self, kind: str, key: str, plugins: Sequence[str] = ()) -> None:
         self.kind = kind
         self.key = key
         self._entries: dict[str, T] = {}
+        self.plugins = tuple(plugins)
+        self._loaded = not self.plugins
+
+    def load(self) -> None:
+        """Import the :attr:`plugins` modules (once; again after a failed import)."""
+        if not self._loaded:
+            for module in self.plugins:
+                importlib.import_module(module)
+            self._loaded = True
 
     def register(self, name: str) -> Callable[[T], T]:
         """Decorator registering ``obj`` under ``name``.
@@ -81,6 +115,8 @@ class Registry(Generic[T]):
         Raises:
             UnknownNameError: ``name`` is not registered.
         """
+        if not self._loaded:
+            self.load()
         try:
             return self._entries[name]
         except KeyError:
@@ -89,15 +125,28 @@ class Registry(Generic[T]):
                 self.key, name, f"one of {names}", suggest(name, names)
             ) from None
 
+    def remove(self, name: str) -> T:
+        """Unregister ``name`` and return its object (a test's or a session's own plugin).
+
+        Raises:
+            UnknownNameError: ``name`` is not registered.
+        """
+        obj = self.get(name)
+        del self._entries[name]
+        return obj
+
     def names(self) -> list[str]:
         """Sorted list of registered names."""
+        self.load()
         return sorted(self._entries)
 
     def __contains__(self, name: object) -> bool:
+        self.load()
         return name in self._entries
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names())
 
     def __len__(self) -> int:
+        self.load()
         return len(self._entries)

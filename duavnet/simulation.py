@@ -18,7 +18,6 @@ import simpy
 from simpy.core import NORMAL, URGENT, StopSimulation
 from simpy.events import EventPriority
 
-from duavnet.channels import make_channel
 from duavnet.config import Config
 from duavnet.deployment import deploy
 from duavnet.kinematics import Kinematics
@@ -26,7 +25,7 @@ from duavnet.monitor import Monitor
 from duavnet.muav import BEHAVIOURS
 from duavnet.network import Network
 from duavnet.node import Node
-from duavnet.observers import Observer, PhysicsObserver
+from duavnet.plugins import make_channel, observer_classes
 from duavnet.rng import RunRandom
 
 
@@ -158,26 +157,6 @@ class CountingEnvironment(simpy.Environment):
         return None
 
 
-def _observer_classes() -> list[type[Observer]]:
-    classes: list[type[Observer]] = [PhysicsObserver]
-    try:
-        from duavnet.clusters import ClusterObserver
-    except ImportError:
-        pass
-    else:
-        classes.append(ClusterObserver)
-    try:
-        from duavnet.protocols.mission import MissionObserver
-    except ImportError:
-        pass
-    else:
-        classes.append(MissionObserver)
-    from duavnet.invariants import InvariantMonitor
-
-    classes.append(InvariantMonitor)  # sim.check_invariants; records NaN when off
-    return classes
-
-
 class Simulation:
     """The world of one run.
 
@@ -225,7 +204,7 @@ class Simulation:
         if self.muav.steers_clear:  # it avoids the dUAVs itself (duavnet.muav)
             self.kin.steers_clear = n
         self.nodes = [Node(self, i) for i in range(n)]
-        self.observers = [cls(self) for cls in _observer_classes()]
+        self.observers = [cls(self) for cls in observer_classes()]  # duavnet.plugins.OBSERVERS
         self.tracer = None
         if trace:
             from duavnet.trace import TraceRecorder
