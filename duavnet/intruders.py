@@ -26,6 +26,7 @@ import numpy as np
 from duavnet.monitor import Monitor
 from duavnet.muav import BEHAVIOURS
 from duavnet.observers import Observer
+from duavnet.registry import load_object
 
 if TYPE_CHECKING:
     from duavnet.config import Config
@@ -93,9 +94,8 @@ class Intruders:
         self.escort_time = [math.nan] * self.count
         self.assigner: Any = None
         if cfg.mission.assignment == "centralised":
-            from duavnet.protocols.assignment import CentralAssigner
-
-            self.assigner = CentralAssigner(sim)
+            # the assignment is plugin code: named as data, as duavnet.plugins does
+            self.assigner = load_object("duavnet.protocols.assignment:CentralAssigner")(sim)
 
     def start(self) -> None:
         """Start the monitors of intruders 1.. and the centralised assignment (if chosen)."""
