@@ -13,7 +13,7 @@ from typing import Any
 
 import pandas as pd
 
-from duavnet.report.verdicts import _f, _pct, _x
+from duavnet.report.text import _f, _pct, _x
 
 # --------------------------------------------------------------------------- document
 #: Markdown syntax anywhere in a line, backslash-escaped: emphasis, code, table cells,

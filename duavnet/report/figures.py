@@ -25,7 +25,7 @@ import pandas as pd
 
 from duavnet.report.constants import VERDICT_SUCCESS_POINTS, VERDICT_TIME_FACTOR
 from duavnet.report.tables import _numeric
-from duavnet.report.verdicts import _f, _x
+from duavnet.report.text import _f, _x
 
 #: Fewest values of a point for which a 95 % interval is drawn.
 MIN_N_INTERVAL = 3
@@ -123,8 +123,15 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
         _xaxis(ax, sweep, xs)
     for ax in axs.flat:
         ax.tick_params(labelbottom=True)
+    _time_panel(axs[0, 0], xp, table, lines)
+    _success_panel(axs[0, 1], xp, table, lines)
+    _mean_panels(axs, xp, table, lines)
+    _bar_panels(axs, xp, table, kinds, causes)
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
 
-    ax = axs[0, 0]
+
+def _time_panel(ax: Any, xp: list[float], table: pd.DataFrame, lines: bool) -> None:
     _ci_plot(ax, xp, table["mt_mean"], table["mt_lo"], table["mt_hi"], "mean, 95 % t interval",
              n=table.get("mt_n"), lines=lines)
     ax.plot(xp, table["mt_median"], "s--" if lines else "s", label="median", alpha=0.8)
@@ -134,7 +141,8 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
     ax.set_title("mission time of successful runs")
     ax.legend(fontsize=8)
 
-    ax = axs[0, 1]
+
+def _success_panel(ax: Any, xp: list[float], table: pd.DataFrame, lines: bool) -> None:
     _ci_plot(ax, xp, 100 * table["success_rate"], 100 * table["success_lo"],
              100 * table["success_hi"], "success, 95 % Wilson interval", lines=lines,
              ceiling=100.0)
@@ -143,6 +151,8 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
     ax.set_title("success rate")
     ax.legend(fontsize=8)
 
+
+def _mean_panels(axs: Any, xp: list[float], table: pd.DataFrame, lines: bool) -> None:
     for ax, key, ylab, ttl in (
         (axs[0, 2], "clusterless", "clusterless dUAVs at the end", "clusterless dUAVs"),
         (axs[1, 0], "restore", "mean time to restore balance (ticks)",
@@ -159,6 +169,9 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
         ax.set_ylabel(ylab)
         ax.set_title(ttl)
 
+
+def _bar_panels(axs: Any, xp: list[float], table: pd.DataFrame, kinds: Sequence[str],
+                causes: Sequence[str]) -> None:
     width = _bar_width(xp)
     for ax, cols, names, ylab, ttl in (
         (axs[1, 1], [f"sent_{k}_per_duav" for k in kinds], list(kinds),
@@ -180,8 +193,6 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
             ax.text(0.5, 0.5, "none", ha="center", va="center", transform=ax.transAxes)
         ax.set_ylabel(ylab)
         ax.set_title(ttl)
-    fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
 
 
 def _bar_width(xp: list[float]) -> float:

@@ -138,3 +138,70 @@ def anderson_normal(values: Any) -> dict[str, float | str | int]:
                                 random_state=rng)
     return {"statistic": float(res.statistic), "pvalue": float(res.pvalue), "n": int(x.size),
             "method": f"scipy.stats.goodness_of_fit, Monte Carlo p-value ({AD_SAMPLES} samples)"}
+
+
+@dataclass(frozen=True)
+class Difference:
+    """A difference of two means ``b - a`` with its Welch confidence interval.
+
+    Attributes:
+        diff: ``mean(b) - mean(a)`` (the values' unit).
+        low: Lower CI bound (NaN with fewer than 2 values on a side).
+        high: Upper CI bound.
+        n_a: Finite values of ``a``.
+        n_b: Finite values of ``b``.
+    """
+
+    diff: float
+    low: float
+    high: float
+    n_a: int
+    n_b: int
+
+    @property
+    def sign(self) -> int:
+        """+1 / -1 if the CI excludes 0 on that side, else 0."""
+        if not math.isfinite(self.low):
+            return 0
+        return 1 if self.low > 0 else -1 if self.high < 0 else 0
+
+
+def mean_difference(a: Any, b: Any, level: float = CONFIDENCE) -> Difference:
+    """``mean(b) - mean(a)`` with a Welch t interval (unequal variances).
+
+    The interval is ``d +- t(0.5 + level / 2, nu) * sqrt(s_a^2 / n_a + s_b^2 / n_b)``
+    with the Welch-Satterthwaite degrees of freedom ``nu``.
+
+    Args:
+        a: The first sample (NaN ignored).
+        b: The second sample (NaN ignored).
+        level: Confidence level.
+    """
+    from scipy import stats
+
+    x = np.asarray(a, dtype=float)
+    y = np.asarray(b, dtype=float)
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    na, nb = int(x.size), int(y.size)
+    if not na or not nb:
+        return Difference(math.nan, math.nan, math.nan, na, nb)
+    d = float(y.mean() - x.mean())
+    if na < 2 or nb < 2:
+        return Difference(d, math.nan, math.nan, na, nb)
+    va, vb = x.var(ddof=1) / na, y.var(ddof=1) / nb
+    se2 = va + vb
+    if se2 == 0:
+        return Difference(d, d, d, na, nb)
+    nu = se2 ** 2 / (va ** 2 / (na - 1) + vb ** 2 / (nb - 1))
+    half = float(stats.t.ppf(0.5 + level / 2, nu) * math.sqrt(se2))
+    return Difference(d, d - half, d + half, na, nb)
+
+
+def fisher_less(k1: int, n1: int, k2: int, n2: int) -> float:
+    """One-sided p-value of Fisher's exact test that rate ``k1 / n1`` is below ``k2 / n2``."""
+    from scipy import stats
+
+    if not n1 or not n2:
+        return math.nan
+    return float(stats.fisher_exact([[k1, n1 - k1], [k2, n2 - k2]],
+                                    alternative="less").pvalue)

@@ -11,6 +11,7 @@ import pandas as pd
 from duavnet.atomic import atomic_write_bytes
 from duavnet.errors import StudyError
 from duavnet.report.build import _report_figures, build_report
+from duavnet.report.document import Doc
 from duavnet.report.provenance import _SOURCE_LINE, check_own_out, report_source, written_from
 
 
@@ -54,26 +55,8 @@ def write_report(results: str | Path, out: str | Path, *, force: bool = False) -
         # only a report duavnet wrote has figures duavnet may remove
         ours = written_from(root / "report.md") is not None
         stale = _report_figures(root / "report.md") if ours else set()
-        try:
-            # labels come from the study: "$" there is a dollar sign, not matplotlib mathtext
-            with matplotlib.rc_context({"text.parse_math": False}):
-                doc = build_report(manifest, df, root)
-        except (KeyError, TypeError, AttributeError, IndexError) as e:  # a hand-made manifest
-            raise StudyError(f"cannot report on {str(Path(results) / 'manifest.json')!r}: the "
-                             f"manifest lacks or mistypes an entry ({type(e).__name__}: {e})"
-                             ) from None
-        meta = next(v for k, v in doc.blocks if k == "meta")
-        doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
-        md = root / "report.md"
-        source = _SOURCE_LINE.format(json.dumps(report_source(manifest, results)))
-        atomic_write_bytes(md, (source + "\n\n" + doc.markdown()).encode("utf-8"))
-        page = root / "report.html"
-        title = f"duavnet study report: {manifest['study']['name']}"
-        atomic_write_bytes(page, doc.html(root, title).encode("utf-8"))
-        csv = root / "summary.csv"
-        if meta["summaries"]:
-            summary = pd.concat(meta["summaries"], ignore_index=True).to_csv(index=False)
-            atomic_write_bytes(csv, summary.encode("utf-8"))
+        doc, meta = _build(manifest, df, root, results)
+        md, page, csv = _write_files(doc, meta, manifest, results, root)
     except OSError as e:
         raise StudyError(f"--out: got {str(root)!r}, expected a writable directory "
                          f"({e.strerror or e})") from None
@@ -84,3 +67,37 @@ def write_report(results: str | Path, out: str | Path, *, force: bool = False) -
         (root / "figures" / name).unlink(missing_ok=True)
     return {"md": md, "html": page, "csv": csv, "figures": meta["figures"],
             "trends": meta["trends"], "verdicts": meta["verdicts"]}
+
+
+def _build(manifest: dict[str, Any], df: pd.DataFrame, root: Path,
+           results: str | Path) -> tuple[Doc, dict[str, Any]]:
+    """The document without its ``meta`` block, and that block."""
+    import matplotlib
+
+    try:
+        # labels come from the study: "$" there is a dollar sign, not matplotlib mathtext
+        with matplotlib.rc_context({"text.parse_math": False}):
+            doc = build_report(manifest, df, root)
+    except (KeyError, TypeError, AttributeError, IndexError) as e:  # a hand-made manifest
+        raise StudyError(f"cannot report on {str(Path(results) / 'manifest.json')!r}: the "
+                         f"manifest lacks or mistypes an entry ({type(e).__name__}: {e})"
+                         ) from None
+    meta = next(v for k, v in doc.blocks if k == "meta")
+    doc.blocks = [b for b in doc.blocks if b[0] != "meta"]
+    return doc, meta
+
+
+def _write_files(doc: Doc, meta: dict[str, Any], manifest: dict[str, Any],
+                 results: str | Path, root: Path) -> tuple[Path, Path, Path]:
+    """Write ``report.md``, ``report.html`` and ``summary.csv``; their paths."""
+    md = root / "report.md"
+    source = _SOURCE_LINE.format(json.dumps(report_source(manifest, results)))
+    atomic_write_bytes(md, (source + "\n\n" + doc.markdown()).encode("utf-8"))
+    page = root / "report.html"
+    title = f"duavnet study report: {manifest['study']['name']}"
+    atomic_write_bytes(page, doc.html(root, title).encode("utf-8"))
+    csv = root / "summary.csv"
+    if meta["summaries"]:
+        summary = pd.concat(meta["summaries"], ignore_index=True).to_csv(index=False)
+        atomic_write_bytes(csv, summary.encode("utf-8"))
+    return md, page, csv
