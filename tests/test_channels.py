@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import simpy
+from conftest import make_kin
 
 from duavnet.channels import LATENCY_MODELS, LOSS_MODELS, RANGE_MODELS, make_channel
 from duavnet.channels.base import Channel
@@ -35,15 +36,6 @@ VARIANTS = [
 def _phi(x: float) -> float:
     """Standard normal CDF (independent of scipy)."""
     return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
-
-
-def make_kin(positions) -> Kinematics:
-    """Static kinematics (no wobble, no separation) at ``positions``."""
-    pos = np.asarray(positions, dtype=float)
-    m = len(pos)
-    return Kinematics(pos, eps=np.full(m, 1e-9), vmax=np.ones(m), wobble_radius=np.zeros(m),
-                      wobble_frequency=np.full(m, 0.01), body_radius=0.0, separation_c=0.0,
-                      horizon=1000.0, rng=np.random.default_rng(0))
 
 
 def move(kin: Kinematics, i: int, p) -> None:

@@ -11,20 +11,12 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import study_toml
 
 from duavnet.cli import main
 
-TINY_STUDY = """\
-[study]
-name = "tiny"
-kind = "resilience"
-seed = 1
-runs = 1
-max_time = 30.0
-include_base = true
-
-[base]
-"""
+TINY_STUDY = study_toml(kind="resilience", seed=1, runs=1, max_time=30.0, include_base=True,
+                        n_duavs=None, values=None)
 
 
 def call(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:

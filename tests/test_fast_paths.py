@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import run_record
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -33,12 +34,7 @@ def test_pair_geometry_equals_the_formulas_it_replaced(pos):
 
 
 def _record(overrides: list[str], seed: int) -> dict:
-    from duavnet.config import load_config
-    from duavnet.simulation import run
-
-    rec = run(load_config(overrides=overrides, seed=seed))
-    rec.pop("wall_time_s")
-    return rec
+    return run_record(overrides, seed)[1]
 
 
 def _same(a: dict, b: dict) -> list[str]:

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import simpy
+from conftest import make_kin
 
 from duavnet.channels.base import Channel
 from duavnet.channels.latency import FixedLatency
@@ -17,7 +18,6 @@ from duavnet.cli import main
 from duavnet.config import ChannelConfig, build_config, load_config, to_toml
 from duavnet.errors import ConfigError, UnknownNameError
 from duavnet.faults import Fault, FaultSchedule, parse_faults
-from duavnet.kinematics import Kinematics
 from duavnet.network import Network
 
 LAT = 0.05
@@ -119,15 +119,6 @@ def test_bad_fault_in_config_exits_2(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- runtime helpers
-
-def make_kin(positions, vmax: float = 1.0) -> Kinematics:
-    pos = np.asarray(positions, dtype=float)
-    m = len(pos)
-    return Kinematics(pos, eps=np.full(m, 1e-9), vmax=np.full(m, vmax),
-                      wobble_radius=np.zeros(m), wobble_frequency=np.full(m, 0.01),
-                      body_radius=0.0, separation_c=0.0, horizon=1000.0,
-                      rng=np.random.default_rng(0))
-
 
 class World:
     """Network + kinematics + fault schedule, with a delivery log and an event log."""

@@ -129,7 +129,7 @@ def test_hunted_muav_never_leaves_by_its_own_force(name):
     for step in range(1, 2001):
         kin.pos[0] = kin.pos[1] - [0.0, 100.0, 0.0]
         kin.anchor[0] = kin.pos[0]
-        kin._dense = None
+        kin.moved()
         desired = np.zeros((2, 3))
         desired[1] = beh.force(float(step), kin, 1)
         kin.step(float(step), 1.0, desired)

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from conftest import study_toml
+
 from duavnet.cli import main, summary
 from duavnet.config import load_config
 from duavnet.estimate import TYPICAL_TICKS, WORKERS_START_S, estimate_s, run_cost_s, study_estimate
@@ -15,20 +17,7 @@ from duavnet.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 
-TINY = """
-[study]
-name = "tiny"
-seed = 3
-runs = 2
-base_runs = 6
-max_time = 30
-[base.swarm]
-n_duavs = 4
-[[sweeps]]
-name = "range"
-key = "channel.range"
-values = [60, 100, 150]
-"""
+TINY = study_toml(seed=3, runs=2, base_runs=6, max_time=30, values=[60, 100, 150])
 
 
 def _paper_points() -> int:

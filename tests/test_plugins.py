@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import run_record
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,15 +18,12 @@ from duavnet.errors import UnknownNameError
 from duavnet.muav import BEHAVIOURS
 from duavnet.protocols import MISSIONS, PROTOCOLS
 from duavnet.record import jsonable
-from duavnet.simulation import Simulation
 
 SHORT = ["sim.max_time=120", "swarm.n_duavs=12"]
 
 
 def _run(overrides, seed=5):
-    sim = Simulation(load_config(overrides=SHORT + overrides, seed=seed), trace=False)
-    rec = sim.run()
-    rec.pop("wall_time_s")
+    sim, rec = run_record(SHORT + overrides, seed)
     return sim, jsonable(rec)
 
 
@@ -69,7 +67,7 @@ def test_mission_conformance(name):
     assert rec == again
 
 
-def test_mission_name_chooses_the_behaviour(monkeypatch):
+def test_mission_name_chooses_the_behaviour():
     from duavnet.protocols.mission import PaperMission
 
     class Still(PaperMission):
@@ -79,8 +77,11 @@ def test_mission_name_chooses_the_behaviour(monkeypatch):
         def forces(cls, missions, now, out):
             pass
 
-    monkeypatch.setitem(MISSIONS._entries, "still", Still)
-    sim, rec = _run(["mission.name=still"])
+    MISSIONS.add("still", Still)  # a test's own plugin, through the registry's public hooks
+    try:
+        sim, rec = _run(["mission.name=still"])
+    finally:
+        MISSIONS.remove("still")
     assert all(type(node.mission) is Still for node in sim.nodes)
     _, paper = _run([])
     assert rec["messages"] > 0 and rec != paper
@@ -111,8 +112,7 @@ def test_muav_behaviour_conformance(name):
     # never pushes itself out through the border: put it at a face, dUAVs inside
     kin.pos[sim.n] = [1.0, 250.0, 250.0]
     kin.pos[: sim.n] = [[1.0 + 30.0, 250.0, 250.0]] * sim.n
-    kin._dense = None
-    kin._tree = None
+    kin.moved()
     f = beh.force(0.0, kin, sim.n)
     assert f[0] >= 0.0
     _, again = _run([f"muav.behaviour={name}"])

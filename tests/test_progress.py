@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+from conftest import study_toml
 
 from duavnet.config import load_config
 from duavnet.progress import StudyBar, fmt_duration, study_progress
@@ -136,19 +137,7 @@ def test_run_progress_true_draws_on_stderr(capsys):
     assert "t = 0/30 ticks" in cap.err and cap.out == ""
 
 
-TINY = """
-[study]
-name = "tiny"
-seed = 11
-runs = 2
-max_time = 30
-[base.swarm]
-n_duavs = 4
-[[sweeps]]
-name = "range"
-key = "channel.range"
-values = [60, 100]
-"""
+TINY = study_toml(seed=11, runs=2, max_time=30)
 
 
 def test_study_bar_on_a_terminal_and_lines_elsewhere(tmp_path):

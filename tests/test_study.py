@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import study_toml
 
 from duavnet.cli import main
 from duavnet.config import build_config
@@ -29,31 +30,6 @@ from duavnet.study import (
     stored_runs,
 )
 
-TINY = """
-[study]
-name = "tiny"
-seed = 11
-runs = {runs}
-max_time = {max_time}
-fields = ["success", "mission_time"]
-
-[base.swarm]
-n_duavs = 4
-
-[[sweeps]]
-name = "range"
-key = "channel.range"
-values = [60, 100]
-
-[[sweeps]]
-name = "loss"
-label = "Bernoulli loss"
-baseline_x = 0.0
-[[sweeps.points]]
-x = 0.3
-set = {{ "channel.loss" = "bernoulli", "channel.loss_p" = 0.3 }}
-"""
-
 BROKEN_POINT = """
 [[sweeps]]
 name = "broken"
@@ -67,7 +43,9 @@ set = { swarm = { deployment = "file", deployment_file = "/nonexistent/duavnet.c
 def tiny_file(tmp_path: Path, runs: int = 2, max_time: int = 40, broken: bool = False,
               name: str = "tiny.toml") -> Path:
     f = tmp_path / name
-    f.write_text(TINY.format(runs=runs, max_time=max_time) + (BROKEN_POINT if broken else ""))
+    f.write_text(study_toml(seed=11, runs=runs, max_time=max_time,
+                            fields=["success", "mission_time"], loss_sweep=True,
+                            loss_label="Bernoulli loss") + (BROKEN_POINT if broken else ""))
     return f
 
 

@@ -8,40 +8,18 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import study_toml
 
 from duavnet.cli import main
 from duavnet.errors import StudyError
 from duavnet.study import MANIFEST, load_results, load_study, read_manifest, run_study, stored_runs
 
-TINY = """
-[study]
-name = "tiny"
-seed = 11
-runs = 3
-max_time = 20
-base_runs = {base_runs}
-
-[base.swarm]
-n_duavs = 4
-
-[[sweeps]]
-name = "range"
-key = "channel.range"
-values = [60, 100]
-
-[[sweeps]]
-name = "loss"
-baseline_x = 0.0
-[[sweeps.points]]
-x = 0.3
-set = {{ "channel.loss" = "bernoulli", "channel.loss_p" = 0.3 }}
-"""
 POINTS = 3  # base (= range 100), range 60, loss 0.3
 
 
 def tiny(tmp_path: Path, base_runs: int = 0) -> Path:
     f = tmp_path / "tiny.toml"
-    f.write_text(TINY.format(base_runs=base_runs))
+    f.write_text(study_toml(seed=11, runs=3, max_time=20, base_runs=base_runs, loss_sweep=True))
     return f
 
 

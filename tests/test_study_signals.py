@@ -11,31 +11,17 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import study_toml
 
 import duavnet.study.runner as study_mod
 from duavnet.cli import main
 from duavnet.study import load_results, load_study, run_seed, stored_runs
 
-MID = """
-[study]
-name = "mid"
-seed = 3
-runs = {runs}
-max_time = {max_time}
-
-[base.swarm]
-n_duavs = 6
-
-[[sweeps]]
-name = "range"
-key = "channel.range"
-values = [60, 150]
-"""
-
 
 def mid_file(tmp_path: Path, runs: int = 6, max_time: int = 300) -> Path:
     f = tmp_path / "mid.toml"
-    f.write_text(MID.format(runs=runs, max_time=max_time))
+    f.write_text(study_toml("mid", seed=3, runs=runs, max_time=max_time, n_duavs=6,
+                            values=[60, 150]))
     return f
 
 

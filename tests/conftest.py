@@ -1,0 +1,105 @@
+"""Shared test fixtures: small study definitions, static kinematics, one run's record.
+
+The builders are plain functions (importable as ``from conftest import ...`` where a
+module-level helper needs them); the fixtures wrap them for ``tmp_path``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from duavnet.config import load_config
+from duavnet.kinematics import Kinematics
+from duavnet.simulation import Simulation
+
+#: The loss sweep of the small studies: one point at Bernoulli loss 0.3 beside a 0.0 baseline.
+LOSS_SWEEP = """
+[[sweeps]]
+name = "loss"
+{label}baseline_x = 0.0
+[[sweeps.points]]
+x = 0.3
+set = { "channel.loss" = "bernoulli", "channel.loss_p" = 0.3 }
+"""
+
+
+def study_toml(name: str = "tiny", *, seed: int, runs: int, max_time: float,
+               n_duavs: int | None = 4, values: Sequence[float] | None = (60, 100),
+               base_runs: int | None = None, fields: Sequence[str] | None = None,
+               loss_sweep: bool = False, loss_label: str | None = None,
+               kind: str | None = None, include_base: bool | None = None) -> str:
+    """A small study definition: a ``channel.range`` sweep over ``values``, optionally loss.
+
+    Args:
+        name: ``study.name``.
+        seed, runs, max_time: ``study.seed``, ``study.runs``, ``study.max_time``.
+        n_duavs: ``base.swarm.n_duavs`` (None: no ``[base.swarm]`` table).
+        values: The range sweep's values (None: no range sweep).
+        base_runs: ``study.base_runs`` if given.
+        fields: ``study.fields`` if given.
+        loss_sweep: Add the Bernoulli loss sweep (:data:`LOSS_SWEEP`) last.
+        loss_label: Its ``label``, if any.
+        kind: ``study.kind`` if given.
+        include_base: ``study.include_base`` if given.
+
+    Returns:
+        The TOML text; the last sweep is the loss sweep when there is one, so
+        that an appended ``[[sweeps.points]]`` table extends it.
+    """
+    out = ["[study]", f'name = "{name}"']
+    if kind is not None:
+        out.append(f'kind = "{kind}"')
+    out += [f"seed = {seed}", f"runs = {runs}", f"max_time = {max_time}"]
+    if base_runs is not None:
+        out.append(f"base_runs = {base_runs}")
+    if include_base is not None:
+        out.append(f"include_base = {str(include_base).lower()}")
+    if fields is not None:
+        out.append("fields = [" + ", ".join(f'"{f}"' for f in fields) + "]")
+    if n_duavs is not None:
+        out += ["", "[base.swarm]", f"n_duavs = {n_duavs}"]
+    if values is not None:
+        out += ["", "[[sweeps]]", 'name = "range"', 'key = "channel.range"',
+                "values = [" + ", ".join(str(v) for v in values) + "]"]
+    text = "\n".join(out) + "\n"
+    if loss_sweep:
+        label = f'label = "{loss_label}"\n' if loss_label else ""
+        text += LOSS_SWEEP.replace("{label}", label)
+    return text
+
+
+@pytest.fixture
+def study_file(tmp_path: Path) -> Callable[..., Path]:
+    """Factory: ``study_file(filename="tiny.toml", **study_toml_args)`` writes it in tmp_path."""
+
+    def write(filename: str = "tiny.toml", **kwargs: Any) -> Path:
+        f = tmp_path / filename
+        f.write_text(study_toml(**kwargs))
+        return f
+
+    return write
+
+
+def make_kin(positions: Any, vmax: float = 1.0) -> Kinematics:
+    """Static kinematics (no wobble, no separation) at ``positions``, top speed ``vmax``."""
+    pos = np.asarray(positions, dtype=float)
+    m = len(pos)
+    return Kinematics(pos, eps=np.full(m, 1e-9), vmax=np.full(m, vmax),
+                      wobble_radius=np.zeros(m), wobble_frequency=np.full(m, 0.01),
+                      body_radius=0.0, separation_c=0.0, horizon=1000.0,
+                      rng=np.random.default_rng(0))
+
+
+def run_record(overrides: Sequence[str], seed: int, *, preset: str | None = None,
+               drop: Sequence[str] = ("wall_time_s",)) -> tuple[Simulation, dict[str, Any]]:
+    """Run the default mission with ``overrides``; the simulation and its record less ``drop``."""
+    sim = Simulation(load_config(overrides=list(overrides), seed=seed, preset=preset))
+    rec = sim.run()
+    for key in drop:
+        rec.pop(key)
+    return sim, rec
