@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import os
 import shutil
 import subprocess
@@ -9,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import study_toml
 
 from duavnet.config import load_config, tomllib
 from duavnet.extras import MissingPackageError, installed, missing_message, require
@@ -30,19 +32,7 @@ from duavnet.cli import main
 sys.exit(main(sys.argv[2:]))
 """
 
-TINY = """
-[study]
-name = "tiny"
-seed = 1
-runs = 1
-max_time = 30
-[base.swarm]
-n_duavs = 4
-[[sweeps]]
-name = "range"
-key = "channel.range"
-values = [60, 100]
-"""
+TINY = study_toml(seed=1, runs=1, max_time=30)
 
 
 def blocked(modules: str, *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -55,6 +45,23 @@ def test_base_dependencies_include_plots_and_progress_not_dask():
     names = {d.split(">")[0].split("=")[0].split(";")[0].strip() for d in deps}
     assert {"matplotlib", "tqdm"} <= names
     assert not names & {"dask", "distributed", "selenium"}
+
+
+def test_test_tools_are_a_development_extra_that_no_package_module_imports():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    names = {d.split(">")[0].split("=")[0].split(";")[0].strip()
+             for d in project["dependencies"]}
+    dev = {d.split(">")[0].split("=")[0].strip() for d in project["optional-dependencies"]["dev"]}
+    assert not names & {"pytest", "hypothesis"} and {"pytest", "hypothesis"} <= dev
+    imported = set()
+    for d in ("duavnet", "protocols", "channels"):
+        for f in (ROOT / d).rglob("*.py"):
+            for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.Import):
+                    imported |= {a.name.split(".")[0] for a in node.names}
+                elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                    imported.add(node.module.split(".")[0])
+    assert "numpy" in imported and not imported & {"pytest", "hypothesis", "_pytest"}
 
 
 def test_missing_dask_for_scheduler_is_one_line_exit_2(tmp_path):

@@ -194,51 +194,12 @@ def cycles(nodes: Iterable[str], es: Iterable[Edge]) -> list[list[str]]:
     Returns:
         Each cycle's modules (sorted), the cycles sorted.
     """
-    graph: dict[str, set[str]] = {n: set() for n in nodes}
-    for e in es:
-        if e.kind != "type":
-            graph.setdefault(e.src, set()).add(e.dst)
-            graph.setdefault(e.dst, set())
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on: set[str] = set()
-    found: list[list[str]] = []
-    counter = 0
-    for root in sorted(graph):  # iterative Tarjan
-        if root in index:
-            continue
-        work = [(root, iter(sorted(graph[root])))]
-        index[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on.add(root)
-        while work:
-            v, it = work[-1]
-            w = next(it, None)
-            if w is None:
-                work.pop()
-                if work:
-                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
-                if low[v] == index[v]:
-                    comp = []
-                    while True:
-                        x = stack.pop()
-                        on.discard(x)
-                        comp.append(x)
-                        if x == v:
-                            break
-                    if len(comp) > 1:
-                        found.append(sorted(comp))
-            elif w not in index:
-                index[w] = low[w] = counter
-                counter += 1
-                stack.append(w)
-                on.add(w)
-                work.append((w, iter(sorted(graph[w]))))
-            elif w in on:
-                low[v] = min(low[v], index[w])
-    return sorted(found)
+    import networkx as nx
+
+    graph = nx.DiGraph()
+    graph.add_nodes_from(nodes)
+    graph.add_edges_from((e.src, e.dst) for e in es if e.kind != "type")
+    return sorted(sorted(c) for c in nx.strongly_connected_components(graph) if len(c) > 1)
 
 
 def _in(name: str, packages: Iterable[str]) -> bool:
