@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import simpy
@@ -90,27 +92,61 @@ def _payload(i: int, pos: np.ndarray) -> dict:
 
 
 # --------------------------------------------------------------------- duavnet
-def run_duavnet(w: Workload) -> tuple[float, float, float, int]:
-    """duavnet: Kinematics + make_channel + Network + one NeighborTable per node."""
+def _network(w: Workload, env: simpy.Environment) -> tuple[Any, Any]:
+    """Static kinematics at the workload's positions and a Network with its channel on env."""
     from duavnet.channels import make_channel
     from duavnet.config import ChannelConfig
     from duavnet.kinematics import Kinematics
-    from duavnet.neighbors import NeighborTable
     from duavnet.network import Network
     from duavnet.rng import RunRandom
 
-    t0 = time.perf_counter()
     n = w.n
     rr = RunRandom(w.seed)
-    env = simpy.Environment()
     kin = Kinematics(
         positions=w.pos, eps=np.full(n, 40.0), vmax=np.full(n, 0.8),
         wobble_radius=np.zeros(n), wobble_frequency=np.full(n, 0.005),
         body_radius=0.0, separation_c=0.0, horizon=float(w.ticks + 1), rng=rr.wobble,
     )
     channel = make_channel(ChannelConfig(range=RANGE, latency=LATENCY), rr.channel)
-    net = Network(env, kin, channel, n)
-    tables = [NeighborTable(3.0) for _ in range(n)]
+    return kin, Network(env, kin, channel, n)
+
+
+def _beacon_loop(w: Workload, env: simpy.Environment, net: Any, pos: np.ndarray, t0: float,
+                 finish: Callable[[], Any] = lambda: None) -> tuple[float, float, float, Any]:
+    """Every node beacons once per tick from its phase on; run env to the end.
+
+    Returns:
+        Set-up time since ``t0`` (s, up to the started senders), wall and CPU
+        time of the run (s, ``finish()`` included) and what ``finish`` returns.
+    """
+    ticks = w.ticks
+
+    def sender(i: int, phase: float):
+        yield env.timeout(phase)
+        for k in range(ticks):
+            net.broadcast(i, "BEACON", _payload(i, pos[i].copy()))
+            if k < ticks - 1:
+                yield env.timeout(1.0)
+
+    for i in range(w.n):
+        env.process(sender(i, float(w.phase[i])))
+    t1 = time.perf_counter()
+    c1 = time.process_time()
+    env.run()
+    extra = finish()
+    c2 = time.process_time()
+    t2 = time.perf_counter()
+    return t1 - t0, t2 - t1, c2 - c1, extra
+
+
+def run_duavnet(w: Workload) -> tuple[float, float, float, int]:
+    """duavnet: Kinematics + make_channel + Network + one NeighborTable per node."""
+    from duavnet.neighbors import NeighborTable
+
+    t0 = time.perf_counter()
+    env = simpy.Environment()
+    kin, net = _network(w, env)
+    tables = [NeighborTable(3.0) for _ in range(w.n)]
     count = [0]
 
     def make_handler(table: NeighborTable):
@@ -123,29 +159,12 @@ def run_duavnet(w: Workload) -> tuple[float, float, float, int]:
             count[0] += 1
         return handler
 
-    for i in range(n):
+    for i in range(w.n):
         net.attach(i, make_handler(tables[i]))
-
-    ticks = w.ticks
-    pos = kin.pos
-
-    def sender(i: int, phase: float):
-        yield env.timeout(phase)
-        for k in range(ticks):
-            net.broadcast(i, "BEACON", _payload(i, pos[i].copy()))
-            if k < ticks - 1:
-                yield env.timeout(1.0)
-
-    for i in range(n):
-        env.process(sender(i, float(w.phase[i])))
-    t1 = time.perf_counter()
-    c1 = time.process_time()
-    env.run()
-    c2 = time.process_time()
-    t2 = time.perf_counter()
+    setup, wall, cpu, _ = _beacon_loop(w, env, net, kin.pos, t0)
     assert net.counters.delivered["BEACON"] == count[0], "network counter disagrees"
     assert not net.counters.dropped, f"unexpected drops {net.counters.dropped}"
-    return t1 - t0, t2 - t1, c2 - c1, count[0]
+    return setup, wall, cpu, count[0]
 
 
 def run_duavnet_tables(w: Workload) -> tuple[float, float, float, int]:
@@ -161,51 +180,23 @@ def run_duavnet_tables(w: Workload) -> tuple[float, float, float, int]:
     reception. Deliveries are counted by the network's counters, and every
     table must then hold a record of each of its neighbours, the last it sent.
     """
-    from duavnet.channels import make_channel
-    from duavnet.config import ChannelConfig
-    from duavnet.kinematics import Kinematics
     from duavnet.neighbors import NeighborTable
-    from duavnet.network import Network
-    from duavnet.rng import RunRandom
     from duavnet.simulation import CountingEnvironment
 
     t0 = time.perf_counter()
-    n = w.n
-    rr = RunRandom(w.seed)
     env = CountingEnvironment()
-    kin = Kinematics(
-        positions=w.pos, eps=np.full(n, 40.0), vmax=np.full(n, 0.8),
-        wobble_radius=np.zeros(n), wobble_frequency=np.full(n, 0.005),
-        body_radius=0.0, separation_c=0.0, horizon=float(w.ticks + 1), rng=rr.wobble,
-    )
-    channel = make_channel(ChannelConfig(range=RANGE, latency=LATENCY), rr.channel)
-    net = Network(env, kin, channel, n)
+    kin, net = _network(w, env)
     net.lazy_before = math.inf
-    tables = [NeighborTable(3.0) for _ in range(n)]
-    for i in range(n):
+    tables = [NeighborTable(3.0) for _ in range(w.n)]
+    for i in range(w.n):
         net.attach(i, lambda _msg: None, table=tables[i])
-    ticks = w.ticks
-    pos = kin.pos
-
-    def sender(i: int, phase: float):
-        yield env.timeout(phase)
-        for k in range(ticks):
-            net.broadcast(i, "BEACON", _payload(i, pos[i].copy()))
-            if k < ticks - 1:
-                yield env.timeout(1.0)
-
-    for i in range(n):
-        env.process(sender(i, float(w.phase[i])))
-    t1 = time.perf_counter()
-    c1 = time.process_time()
-    env.run()
-    end = env.now + 1.0
-    held = sum(len(tab.current(end)) for tab in tables)
-    c2 = time.process_time()
-    t2 = time.perf_counter()
+    # the tables are read inside the timed run: reading stores every pending reception
+    setup, wall, cpu, held = _beacon_loop(
+        w, env, net, kin.pos, t0,
+        finish=lambda: sum(len(tab.current(env.now + 1.0)) for tab in tables))
     assert not net.counters.dropped, f"unexpected drops {net.counters.dropped}"
     assert held == sum(len(x) for x in neighbour_lists(w)), "a table misses a neighbour"
-    return t1 - t0, t2 - t1, c2 - c1, net.counters.delivered["BEACON"]
+    return setup, wall, cpu, net.counters.delivered["BEACON"]
 
 
 # -------------------------------------------------------------------- wsnsimpy

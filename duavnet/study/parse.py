@@ -7,6 +7,7 @@ import math
 import re
 import sys
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -328,34 +329,22 @@ def _field_names(cfg: Any) -> _FieldNames | None:
     return None  # pragma: no cover - the default configuration always builds
 
 
-def parse_study(data: Mapping[str, Any], source: str = "<study>",
-                runs: int | None = None, max_time: float | None = None,
-                base_runs: int | None = None) -> Study:
-    """Validate a study definition and build its plan.
+@dataclass(frozen=True)
+class _Meta:
+    """The checked ``[study]`` table, with the command line's overrides applied."""
 
-    Every point's configuration is built (and so validated) here, before any
-    run starts, and so are the names the report will look up: ``fields`` and
-    the metrics of ``checks`` must be run record fields (see
-    :func:`record_fields`), and ``expect`` one of :data:`EXPECTATIONS`.
+    name: str
+    kind: str
+    seed: int
+    runs: int
+    base_runs: int
+    max_time: float | int | None
+    fields: list[str]
 
-    Args:
-        data: The parsed TOML.
-        source: File name for messages.
-        runs: Override of ``study.runs`` (``--runs``); without ``base_runs``
-            it also replaces ``study.base_runs`` (N runs at every point).
-        max_time: Override of ``study.max_time`` (``--max-time``, tick).
-        base_runs: Override of ``study.base_runs`` (``--base-runs``).
 
-    Returns:
-        The study.
-
-    Raises:
-        StudyError: Unknown or malformed keys, bad values, invalid configurations,
-            ``sim.seed`` among the overrides or in ``[base]`` (the study seeds
-            every run), unknown field or metric names, unknown expectations.
-    """
-    from duavnet.config import build_config
-
+def _parse_meta(source: str, data: Mapping[str, Any], runs: int | None,
+                max_time: float | None, base_runs: int | None) -> _Meta:
+    """Check the file's top-level keys and its ``[study]`` table (see :func:`parse_study`)."""
     _check_keys(source, data, ("study", "base", "sweeps"))
     meta = data.get("study", {})
     if not isinstance(meta, Mapping):
@@ -384,120 +373,200 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
     fields_ = meta.get("fields", ["success", "mission_time"])
     if not isinstance(fields_, list) or not all(isinstance(f, str) for f in fields_):
         raise StudyError(f"{source} [study] fields: expected a list of record field names")
+    return _Meta(name, kind, seed, n_runs, n_base, mt, fields_)
+
+
+def _parse_base(source: str, data: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[base]`` configuration table as plain, picklable, JSON-ready data."""
     base = data.get("base", {})
     if not isinstance(base, Mapping):
         raise StudyError(f"{source}: [base] must be a configuration table")
-    base = json.loads(json.dumps(base))  # plain, picklable, JSON-ready
+    base = json.loads(json.dumps(base))
     if isinstance(base.get("sim"), Mapping) and "seed" in base["sim"]:
         raise StudyError(f"{source} [base] sim.seed: got {base['sim']['seed']!r}, expected no "
                          f"sim.seed in a study's base ({_SEED_RULE})")
-    base_pairs = [] if mt is None else [("sim.max_time", float(mt))]
+    return base
 
-    points: dict[str, Point] = {}
-    configs: list[Any] = []
-    names_to_check: list[tuple[str, Any]] = []
 
-    def add_point(where: str, label: str, pairs: list[tuple[str, Any]]) -> str:
+class _Points:
+    """The study's distinct points, in the order they are first named.
+
+    Args:
+        base: The ``[base]`` configuration table.
+        base_pairs: Overrides every point gets first (``sim.max_time``).
+    """
+
+    def __init__(self, base: dict[str, Any], base_pairs: list[tuple[str, Any]]) -> None:
+        self.base, self.base_pairs = base, base_pairs
+        self.points: dict[str, Point] = {}
+        self.configs: list[Any] = []
+
+    def add(self, where: str, label: str, pairs: list[tuple[str, Any]]) -> str:
+        """Build (and so validate) the point's configuration; its id, the config hash."""
+        from duavnet.config import build_config
+
         _no_seed(where, pairs)
         try:
-            cfg = build_config(base, [*base_pairs, *pairs])
+            cfg = build_config(self.base, [*self.base_pairs, *pairs])
         except ConfigError as e:
             raise StudyError(f"{where}: {e}") from None
         pid = cfg.config_hash()
-        if pid not in points:
-            points[pid] = Point(pid, len(points), label, tuple(pairs))
-            configs.append(cfg)
+        if pid not in self.points:
+            self.points[pid] = Point(pid, len(self.points), label, tuple(pairs))
+            self.configs.append(cfg)
         return pid
 
-    base_point = ""
-    if meta.get("include_base", True):
-        base_point = add_point(f"{source} [base]", "base", [])
 
+def _value_points(where: str, sname: str, key: str, sw: Mapping[str, Any],
+                  common: list[tuple[str, Any]], points: _Points) -> tuple[list, list[str]]:
+    """A sweep's ``key`` + ``values`` points: the xs and the point ids."""
+    if not key:
+        raise StudyError(f"{where}: 'values' needs a 'key' (dotted config key)")
+    values = sw["values"]
+    if not isinstance(values, list) or not values:
+        raise StudyError(f"{where}: 'values' must be a non-empty list")
+    xs: list[Any] = []
+    pids: list[str] = []
+    for v in values:
+        # with the sweep's own settings the value alone would not tell the point
+        label = f"{key}={label_value(v)}"
+        if common:
+            label = f"{sname}: {label}"
+        pids.append(points.add(f"{where} value {v!r}", label, [*common, (key, v)]))
+        xs.append(v)
+    return xs, pids
+
+
+def _table_points(where: str, sname: str, sw: Mapping[str, Any],
+                  common: list[tuple[str, Any]], points: _Points) -> tuple[list, list[str]]:
+    """A sweep's ``[[sweeps.points]]``: the xs and the point ids."""
+    raw_points = sw["points"]
+    if not isinstance(raw_points, list) or not raw_points:
+        raise StudyError(f"{where}: 'points' must be a non-empty array of tables")
+    xs: list[Any] = []
+    pids: list[str] = []
+    for j, pt in enumerate(raw_points):
+        pw = f"{where} point {j}"
+        if not isinstance(pt, Mapping):
+            raise StudyError(f"{pw}: expected a table with x, label, set")
+        _check_keys(pw, pt, POINT_KEYS)
+        x = pt.get("x", j)
+        label = str(pt.get("label", f"{sname}={label_value(x)}"))
+        pids.append(points.add(pw, label, [*common, *_flatten(pw, pt.get("set", {}))]))
+        xs.append(x)
+    return xs, pids
+
+
+def _parse_sweep(source: str, i: int, sw: Any, kind: str, names: set[str], points: _Points,
+                 base_point: str) -> tuple[Sweep, list[tuple[str, Any]]]:
+    """Sweep ``i``: the sweep and the metric names its ``paper`` table uses."""
+    where = f"{source} sweeps[{i}]"
+    if not isinstance(sw, Mapping):
+        raise StudyError(f"{where}: expected a table")
+    _check_keys(where, sw, SWEEP_KEYS)
+    sname = check_name(f"{where} name", sw.get("name", sw.get("key", f"sweep{i}")))
+    where = f"{source} sweep {sname!r}"
+    if sname in names:
+        raise StudyError(f"{where}: duplicate sweep name")
+    names.add(sname)
+    common = _flatten(where, sw.get("set", {}))
+    key = str(sw.get("key", ""))
+    if key == "sim.seed":
+        raise StudyError(f"{where} key: got 'sim.seed', expected another configuration key "
+                         f"(sweeping sim.seed means nothing: {_SEED_RULE})")
+    if ("values" in sw) == ("points" in sw):
+        raise StudyError(f"{where}: give either key + values or points")
+    if "values" in sw:
+        xs, pids = _value_points(where, sname, key, sw, common, points)
+    else:
+        xs, pids = _table_points(where, sname, sw, common, points)
+    if "baseline_x" in sw:
+        if not base_point:
+            raise StudyError(f"{where}: baseline_x needs the base point (include_base = true)")
+        xs.insert(0, sw["baseline_x"])
+        pids.insert(0, base_point)
+    paper, metrics = _parse_paper(where, sw.get("paper", {}))
+    _check_paper_xs(where, paper, xs)
+    return Sweep(
+        name=sname, label=str(sw.get("label", key or sname)), unit=str(sw.get("unit", "")),
+        key=key, xs=tuple(xs), point_ids=tuple(pids), paper=paper,
+        verdict=bool(sw.get("verdict", kind == "resilience")),
+        log_x=bool(sw.get("log_x", False)), note=str(sw.get("note", "")),
+        compare=_compare_name(where, sw.get("compare", "")),
+    ), metrics
+
+
+def _check_plan(source: str, runs: int | None, meta: _Meta, points: _Points,
+                base_point: str) -> None:
+    """The study has points, and at most :data:`MAX_RUNS` runs in all."""
+    if not points.points:
+        raise StudyError(f"{source}: the study has no points (no sweeps and include_base = false)")
+    n_points, n_runs = len(points.points), meta.runs
+    total = n_points * n_runs + max(0, meta.base_runs - n_runs) * bool(base_point)
+    if total > MAX_RUNS:
+        what = "--runs" if runs is not None else f"{source} [study] runs"
+        raise StudyError(f"{what}: got {n_runs}, expected a plan of at most {MAX_RUNS} runs "
+                         f"({n_points} points x {n_runs} runs = {total}; one file per run "
+                         "is stored, and the plan is held in memory)")
+
+
+def parse_study(data: Mapping[str, Any], source: str = "<study>",
+                runs: int | None = None, max_time: float | None = None,
+                base_runs: int | None = None) -> Study:
+    """Validate a study definition and build its plan.
+
+    Every point's configuration is built (and so validated) here, before any
+    run starts, and so are the names the report will look up: ``fields`` and
+    the metrics of ``checks`` must be run record fields (see
+    :func:`record_fields`), and ``expect`` one of :data:`EXPECTATIONS`.
+
+    Args:
+        data: The parsed TOML.
+        source: File name for messages.
+        runs: Override of ``study.runs`` (``--runs``); without ``base_runs``
+            it also replaces ``study.base_runs`` (N runs at every point).
+        max_time: Override of ``study.max_time`` (``--max-time``, tick).
+        base_runs: Override of ``study.base_runs`` (``--base-runs``).
+
+    Returns:
+        The study.
+
+    Raises:
+        StudyError: Unknown or malformed keys, bad values, invalid configurations,
+            ``sim.seed`` among the overrides or in ``[base]`` (the study seeds
+            every run), unknown field or metric names, unknown expectations.
+    """
+    meta = _parse_meta(source, data, runs, max_time, base_runs)
+    study = data.get("study", {})
+    base = _parse_base(source, data)
+    mt = meta.max_time
+    points = _Points(base, [] if mt is None else [("sim.max_time", float(mt))])
+    base_point = ""
+    if study.get("include_base", True):
+        base_point = points.add(f"{source} [base]", "base", [])
     raw_sweeps = data.get("sweeps", [])
     if not isinstance(raw_sweeps, list):
         raise StudyError(f"{source}: sweeps must be an array of tables [[sweeps]]")
     sweeps: list[Sweep] = []
     names: set[str] = set()
+    names_to_check: list[tuple[str, Any]] = [(f"{source} [study] fields", f)
+                                             for f in meta.fields]
     for i, sw in enumerate(raw_sweeps):
-        where = f"{source} sweeps[{i}]"
-        if not isinstance(sw, Mapping):
-            raise StudyError(f"{where}: expected a table")
-        _check_keys(where, sw, SWEEP_KEYS)
-        sname = check_name(f"{where} name", sw.get("name", sw.get("key", f"sweep{i}")))
-        where = f"{source} sweep {sname!r}"
-        if sname in names:
-            raise StudyError(f"{where}: duplicate sweep name")
-        names.add(sname)
-        common = _flatten(where, sw.get("set", {}))
-        xs: list[Any] = []
-        pids: list[str] = []
-        key = str(sw.get("key", ""))
-        if key == "sim.seed":
-            raise StudyError(f"{where} key: got 'sim.seed', expected another configuration key "
-                             f"(sweeping sim.seed means nothing: {_SEED_RULE})")
-        if ("values" in sw) == ("points" in sw):
-            raise StudyError(f"{where}: give either key + values or points")
-        if "values" in sw:
-            if not key:
-                raise StudyError(f"{where}: 'values' needs a 'key' (dotted config key)")
-            values = sw["values"]
-            if not isinstance(values, list) or not values:
-                raise StudyError(f"{where}: 'values' must be a non-empty list")
-            for v in values:
-                # with the sweep's own settings the value alone would not tell the point
-                label = f"{key}={label_value(v)}"
-                if common:
-                    label = f"{sname}: {label}"
-                pids.append(add_point(f"{where} value {v!r}", label, [*common, (key, v)]))
-                xs.append(v)
-        else:
-            raw_points = sw["points"]
-            if not isinstance(raw_points, list) or not raw_points:
-                raise StudyError(f"{where}: 'points' must be a non-empty array of tables")
-            for j, pt in enumerate(raw_points):
-                pw = f"{where} point {j}"
-                if not isinstance(pt, Mapping):
-                    raise StudyError(f"{pw}: expected a table with x, label, set")
-                _check_keys(pw, pt, POINT_KEYS)
-                x = pt.get("x", j)
-                label = str(pt.get("label", f"{sname}={label_value(x)}"))
-                pids.append(add_point(pw, label, [*common, *_flatten(pw, pt.get("set", {}))]))
-                xs.append(x)
-        if "baseline_x" in sw:
-            if not base_point:
-                raise StudyError(f"{where}: baseline_x needs the base point (include_base = true)")
-            xs.insert(0, sw["baseline_x"])
-            pids.insert(0, base_point)
-        paper, metrics = _parse_paper(where, sw.get("paper", {}))
-        _check_paper_xs(where, paper, xs)
+        sweep, metrics = _parse_sweep(source, i, sw, meta.kind, names, points, base_point)
+        sweeps.append(sweep)
         names_to_check.extend(metrics)
-        sweeps.append(Sweep(
-            name=sname, label=str(sw.get("label", key or sname)), unit=str(sw.get("unit", "")),
-            key=key, xs=tuple(xs), point_ids=tuple(pids), paper=paper,
-            verdict=bool(sw.get("verdict", kind == "resilience")),
-            log_x=bool(sw.get("log_x", False)), note=str(sw.get("note", "")),
-            compare=_compare_name(where, sw.get("compare", "")),
-        ))
     _check_compares(source, sweeps)
-    if not points:
-        raise StudyError(f"{source}: the study has no points (no sweeps and include_base = false)")
-    total = len(points) * n_runs + max(0, n_base - n_runs) * bool(base_point)
-    if total > MAX_RUNS:
-        what = "--runs" if runs is not None else f"{source} [study] runs"
-        raise StudyError(f"{what}: got {n_runs}, expected a plan of at most {MAX_RUNS} runs "
-                         f"({len(points)} points x {n_runs} runs = {total}; one file per run "
-                         "is stored, and the plan is held in memory)")
-    names_to_check[:0] = [(f"{source} [study] fields", f) for f in fields_]
-    field_names = _field_names(configs[0])
+    _check_plan(source, runs, meta, points, base_point)
+    field_names = _field_names(points.configs[0])
     if field_names is not None:
         for where, field_name in names_to_check:
             field_names.check(where, field_name)
     return Study(
-        name=name, description=str(meta.get("description", "")), kind=str(kind), source=source,
-        seed=seed, runs=n_runs, max_time=None if mt is None else float(mt),
-        fields=tuple(fields_), base=base, base_point=base_point,
-        points=tuple(points.values()), sweeps=tuple(sweeps), note=str(meta.get("note", "")),
-        base_runs=n_base if base_point else 0,
+        name=meta.name, description=str(study.get("description", "")), kind=str(meta.kind),
+        source=source, seed=meta.seed, runs=meta.runs,
+        max_time=None if mt is None else float(mt), fields=tuple(meta.fields), base=base,
+        base_point=base_point, points=tuple(points.points.values()), sweeps=tuple(sweeps),
+        note=str(study.get("note", "")), base_runs=meta.base_runs if base_point else 0,
     )
 
 
