@@ -2,7 +2,7 @@
 
 ``Network._receive_ahead`` stores a BEACON in its receivers' neighbour tables
 at send time, to be shown from its delivery time on, when nothing that decides
-the delivery can change before it is due (see docs/model.md, "Event loop").
+the delivery can change before it is due (see docs/developer.md, "Event loop").
 These tests compare it with the delivery events it replaces: a neighbour table
 against an eager reference on random interleavings, and whole runs, with and
 without nodes killed while BEACONs are in flight.
