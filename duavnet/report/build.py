@@ -20,10 +20,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from duavnet.report.constants import VERDICT_SUCCESS_POINTS, VERDICT_TIME_FACTOR
+from duavnet.report.constants import PAPER_AD_P, VERDICT_SUCCESS_POINTS, VERDICT_TIME_FACTOR
 from duavnet.report.document import Doc, _config_table, _format_table, _overrides_text
-from duavnet.report.points import _point, _sensed_points
+from duavnet.report.network_sections import network_section
+from duavnet.report.paper_sections import expected_section
+from duavnet.report.points import _point, _sensed_points, has_baseline
 from duavnet.report.statistics import anderson_normal
+from duavnet.report.stress_sections import collapse_section, timeout_section
 from duavnet.report.tables import (
     drop_causes,
     field_values,
@@ -57,6 +60,11 @@ class _Report:
     trends: list[tuple[str, str, str, str]] = field(default_factory=list)
     verdicts: list[tuple[str, str, str]] = field(default_factory=list)
     verdict_inputs: list[tuple[dict[str, Any], pd.DataFrame]] = field(default_factory=list)
+    #: every sweep's definition, table and runs, for the summary sections
+    sweep_data: list[tuple[dict[str, Any], pd.DataFrame, pd.DataFrame]] = field(
+        default_factory=list)
+    #: the Anderson-Darling test of the default point (None without one)
+    ad: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if "status" not in self.df:
@@ -119,6 +127,10 @@ def build_report(manifest: dict[str, Any], df: pd.DataFrame, root: Path) -> Doc:
         _trend_summary(r)
     if r.verdicts:
         _verdict_summary(r)
+    expected_section(r)
+    collapse_section(r)
+    timeout_section(r)
+    network_section(r)
     _fields(r)
     _errors(r)
     _configuration(r)
@@ -179,7 +191,7 @@ def _default_point(r: _Report) -> None:
     st = point_stats(rows, r.kinds, r.causes)
     okb = rows[rows["status"] == "ok"]
     mt = okb.loc[okb["success"].astype(bool), "mission_time"]
-    ad = anderson_normal(mt)
+    ad = r.ad = anderson_normal(mt)
     r.doc.h(2, "Default point")
     r.doc.p(f"The base configuration (hash {bp}), {st['runs']} runs: success "
             f"{_pct(st['success_rate'])}, mission time mean {_f(st['mt_mean'])} ticks "
@@ -190,7 +202,7 @@ def _default_point(r: _Report) -> None:
         r.doc.p(f"Anderson-Darling normality test of the mission time ({ad['n']} successful "
                 f"runs, {ad['method']}): A\u00b2 = {_f(ad['statistic'], 3)}, p = "
                 f"{_f(ad['pvalue'], 3)}; normality {verdict} at the 5 % level. "
-                f"The paper reports p = 0.247 over 100 runs.")
+                f"The paper reports p = {_f(PAPER_AD_P, 3)} over 100 runs.")
     else:
         r.doc.p(f"Anderson-Darling normality test: {ad['method']}.")
     n = len(mt.dropna())
@@ -227,10 +239,18 @@ def _sweep(r: _Report, sw: dict[str, Any]) -> None:
                    f"point, base config hash {r.base_hash}.")
     _sweep_tables(r, sw, table, unit)
     _sweep_sentences(r, sw, table, rows)
+    r.sweep_data.append((sw, table, rows))
 
 
 def _sweep_tables(r: _Report, sw: dict[str, Any], table: pd.DataFrame, unit: str) -> None:
-    """The sweep's statistics, its messages by type, and its points' hashes and overrides."""
+    """The sweep's statistics, its messages by type, and its points' hashes and overrides.
+
+    Rows are in increasing x for numeric x values (as in the figures), else in
+    the sweep's order.
+    """
+    from duavnet.report.figures import sweep_order
+
+    table = table.iloc[sweep_order(list(table["x"]))].reset_index(drop=True)
     has = {k: f"{k}_mean" in table and table[f"{k}_mean"].notna().any()
            for k in ("clusterless", "restore")}
     r.doc.table(_format_table(table, unit, has))
@@ -253,7 +273,10 @@ def _sweep_sentences(r: _Report, sw: dict[str, Any], table: pd.DataFrame,
     paper = sw.get("paper") or {}
     if paper.get("checks"):
         _paper_checks(r, sw, paper, table, rows)
-    if sw.get("verdict"):
+    if sw.get("verdict") and not has_baseline(r.study, sw):
+        r.doc.p(f"{sw['label']}: no resilience verdict, since the sweep has no baseline point "
+                "(baseline_x): its points are compared with each other.")
+    elif sw.get("verdict"):
         status, text = resilience_verdict(sw, table, _sensed_points(r.study))
         r.doc.p(text)
         r.verdict_inputs.append((sw, table))
@@ -363,11 +386,19 @@ def _configuration(r: _Report) -> None:
 
 # --------------------------------------------------------------------------- helpers
 def _rel(path: str) -> str:
+    """``path`` relative to the current directory if inside it, else its last component.
+
+    A report records where its results and definition came from without the
+    absolute path of the machine that made it (often a temporary folder):
+    ``results/paper`` from the repository, ``paper`` from elsewhere.
+    """
+    if not path:
+        return path
     try:
         rel = os.path.relpath(path)
-    except ValueError:
-        return path
-    return path if rel.startswith("..") else rel
+    except ValueError:  # another drive (Windows)
+        return Path(path).name
+    return Path(path).name if rel.startswith("..") else rel
 
 
 def _mean_load(sessions: Sequence[dict[str, Any]]) -> float:

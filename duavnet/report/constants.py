@@ -22,3 +22,24 @@ _METRIC_LABELS = {
     "restore_time_mean": ("mean time to restore balance", "ticks"),
     "messages_per_duav": ("messages sent per dUAV", "messages"),
 }
+
+#: Significance level of the report's tests (Fisher, Welch, slope CIs at CONFIDENCE).
+SIGNIFICANCE = 0.05
+#: Success "collapses" at a stress level below this rate (and significantly below baseline).
+COLLAPSE_RATE = 0.5
+#: Target of the revised model: the first point beyond a collision threshold succeeds at most
+#: this often within the time limit (eps_d = 70, eps_m = 30).
+NEAR_FAIL_MAX = 0.30
+#: Target: one dUAV chasing alone succeeds at most this often.
+LONE_MAX = 0.10
+#: Target: with every message lost (clusterless dUAVs stand aside) success at most this ...
+LOST_MAX = 0.30
+#: ... or a median mission time at least this many times the networked baseline's.
+LOST_TIME_FACTOR = 2.0
+#: Target: clustering converges in at least this fraction of missions at Bernoulli loss 0.2.
+CONVERGED_TARGET = 0.9
+#: A neighbour timeout is acceptable if it gives at most this many false link breaks per
+#: 1000 ticks per link (docs/model.md, "Loss and the neighbour timeout").
+FALSE_BREAK_MAX = 0.1
+#: The paper's Anderson-Darling p-value of the mission time at its default point (100 runs).
+PAPER_AD_P = 0.247

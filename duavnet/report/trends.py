@@ -145,7 +145,7 @@ class SlopeVerdict:
     expect: str
     slope: Slope | None
     tail: str
-    saturation: Any = None
+    saturation: Saturation | None = None
 
 
 def saturation(x: Any, y: Any) -> Saturation | None:
@@ -185,16 +185,32 @@ def decide_slope(expect: str, x: Any, y: Any) -> SlopeVerdict:
         outcome, tail = "reversed", "against"
     else:
         outcome, tail = "does not appear", "not in direction"
-    if expect != "decreasing_saturating" or outcome != "appears":
+    if expect != "decreasing_saturating":
         return SlopeVerdict(outcome, expect, s, tail)
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    mid = float(np.median(sorted(set(x.tolist()))))
-    lo, hi = slope_test(x[x <= mid], y[x <= mid]), slope_test(x[x >= mid], y[x >= mid])
-    halves = (mid, lo.slope, hi.slope)
-    if math.isfinite(lo.slope) and math.isfinite(hi.slope) and not abs(hi.slope) < abs(lo.slope):
-        outcome = "partly"
-    return SlopeVerdict(outcome, expect, s, tail, halves)
+    sat = saturation(x, y)
+    return SlopeVerdict(_saturating_outcome(outcome, s, sat), expect, s, tail, sat)
+
+
+def _saturating_outcome(slope_outcome: str, s: Slope, sat: Saturation | None) -> str:
+    """``decreasing_saturating``: a significant fall first, then a smaller change.
+
+    ``appears``: the mean falls significantly from the smallest to the middle x
+    (Welch CI below 0) and changes less (in absolute value) from the middle to
+    the largest x. ``reversed``: the overall slope or the first change is
+    significantly positive. ``partly``: a decrease (the first change or the
+    overall slope below 0) without the rest. Otherwise ``does not appear``.
+    Without three x values with runs, the slope rule decides and ``appears``
+    becomes ``partly`` (the shape is not tested).
+    """
+    if sat is None or not math.isfinite(sat.first.diff) or not math.isfinite(sat.second.diff):
+        return "partly" if slope_outcome == "appears" else slope_outcome
+    if s.sign == 1 or sat.first.sign == 1:
+        return "reversed"
+    if sat.diminishing:
+        return "appears"
+    if sat.first.diff < 0 or s.slope < 0:
+        return "partly"
+    return "does not appear"
 
 
 _TAILS = {"significant": " - significantly {dir}creasing",
@@ -223,16 +239,102 @@ def render_slope(v: SlopeVerdict, name: str, scope: str, per: str, munit: str,
                 f"{_f(100 * FLAT_FRACTION, 0)} %).")
     up = v.expect == "increasing"
     tail = _TAILS[v.tail].format(dir="in" if up else "de", anti="de" if up else "in")
-    if v.expect == "decreasing_saturating" and v.saturation is not None:
-        mid, lo, hi = v.saturation
-        if math.isfinite(lo) and math.isfinite(hi):
-            sat = abs(hi) < abs(lo)
-            tail += (f"; slope {_f(lo, 3)} up to {_x(mid, unit)} and {_f(hi, 3)} above: "
-                     f"{'diminishing returns' if sat else 'no diminishing returns'}")
+    if v.expect == "decreasing_saturating":
+        tail += _saturation_text(v.saturation, munit, unit)
     return desc + tail + "."
 
 
+def _saturation_text(sat: Saturation | None, munit: str, unit: str) -> str:
+    if sat is None:
+        return "; fewer than 3 x values, so diminishing returns cannot be tested"
+
+    def span(d: Difference, a: float, b: float) -> str:
+        ci = (f" (95 % CI {_f(d.low)} to {_f(d.high)}, {d.n_a} and {d.n_b} runs)"
+              if math.isfinite(d.low) else f" ({d.n_a} and {d.n_b} runs, no CI)")
+        return f"from {_x(a, unit)} to {_x(b, unit)} {_f(d.diff)} {munit}{ci}"
+
+    first, second = sat.first, sat.second
+    if not (math.isfinite(first.diff) and math.isfinite(second.diff)):
+        return (f"; the change of the mean from {_x(sat.lo, unit)} over {_x(sat.mid, unit)} to "
+                f"{_x(sat.hi, unit)} cannot be computed (a point without successful runs)")
+    if sat.diminishing:
+        words = "diminishing returns (a significant fall, then a smaller change)"
+    elif first.sign == 1:
+        words = "a significant rise over the first span, against the stated direction"
+    elif first.sign == 0:
+        words = "no diminishing returns shown (the first change is not a significant fall)"
+    else:
+        words = "no diminishing returns (the second change is not smaller than the first)"
+    return (f"; change of the mean {span(first, sat.lo, sat.mid)}, then "
+            f"{span(second, sat.mid, sat.hi)}: {words}")
+
+
 # --------------------------------------------------------------------------- the check
+@dataclass(frozen=True)
+class Unmeasurable:
+    """A check that cannot be decided: ``missing`` field or ``categorical`` x values."""
+
+    why: str
+    outcome: str = "not measurable"
+
+
+Verdict = FailVerdict | SlopeVerdict | Unmeasurable
+
+
+def decide_check(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFrame,
+                 rows: pd.DataFrame) -> Verdict:
+    """The verdict of one ``[sweeps.paper]`` check on a sweep's table and runs.
+
+    ``from = X`` restricts the test to points with x >= X; ``fails_*`` checks
+    read the success rates of the table (:func:`decide_fail`), the others the
+    runs (:func:`decide_slope`; mission time over the successful runs).
+    """
+    from duavnet.study.constants import FAIL_EXPECTATIONS
+
+    metric, expect = check["metric"], _expectation(check, sweep)
+    table, rows = _from(check, table, rows)
+    if expect in FAIL_EXPECTATIONS:
+        return decide_fail(expect, check["at"], list(table["x"]), list(table["success_rate"]))
+    data, values = check_values(metric, rows)
+    if values is None:
+        return Unmeasurable("missing")
+    if not _numeric(list(table["x"])):
+        return Unmeasurable("categorical")
+    return decide_slope(expect, data["x"].astype(float), values)
+
+
+def check_values(metric: str, rows: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series | None]:
+    """The runs a check uses and their ``metric`` (mission time: successful runs only)."""
+    ok = rows["status"] == "ok"
+    data = rows[ok & rows["success"].astype(bool)] if metric == "mission_time" else rows[ok]
+    return data, field_values(data, metric)
+
+
+def _from(check: dict[str, Any], table: pd.DataFrame,
+          rows: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    start = check.get("from")
+    if start is None:
+        return table, rows
+    return table[table["x"] >= start], rows[rows["x"] >= start]
+
+
+def render_check(v: Verdict, check: dict[str, Any], sweep: dict[str, Any]) -> str:
+    """The sentence of a :func:`decide_check` verdict."""
+    unit = sweep.get("unit", "")
+    name, munit = _METRIC_LABELS.get(check["metric"], (check["metric"], ""))
+    if isinstance(v, FailVerdict):
+        return render_fail(v, sweep["label"], unit)
+    if isinstance(v, Unmeasurable):
+        if v.why == "missing":
+            return f"{name} is not in the records of this version."
+        return (f"the x values of {sweep['label']} are not numbers, so no trend of {name} can "
+                "be fitted.")
+    start = check.get("from")
+    scope = f" for {sweep['label']} >= {_x(start, unit)}" if start is not None else ""
+    per = f"{munit} per {unit}" if unit else f"{munit} per unit of {sweep['label']}"
+    return render_slope(v, name, scope, per, munit, unit)
+
+
 def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFrame,
                 rows: pd.DataFrame) -> tuple[str, str]:
     """Compare one of the paper's stated trends with the measured numbers.
@@ -251,30 +353,8 @@ def check_trend(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFram
         significant change against the stated direction) or ``does not appear`` (or
         ``not measurable``).
     """
-    from duavnet.study.constants import FAIL_EXPECTATIONS
-
-    metric, expect = check["metric"], _expectation(check, sweep)
-    unit = sweep.get("unit", "")
-    name, munit = _METRIC_LABELS.get(metric, (metric, ""))
-    start = check.get("from")
-    if start is not None:
-        table = table[table["x"] >= start]
-        rows = rows[rows["x"] >= start]
-    scope = f" for {sweep['label']} >= {_x(start, unit)}" if start is not None else ""
-    if expect in FAIL_EXPECTATIONS:
-        v = decide_fail(expect, check["at"], list(table["x"]), list(table["success_rate"]))
-        return v.outcome, render_fail(v, sweep["label"], unit)
-    ok = rows["status"] == "ok"
-    data = rows[ok & rows["success"].astype(bool)] if metric == "mission_time" else rows[ok]
-    values = field_values(data, metric)
-    if values is None:
-        return "not measurable", f"{name} is not in the records of this version."
-    if not _numeric(list(table["x"])):
-        return "not measurable", (f"the x values of {sweep['label']} are not numbers, so no "
-                                  f"trend of {name} can be fitted.")
-    v = decide_slope(expect, data["x"].astype(float), values)
-    per = f"{munit} per {unit}" if unit else f"{munit} per unit of {sweep['label']}"
-    return v.outcome, render_slope(v, name, scope, per, munit, unit)
+    v = decide_check(check, sweep, table, rows)
+    return v.outcome, render_check(v, check, sweep)
 
 
 def _expectation(check: dict[str, Any], sweep: dict[str, Any]) -> str:
