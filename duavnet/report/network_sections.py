@@ -150,13 +150,14 @@ def _row(kind: str, x: Any, o: Outcome, base: Outcome, coll: float) -> list[str]
         verdict = (f"{'met' if few or slow else 'not met'} (target: success <= "
                    f"{_pct(LOST_MAX)} or median >= {_f(LOST_TIME_FACTOR, 0)}x the networked)")
     else:
+        ref = "the formation's" if kind == "mob" else "the defaults'"
         if not math.isfinite(p):
             how = "not comparable"
         elif p >= SIGNIFICANCE:
-            how = "success not significantly different from the formation's"
+            how = f"success not significantly different from {ref}"
         else:
             how = (f"success significantly {'lower' if o.rate < base.rate else 'higher'} than "
-                   "the formation's")
+                   f"{ref}")
         verdict = f"finding: {how}"
         if math.isfinite(coll):
             verdict += f"; {_f(coll, 1)} collisions per run"
