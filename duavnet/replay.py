@@ -61,7 +61,8 @@ _ABSENT_Q = 65535  # quantised-position sentinel: UAV not in this frame
 class TraceData:
     """A trace as dense arrays, one row per sampled frame, one column per UAV.
 
-    The column index of a UAV is its id: dUAVs ``0..N-1``, the mUAV ``N``.
+    The column index of a UAV is its id: dUAVs ``0..N-1``, the mUAV ``N`` (with
+    several intruders, ``muav.count = K``, the intruders ``N..N+K-1``).
 
     Attributes:
         path: The trace file.
@@ -76,6 +77,9 @@ class TraceData:
         phase: Phase codes (:attr:`phase_names`), shape ``(F, N+1)``.
         phase_names: Names of the phase codes (the known ones, then any others).
         events: Events table ``(t, kind, node, detail)`` sorted by time, or None.
+        n_intruders: K, number of intruders (``muav.count``; 1 for the paper's mUAV).
+        intruder: With ``K > 1``, the intruder each leading CH chases (0..K-1) or
+            -1, shape ``(F, N+K)``; None with one intruder.
     """
 
     path: Path
@@ -91,6 +95,8 @@ class TraceData:
     phase_names: tuple[str, ...]
     events: pa.Table | None
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    n_intruders: int = 1
+    intruder: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -119,7 +125,7 @@ class TraceData:
         """
         if "eff" in self._cache:
             return self._cache["eff"]
-        ids = np.arange(self.n_duavs + 1)[None, :]
+        ids = np.arange(self.role.shape[1])[None, :]
         eff = np.where(self.role == ROLE_DUAV, self.cluster, -1)
         eff = np.where(self.role == ROLE_CH, ids, eff)
         # Only clusters whose head really is a CH in that frame count.
@@ -340,9 +346,12 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
 
     t = table.column("t").to_numpy().astype(np.float64)
     ids = table.column("id").to_numpy().astype(np.int64)
-    if ids.min() < 0 or ids.max() > n:
+    k = _intruder_count(meta, name)
+    if ids.min() < 0 or ids.max() > n + k - 1:
+        also = f", muav.count = {k}" if k > 1 else ""
         raise TraceError(
-            f"{name}: ids must lie in 0..{n} (n_duavs = {n}), found {ids.min()}..{ids.max()}"
+            f"{name}: ids must lie in 0..{n + k - 1} (n_duavs = {n}{also}), "
+            f"found {ids.min()}..{ids.max()}"
         )
     if not np.all(np.isfinite(t)):
         raise TraceError(f"{name}: column 't' holds non-finite times")
@@ -357,7 +366,7 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
     phase_codes = _codes(pc.fill_null(phase_col, ""), phase_names, f"{name}: column 'phase'")
 
     ticks, frame = np.unique(t, return_inverse=True)
-    f, m = ticks.shape[0], n + 1
+    f, m = ticks.shape[0], n + k
     pos = np.full((f, m, 3), np.nan, dtype=np.float32)
     for a, col in enumerate("xyz"):
         pos[frame, ids, a] = table.column(col).to_numpy().astype(np.float32)
@@ -369,6 +378,16 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
     parent[frame, ids] = table.column("parent").to_numpy()
     phase = np.zeros((f, m), dtype=np.uint8)
     phase[frame, ids] = phase_codes
+    intruder = None
+    if k > 1 and "intruder" in schema.names:
+        try:
+            col = pq.read_table(path, columns=["intruder"]).column("intruder")
+        except (OSError, pa.ArrowException) as e:
+            raise TraceError(f"{name} cannot be read ({e})") from None
+        if not _kind_ok(col.type, "integer"):
+            raise TraceError(f"{name}: column 'intruder' is {col.type}, expected integers")
+        intruder = np.full((f, m), -1, dtype=np.int16)
+        intruder[frame, ids] = np.clip(col.to_numpy(), -1, k - 1)
 
     ev = None
     ep = _events_path(path)
@@ -385,7 +404,18 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
     return TraceData(
         path=path, meta=meta, n_duavs=n, zone=zone, ticks=ticks, pos=pos, role=roles,
         cluster=cluster, parent=parent, phase=phase, phase_names=phase_names, events=ev,
+        n_intruders=k, intruder=intruder,
     )
+
+
+def _intruder_count(meta: dict[str, Any], name: str) -> int:
+    """``muav.count`` of the traced run (1 when the metadata's configuration omits it)."""
+    cfg = meta.get("config")
+    mu = cfg.get("muav") if isinstance(cfg, dict) else None
+    k = mu.get("count", 1) if isinstance(mu, dict) else 1
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise TraceError(f"{name}: bad muav.count {k!r} in metadata, expected an integer >= 1")
+    return k
 
 
 def _b64(a: np.ndarray, dtype: str) -> str:
@@ -496,7 +526,18 @@ def replay_payload(data: TraceData, *, max_frames: int = 4000, max_events: int =
         "headSize": _b64(size[sel], "<u2"),
         "nClusters": _b64(n_clusters[sel], "<u2"),
         "events": _select_events(data.events, max_events),
+        **_intruder_payload(data, sel),
     }
+
+
+def _intruder_payload(data: TraceData, sel: np.ndarray) -> dict[str, Any]:
+    """Payload keys of several intruders (none with one): their count and assignments."""
+    if data.n_intruders == 1:
+        return {}
+    out: dict[str, Any] = {"m": data.n_duavs + data.n_intruders}
+    if data.intruder is not None:
+        out["intruder"] = _b64(data.intruder[sel], "<i2")
+    return out
 
 
 def decode_payload_array(payload: dict, key: str) -> np.ndarray:

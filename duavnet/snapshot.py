@@ -3,7 +3,10 @@
 :func:`write_snapshot` draws one trace frame with matplotlib (Agg, no display):
 cluster heads black, members coloured by cluster, parent-less UAVs hollow, dead
 dUAVs grey crosses, the mUAV as a red sphere with its last 500 ticks of track,
-branch links child -> parent and the flight-zone box. The title names the tick, the phase,
+branch links child -> parent and the flight-zone box. With several intruders
+(``muav.count > 1``) every intruder is drawn and numbered, with its track, and a
+dashed line in its cluster's colour joins every cluster head to the intruder it
+chases. The title names the tick, the phase,
 the configuration hash and the seed.
 
 The moment is a tick number or a phase name, resolved by :func:`resolve_at`
@@ -299,15 +302,21 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     if segs:
         ax.add_collection3d(Line3DCollection(segs, colors=seg_cols, linewidths=1.4))
 
-    # mUAV track over the last TRAIL_TICKS
+    # mUAV (every intruder's) track over the last TRAIL_TICKS
+    m = n + data.n_intruders
     g0 = int(np.searchsorted(data.ticks, data.ticks[f] - TRAIL_TICKS))
-    track = data.pos[g0 : f + 1, n]
-    track = track[np.isfinite(track).all(axis=1)]
-    if track.shape[0] > 1:
-        ax.plot(track[:, 0], track[:, 1], track[:, 2], color="#e02020", lw=0.8, ls="--",
-                alpha=0.6)
+    for u in range(n, m):
+        track = data.pos[g0 : f + 1, u]
+        track = track[np.isfinite(track).all(axis=1)]
+        if track.shape[0] > 1:
+            ax.plot(track[:, 0], track[:, 1], track[:, 2], color="#e02020", lw=0.8, ls="--",
+                    alpha=0.6)
+    assigned = _assignment_lines(data, f)
+    for i, j in assigned:
+        ax.plot(*np.array([pos[i], pos[n + j]]).T, color=colour.get(i, "#4a5568"), lw=1.3,
+                ls=(0, (4, 3)))
 
-    idx = np.arange(n + 1)
+    idx = np.arange(m)
     mem = present & (role == ROLE_DUAV)
     if mem.any():
         ax.scatter(*pos[mem].T, s=38, c=[colour.get(int(eff[i]), "#2f6fd6") for i in idx[mem]],
@@ -322,9 +331,12 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     ch = present & (role == ROLE_CH)
     if ch.any():
         ax.scatter(*pos[ch].T, s=80, c="#111111", edgecolors="#111", depthshade=False)
-    if present[n]:
-        ax.scatter(*pos[n], s=260, c="#e02020", edgecolors="#7a0000", linewidths=0.8,
-                   depthshade=False)
+    for u in range(n, m):
+        if present[u]:
+            ax.scatter(*pos[u], s=260, c="#e02020", edgecolors="#7a0000", linewidths=0.8,
+                       depthshade=False)
+            if m > n + 1:
+                ax.text(*(pos[u] + 12.0), f"intruder {u - n}", fontsize=7, color="#7a0000")
 
     pts = pos[present]
     lo = np.minimum(pts.min(axis=0), 0) if pts.size else np.zeros(3)
@@ -356,7 +368,7 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
         f"clusters of 2 or more UAVs: {n_cl}   cluster heads drawn: {n_ch} (a lone CH is a "
         "cluster of one)\nlargest: "
         + (f"CH {head}, {size[f]} UAVs" if head >= 0 else "none")
-        + f"   alive dUAVs: {alive}/{n}",
+        + f"   alive dUAVs: {alive}/{n}" + _intruders_text(data, f, len(assigned)),
         fontsize=8, color="#444", va="bottom", linespacing=1.4,
     )
     handles = [
@@ -365,11 +377,40 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
         Line2D([], [], ls="", marker="o", ms=6, mfc="white", mec="#e08a00",
                label="parent-less UAV"),
         Line2D([], [], ls="", marker="x", ms=6, color="#9a9a9a", label="dead"),
-        Line2D([], [], ls="", marker="o", ms=10, color="#e02020", label="mUAV"),
+        Line2D([], [], ls="", marker="o", ms=10, color="#e02020",
+               label="mUAV" if m == n + 1 else "intruder"),
     ]
+    if m > n + 1:
+        handles.append(Line2D([], [], ls=(0, (4, 3)), color="#1f77b4",
+                              label="cluster head -> its intruder"))
     ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.85)
     fig.subplots_adjust(left=0.0, right=0.97, bottom=0.04, top=0.92)
     return fig
+
+
+def _assignment_lines(data: TraceData, f: int) -> list[tuple[int, int]]:
+    """``(CH id, intruder)`` of every cluster head that chases an intruder in frame ``f``.
+
+    Only with several intruders (the trace's ``intruder`` column); empty otherwise.
+    """
+    if data.intruder is None:
+        return []
+    row, role = data.intruder[f], data.role[f]
+    n = data.n_duavs
+    return [(i, int(row[i])) for i in range(n)
+            if role[i] == ROLE_CH and 0 <= row[i] < data.n_intruders
+            and np.isfinite(data.pos[f, i]).all() and np.isfinite(data.pos[f, n + row[i]]).all()]
+
+
+def _intruders_text(data: TraceData, f: int, n_lines: int) -> str:
+    """The caption's intruder count (several intruders only): in the zone, CHs assigned."""
+    k = data.n_intruders
+    if k == 1:
+        return ""
+    p = data.pos[f, data.n_duavs:data.n_duavs + k]
+    inside = int(np.count_nonzero(np.isfinite(p).all(axis=1)
+                                  & (p >= 0).all(axis=1) & (p <= data.zone).all(axis=1)))
+    return f"   intruders in the zone: {inside}/{k}   cluster heads chasing one: {n_lines}"
 
 
 #: The PNG ``Software`` text of a snapshot: how a later ``--out`` knows duavnet wrote it.

@@ -374,3 +374,35 @@ def test_bad_intruder_input_is_one_line(capsys, sets, needles):
     assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
     for n in needles:
         assert n in err, err
+
+
+# --------------------------------------------------------------------------- replay, snapshot
+def test_replay_and_snapshot_show_every_intruder_and_its_clusters(tmp_path):
+    import pyarrow.parquet as pq
+
+    from duavnet.replay import ROLE_MUAV, load_trace, replay_payload
+    from duavnet.snapshot import _assignment_lines, write_snapshot
+
+    tr = tmp_path / "t.parquet"
+    run(load_config(overrides=["muav.count=3", "swarm.n_duavs=10", "sim.max_time=40"], seed=2),
+        trace=tr)
+    data = load_trace(tr)
+    n = 10
+    assert data.n_intruders == 3 and data.pos.shape[1:] == (n + 3, 3)
+    assert (data.role[:, n:] == ROLE_MUAV).all()
+    # the assignment drawn is the trace's: CH rows with an intruder, read independently
+    rows = pq.read_table(tr).to_pandas()
+    last = rows[rows["t"] == rows["t"].max()]
+    want = sorted((int(r.id), int(r.intruder)) for r in last.itertuples()
+                  if r.role == "CH" and r.intruder >= 0)
+    assert want and sorted(_assignment_lines(data, data.n_frames - 1)) == want
+    payload = replay_payload(data)
+    assert payload["m"] == n + 3 and "intruder" in payload
+    out = write_snapshot(tr, "30", tmp_path / "s.png")
+    assert out.stat().st_size > 0
+    one = tmp_path / "one.parquet"
+    run(load_config(overrides=["swarm.n_duavs=10", "sim.max_time=20"], seed=2), trace=one)
+    d1 = load_trace(one)
+    assert d1.n_intruders == 1 and d1.intruder is None
+    assert "intruder" not in pq.read_schema(one).names
+    assert "m" not in replay_payload(d1) and "intruder" not in replay_payload(d1)

@@ -8,7 +8,9 @@
     for (let i = 0; i < s.length; i++) u[i] = s.charCodeAt(i);
     return new Type(u.buffer);
   }
-  const M = D.n + 1, F = D.frames;
+  // D.m: dUAVs plus intruders (only with several intruders; else the one mUAV)
+  const M = D.m || D.n + 1, F = D.frames;
+  const target = D.intruder ? dec(D.intruder, Int16Array) : null;  // a CH's intruder or -1
   const ticks = dec(D.ticks, Float64Array), pos = dec(D.pos, Uint16Array);
   const role = dec(D.role, Uint8Array), cluster = dec(D.cluster, Int16Array);
   const parent = dec(D.parent, Int16Array), dispPhase = dec(D.dispPhase, Uint8Array);
@@ -165,16 +167,24 @@
           2 * Math.PI); ctx.fill(); }
       }
     }
-    // mUAV trail over the last TRAIL ticks, thinned to at most 300 points
+    // trail of every intruder over the last TRAIL ticks, thinned to at most 300 points
     const g0 = frameOf(ticks[f] - TRAIL), step = Math.max(1, Math.floor((f - g0) / 300));
-    let prev = null;
-    for (let g = g0; g <= f; g += step) {
-      const p = P(g, D.n);
-      if (p && prev) line(prev, p, "rgba(224,32,32,0.35)", 1.2);
-      if (p) prev = p;
+    for (let u = D.n; u < M; u++) {
+      let prev = null;
+      for (let g = g0; g <= f; g += step) {
+        const p = P(g, u);
+        if (p && prev) line(prev, p, "rgba(224,32,32,0.35)", 1.2);
+        if (p) prev = p;
+      }
+      const cur = P(f, u);
+      if (prev && cur) line(prev, cur, "rgba(224,32,32,0.35)", 1.2);
     }
-    const cur = P(f, D.n);
-    if (prev && cur) line(prev, cur, "rgba(224,32,32,0.35)", 1.2);
+    // several intruders: a dashed line from every leading CH to the intruder it chases
+    if (target) for (const [i, r, p] of pts) {
+      const j = r === ROLE.CH ? target[f * M + i] : -1;
+      const q = j >= 0 ? P(f, D.n + j) : null;
+      if (q) line(p, q, PALETTE[i % PALETTE.length], 1.4, [6, 4]);
+    }
     // branch links child -> parent
     for (const [i, r, p] of pts) {
       if (r === ROLE.DEAD || r === ROLE.MUAV) continue;
@@ -196,6 +206,10 @@
       const rad = Math.max(r === ROLE.MUAV ? 4 : 2.5, focal * world / q[2]);
       ctx.beginPath(); ctx.arc(q[0], q[1], rad, 0, 2 * Math.PI);
       ctx.fillStyle = colourOf(f, i, r); ctx.fill();
+      if (r === ROLE.MUAV && M > D.n + 1) {  // several intruders: each one's number
+        ctx.fillStyle = "#7a0000"; ctx.font = "12px sans-serif";
+        ctx.fillText("intruder " + (i - D.n), q[0] + rad + 3, q[1] - rad);
+      }
       if (r === ROLE.UAV) { ctx.lineWidth = 2; ctx.strokeStyle = "#e08a00"; ctx.stroke(); }
       else if (r !== ROLE.DEAD) {
         ctx.lineWidth = 1; ctx.strokeStyle = "rgba(0,0,0,0.45)"; ctx.stroke();
@@ -221,7 +235,8 @@
     hud.innerHTML = "<b>tick " + esc(tt) + "</b> &nbsp; phase <b>" + esc(ph) + "</b><br>" +
       "largest cluster: " + (h >= 0 ? "CH " + esc(h) + ", " + esc(headSize[f]) + " UAVs" :
       "none") + " &middot; clusters " + esc(nClusters[f]) + " &middot; alive dUAVs " +
-      esc(alive) + "/" + esc(D.n) + "<br>frame " + esc(f + 1) + "/" + esc(F) +
+      esc(alive) + "/" + esc(D.n) + intrudersText(f) + "<br>frame " + esc(f + 1) + "/" +
+      esc(F) +
       (D.sourceFrames > F ? " (of " + esc(D.sourceFrames) + " sampled)" : "") +
       "<br>seed " + esc(D.seed) + " &middot; config " + esc(D.configHash) +
       (rec ? "<br>" + esc(rec) : "");
@@ -234,6 +249,15 @@
     }
     evEl.textContent = lines.join("\n");
     if (+slider.value !== f) slider.value = f;
+  }
+  function intrudersText(f) {  // several intruders: how many are still in the zone
+    if (M === D.n + 1) return "";
+    let inside = 0;
+    for (let u = D.n; u < M; u++) {
+      const p = P(f, u);
+      if (p && p.every((c, a) => c >= 0 && c <= Z[a])) inside++;
+    }
+    return " &middot; intruders in the zone " + esc(inside) + "/" + esc(M - D.n);
   }
   function frameOf(tk) {  // last frame with tick <= tk
     let lo = 0, hi = F - 1;
