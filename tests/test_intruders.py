@@ -406,3 +406,25 @@ def test_replay_and_snapshot_show_every_intruder_and_its_clusters(tmp_path):
     assert d1.n_intruders == 1 and d1.intruder is None
     assert "intruder" not in pq.read_schema(one).names
     assert "m" not in replay_payload(d1) and "intruder" not in replay_payload(d1)
+
+
+def test_intruder_verdicts_pool_the_counts_and_name_the_significant_difference():
+    import pandas as pd
+
+    from duavnet.intruder_verdicts import verdicts
+
+    def rows(assignment, count, wins, n, cov):
+        return [dict(n_duavs=20, loss=0.0, count=count, assignment=assignment,
+                     success=i < wins, mission_time=1000.0, assign_coverage=cov,
+                     assign_doubled=0.0, assign_messages=200.0, end_time=1000.0)
+                for i in range(n)]
+
+    df = pd.DataFrame(rows("decentralised", 1, 10, 10, float("nan"))
+                      + rows("decentralised", 2, 1, 10, 0.5) + rows("centralised", 2, 9, 10, 1.0))
+    out = verdicts(df)
+    # 1/10 vs 9/10: Fisher p = 0.0011 (independently: sum of hypergeometric tails)
+    assert "1/10 vs centralised 9/10" in out[0] and "p = 0.001" in out[0]
+    assert "significantly less successful" in out[0] and "50 % vs 100 %" in out[0]
+    assert "with 1 intruder 10/10, with 2 intruders 10/20" in out[-2]
+    assert "falls significantly" in out[-2]
+    assert "0.010 CLAIM/CLAIM_FWD transmissions per dUAV and tick" in out[-1]
