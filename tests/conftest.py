@@ -6,16 +6,26 @@ module-level helper needs them); the fixtures wrap them for ``tmp_path``.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from duavnet.config import load_config
 from duavnet.kinematics import Kinematics
 from duavnet.simulation import Simulation
+
+# Property tests draw their examples from a fixed seed (derandomize), so that a run of the
+# suite is reproducible and CI cannot fail on an example no earlier run drew. To search
+# for new counterexamples, run with DUAVNET_HYPOTHESIS=explore (random examples, more of
+# them); a counterexample found so becomes an explicit test.
+settings.register_profile("reproducible", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, max_examples=400, print_blob=True)
+settings.load_profile(os.environ.get("DUAVNET_HYPOTHESIS", "reproducible"))
 
 #: The loss sweep of the small studies: one point at Bernoulli loss 0.3 beside a 0.0 baseline.
 LOSS_SWEEP = """

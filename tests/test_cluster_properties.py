@@ -183,3 +183,16 @@ def test_clique_under_heavy_loss_ends_in_one_cluster_with_true_lengths(sc):
             run.run_until(t + sc["storm"] / 2)
             run.calm()
             t = run.quiesce(run.now + 1.0)
+
+
+@pytest.mark.xfail(strict=True, reason="known bug of the plain-KHOPCA baseline, found by "
+                   "random property search on 2026-12-18: after a jitter storm two dUAVs end "
+                   "with a one-sided parent link (dUAV 1's parent 0 does not list it)")
+def test_khopca_two_node_jitter_storm_leaves_no_one_sided_parent():
+    """The counterexample, kept: it must pass once the baseline's child list is repaired."""
+    sc = {"n": 2, "protocol": "khopca", "size": 50.0, "n_branches": 1, "seed": 16353,
+          "khopca_max": 0, "timeout": 3.0, "loss": "none", "loss_p": 0.0, "jitter": 0.2,
+          "speed": 0.0, "storm": 10.0, "faults": []}
+    run = chaos.ChaosRun(sc)
+    run.storm_then_calm()
+    _storm_checks(run)

@@ -139,5 +139,8 @@ def test_keys_cover_every_public_key_and_bound():
     assert len(KEYS) >= 68 and set(all_keys()) <= set(KEYS)  # 67 keys and faults
     numeric = {f"{s}.{k}" for s, cls in SECTIONS.items() for k, v in vars(cls()).items()
                if isinstance(v, (int, float, tuple)) and not isinstance(v, bool)}
-    assert numeric == set(BOUNDS)
+    # a list of points (muav.starts) is bounded by the zone check of every point
+    from duavnet.config_keys import POINT_LIST_KEYS
+
+    assert numeric - set(POINT_LIST_KEYS) == set(BOUNDS)
     assert all(0 <= lo < hi and math.isfinite(hi) for lo, hi in BOUNDS.values())

@@ -165,7 +165,12 @@ def test_shipped_definitions():
     res = load_study("resilience")
     assert res.kind == "resilience" and res.max_time
     assert {s.name for s in res.sweeps} >= {"bernoulli", "gilbert_elliott", "kill_members", "jam"}
-    assert all(s.point_ids[0] == res.base_point and s.verdict for s in res.sweeps)
+    # every sweep starts at the loss-free baseline, but the neighbour-timeout sweep, whose
+    # points all have Bernoulli loss 0.2 (the link-break trade-off)
+    timeout = [s for s in res.sweeps if s.name == "neighbor_timeout"]
+    assert len(timeout) == 1 and res.base_point not in timeout[0].point_ids
+    assert all(s.point_ids[0] == res.base_point and s.verdict
+               for s in res.sweeps if s.name != "neighbor_timeout")
     kills = res.config(res.point(res.sweeps[2].point_ids[-1])).faults
     assert kills and all(f.kind == "kill" for f in kills)
 
@@ -175,10 +180,12 @@ def test_shipped_ablation():
 
     assert "khopca" in PROTOCOLS
     st = load_study("ablation")
-    # SPEC 13: the committed run has the revision's sweeps only (the file keeps the
-    # earlier ones commented out)
-    assert [s.name for s in st.sweeps] == ["model", "no_network"]
-    assert [len(s.point_ids) for s in st.sweeps] == [2, 4]
+    # the revision's sweeps, then each switch of the approach turned off alone
+    assert [s.name for s in st.sweeps] == ["model", "no_network", "protocol", "rebalance",
+                                           "prediction", "clusterless_chase"]
+    assert [len(s.point_ids) for s in st.sweeps] == [2, 4, 2, 2, 2, 2]
+    # every sweep starts at the shared default point
+    assert all(s.point_ids[0] == st.base_point for s in st.sweeps)
 
 
 # ----------------------------------------------------------------------------- running
