@@ -43,7 +43,7 @@ from duavnet.config_keys import (
 from duavnet.config_text import *  # noqa: F403
 from duavnet.config_text import _relative_to_file, _with_preset, parse_override, read_toml
 from duavnet.errors import ConfigError, UnknownNameError
-from duavnet.plugins import LATENCY_MODELS, LOSS_MODELS, MISSIONS, PROTOCOLS, RANGE_MODELS
+from duavnet.plugins import check_plugin_names
 
 
 @dataclass(frozen=True)
@@ -466,7 +466,7 @@ class Config:
     faults: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
-        _validate_names(self)
+        check_plugin_names(self)
         zone = self.zone
         zone.check_inside("muav.start", self.muav.start)
         zone.check_inside("muav.goal", self.muav.goal)
@@ -535,18 +535,6 @@ class Config:
         """Value of a dotted key, e.g. ``cfg.get("swarm.n_duavs")``."""
         section, name = _split_key(key)
         return getattr(getattr(self, section), name)
-
-
-def _validate_names(cfg: Config) -> None:
-    """Check plugin names against their registries (:mod:`duavnet.plugins`)."""
-    from duavnet.muav import BEHAVIOURS
-
-    PROTOCOLS.get(cfg.protocol.name)
-    MISSIONS.get(cfg.mission.name)
-    BEHAVIOURS.get(cfg.muav.behaviour)
-    RANGE_MODELS.get(cfg.channel.range_model)
-    LATENCY_MODELS.get(cfg.channel.latency_model)
-    LOSS_MODELS.get(cfg.channel.loss)
 
 
 def all_keys() -> list[str]:

@@ -25,7 +25,7 @@ from duavnet.registry import Registry, load_object
 
 if TYPE_CHECKING:
     from duavnet.channels.base import LatencyModel, LossModel, RangeModel
-    from duavnet.config import ChannelConfig
+    from duavnet.config import ChannelConfig, Config
     from duavnet.observers import Observer
     from duavnet.protocols.base import ClusteringProtocol, MissionBehaviour
 
@@ -92,3 +92,19 @@ def make_channel(cfg: ChannelConfig, rng: np.random.Generator) -> Channel:
         latency=LATENCY_MODELS.get(cfg.latency_model)(cfg, rng),
         loss=LOSS_MODELS.get(cfg.loss)(cfg, rng),
     )
+
+
+def check_plugin_names(cfg: Config) -> None:
+    """Check a configuration's plugin names against their registries.
+
+    Raises:
+        UnknownNameError: A name no registry holds (with a did-you-mean).
+    """
+    from duavnet.muav import BEHAVIOURS
+
+    PROTOCOLS.get(cfg.protocol.name)
+    MISSIONS.get(cfg.mission.name)
+    BEHAVIOURS.get(cfg.muav.behaviour)
+    RANGE_MODELS.get(cfg.channel.range_model)
+    LATENCY_MODELS.get(cfg.channel.latency_model)
+    LOSS_MODELS.get(cfg.channel.loss)

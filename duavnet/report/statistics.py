@@ -50,6 +50,13 @@ def wilson(k: int, n: int, level: float = CONFIDENCE) -> tuple[float, float]:
     return max(0.0, c - h), min(1.0, c + h)
 
 
+def ci_sign(low: float, high: float) -> int:
+    """+1 / -1 if the interval ``[low, high]`` excludes 0 on that side, else 0 (or undefined)."""
+    if not math.isfinite(low):
+        return 0
+    return 1 if low > 0 else -1 if high < 0 else 0
+
+
 @dataclass(frozen=True)
 class Slope:
     """An OLS slope with its confidence interval.
@@ -73,9 +80,7 @@ class Slope:
     @property
     def sign(self) -> int:
         """+1 / -1 if the CI excludes 0 on that side, else 0."""
-        if not math.isfinite(self.low):
-            return 0
-        return 1 if self.low > 0 else -1 if self.high < 0 else 0
+        return ci_sign(self.low, self.high)
 
     @property
     def relative_change(self) -> float:
@@ -161,9 +166,7 @@ class Difference:
     @property
     def sign(self) -> int:
         """+1 / -1 if the CI excludes 0 on that side, else 0."""
-        if not math.isfinite(self.low):
-            return 0
-        return 1 if self.low > 0 else -1 if self.high < 0 else 0
+        return ci_sign(self.low, self.high)
 
 
 def mean_difference(a: Any, b: Any, level: float = CONFIDENCE) -> Difference:
