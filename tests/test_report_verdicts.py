@@ -23,7 +23,13 @@ from duavnet.report.paper_sections import ad_agrees, near_fail, spread
 from duavnet.report.resilience import decide_breaks
 from duavnet.report.statistics import fisher_less, mean_difference
 from duavnet.report.timeouts import TimeoutRow, decide_timeout, render_timeout
-from duavnet.report.trends import check_trend, decide_fail, decide_slope
+from duavnet.report.trends import (
+    check_trend,
+    check_values,
+    decide_fail,
+    decide_slope,
+    derived_checks,
+)
 
 
 # --------------------------------------------------------------------------- collapse
@@ -128,6 +134,38 @@ def test_a_straight_decline_has_no_diminishing_returns_and_a_rise_is_reversed():
                             sweep, table, _rows(x, line))
     assert out == "partly" and "from 50 u to 150 u -" in text and "then from 150 u to 300 u" in text
     assert "no diminishing returns (the second change is not smaller than the first)" in text
+
+
+def test_time_to_success_counts_failures_at_the_limit_and_reverses_survivorship_bias():
+    # short range: few successes, and those few are fast; long range: all succeed, slower
+    rng = np.random.default_rng(3)
+    x = np.repeat(np.array(XS, float), 20)
+    won = np.ones(x.size, bool)
+    won[x == 50] = rng.random(20) < 0.3
+    won[x == 75] = rng.random(20) < 0.6
+    t = 1200 + 2 * x + rng.normal(0, 50, x.size)
+    rows = pd.DataFrame({"x": x, "status": "ok", "success": won,
+                         "mission_time": np.where(won, t, np.nan),
+                         "end_time": np.where(won, t, 4000.0)})
+    table = pd.DataFrame({"x": XS, "success_rate": [won[x == v].mean() for v in XS]})
+    sweep = {"name": "r", "label": "range", "unit": "u"}
+    checks = derived_checks([{"metric": "mission_time", "expect": "decreasing_saturating"},
+                             {"metric": "success", "expect": "fails_below", "at": 40}], table)
+    assert [c["metric"] for c in checks] == ["mission_time", "time_to_success", "success"]
+    assert checks[1]["derived"] and checks[1]["expect"] == "decreasing_saturating"
+    data, y = check_values("time_to_success", rows)
+    expect = np.where(won, t, 4000.0)
+    assert len(data) == x.size and np.array_equal(y.to_numpy(), expect)
+    assert check_trend(checks[0], sweep, table, rows)[0] != "appears"  # successes only rise
+    out, text = check_trend(checks[1], sweep, table, rows)
+    ref = expect[x == 150].mean() - expect[x == 50].mean()
+    assert out == "appears" and f"{ref:.1f}" in text
+
+
+def test_no_censored_twin_when_every_run_succeeds():
+    table = pd.DataFrame({"x": XS, "success_rate": 1.0})
+    checks = [{"metric": "mission_time", "expect": "increasing"}]
+    assert derived_checks(checks, table) == checks
 
 
 def test_mean_difference_without_enough_values():

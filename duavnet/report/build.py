@@ -36,6 +36,7 @@ from duavnet.report.tables import (
     sweep_table,
 )
 from duavnet.report.text import _f, _pct, _x
+from duavnet.report.trends import derived_checks
 from duavnet.report.verdicts import (
     ablation_sentences,
     check_claim,
@@ -311,7 +312,7 @@ def overall_outcome(outcomes: Sequence[str]) -> str:
 
 def _paper_checks(r: _Report, sw: dict[str, Any], paper: dict[str, Any], table: pd.DataFrame,
                   rows: pd.DataFrame) -> None:
-    results = [check_trend(c, sw, table, rows) for c in paper["checks"]]
+    results = [check_trend(c, sw, table, rows) for c in derived_checks(paper["checks"], table)]
     overall = overall_outcome([o for o, _ in results])
     claim = check_claim(paper)
     head = (f"Paper (figure \u201c{paper['figure']}\u201d)" if paper.get("figure") else

@@ -17,6 +17,7 @@ AD_SEED = 20170
 
 _METRIC_LABELS = {
     "mission_time": ("mission time", "ticks"),
+    "time_to_success": ("time to success (failed runs counted at the time limit)", "ticks"),
     "success": ("success rate", "%"),
     "clusterless_end": ("clusterless dUAVs at the end", "dUAVs"),
     "restore_time_mean": ("mean time to restore balance", "ticks"),

@@ -22,6 +22,7 @@ from duavnet.report.trends import (
     _from,
     check_values,
     decide_check,
+    derived_checks,
 )
 from duavnet.report.verdicts import _EXPECT_WORDS
 
@@ -99,7 +100,7 @@ def expected_section(r: _Report) -> None:
     """Add the section, if the study has paper checks."""
     rows: list[tuple[str, str, str]] = []
     for sw, table, runs in r.sweep_data:
-        for check in (sw.get("paper") or {}).get("checks", []):
+        for check in derived_checks((sw.get("paper") or {}).get("checks", []), table):
             rows += _check_rows(sw, check, table, runs)
     if not rows:
         return

@@ -304,10 +304,49 @@ def decide_check(check: dict[str, Any], sweep: dict[str, Any], table: pd.DataFra
 
 
 def check_values(metric: str, rows: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series | None]:
-    """The runs a check uses and their ``metric`` (mission time: successful runs only)."""
+    """The runs a check uses and their ``metric``.
+
+    ``mission_time`` uses the successful runs only (the paper's simulation
+    time). ``time_to_success`` uses every completed run: a successful run's
+    mission time, a failed run's ``end_time`` (the time limit at which it was
+    stopped), so the mean is the restricted mean time to success.
+    """
     ok = rows["status"] == "ok"
-    data = rows[ok & rows["success"].astype(bool)] if metric == "mission_time" else rows[ok]
+    if metric == "mission_time":
+        data = rows[ok & rows["success"].astype(bool)]
+        return data, field_values(data, metric)
+    data = rows[ok]
+    if metric == TIME_TO_SUCCESS:
+        if "end_time" not in data or "mission_time" not in data:
+            return data, None
+        won = data["success"].astype(bool)
+        return data, data["mission_time"].where(won, data["end_time"]).astype(float)
     return data, field_values(data, metric)
+
+
+#: The censored mission time of :func:`check_values` (failed runs at their time limit).
+TIME_TO_SUCCESS = "time_to_success"
+
+
+def derived_checks(checks: list[dict[str, Any]], table: pd.DataFrame) -> list[dict[str, Any]]:
+    """The checks of a sweep, each ``mission_time`` trend followed by its censored twin.
+
+    When some point of the sweep has failed runs, the mean of the successful
+    runs alone is biased: it leaves out exactly the runs that took longest (a
+    failure took more than the time limit), and the share left out changes
+    with x. Each ``mission_time`` trend check is then repeated on
+    ``time_to_success`` (failed runs counted at the time limit, the restricted
+    mean of survival analysis), marked ``derived``. Fail checks and other
+    metrics are unchanged.
+    """
+    out: list[dict[str, Any]] = []
+    some_fail = "success_rate" in table and bool((table["success_rate"] < 1.0).any())
+    for check in checks:
+        out.append(check)
+        if (some_fail and check.get("metric") == "mission_time"
+                and not str(check.get("expect", "")).startswith("fails_")):
+            out.append({**check, "metric": TIME_TO_SUCCESS, "derived": True})
+    return out
 
 
 def _from(check: dict[str, Any], table: pd.DataFrame,
