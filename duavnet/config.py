@@ -101,6 +101,9 @@ class SwarmConfig:
             each coordinate finite and within the zone, border included. A
             relative path in a configuration file is relative to that file's
             folder, elsewhere (``--set``) to the working directory.
+        avoidance: How a dUAV avoids colliding with an intruder: ``separation``
+            (the separation force alone) or ``steer`` (also, its velocity never
+            points toward an intruder nearer than ``eps_d``).
     """
 
     n_duavs: int = 20
@@ -114,6 +117,7 @@ class SwarmConfig:
     deployment: str = "side"
     side_fraction: float = 0.1
     deployment_file: str = ""
+    avoidance: str = "separation"
 
     def __post_init__(self) -> None:
         _check("swarm.n_duavs", self.n_duavs, self.n_duavs >= 1, "an integer >= 1")
@@ -125,6 +129,7 @@ class SwarmConfig:
             "a fraction in (0, 1]",
         )
         _one_of("swarm.deployment", self.deployment, ["side", "uniform", "ring", "file"])
+        _one_of("swarm.avoidance", self.avoidance, ["separation", "steer"])
         if self.deployment == "file" and not self.deployment_file:
             raise ConfigError(
                 "swarm.deployment_file", self.deployment_file,
@@ -155,6 +160,10 @@ class MuavConfig:
             ``count``; empty: intruder 0 at ``start``, the others drawn
             uniformly in the zone at least ``max(wobble_radius, eps_m)`` from
             every face (u).
+        border_margin: How far from a face ``resister`` stops its own outward
+            motion: ``threshold`` (``eps_m``) or ``wind`` (``max(wobble_radius,
+            eps_m)``, and a face that near closes its directions, so a formation
+            behind it boxes it in).
     """
 
     eps_m: float = 60.0
@@ -169,6 +178,7 @@ class MuavConfig:
     start: tuple[float, ...] = ()
     count: int = 1
     starts: tuple[tuple[float, ...], ...] = ()
+    border_margin: str = "threshold"
 
     def __post_init__(self) -> None:
         _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range",
@@ -177,6 +187,7 @@ class MuavConfig:
         for name in ("goal", "start"):
             _point_or_empty(f"muav.{name}", getattr(self, name))
         _check("muav.count", self.count, self.count >= 1, "an integer >= 1")
+        _one_of("muav.border_margin", self.border_margin, ["threshold", "wind"])
         starts = [list(p) for p in self.starts]
         _check("muav.starts", starts, not self.starts or len(self.starts) == self.count,
                f"[] or a list of muav.count = {self.count} points [x, y, z] "

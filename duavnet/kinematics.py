@@ -137,6 +137,10 @@ class Kinematics:
         self.velocity = np.zeros((m, 3))
         #: Index of a UAV whose own behaviour avoids collisions (no separation force), or None.
         self.steers_clear: int | None = None
+        #: ``swarm.avoidance = "steer"``: ``(number of dUAVs, intruder indices)``; the
+        #: dUAVs' velocity loses its component toward an intruder nearer than their
+        #: threshold (:meth:`_steer_clear`). None: separation alone.
+        self.steer_from: tuple[int, list[int]] | None = None
         self._contacts: np.ndarray = np.empty(0, dtype=np.int64)
         self.collisions = 0
         self._tree: cKDTree | None = None
@@ -170,6 +174,8 @@ class Kinematics:
         if self.steers_clear is not None:
             sep[self.steers_clear] = 0.0
         v = desired + sep
+        if self.steer_from is not None:
+            self._steer_clear(v)
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
         speed = sum_xyz(v * v)
         np.sqrt(speed, out=speed)
@@ -190,6 +196,30 @@ class Kinematics:
         self.t = t_new
         self.moved()
         self._count_collisions()
+
+    def _steer_clear(self, v: np.ndarray) -> None:
+        """Remove from each dUAV's velocity its component toward a near intruder (in place).
+
+        A dUAV nearer than its threshold to an intruder does not head toward it
+        (the paper: a UAV "can only move in a given direction if there is no
+        other UAV"). The intruders are taken in index order; the velocity only
+        loses components, so the speed cap still holds.
+        """
+        n, intruders = self.steer_from  # type: ignore[misc]
+        for m in intruders:
+            if not self.alive[m]:
+                continue
+            rel = self.pos[m] - self.pos[:n]
+            d = np.sqrt(sum_xyz(rel * rel))
+            near = (d < self.eps[:n]) & self.alive[:n]
+            if not near.any():
+                continue
+            b = rel[near] / np.maximum(d[near], 1e-9)[:, None]
+            toward = sum_xyz(v[:n][near] * b)
+            inward = toward > 0.0
+            if inward.any():
+                idx = np.flatnonzero(near)[inward]
+                v[idx] -= b[inward] * toward[inward][:, None]
 
     def separation(self) -> np.ndarray:
         """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``."""

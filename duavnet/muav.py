@@ -191,6 +191,11 @@ class Resister(MuavBehaviour):
         self.avoid = mu.avoid_range
         self.c = cfg.swarm.separation_c
         self.margin = max(mu.wobble_radius, mu.eps_m)
+        #: Distance from a face within which its own outward motion stops (u):
+        #: ``eps_m``, or with ``muav.border_margin = "wind"`` the wind's reach too.
+        self.border = self.margin if mu.border_margin == "wind" else self.eps
+        #: ``wind``: a face within ``border`` closes its half-space of directions.
+        self.faces_close = mu.border_margin == "wind"
 
     def escape(self, x: np.ndarray, others: np.ndarray,
                anchor: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -216,8 +221,11 @@ class Resister(MuavBehaviour):
                  if dist < self.margin]
         score = free_angles(np.vstack([bear, *faces]) if faces else bear, dirs)
         close = d < self.avoid
+        walls = self._walls(x, a) if self.faces_close else []
         if close.any():
             blocked = facing_any(bear[close], dirs)  # (dirs . b > 0).any(), plain-order dots
+            for n_f in walls:
+                blocked = blocked | (dirs @ n_f > 0.0)
             if blocked.all():
                 return np.zeros(3), True
             score = np.where(blocked, -np.inf, score)
@@ -225,6 +233,14 @@ class Resister(MuavBehaviour):
         if not score[best] > 0.0:
             return np.zeros(3), False
         return dirs[best] * self.vmax, False
+
+    def _walls(self, x: np.ndarray, anchor: np.ndarray) -> list[np.ndarray]:
+        """Outward normals of the faces that the border rule closes (``border_margin = "wind"``)."""
+        b, z = self.border, self.zone
+        return [sign * np.eye(3)[axis] for axis in range(3)
+                for sign, near in ((-1.0, min(x[axis], anchor[axis]) < b),
+                                   (1.0, max(x[axis], anchor[axis]) > z[axis] - b))
+                if near]
 
     def yield_force(self, x: np.ndarray, others: np.ndarray) -> np.ndarray:
         """SPEC-3 separation from the dUAVs closer than ``eps_m`` (u/tick)."""
@@ -247,11 +263,11 @@ class Resister(MuavBehaviour):
             if n < 1e-12:
                 return np.zeros(3)
             f = d / n * min(self.vmax, n) * self.cfg.muav.goal_weight
-            return border_rule(f, x, kin.anchor[me], self.zone, self.eps)
+            return border_rule(f, x, kin.anchor[me], self.zone, self.border)
         others = kin.pos[idx]
         f, boxed = self.escape(x, others, anchor)
         if boxed:
             return self.yield_force(x, others)
         if f.any():
-            f = border_rule(f, x, kin.anchor[me], self.zone, self.eps)
+            f = border_rule(f, x, kin.anchor[me], self.zone, self.border)
         return f

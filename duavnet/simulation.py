@@ -210,6 +210,8 @@ class Simulation:
         self.muav = BEHAVIOURS.get(mu.behaviour)(cfg, self.random.muav)
         if self.muav.steers_clear:  # it avoids the dUAVs itself (duavnet.muav)
             self.kin.steers_clear = n if k == 1 else list(range(n, n + k))  # type: ignore
+        if sw.avoidance == "steer":  # the dUAVs steer clear of the intruders too
+            self.kin.steer_from = (n, list(range(n, n + k)))
         #: The intruders of ``muav.count > 1`` (:mod:`duavnet.intruders`); None for one.
         self.intruders = None
         if k > 1:
