@@ -101,9 +101,10 @@ class SwarmConfig:
             each coordinate finite and within the zone, border included. A
             relative path in a configuration file is relative to that file's
             folder, elsewhere (``--set``) to the working directory.
-        avoidance: How a dUAV avoids colliding with an intruder: ``separation``
-            (the separation force alone) or ``steer`` (also, its velocity never
-            points toward an intruder nearer than ``eps_d``).
+        avoidance: How a dUAV avoids colliding with an intruder: ``steer``
+            (default, revision 3: besides the separation force, its velocity
+            never points toward an intruder nearer than ``eps_d``) or
+            ``separation`` (the separation force alone, revision 2).
     """
 
     n_duavs: int = 20
@@ -117,7 +118,7 @@ class SwarmConfig:
     deployment: str = "side"
     side_fraction: float = 0.1
     deployment_file: str = ""
-    avoidance: str = "separation"
+    avoidance: str = "steer"
 
     def __post_init__(self) -> None:
         _check("swarm.n_duavs", self.n_duavs, self.n_duavs >= 1, "an integer >= 1")
@@ -161,9 +162,9 @@ class MuavConfig:
             uniformly in the zone at least ``max(wobble_radius, eps_m)`` from
             every face (u).
         border_margin: How far from a face ``resister`` stops its own outward
-            motion: ``threshold`` (``eps_m``) or ``wind`` (``max(wobble_radius,
-            eps_m)``, and a face that near closes its directions, so a formation
-            behind it boxes it in).
+            motion: ``wind`` (default, revision 3: ``max(wobble_radius, eps_m)``,
+            and a face that near closes its directions, so a formation behind
+            it boxes it in) or ``threshold`` (``eps_m``, revision 2).
     """
 
     eps_m: float = 60.0
@@ -178,7 +179,7 @@ class MuavConfig:
     start: tuple[float, ...] = ()
     count: int = 1
     starts: tuple[tuple[float, ...], ...] = ()
-    border_margin: str = "threshold"
+    border_margin: str = "wind"
 
     def __post_init__(self) -> None:
         _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range",

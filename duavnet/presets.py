@@ -10,6 +10,12 @@ file and ``--set`` overrides (``duavnet run --preset literal``,
   cap kept during escort (CH at its pole), a neighbour timeout of 3 beacons and
   no branch repair (``protocol.repair_branches``, added later). With it, the
   record of a seed is the one of 4253393 (the new record fields aside).
+  Revision 3's keys are pinned to revision 2's values, which the first model
+  had (``muav.border_margin`` matters only for ``resister``).
+- ``revision2``: the defaults before revision 3 (the trap): dUAVs avoid the
+  intruder by the separation force alone (``swarm.avoidance = "separation"``)
+  and the intruder stops its own outward motion within ``eps_m`` of a face
+  (``muav.border_margin = "threshold"``).
 """
 
 from __future__ import annotations
@@ -28,6 +34,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mission.standoff": 0.0,
         "protocol.neighbor_timeout": 3.0,
         "protocol.repair_branches": False,
+        "swarm.avoidance": "separation",
+        "muav.border_margin": "threshold",
+    },
+    "revision2": {
+        "swarm.avoidance": "separation",
+        "muav.border_margin": "threshold",
     },
 }
 

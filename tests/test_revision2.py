@@ -291,3 +291,5 @@ def test_ablation_study_has_the_literal_preset_as_a_point():
     sweep = next(s for s in data["sweeps"] if s["name"] == "model")
     literal = next(p for p in sweep["points"] if p["x"] == "literal")
     assert literal["set"] == PRESETS["literal"]
+    rev2 = next(p for p in sweep["points"] if p["x"] == "revision 2")
+    assert rev2["set"] == PRESETS["revision2"]
