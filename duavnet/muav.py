@@ -153,6 +153,12 @@ class GoalSeeker(Evader):
 ESCAPE_DIRECTIONS = sphere_directions(400)
 #: Score penalty (rad) of flying straight at a face that the mUAV touches.
 FACE_PENALTY = math.pi
+#: A near face closes (``muav.border_margin = "wind"``) the directions whose outward
+#: component exceeds this: the sine of half the grid spacing of ``ESCAPE_DIRECTIONS``
+#: (about 10 degrees), so that the directions along the face stay open on the grid.
+#: Without it a pursuer behind and a face ahead, which leave only the great circle
+#: along the face open, would box the intruder in: the grid has no direction on it.
+WALL_TOLERANCE = math.sin(math.radians(5.0))
 
 
 @BEHAVIOURS.register("resister")
@@ -225,7 +231,7 @@ class Resister(MuavBehaviour):
         if close.any():
             blocked = facing_any(bear[close], dirs)  # (dirs . b > 0).any(), plain-order dots
             for n_f in walls:
-                blocked = blocked | (dirs @ n_f > 0.0)
+                blocked = blocked | (dirs @ n_f > WALL_TOLERANCE)
             if blocked.all():
                 return np.zeros(3), True
             score = np.where(blocked, -np.inf, score)

@@ -121,3 +121,17 @@ def test_a_formation_behind_and_the_border_ahead_box_it_in_only_with_the_wind_ma
 def test_defaults_are_the_first_reading_of_both_keys():
     cfg = load_config()
     assert cfg.swarm.avoidance == "separation" and cfg.muav.border_margin == "threshold"
+
+
+def test_one_pursuer_and_the_border_do_not_box_it_in_it_slides_along_the_face():
+    """A pursuer 30 u behind and a face 100 u ahead leave the directions along the face."""
+    cfg, wind = _resister("muav.border_margin=wind")
+    x = np.array([250.0, 400.0, 250.0])
+    pursuer = x - [0.0, 30.0, 0.0]
+    kin = _kin([pursuer], x)
+    f = wind.force(0.0, kin, 1)
+    # its own flight (not a yield of 60 - 30 = 30 u/tick), minus the little outward part
+    speed = np.linalg.norm(f)
+    assert cfg.muav.speed * np.cos(np.radians(5.0)) <= speed <= cfg.muav.speed + 1e-12
+    assert f[1] == 0.0  # the border rule removed the outward part: it slides along the face
+    assert wind.escape(x, kin.pos[:1], x)[1] is False
