@@ -25,22 +25,27 @@ from typing import Any
 from duavnet.errors import UnknownNameError
 from duavnet.registry import suggest
 
+#: The first model's own settings (before revision 2); a study point with all of them is
+#: recognised as the ``literal`` preset also in results stored before revision 3.
+LITERAL_CORE: dict[str, Any] = {
+    "muav.behaviour": "drifter",
+    "mission.clusterless_chase": True,
+    "mission.escort_formation": "cap",
+    "mission.standoff": 0.0,
+    "protocol.neighbor_timeout": 3.0,
+    "protocol.repair_branches": False,
+}
+
+#: Revision 3's keys at their revision-2 values.
+REVISION2: dict[str, Any] = {
+    "swarm.avoidance": "separation",
+    "muav.border_margin": "threshold",
+}
+
 #: Preset name -> dotted overrides.
 PRESETS: dict[str, dict[str, Any]] = {
-    "literal": {
-        "muav.behaviour": "drifter",
-        "mission.clusterless_chase": True,
-        "mission.escort_formation": "cap",
-        "mission.standoff": 0.0,
-        "protocol.neighbor_timeout": 3.0,
-        "protocol.repair_branches": False,
-        "swarm.avoidance": "separation",
-        "muav.border_margin": "threshold",
-    },
-    "revision2": {
-        "swarm.avoidance": "separation",
-        "muav.border_margin": "threshold",
-    },
+    "literal": {**LITERAL_CORE, **REVISION2},
+    "revision2": dict(REVISION2),
 }
 
 

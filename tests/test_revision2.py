@@ -112,7 +112,7 @@ def test_resister_escapes_toward_the_largest_gap_at_top_speed():
 
 def test_resister_never_heads_toward_a_near_duav_and_is_not_shoved():
     """One pursuer 30 u inside, a face 100 u ahead: it turns along the face instead."""
-    cfg, beh = _resister()
+    cfg, beh = _resister("muav.border_margin=threshold")  # revision 2; the trap: test_trap_*
     x = np.array([250.0, 400.0, 250.0])  # 100 u from the +y face
     pursuer = x - [0.0, 30.0, 0.0]
     kin = _kin([pursuer], x)

@@ -183,7 +183,7 @@ def test_shipped_ablation():
     # the revision's sweeps, then each switch of the approach turned off alone
     assert [s.name for s in st.sweeps] == ["model", "no_network", "protocol", "rebalance",
                                            "prediction", "clusterless_chase"]
-    assert [len(s.point_ids) for s in st.sweeps] == [2, 4, 2, 2, 2, 2]
+    assert [len(s.point_ids) for s in st.sweeps] == [3, 4, 2, 2, 2, 2]
     # every sweep starts at the shared default point
     assert all(s.point_ids[0] == st.base_point for s in st.sweeps)
 

@@ -1,4 +1,4 @@
-"""The opt-in trap variant: dUAVs steer clear of the intruder (``swarm.avoidance``) and
+"""The trap (revision 3, the defaults): dUAVs steer clear of the intruder (``swarm.avoidance``) and
 the intruder keeps the wind's reach from the border (``muav.border_margin``)."""
 
 from __future__ import annotations
@@ -68,7 +68,9 @@ def test_steering_changes_nothing_outside_the_threshold_or_moving_away():
 def test_avoidance_key_wires_the_kinematics_and_is_checked():
     sim = Simulation(load_config(overrides=["swarm.avoidance=steer", "sim.max_time=1"]))
     assert sim.kin.steer_from == (20, [20])
-    assert Simulation(load_config(overrides=["sim.max_time=1"])).kin.steer_from is None
+    sep = load_config(overrides=["swarm.avoidance=separation", "sim.max_time=1"])
+    assert Simulation(sep).kin.steer_from is None
+    assert Simulation(load_config(overrides=["sim.max_time=1"])).kin.steer_from == (20, [20])
     with pytest.raises(ConfigError, match="swarm.avoidance"):
         load_config(overrides=["swarm.avoidance=stear"])
     with pytest.raises(ConfigError, match="muav.border_margin"):
@@ -79,7 +81,7 @@ def test_avoidance_key_wires_the_kinematics_and_is_checked():
 def test_wind_margin_stops_outward_motion_at_the_winds_reach():
     x = np.array([250.0, 380.0, 250.0])  # 120 u from the +y face: beyond eps_m, within 150
     f = np.array([0.0, 0.75, 0.0])
-    thr = _resister()[1]
+    thr = _resister("muav.border_margin=threshold")[1]
     wind = _resister("muav.border_margin=wind")[1]
     from duavnet.muav import border_rule
 
@@ -113,14 +115,17 @@ def test_a_formation_behind_and_the_border_ahead_box_it_in_only_with_the_wind_ma
     expect = sum(r / k * (60.0 - k) for r, k in zip(rel, d, strict=True) if k < 60.0)
     assert f == pytest.approx(expect) and f[1] > 30.0
     # with the threshold margin the +y half is open: its own flight, at most its speed
-    thr = _resister()[1]
+    thr = _resister("muav.border_margin=threshold")[1]
     g = thr.force(0.0, kin, me)
     assert np.linalg.norm(g) <= 0.75 + 1e-9 and g[1] > 0.0
 
 
-def test_defaults_are_the_first_reading_of_both_keys():
+def test_defaults_are_revision_3_and_the_presets_restore_revision_2():
     cfg = load_config()
-    assert cfg.swarm.avoidance == "separation" and cfg.muav.border_margin == "threshold"
+    assert cfg.swarm.avoidance == "steer" and cfg.muav.border_margin == "wind"
+    for name in ("revision2", "literal"):
+        old = load_config(preset=name)
+        assert old.swarm.avoidance == "separation" and old.muav.border_margin == "threshold"
 
 
 def test_one_pursuer_and_the_border_do_not_box_it_in_it_slides_along_the_face():

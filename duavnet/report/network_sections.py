@@ -64,10 +64,10 @@ def outcome(runs: pd.DataFrame) -> Outcome:
 
 def classify(study: dict[str, Any], pid: str) -> str | None:
     """``lone``, ``aside``, ``mob``, ``literal`` or None (module docstring)."""
-    from duavnet.presets import PRESETS
+    from duavnet.presets import LITERAL_CORE
 
     over = dict(map(tuple, _point(study, pid)["overrides"]))
-    if over and all(over.get(k) == v for k, v in PRESETS["literal"].items()):
+    if over and all(over.get(k) == v for k, v in LITERAL_CORE.items()):
         return "literal"
     if setting(study, pid, "swarm.n_duavs") == 1:
         return "lone"
