@@ -16,8 +16,9 @@ The moment is a tick number or a phase name, resolved by :func:`resolve_at`
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -250,6 +251,144 @@ def resolve_at(data: TraceData, at: str | float | int) -> tuple[int, str]:
     return f, key
 
 
+#: Colours of the clusters, largest first (cycled when there are more clusters).
+PALETTE: tuple[str, ...] = ("#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
+                            "#17becf", "#bcbd22", "#7f7f7f", "#393b79")
+#: Colour of a link or member whose cluster has no colour.
+NO_CLUSTER = "#4a5568"
+#: Colour of the intruders and their tracks.
+INTRUDER = "#e02020"
+
+
+@dataclass(frozen=True)
+class FrameView:
+    """What one frame shows: the arrays :func:`draw_frame` draws, decided before drawing.
+
+    Attributes:
+        n: Number of dUAVs N.
+        m: Number of UAVs drawn, dUAVs and intruders (N + K).
+        pos: Positions of frame ``f``, shape ``(N+K, 3)`` (u).
+        role: Role codes, shape ``(N+K,)``.
+        eff: Effective cluster (CH id or -1), shape ``(N+K,)``.
+        present: UAVs in the frame with a finite position, shape ``(N+K,)``.
+        colour: CH id -> its cluster's colour (largest cluster first).
+    """
+
+    n: int
+    m: int
+    pos: np.ndarray
+    role: np.ndarray
+    eff: np.ndarray
+    present: np.ndarray
+    colour: dict[int, str]
+
+    def colour_of(self, i: int, default: str = NO_CLUSTER) -> str:
+        """Colour of UAV ``i``'s cluster, or ``default`` if it has none."""
+        return self.colour.get(int(self.eff[i]), default)
+
+
+def cluster_colours(eff: np.ndarray) -> dict[int, str]:
+    """Stable colours of the clusters of one frame: ranked by size, then by CH id.
+
+    Args:
+        eff: Effective cluster of every UAV in the frame (CH id or -1).
+
+    Returns:
+        CH id -> colour from :data:`PALETTE`.
+    """
+    heads = [int(h) for h in np.unique(eff[eff >= 0])]
+    heads.sort(key=lambda h: (-int(np.count_nonzero(eff == h)), int(h)))
+    return {h: PALETTE[k % len(PALETTE)] for k, h in enumerate(heads)}
+
+
+def frame_view(data: TraceData, f: int) -> FrameView:
+    """The :class:`FrameView` of frame ``f``."""
+    pos, role = data.pos[f], data.role[f]
+    eff = data.effective_cluster()[f]
+    present = (role > 0) & np.isfinite(pos).all(axis=1)
+    return FrameView(data.n_duavs, data.n_duavs + data.n_intruders, pos, role, eff, present,
+                     cluster_colours(eff))
+
+
+def zone_edges(zone: np.ndarray) -> list[np.ndarray]:
+    """The 12 edges of the flight-zone box ``[0, Lx] x [0, Ly] x [0, Lz]``, as point pairs (u)."""
+    a, b, c = zone
+    corners = np.array([[x, y, z] for x in (0, a) for y in (0, b) for z in (0, c)])
+    edges = [(i, j) for i in range(8) for j in range(i + 1, 8)
+             if np.count_nonzero(corners[i] != corners[j]) == 1]
+    return [corners[[i, j]] for i, j in edges]
+
+
+def branch_links(data: TraceData, f: int, view: FrameView) -> tuple[list[np.ndarray], list[str]]:
+    """The child -> parent links of frame ``f`` between two present UAVs, with their colours.
+
+    Returns:
+        ``(segments, colours)``: point pairs (u) and the child's cluster colour.
+    """
+    segs, cols = [], []
+    for i in range(view.n):
+        p = int(data.parent[f, i])
+        if (view.role[i] in (ROLE_DEAD, ROLE_MUAV) or not view.present[i] or p < 0
+                or p > view.n or not view.present[p]):
+            continue
+        segs.append(view.pos[[i, p]])
+        cols.append(view.colour_of(i))
+    return segs, cols
+
+
+def intruder_tracks(data: TraceData, f: int) -> list[np.ndarray]:
+    """Each intruder's track over the last :data:`TRAIL_TICKS` up to frame ``f`` (u).
+
+    Returns:
+        One ``(k, 3)`` array per intruder that has at least two finite positions.
+    """
+    n, m = data.n_duavs, data.n_duavs + data.n_intruders
+    g0 = int(np.searchsorted(data.ticks, data.ticks[f] - TRAIL_TICKS))
+    out = []
+    for u in range(n, m):
+        track = data.pos[g0 : f + 1, u]
+        track = track[np.isfinite(track).all(axis=1)]
+        if track.shape[0] > 1:
+            out.append(track)
+    return out
+
+
+def view_box(view: FrameView, zone: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis limits: the flight zone, widened to every present UAV (u)."""
+    pts = view.pos[view.present]
+    lo = np.minimum(pts.min(axis=0), 0) if pts.size else np.zeros(3)
+    hi = np.maximum(pts.max(axis=0), zone) if pts.size else zone
+    return lo, hi
+
+
+def frame_title(data: TraceData, f: int, label: str) -> str:
+    """The picture's title: what it shows, the tick, the phase, the configuration and seed."""
+    phase = data.phase_names[data.display_phase()[f]] or "-"
+    return (f"{_TITLES.get(label, 'Snapshot')}: tick {data.ticks[f]:g}, phase {phase}\n"
+            f"config {data.config_hash}, seed {data.seed}")
+
+
+def frame_footer(data: TraceData, f: int, n_assigned: int) -> str:
+    """The picture's caption: what it counts (clusters, heads, largest, alive, intruders).
+
+    Args:
+        data: The loaded trace.
+        f: Frame index.
+        n_assigned: Cluster heads drawn chasing an intruder (several intruders only).
+    """
+    n, role = data.n_duavs, data.role[f]
+    heads_f, size = data.largest_cluster()
+    head = heads_f[f]
+    alive = int(np.count_nonzero((role[:n] > 0) & (role[:n] != ROLE_DEAD)))
+    n_cl = int(np.count_nonzero(data.cluster_sizes()[f] >= 2))
+    n_ch = int(np.count_nonzero(role[:n] == ROLE_CH))
+    # say what is counted: the picture draws every CH, a lone one too
+    return (f"clusters of 2 or more UAVs: {n_cl}   cluster heads drawn: {n_ch} (a lone CH is a "
+            "cluster of one)\nlargest: "
+            + (f"CH {head}, {size[f]} UAVs" if head >= 0 else "none")
+            + f"   alive dUAVs: {alive}/{n}" + _intruders_text(data, f, n_assigned))
+
+
 def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     """Draw frame ``f`` on a new matplotlib Figure (Agg canvas, no pyplot).
 
@@ -263,63 +402,48 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-    n, zone = data.n_duavs, data.zone
-    pos, role = data.pos[f], data.role[f]
-    eff = data.effective_cluster()[f]
-    present = (role > 0) & np.isfinite(pos).all(axis=1)
+    view = frame_view(data, f)
     fig = Figure(figsize=(7.2, 6.6), dpi=120)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
+    _draw_lines(ax, data, f, view)
+    assigned = assignment_lines(data, f)
+    for i, j in assigned:
+        ax.plot(*np.array([view.pos[i], view.pos[view.n + j]]).T,
+                color=view.colour.get(i, NO_CLUSTER), lw=1.3, ls=(0, (4, 3)))
+    _draw_uavs(ax, view)
+    _draw_axes(ax, view, data.zone)
+    ax.set_title(frame_title(data, f, label), fontsize=10)
+    fig.text(0.02, 0.006, frame_footer(data, f, len(assigned)), fontsize=8, color="#444",
+             va="bottom", linespacing=1.4)
+    ax.legend(handles=_legend_handles(view.m > view.n + 1), loc="upper left", fontsize=7,
+              framealpha=0.85)
+    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.04, top=0.92)
+    return fig
 
-    # flight zone box
-    a, b, c = zone
-    corners = np.array([[x, y, z] for x in (0, a) for y in (0, b) for z in (0, c)])
-    edges = [(i, j) for i in range(8) for j in range(i + 1, 8)
-             if np.count_nonzero(corners[i] != corners[j]) == 1]
-    ax.add_collection3d(Line3DCollection(
-        [corners[[i, j]] for i, j in edges], colors="#8a8f99", linewidths=0.8))
 
-    # clusters ranked by size get stable colours
-    heads = [int(h) for h in np.unique(eff[eff >= 0])]
-    heads.sort(key=lambda h: (-int(np.count_nonzero(eff == h)), int(h)))
-    palette = ["#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
-               "#17becf", "#bcbd22", "#7f7f7f", "#393b79"]
-    colour = {h: palette[k % len(palette)] for k, h in enumerate(heads)}
+def _draw_lines(ax: Any, data: TraceData, f: int, view: FrameView) -> None:
+    """The zone box, the branch links and the intruders' tracks."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-    # branch links child -> parent
-    segs, seg_cols = [], []
-    for i in range(n):
-        p = int(data.parent[f, i])
-        if role[i] in (ROLE_DEAD, ROLE_MUAV) or not present[i] or p < 0 or p > n:
-            continue
-        if not present[p]:
-            continue
-        segs.append(pos[[i, p]])
-        seg_cols.append(colour.get(int(eff[i]), "#4a5568"))
+    ax.add_collection3d(Line3DCollection(zone_edges(data.zone), colors="#8a8f99",
+                                         linewidths=0.8))
+    segs, seg_cols = branch_links(data, f, view)
     if segs:
         ax.add_collection3d(Line3DCollection(segs, colors=seg_cols, linewidths=1.4))
+    for track in intruder_tracks(data, f):
+        ax.plot(track[:, 0], track[:, 1], track[:, 2], color=INTRUDER, lw=0.8, ls="--",
+                alpha=0.6)
 
-    # mUAV (every intruder's) track over the last TRAIL_TICKS
-    m = n + data.n_intruders
-    g0 = int(np.searchsorted(data.ticks, data.ticks[f] - TRAIL_TICKS))
-    for u in range(n, m):
-        track = data.pos[g0 : f + 1, u]
-        track = track[np.isfinite(track).all(axis=1)]
-        if track.shape[0] > 1:
-            ax.plot(track[:, 0], track[:, 1], track[:, 2], color="#e02020", lw=0.8, ls="--",
-                    alpha=0.6)
-    assigned = _assignment_lines(data, f)
-    for i, j in assigned:
-        ax.plot(*np.array([pos[i], pos[n + j]]).T, color=colour.get(i, "#4a5568"), lw=1.3,
-                ls=(0, (4, 3)))
 
-    idx = np.arange(m)
+def _draw_uavs(ax: Any, view: FrameView) -> None:
+    """Members, parent-less UAVs, dead dUAVs, cluster heads, then the intruders."""
+    pos, role, present = view.pos, view.role, view.present
+    idx = np.arange(view.m)
     mem = present & (role == ROLE_DUAV)
     if mem.any():
-        ax.scatter(*pos[mem].T, s=38, c=[colour.get(int(eff[i]), "#2f6fd6") for i in idx[mem]],
+        ax.scatter(*pos[mem].T, s=38, c=[view.colour_of(i, "#2f6fd6") for i in idx[mem]],
                    edgecolors="#333", linewidths=0.4, depthshade=False)
     uav = present & (role == ROLE_UAV)
     if uav.any():
@@ -331,16 +455,18 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     ch = present & (role == ROLE_CH)
     if ch.any():
         ax.scatter(*pos[ch].T, s=80, c="#111111", edgecolors="#111", depthshade=False)
-    for u in range(n, m):
+    for u in range(view.n, view.m):
         if present[u]:
-            ax.scatter(*pos[u], s=260, c="#e02020", edgecolors="#7a0000", linewidths=0.8,
+            ax.scatter(*pos[u], s=260, c=INTRUDER, edgecolors="#7a0000", linewidths=0.8,
                        depthshade=False)
-            if m > n + 1:
-                ax.text(*(pos[u] + 12.0), f"intruder {u - n}", fontsize=7, color="#7a0000")
+            if view.m > view.n + 1:
+                ax.text(*(pos[u] + 12.0), f"intruder {u - view.n}", fontsize=7,
+                        color="#7a0000")
 
-    pts = pos[present]
-    lo = np.minimum(pts.min(axis=0), 0) if pts.size else np.zeros(3)
-    hi = np.maximum(pts.max(axis=0), zone) if pts.size else zone
+
+def _draw_axes(ax: Any, view: FrameView, zone: np.ndarray) -> None:
+    """Limits, aspect, viewpoint and labels of the 3-D axes."""
+    lo, hi = view_box(view, zone)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
@@ -351,47 +477,37 @@ def draw_frame(data: TraceData, f: int, label: str = "tick") -> Figure:
     ax.set_zlabel("z (u)")
     ax.tick_params(labelsize=7)
 
-    heads_f, size = data.largest_cluster()
-    head = heads_f[f]
-    phase = data.phase_names[data.display_phase()[f]] or "-"
-    alive = int(np.count_nonzero((role[:n] > 0) & (role[:n] != ROLE_DEAD)))
-    name = _TITLES.get(label, "Snapshot")
-    ax.set_title(
-        f"{name}: tick {data.ticks[f]:g}, phase {phase}\n"
-        f"config {data.config_hash}, seed {data.seed}", fontsize=10,
-    )
-    n_cl = int(np.count_nonzero(data.cluster_sizes()[f] >= 2))
-    n_ch = int(np.count_nonzero(role[:n] == ROLE_CH))
-    # say what is counted: the picture draws every CH, a lone one too
-    fig.text(
-        0.02, 0.006,
-        f"clusters of 2 or more UAVs: {n_cl}   cluster heads drawn: {n_ch} (a lone CH is a "
-        "cluster of one)\nlargest: "
-        + (f"CH {head}, {size[f]} UAVs" if head >= 0 else "none")
-        + f"   alive dUAVs: {alive}/{n}" + _intruders_text(data, f, len(assigned)),
-        fontsize=8, color="#444", va="bottom", linespacing=1.4,
-    )
+
+def _legend_handles(several: bool) -> list[Any]:
+    """The legend: the roles, the mUAV (or intruders) and, with several, the chase lines."""
+    from matplotlib.lines import Line2D
+
     handles = [
         Line2D([], [], ls="", marker="o", ms=8, color="#111111", label="cluster head"),
         Line2D([], [], ls="", marker="o", ms=6, color="#1f77b4", mec="#333", label="member"),
         Line2D([], [], ls="", marker="o", ms=6, mfc="white", mec="#e08a00",
                label="parent-less UAV"),
         Line2D([], [], ls="", marker="x", ms=6, color="#9a9a9a", label="dead"),
-        Line2D([], [], ls="", marker="o", ms=10, color="#e02020",
-               label="mUAV" if m == n + 1 else "intruder"),
+        Line2D([], [], ls="", marker="o", ms=10, color=INTRUDER,
+               label="intruder" if several else "mUAV"),
     ]
-    if m > n + 1:
+    if several:
         handles.append(Line2D([], [], ls=(0, (4, 3)), color="#1f77b4",
                               label="cluster head -> its intruder"))
-    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.85)
-    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.04, top=0.92)
-    return fig
+    return handles
 
 
-def _assignment_lines(data: TraceData, f: int) -> list[tuple[int, int]]:
+def assignment_lines(data: TraceData, f: int) -> list[tuple[int, int]]:
     """``(CH id, intruder)`` of every cluster head that chases an intruder in frame ``f``.
 
     Only with several intruders (the trace's ``intruder`` column); empty otherwise.
+
+    Args:
+        data: The loaded trace.
+        f: Frame index.
+
+    Returns:
+        One pair per chasing CH whose position and intruder's position are finite.
     """
     if data.intruder is None:
         return []

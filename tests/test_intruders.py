@@ -381,7 +381,7 @@ def test_replay_and_snapshot_show_every_intruder_and_its_clusters(tmp_path):
     import pyarrow.parquet as pq
 
     from duavnet.replay import ROLE_MUAV, load_trace, replay_payload
-    from duavnet.snapshot import _assignment_lines, write_snapshot
+    from duavnet.snapshot import assignment_lines, write_snapshot
 
     tr = tmp_path / "t.parquet"
     run(load_config(overrides=["muav.count=3", "swarm.n_duavs=10", "sim.max_time=40"], seed=2),
@@ -395,7 +395,7 @@ def test_replay_and_snapshot_show_every_intruder_and_its_clusters(tmp_path):
     last = rows[rows["t"] == rows["t"].max()]
     want = sorted((int(r.id), int(r.intruder)) for r in last.itertuples()
                   if r.role == "CH" and r.intruder >= 0)
-    assert want and sorted(_assignment_lines(data, data.n_frames - 1)) == want
+    assert want and sorted(assignment_lines(data, data.n_frames - 1)) == want
     payload = replay_payload(data)
     assert payload["m"] == n + 3 and "intruder" in payload
     out = write_snapshot(tr, "30", tmp_path / "s.png")
