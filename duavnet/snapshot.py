@@ -24,7 +24,8 @@ import numpy as np
 
 from duavnet.errors import TraceError
 from duavnet.registry import suggest
-from duavnet.replay import (
+from duavnet.trace import check_picture_out
+from duavnet.trace_data import (
     ROLE_CH,
     ROLE_DEAD,
     ROLE_DUAV,
@@ -33,7 +34,6 @@ from duavnet.replay import (
     TraceData,
     load_trace,
 )
-from duavnet.trace import check_picture_out
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -547,7 +547,7 @@ def write_snapshot(trace_path: str | Path, at: str, out_path: str | Path) -> Pat
 
     Raises:
         TraceError: The trace is missing or invalid, the events file beside it
-            belongs to another run (see :func:`~duavnet.replay.load_trace`),
+            belongs to another run (see :func:`~duavnet.trace_data.load_trace`),
             ``at`` matches nothing, or the picture cannot be written.
     """
     check_picture_out(out_path, trace_path, "a .png file path", suffix=".png",

@@ -9,7 +9,7 @@ two files together: ``write_id`` (a token new at every write) and ``trace``
 (the file name of the trace). With several intruders (``muav.count > 1``) every
 intruder has its rows (kind ``muav``) and the column ``intruder`` holds the
 intruder each leading CH chases (-1 for every other row); one-intruder traces
-have no such column. :func:`duavnet.replay.load_trace` refuses a pair
+have no such column. :func:`duavnet.trace_data.load_trace` refuses a pair
 whose identity differs, and :func:`check_trace_out` refuses to replace an
 events file that belongs to another trace.
 """

@@ -476,7 +476,7 @@ def test_replay_assets_are_package_data_found_by_importlib_resources():
     from importlib import resources
 
     from duavnet.config import tomllib
-    from duavnet.replay import _DATA_OPEN, ASSET_FILES, ASSETS, _page_template
+    from duavnet.replay import ASSET_FILES, ASSETS, DATA_OPEN, page_template
 
     root = Path(__file__).resolve().parents[1]
     globs = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
@@ -488,7 +488,7 @@ def test_replay_assets_are_package_data_found_by_importlib_resources():
         found = resources.files("duavnet") / ASSETS / name
         assert found.is_file() and found.read_text(encoding="utf-8") == (
             root / "duavnet" / ASSETS / name).read_text(encoding="utf-8")
-    page = _page_template()
+    page = page_template()
     for slot in ("__TITLE__", "__DATA__", "__JS__"):
         assert page.count(slot) == 1, slot
-    assert "__CSS__" not in page and _DATA_OPEN + "__DATA__</script>" in page
+    assert "__CSS__" not in page and DATA_OPEN + "__DATA__</script>" in page
