@@ -258,42 +258,70 @@ def check_trace_out(path: str | Path) -> Path:
     if not text.strip():
         raise ConfigError("--trace", text, "a file path such as out.parquet")
     p = Path(path)
-    expected = "a writable .parquet file path"
-
-    def check_existing(target: Path) -> None:
-        if target.is_dir():
-            raise ConfigError("--trace", text, expected, f"{str(target)!r} is a directory")
-        if target.exists() and not is_duavnet_trace(target):
-            raise ConfigError("--trace", text, expected,
-                              f"{str(target)!r} exists and is not a duavnet trace; "
-                              "refusing to overwrite it")
-
-    check_existing(p)
-    name = p.name.lower()
-    if not name.endswith(TRACE_SUFFIX) or name == TRACE_SUFFIX:
-        raise ConfigError("--trace", text, expected,
-                          "the file name must end with .parquet, e.g. out.parquet")
-    if name.endswith(EVENTS_SUFFIX):
-        raise ConfigError("--trace", text, expected,
-                          f"a name ending with .events.parquet is the events file of the trace "
-                          f"{p.name[: -len(EVENTS_SUFFIX)] + TRACE_SUFFIX!r}; choose another "
-                          "name")
+    _refuse_foreign(p, text)
+    problem = trace_name_problem(p.name)
+    if problem:
+        raise ConfigError("--trace", text, _TRACE_EXPECTED, problem)
     ev = events_path(p)
-    check_existing(ev)
+    _refuse_foreign(ev, text)
     conflict = _events_conflict(ev, p) if ev.exists() else ""
     if conflict:
-        raise ConfigError("--trace", text, expected,
+        raise ConfigError("--trace", text, _TRACE_EXPECTED,
                           f"{str(ev)!r} {conflict}; refusing to overwrite it (move or delete "
                           "it, or choose another --trace name)")
+    _probe_dir(p.parent, text)
+    return p
+
+
+#: What ``--trace`` expects, in its error messages.
+_TRACE_EXPECTED = "a writable .parquet file path"
+
+
+def trace_name_problem(name: str) -> str:
+    """Why a file name cannot be a trace's ("" if it can).
+
+    A trace's name ends with ``.parquet`` (any case) and is more than that,
+    and does not end with ``.events.parquet`` (the name of an events file).
+
+    Args:
+        name: The file name (no directory).
+
+    Returns:
+        The reason, for the message, or "".
+    """
+    low = name.lower()
+    if not low.endswith(TRACE_SUFFIX) or low == TRACE_SUFFIX:
+        return "the file name must end with .parquet, e.g. out.parquet"
+    if low.endswith(EVENTS_SUFFIX):
+        return (f"a name ending with .events.parquet is the events file of the trace "
+                f"{name[: -len(EVENTS_SUFFIX)] + TRACE_SUFFIX!r}; choose another name")
+    return ""
+
+
+def _refuse_foreign(target: Path, text: str) -> None:
+    """Refuse a ``--trace`` whose ``target`` is a directory or an existing non-trace file."""
+    from duavnet.errors import ConfigError
+
+    if target.is_dir():
+        raise ConfigError("--trace", text, _TRACE_EXPECTED, f"{str(target)!r} is a directory")
+    if target.exists() and not is_duavnet_trace(target):
+        raise ConfigError("--trace", text, _TRACE_EXPECTED,
+                          f"{str(target)!r} exists and is not a duavnet trace; "
+                          "refusing to overwrite it")
+
+
+def _probe_dir(folder: Path, text: str) -> None:
+    """Create ``folder`` if needed and check that a file can be written in it."""
+    from duavnet.errors import ConfigError
+
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".tmp-", dir=p.parent)
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".tmp-", dir=folder)
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
-        raise ConfigError("--trace", text, expected,
-                          f"cannot write in {str(p.parent)!r}: {e.strerror or e}") from None
-    return p
+        raise ConfigError("--trace", text, _TRACE_EXPECTED,
+                          f"cannot write in {str(folder)!r}: {e.strerror or e}") from None
 
 
 def _events_conflict(ev: Path, trace: Path) -> str:

@@ -204,3 +204,14 @@ def test_write_records_the_end_if_the_last_step_was_not_sampled(tmp_path):
     sim.tracer.sample(1.0)  # skipped: not on the grid, and not the last step of a 10-tick run
     out = sim.write_trace(tmp_path / "t.parquet", {})
     assert sorted(set(pq.read_table(out).column("t").to_pylist())) == [0.0, 1.0]
+
+
+def test_trace_name_problem_names_what_a_trace_file_name_must_be():
+    from duavnet.trace import trace_name_problem
+
+    assert trace_name_problem("run.parquet") == trace_name_problem("RUN.PARQUET") == ""
+    must = "the file name must end with .parquet, e.g. out.parquet"
+    assert trace_name_problem("run.txt") == trace_name_problem(".parquet") == must
+    assert trace_name_problem("Run.Events.Parquet") == (
+        "a name ending with .events.parquet is the events file of the trace 'Run.parquet'; "
+        "choose another name")

@@ -54,7 +54,6 @@ ALLOWED: tuple[str, ...] = (
     "duavnet/study/commands.py",
     "duavnet/study/resume.py",
     "duavnet/study/runner.py",
-    "duavnet/trace.py",
 )
 
 
