@@ -153,75 +153,111 @@ def _run_locked(study: Study, out: Path, old: dict[str, Any], workers: int,
     _make_dir(runs_dir, out)
     for f in runs_dir.glob(".tmp-*"):  # half-written files of a killed study
         f.unlink(missing_ok=True)
-
-    if retry_failed and stored:
-        for key, f in list(stored.items()):
-            if read_run(f, columns=["status"]).column("status")[0].as_py() == "error":
-                del stored[key]
+    kept = _kept(stored, retry_failed)
     all_tasks = list(study.tasks())
-    todo = [t for t in all_tasks if (t.point, t.run_index) not in stored]
+    todo = [t for t in all_tasks if (t.point, t.run_index) not in kept]
     done_before = len(all_tasks) - len(todo)
-
-    now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    sessions = list(old.get("sessions", []))
-    session = {"started": now, "workers": workers, "scheduler": scheduler or "",
-               "runs_planned": len(todo), "runs_done": 0, "errors": 0, "wall_s": 0.0}
-    sessions.append(session)
-    manifest = {
-        "format": 1, "study": study.to_dict(), "created": old.get("created", now),
-        "duavnet_version": _version(), "git_commit": _git_commit(),
-        "python": platform.python_version(), "platform": platform.platform(),
-        "cpu_count": os.cpu_count(), "sessions": sessions,
-    }
-
-    def save_manifest() -> None:
-        atomic_write_bytes(out / MANIFEST,
-                           json.dumps(manifest, indent=1, default=str).encode(), fsync=True)
-
-    save_manifest()
+    session = _new_session(workers, scheduler, len(todo))
+    manifest = _manifest(study, old, session)
+    _save_manifest(out, manifest)
     from duavnet.progress import study_progress
 
     # a live bar on a terminal, else a line every 5 % (Progress)
     prog = (study_progress(study.name, len(all_tasks), done_before, progress)
             or Progress(study.name, len(all_tasks), done_before, progress))
+    sink = _Sink(runs_dir, session, prog, on_result)
     t0 = time.monotonic()
-    errors = 0
-    loads: list[float] = []
-
-    def sink(row: dict[str, Any]) -> None:
-        nonlocal errors
-        write_row(runs_dir, row)
-        if hasattr(os, "getloadavg"):
-            loads.append(os.getloadavg()[0])
-        errors += row.get("status") == "error"
-        session["runs_done"] += 1
-        session["errors"] = errors
-        prog.update(row)
-        if on_result is not None:
-            on_result(row)
-        _STOP.check()  # the run is stored: now a stop signal may end the study
-
     try:
-        if not todo:
-            pass
-        elif scheduler:
-            _run_dask(todo, sink, scheduler)
-        elif workers == 1:
-            _run_inline(todo, sink)
-        else:
-            _run_pool(todo, sink, workers)
+        _execute(todo, sink, workers, scheduler)
     finally:
         prog.close()
-        session["wall_s"] = round(time.monotonic() - t0, 3)
-        if loads:
-            session["load_avg"] = round(sum(loads) / len(loads), 2)
-        session["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-        session["complete"] = session["runs_done"] == len(todo)
-        save_manifest()
+        _close_session(session, time.monotonic() - t0, sink.loads, len(todo))
+        _save_manifest(out, manifest)
     if len(stored_runs(out)) >= len(all_tasks):
         consolidate(out)
-    return StudyOutcome(out, len(all_tasks), done_before, session["runs_done"], errors,
+    return StudyOutcome(out, len(all_tasks), done_before, session["runs_done"], sink.errors,
                         session["wall_s"])
+
+
+def _kept(stored: dict[tuple[str, int], Path], retry_failed: bool) -> dict[tuple[str, int], Path]:
+    """The stored runs not to run again: all of them, or with ``retry_failed`` the successes."""
+    if not (retry_failed and stored):
+        return stored
+    return {key: f for key, f in stored.items()
+            if read_run(f, columns=["status"]).column("status")[0].as_py() != "error"}
+
+
+def _new_session(workers: int, scheduler: str | None, planned: int) -> dict[str, Any]:
+    """The manifest entry of this call, before any run."""
+    return {"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "workers": workers,
+            "scheduler": scheduler or "", "runs_planned": planned, "runs_done": 0, "errors": 0,
+            "wall_s": 0.0}
+
+
+def _manifest(study: Study, old: dict[str, Any], session: dict[str, Any]) -> dict[str, Any]:
+    """The manifest: the study, where and with what it ran, and every session (this one last)."""
+    return {
+        "format": 1, "study": study.to_dict(), "created": old.get("created", session["started"]),
+        "duavnet_version": _version(), "git_commit": _git_commit(),
+        "python": platform.python_version(), "platform": platform.platform(),
+        "cpu_count": os.cpu_count(), "sessions": [*old.get("sessions", []), session],
+    }
+
+
+def _save_manifest(out: Path, manifest: dict[str, Any]) -> None:
+    atomic_write_bytes(out / MANIFEST, json.dumps(manifest, indent=1, default=str).encode(),
+                       fsync=True)
+
+
+class _Sink:
+    """Stores each finished run, counts it in the session, shows progress, then may stop.
+
+    Attributes:
+        errors: Runs of this call stored with status ``error``.
+        loads: One-minute load average at each stored run (where the system has one).
+    """
+
+    def __init__(self, runs_dir: Path, session: dict[str, Any], prog: Any,
+                 on_result: Callable[[dict[str, Any]], None] | None) -> None:
+        self.runs_dir, self.session, self.prog, self.on_result = runs_dir, session, prog, on_result
+        self.errors = 0
+        self.loads: list[float] = []
+
+    def __call__(self, row: dict[str, Any]) -> None:
+        """Store ``row``; afterwards a pending stop signal ends the study."""
+        write_row(self.runs_dir, row)
+        if hasattr(os, "getloadavg"):
+            self.loads.append(os.getloadavg()[0])
+        self.errors += row.get("status") == "error"
+        self.session["runs_done"] += 1
+        self.session["errors"] = self.errors
+        self.prog.update(row)
+        if self.on_result is not None:
+            self.on_result(row)
+        _STOP.check()  # the run is stored: now a stop signal may end the study
+
+
+def _execute(todo: list[Any], sink: Callable[[dict[str, Any]], None], workers: int,
+             scheduler: str | None) -> None:
+    """Run ``todo`` on the scheduler, in this process (one worker) or in a process pool."""
+    if not todo:
+        return
+    if scheduler:
+        _run_dask(todo, sink, scheduler)
+    elif workers == 1:
+        _run_inline(todo, sink)
+    else:
+        _run_pool(todo, sink, workers)
+
+
+def _close_session(session: dict[str, Any], wall_s: float, loads: list[float],
+                   planned: int) -> None:
+    """Record the end of this call in its session: wall time, mean load, completeness."""
+    session["wall_s"] = round(wall_s, 3)
+    if loads:
+        session["load_avg"] = round(sum(loads) / len(loads), 2)
+    session["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    session["complete"] = session["runs_done"] == planned
 
 
 def consolidate(out: str | Path) -> Path:

@@ -50,10 +50,6 @@ ALLOWED: tuple[str, ...] = (
     "duavnet/muav.py",
     "duavnet/kinematics.py",
     "duavnet/simulation.py",  # Simulation.__init__ (63 lines)
-    # being split on this branch (each entry goes with its split)
-    "duavnet/study/commands.py",
-    "duavnet/study/resume.py",
-    "duavnet/study/runner.py",
 )
 
 
