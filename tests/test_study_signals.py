@@ -101,18 +101,18 @@ def test_sigterm_stops_the_workers_and_resume_completes(tmp_path):
 def test_interrupt_says_what_is_stored_and_how_to_continue(tmp_path, capsys, monkeypatch):
     f = mid_file(tmp_path, runs=2, max_time=20)
     out = tmp_path / "cut"
-    inline = study_mod._run_inline
+    inline = study_mod.run_inline
 
     def two_then_ctrl_c(tasks, sink):
         inline(tasks[:2], sink)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(study_mod, "_run_inline", two_then_ctrl_c)
+    monkeypatch.setattr(study_mod, "run_inline", two_then_ctrl_c)
     assert main(["study", str(f), "--out", str(out), "--workers", "1", "--quiet"]) == 130
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err == (f"duavnet: interrupted (SIGINT): 2 of 6 runs stored in {out}; "
                    f"'duavnet study {f} --out {out} --resume' continues the study"), err
-    monkeypatch.setattr(study_mod, "_run_inline", inline)
+    monkeypatch.setattr(study_mod, "run_inline", inline)
     assert main(["study", str(f), "--out", str(out), "--workers", "1", "--resume",
                  "--quiet"]) == 0
     assert_complete(out, f)

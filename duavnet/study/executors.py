@@ -100,7 +100,11 @@ class _StopRequest:
 _STOP = _StopRequest()
 
 
-def _run_inline(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None]) -> None:
+def run_inline(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None]) -> None:
+    """Run ``tasks`` one after the other in this process, handing each row to ``sink``.
+
+    A pending stop signal (:data:`_STOP`) ends the loop before the next run.
+    """
     for t in tasks:
         _STOP.check()
         sink(execute_run(t))
@@ -140,8 +144,13 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="duavnet-parent-watch", daemon=True).start()
 
 
-def _run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
-              workers: int) -> None:
+def run_pool(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
+             workers: int) -> None:
+    """Run ``tasks`` on ``workers`` spawned processes, handing each row to ``sink`` as it ends.
+
+    At most two tasks per worker are in flight. On a stop signal or a failed
+    worker the queued runs are cancelled and the workers stopped.
+    """
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -210,8 +219,13 @@ def _dask_client(address: str) -> Any:
         raise StudyError(f"cannot connect to the Dask scheduler {address!r}: {e}") from None
 
 
-def _run_dask(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
-              address: str) -> None:
+def run_dask(tasks: list[RunTask], sink: Callable[[dict[str, Any]], None],
+             address: str) -> None:
+    """Run ``tasks`` on the Dask scheduler at ``address``, handing each row to ``sink``.
+
+    At most two tasks per worker thread are submitted at a time; the rest are
+    cancelled when the study stops.
+    """
     from dask.distributed import as_completed
 
     client = _dask_client(address)

@@ -17,7 +17,7 @@ from duavnet.atomic import atomic_write_bytes
 from duavnet.errors import StudyError
 from duavnet.study.constants import LOCK_FILE, MANIFEST, RESULTS_FILE, RUNS_DIR
 from duavnet.study.definition import Study
-from duavnet.study.executors import _STOP, _run_dask, _run_inline, _run_pool
+from duavnet.study.executors import _STOP, run_dask, run_inline, run_pool
 from duavnet.study.progress import Progress
 from duavnet.study.resume import check_out
 from duavnet.study.storage import _git_commit, load_results, read_run, stored_runs, write_row
@@ -243,11 +243,11 @@ def _execute(todo: list[Any], sink: Callable[[dict[str, Any]], None], workers: i
     if not todo:
         return
     if scheduler:
-        _run_dask(todo, sink, scheduler)
+        run_dask(todo, sink, scheduler)
     elif workers == 1:
-        _run_inline(todo, sink)
+        run_inline(todo, sink)
     else:
-        _run_pool(todo, sink, workers)
+        run_pool(todo, sink, workers)
 
 
 def _close_session(session: dict[str, Any], wall_s: float, loads: list[float],
