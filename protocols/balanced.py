@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, Any
 
 from duavnet.messages import Beacon, Message
 from duavnet.protocols import PROTOCOLS
+from duavnet.protocols.balanced_state import BalancedStateHooks
 from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol
 from duavnet.vec3 import norm3
 
@@ -56,8 +57,12 @@ CONTROL_KINDS = frozenset({"JOIN_REQ", "JOIN_ACK", "JOIN_NACK", "CM", "BM_A", "B
 
 
 @PROTOCOLS.register("balanced")
-class Balanced(KhopcaProtocol):
-    """The paper's balanced clustering (see the module docstring)."""
+class Balanced(BalancedStateHooks, KhopcaProtocol):
+    """The paper's balanced clustering (see the module docstring).
+
+    The bookkeeping that its public fields do not show is read and placed through
+    :class:`~duavnet.protocols.balanced_state.BalancedStateHooks`.
+    """
 
     name = "balanced"
     kinds = CONTROL_KINDS | {ARQ_ACK}

@@ -226,6 +226,14 @@ class KhopcaProtocol(ClusteringProtocol):
         if self.watch is not None:
             self.watch(self)
 
+    def publish(self) -> None:
+        """Bump :attr:`state_version` and tell :attr:`watch` if the public state changed.
+
+        ``on_update`` and ``on_message`` do it after every step; call it after
+        changing the public state from outside (a test injecting a fault).
+        """
+        self._sync()
+
     @property
     def children(self) -> tuple[int, ...]:
         """Ids this node regards as its children (CH: its branch roots)."""

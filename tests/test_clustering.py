@@ -271,6 +271,7 @@ def test_refusal_is_remembered_until_a_newer_beacon():
 def test_parent_that_already_accepted_refuses_and_leave_frees_the_slot():
     node, leaf = _proto(4, role="DUAV", parent=2, cluster=0, w_b=2, accept=True)
     leaf.on_message(message("JOIN_REQ", 6, 4, token=1, t=0.0))
+    assert dict(leaf.accepted) == {6: 0.0}
     node.env.run(until=1.0)
     leaf.on_message(message("JOIN_REQ", 7, 4, token=1, t=1.0))
     assert [m[0] for m in node.take("JOIN_NACK")] == [7]
@@ -278,14 +279,14 @@ def test_parent_that_already_accepted_refuses_and_leave_frees_the_slot():
     leaf.on_message(message("LEAVE", 6, 4, t=0.5))  # sent after we accepted it (t=0)
     assert leaf.child is None and [(m[0], m[2]["length"]) for m in node.take("CM")] == [(2, 2)]
     leaf.child = 6
-    leaf._child_t[6] = 1.0
+    leaf.mark_accepted(6, 1.0)
     leaf.on_message(message("LEAVE", 6, 4, t=0.7))  # an old LEAVE, before a re-acceptance
     assert leaf.child == 6
 
 
 def test_bm_d_removes_from_depth_k_and_the_node_above_reports_the_new_length():
     node, d2 = _proto(4, role="DUAV", parent=2, cluster=0, w_b=2, child=5)
-    d2._link_t = 0.0
+    d2.mark_linked(0.0)
     node.env.run(until=3.0)
     d2.on_message(message("BM_D", 2, 4, depth=3, t=3.0))
     assert d2.role == "DUAV" and d2.child is None
@@ -311,7 +312,7 @@ def test_ch_closes_opened_leaves_when_it_drops_below_n_b():
     node, ch = _proto(0, role="CH", n_b=2, cluster=0, w_k=16, accept=True)
     ch.on_message(message("JOIN_REQ", 5, 0, token=1, t=0.0))
     ch.on_message(message("JOIN_REQ", 6, 0, token=1, t=0.0))
-    assert ch._open == {5, 6}
+    assert ch.open_roots == {5, 6}
     node.env.run(until=1.0)
     node.take()  # including ARQ re-sends (nobody acknowledges here)
     ch.on_message(message("LEAVE", 6, 0, t=1.0))
@@ -321,17 +322,19 @@ def test_ch_closes_opened_leaves_when_it_drops_below_n_b():
 
 def test_bm_a_that_overtakes_its_join_ack_is_applied_on_joining():
     node, u = _proto(3)
-    u._pending = (1, 1, 5.0)
+    u.await_join(1, 1, 5.0)
+    assert u.pending_join == (1, 1, 5.0)
     u.on_message(message("BM_A", 1, 3, length=2, t=1.0, seq=4))  # JOIN_ACK was lost, re-sent
     assert u.role == "UAV" and not u.accept
     u.on_message(message("JOIN_ACK", 1, 3, token=1, w_b=2, cluster=0, accept=False, t=0.9,
                          seq=3))
     assert u.role == "DUAV" and u.accept  # the leaf the CH opened
+    assert u.pending_join is None
 
 
 def test_bm_d_that_overtakes_its_join_ack_still_removes_the_joiner():
     node, u = _proto(3)
-    u._pending = (1, 1, 5.0)
+    u.await_join(1, 1, 5.0)
     u.on_message(message("BM_D", 1, 3, depth=2, t=1.0, seq=5))
     u.on_message(message("JOIN_ACK", 1, 3, token=1, w_b=2, cluster=0, accept=False, t=0.9,
                          seq=3))

@@ -50,7 +50,7 @@ def _inject(run: StaticRun, mon: InvariantMonitor, node: int, **fields) -> list:
     for k, v in fields.items():
         setattr(p, k, v)
     before = len(mon.log)
-    p._sync()
+    p.publish()
     return mon.log[before:]
 
 

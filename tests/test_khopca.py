@@ -73,7 +73,7 @@ def _member(max_w=MAX) -> tuple[FakeNode, Balanced]:
     node = FakeNode(3, cfg)
     p = Balanced(node)
     p.role, p.parent, p.cluster, p.w_b, p.w_k = "DUAV", 1, 1, 1, MIN_WEIGHT
-    p._linked_at = -1.0
+    p.mark_linked(-1.0)
     return node, p
 
 
@@ -101,7 +101,8 @@ def test_parentless_uav_at_max_becomes_ch_and_ch_losing_max_dissolves():
     p.on_update(0.1, {})  # rule 2
     assert p.role == "CH" and p.w_k == MAX and p.cluster == 4 and p.accept
     p.branches = {2: 3, 3: 2}
-    p._child_t = {2: 0.0, 3: 0.0}
+    p.mark_accepted(2, 0.0)
+    p.mark_accepted(3, 0.0)
     nbrs = {1: beacon(1, w_k=MAX, role="CH", cluster=1, heard_at=1.0),
             2: beacon(2, w_k=MAX - 1, role="DUAV", cluster=4, w_b=1, heard_at=1.0),
             3: beacon(3, w_k=MAX - 1, role="DUAV", cluster=4, w_b=1, heard_at=1.0)}

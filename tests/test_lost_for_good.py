@@ -39,8 +39,7 @@ def test_dropped_child_whose_bm_d_is_lost_for_good_is_told_again():
 
     pp.arq.send = send
     t0 = run.now
-    pp._lose_child(t0, "test")
-    pp._sync()
+    pp.drop_child(t0, "test")
     run.run_to_quiescence(t0 + 1.0, quiet=20.0, limit=t0 + 300.0)
     assert lost and lost[0]["depth"] == pp.w_b + 1
     reminders = [e for e in run.sim.events if e[1] == "remind" and e[0] > t0]
@@ -97,11 +96,13 @@ def test_a_member_that_left_and_asks_again_resets_the_branch_length():
     node = FakeNode(0, cfg)
     ch = Balanced(node)
     ch.role, ch.cluster, ch.w_k = "CH", 0, cfg.khopca_max
-    ch.branches, ch._branch_t, ch._child_t = {5: 3, 6: 3}, {5: 1.0, 6: 1.0}, {5: 0.5, 6: 0.5}
+    for root in (5, 6):
+        ch.set_branch(root, 3, t=1.0)
+        ch.mark_accepted(root, 0.5)
     node.env.run(until=4.0)
     ch.on_message(message("JOIN_REQ", 5, 0, token=7, t=4.0))
     assert [m[0] for m in node.take("JOIN_ACK")] == [5]
-    assert ch.branches == {5: 1, 6: 3} and ch._branch_t[5] == 4.0
+    assert ch.branches == {5: 1, 6: 3} and ch.branch_times[5] == 4.0
     ch.on_message(message("CM", 5, 0, length=3, t=2.0, hops=3))  # an older CM, late
     assert ch.branches[5] == 1
     pnode = FakeNode(4, cfg)

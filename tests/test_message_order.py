@@ -36,8 +36,10 @@ def decisions(draw, value):
 @settings(max_examples=200, deadline=None)
 @given(decisions(st.integers(1, 9)))
 def test_ch_keeps_the_length_of_the_newest_cm_whatever_the_arrival_order(cms):
-    node, ch = _proto(0, role="CH", cluster=0, w_k=16, branches={5: 1, 6: 1},
-                      _branch_t={5: 0.5, 6: 0.5}, _child_t={5: 0.5, 6: 0.5})
+    node, ch = _proto(0, role="CH", cluster=0, w_k=16)
+    for root in (5, 6):
+        ch.set_branch(root, 1, t=0.5)
+        ch.mark_accepted(root, 0.5)
     for t, length in cms:
         ch.on_message(message("CM", 5, 0, length=length, t=t, hops=2))
     newest = max(cms)[1]
@@ -47,7 +49,8 @@ def test_ch_keeps_the_length_of_the_newest_cm_whatever_the_arrival_order(cms):
 @settings(max_examples=200, deadline=None)
 @given(decisions(st.integers(0, 6)))
 def test_leaf_applies_the_newest_bm_a_whatever_the_arrival_order(bmas):
-    node, leaf = _proto(4, role="DUAV", parent=2, cluster=0, w_b=3, _link_t=0.0)
+    node, leaf = _proto(4, role="DUAV", parent=2, cluster=0, w_b=3)
+    leaf.mark_linked(0.0)
     for t, length in bmas:
         leaf.on_message(message("BM_A", 2, 4, length=length, t=t))
     assert leaf.accept == (leaf.w_b <= max(bmas)[1])
