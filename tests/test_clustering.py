@@ -382,3 +382,20 @@ def test_arq_off_sends_once_without_sequence_numbers():
     node.env.run(until=5.0)
     sent = node.take()
     assert len(sent) == 1 and "seq" not in sent[0][2]
+
+
+def test_state_hooks_show_what_the_protocol_itself_recorded():
+    node, ch = _proto(0, role="CH", n_b=2, cluster=0, w_k=16, accept=True)
+    node.env.run(until=2.0)
+    ch.on_message(message("JOIN_REQ", 5, 0, token=1, t=2.0))
+    assert dict(ch.accepted) == {5: 2.0} and dict(ch.branch_times) == {5: 2.0}
+    assert ch.open_roots == frozenset()  # not full yet: the CH takes roots itself
+    node.env.run(until=3.0)
+    ch.on_message(message("JOIN_REQ", 6, 0, token=1, t=3.0))  # full now: 6 is opened
+    assert dict(ch.accepted) == {5: 2.0, 6: 3.0} and ch.open_roots == {5, 6}
+    with pytest.raises(TypeError):
+        ch.accepted[7] = 0.0  # a read-only view
+    node, u = _proto(3)
+    u.on_update(0.0, {1: beacon(1, pos=(1, 0, 0), role="CH", cluster=1, w_k=16, accept=True,
+                                heard_at=0.0)})
+    assert u.pending_join == (1, 1, u.join_timeout)  # what await_join places
