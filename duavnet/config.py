@@ -6,8 +6,9 @@ every value is type-checked and range-checked at this public edge, so the
 simulation trusts it inside. See ``docs/model.md`` for the reason of every
 default.
 
-Split by concept: :mod:`duavnet.bounds` (how far each key may go),
-:mod:`duavnet.config_keys` (key lookup with did-you-mean, coercion, value checks),
+Split by concept: :mod:`duavnet.config_spec` (the spec of every key: type, rules,
+choices, bound, unit, doc; see :mod:`duavnet.schema`), :mod:`duavnet.bounds` (the
+limits the bounds are made of), :mod:`duavnet.config_keys` (key lookup with did-you-mean),
 :mod:`duavnet.config_text` (files, TOML, ``--set``, presets, TOML output). Their
 public names are importable from here as well.
 """
@@ -26,19 +27,17 @@ from typing import Any
 # The bounds and the configuration text were split out of this module; their public
 # names stay importable from duavnet.config (each module's __all__).
 from duavnet.bounds import *  # noqa: F403
-from duavnet.bounds import DEPTH_MAX, _Nested, check_bounds, check_plain
-from duavnet.config_keys import (
-    _NO_VALUE,
-    _check,
-    _coerce,
-    _non_negative,
-    _one_of,
-    _point_or_empty,
-    _positive,
-    _probability,
-    keys_of,
-    section_hint,
-    split_key,
+from duavnet.bounds import DEPTH_MAX, _Nested, check_plain
+from duavnet.config_keys import _NO_VALUE, _check, keys_of, section_hint, split_key
+from duavnet.config_spec import (  # noqa: F401 - the choice lists and BOUNDS are public here
+    ASSIGNMENTS,
+    BOUNDS,
+    ESCORT_FORMATIONS,
+    MONITOR_SOURCES,
+    SEARCH_MODES,
+    SPECS,
+    check_bounds,
+    check_section,
 )
 from duavnet.config_text import *  # noqa: F403
 from duavnet.config_text import _relative_to_file, _with_preset, parse_override, read_toml
@@ -57,8 +56,7 @@ class ZoneConfig:
     size: tuple[float, float, float] = (500.0, 500.0, 500.0)
 
     def __post_init__(self) -> None:
-        _check("zone.size", self.size, len(self.size) == 3, "three lengths [Lx, Ly, Lz]")
-        _check("zone.size", self.size, all(s > 0 for s in self.size), "lengths > 0")
+        check_section("zone", self)
 
     def point_or_centre(self, point: tuple[float, ...]) -> tuple[float, ...]:
         """``point``, or the zone centre when it is empty (the optional points' default) (u)."""
@@ -116,15 +114,7 @@ class SwarmConfig:
     deployment_file: str = ""
 
     def __post_init__(self) -> None:
-        _check("swarm.n_duavs", self.n_duavs, self.n_duavs >= 1, "an integer >= 1")
-        _check("swarm.n_branches", self.n_branches, self.n_branches >= 1, "an integer >= 1")
-        _positive("swarm", self, "eps_d", "speed", "wobble_frequency")
-        _non_negative("swarm", self, "wobble_radius", "body_radius", "separation_c")
-        _check(
-            "swarm.side_fraction", self.side_fraction, 0 < self.side_fraction <= 1,
-            "a fraction in (0, 1]",
-        )
-        _one_of("swarm.deployment", self.deployment, ["side", "uniform", "ring", "file"])
+        check_section("swarm", self)
         if self.deployment == "file" and not self.deployment_file:
             raise ConfigError(
                 "swarm.deployment_file", self.deployment_file,
@@ -171,12 +161,7 @@ class MuavConfig:
     starts: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
-        _positive("muav", self, "eps_m", "speed", "wobble_frequency", "sense_range",
-                  "avoid_range")
-        _non_negative("muav", self, "wobble_radius", "goal_weight")
-        for name in ("goal", "start"):
-            _point_or_empty(f"muav.{name}", getattr(self, name))
-        _check("muav.count", self.count, self.count >= 1, "an integer >= 1")
+        check_section("muav", self)
         starts = [list(p) for p in self.starts]
         _check("muav.starts", starts, not self.starts or len(self.starts) == self.count,
                f"[] or a list of muav.count = {self.count} points [x, y, z] "
@@ -225,12 +210,7 @@ class ChannelConfig:
     ge_loss_bad: float = 1.0
 
     def __post_init__(self) -> None:
-        _positive("channel", self, "range", "pathloss_exponent")
-        _non_negative("channel", self, "latency", "propagation_speed", "jitter_scale",
-                      "shadowing_db")
-        _probability("channel", self, "loss_p", "ge_p_good_to_bad", "ge_p_bad_to_good",
-                     "ge_loss_good", "ge_loss_bad")
-        _one_of("channel.jitter", self.jitter, ["none", "uniform", "exponential", "normal"])
+        check_section("channel", self)
 
 
 @dataclass(frozen=True)
@@ -264,20 +244,7 @@ class ProtocolConfig:
     repair_branches: bool = False
 
     def __post_init__(self) -> None:
-        _check("protocol.khopca_max", self.khopca_max, self.khopca_max >= 0,
-               "an integer >= 0 (0 = 2 * n_duavs)")
-        _check("protocol.khopca_max", self.khopca_max, self.khopca_max != 1,
-               "0 (= 2 * n_duavs) or an integer >= 2 (MAX must exceed MIN + 1)")
-        _positive("protocol", self, "beacon_interval", "neighbor_timeout", "join_timeout")
-        _non_negative("protocol", self, "retransmit_interval")
-
-
-#: Values of ``mission.escort_formation``.
-ESCORT_FORMATIONS = ("enclose", "cap")
-#: Values of ``mission.search``.
-SEARCH_MODES = ("hover", "guard")
-#: Values of ``mission.assignment``.
-ASSIGNMENTS = ("decentralised", "centralised")
+        check_section("protocol", self)
 
 
 @dataclass(frozen=True)
@@ -355,25 +322,7 @@ class MissionConfig:
     assign_timeout: float = 15.0
 
     def __post_init__(self) -> None:
-        _one_of("mission.assignment", self.assignment, ASSIGNMENTS)
-        _positive("mission", self, "assign_interval", "assign_timeout")
-        _check("mission.assign_hops", self.assign_hops, self.assign_hops >= 1,
-               "an integer >= 1")
-        _one_of("mission.escort_axis", self.escort_axis, ["muav", "escort"])
-        _one_of("mission.escort_formation", self.escort_formation, ESCORT_FORMATIONS)
-        _positive("mission", self, "escort_radius", "enclosure_radius")
-        _non_negative("mission", self, "standoff")
-        _one_of("mission.search", self.search, SEARCH_MODES)
-        _point_or_empty("mission.guard_point", self.guard_point)
-        for n in ("beta", "beta_escort"):
-            v = getattr(self, n)
-            _check(f"mission.{n}", v, 0 < v <= math.pi, "an angle in (0, pi]")
-        _positive("mission", self, "formation_interval", "formation_timeout")
-        _non_negative("mission", self, "prediction_factor", "w0", "w1", "escort_push")
-
-
-#: Values of ``monitor.source``.
-MONITOR_SOURCES = ("global", "sensed")
+        check_section("mission", self)
 
 
 @dataclass(frozen=True)
@@ -398,9 +347,7 @@ class MonitorConfig:
     sense_range: float = 200.0
 
     def __post_init__(self) -> None:
-        _positive("monitor", self, "interval", "sense_range")
-        _non_negative("monitor", self, "noise", "delay")
-        _one_of("monitor.source", self.source, MONITOR_SOURCES)
+        check_section("monitor", self)
 
 
 @dataclass(frozen=True)
@@ -425,9 +372,7 @@ class SimConfig:
     check_invariants: bool = True
 
     def __post_init__(self) -> None:
-        _positive("sim", self, "dt", "max_time", "stable_window")
-        _check("sim.seed", self.seed, self.seed >= 0, "an integer >= 0")
-        _check("sim.trace_every", self.trace_every, self.trace_every >= 1, "an integer >= 1")
+        check_section("sim", self)
         _check("sim.dt", self.dt, self.dt <= self.max_time,
                f"a step no longer than sim.max_time = {self.max_time} (else the run has "
                f"no mobility step)")
@@ -589,11 +534,11 @@ def build_config(
         values[section][name] = value
     sections: dict[str, Any] = {}
     for section, cls in SECTIONS.items():
-        defaults = cls()
         kwargs: dict[str, Any] = {}
         for name, value in values[section].items():
-            _split_key(f"{section}.{name}", value)
-            kwargs[name] = _coerce(f"{section}.{name}", value, getattr(defaults, name))
+            key = f"{section}.{name}"
+            _split_key(key, value)
+            kwargs[name] = SPECS[key].kind.coerce(key, value)
         sections[section] = cls(**kwargs)
     if not isinstance(raw_faults, (list, tuple)):
         raise ConfigError("faults", raw_faults, "an array of tables [[faults]]")

@@ -1,18 +1,17 @@
-"""Keys and values of the configuration: lookup with did-you-mean, coercion, value checks.
+"""Keys of the configuration: lookup with did-you-mean, and the hints of a misplaced name.
 
 The functions here know nothing of the sections' fields but what they are given
 (the ``sections`` mapping of :data:`duavnet.config.SECTIONS`), so that
-:mod:`duavnet.config` can use them without an import cycle.
+:mod:`duavnet.config` can use them without an import cycle. What each key takes
+is its spec, :data:`duavnet.config_spec.SPECS`.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import fields
 from typing import Any
 
-from duavnet.bounds import INT_MAX
 from duavnet.errors import ConfigError, UnknownNameError
 from duavnet.registry import suggest
 
@@ -21,37 +20,9 @@ POINT_LIST_KEYS = ("muav.starts",)
 
 
 def _check(key: str, value: Any, ok: bool, expected: str) -> None:
+    """A check across keys: raise a ConfigError for ``key`` unless ``ok``."""
     if not ok:
         raise ConfigError(key, value, expected)
-
-
-def _one_of(key: str, value: str, choices: Iterable[str]) -> None:
-    """``value`` must be one of ``choices``; a misspelt one gets a "did you mean"."""
-    choices = list(choices)
-    if value not in choices:
-        raise UnknownNameError(key, value, f"one of {choices}", suggest(value, choices))
-
-
-def _point_or_empty(key: str, value: tuple[float, ...]) -> None:
-    _check(key, value, len(value) in (0, 3), "[] or three coordinates [x, y, z]")
-
-
-def _positive(section: str, obj: Any, *names: str) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        _check(f"{section}.{n}", v, math.isfinite(v) and v > 0, "a number > 0")
-
-
-def _non_negative(section: str, obj: Any, *names: str) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        _check(f"{section}.{n}", v, math.isfinite(v) and v >= 0, "a number >= 0")
-
-
-def _probability(section: str, obj: Any, *names: str) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        _check(f"{section}.{n}", v, 0.0 <= v <= 1.0, "a probability in [0, 1]")
 
 
 _NO_VALUE = object()
@@ -111,54 +82,3 @@ class _UnknownKey:
 
     def __repr__(self) -> str:
         return f"unknown key ({self.key} = {self.value!r})"
-
-
-def _coerce(key: str, value: Any, default: Any) -> Any:
-    """Coerce ``value`` to the type of ``default``, or raise ConfigError."""
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(key, value, "true or false")
-    if isinstance(default, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if isinstance(value, float) and value.is_integer() and abs(value) <= INT_MAX:
-            return int(value)
-        raise ConfigError(key, value, "an integer")
-    if isinstance(default, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            v = _finite(key, value)
-            return v
-        raise ConfigError(key, value, "a number")
-    if isinstance(default, str):
-        if isinstance(value, str):
-            return value
-        raise ConfigError(key, value, "a string")
-    if key in POINT_LIST_KEYS:
-        if isinstance(value, (list, tuple)) and all(
-            isinstance(p, (list, tuple)) and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
-            for p in value
-        ):
-            return tuple(tuple(_finite(key, v) for v in p) for p in value)
-        raise ConfigError(key, value, "a list of points [[x, y, z], ...]")
-    if isinstance(default, tuple):
-        if isinstance(value, (int, float)) and not isinstance(value, bool) and len(default) == 3:
-            return (_finite(key, value),) * 3
-        if isinstance(value, (list, tuple)) and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
-        ):
-            return tuple(_finite(key, v) for v in value)
-        raise ConfigError(key, value, "a list of numbers")
-    raise ConfigError(key, value, f"a value like {default!r}")  # pragma: no cover
-
-
-def _finite(key: str, value: int | float) -> float:
-    """``value`` as a finite float, or a ConfigError (``inf``, ``nan``, an int too large)."""
-    try:
-        v = float(value)
-    except OverflowError:
-        v = math.inf
-    if not math.isfinite(v):
-        raise ConfigError(key, value, "a finite number")
-    return v

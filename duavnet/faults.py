@@ -1,12 +1,14 @@
 """Scheduled faults: node kills, link cuts and jamming spheres.
 
 Faults are given in the configuration as a TOML array of tables
-(``[[faults]]``); :func:`parse_faults` validates them at the public edge and
+(``[[faults]]``); :func:`parse_faults` validates them at the public edge (against
+the specs of :func:`fault_tables`, see :mod:`duavnet.schema`) and
 :class:`FaultSchedule` applies them inside the run.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import Counter
 from collections.abc import Callable, Mapping
@@ -15,19 +17,28 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.bounds import LENGTH_MAX, TIME_MAX, TINY
+from duavnet.errors import ConfigError
 from duavnet.network import Blocker
-from duavnet.registry import suggest
+from duavnet.schema import (
+    ANY,
+    BOOL,
+    FINITE,
+    FINITE_OR_INF,
+    Kind,
+    Rule,
+    Spec,
+    Table,
+    integer,
+    vector,
+)
 
 if TYPE_CHECKING:
     import simpy
 
 FAULT_KINDS = ("kill", "cut_link", "jam")
-_FIELDS = {
-    "kill": {"kind", "at", "node"},
-    "cut_link": {"kind", "at", "until", "nodes"},
-    "jam": {"kind", "at", "until", "center", "radius", "crossing"},
-}
+#: The spec of a fault's ``kind``.
+KIND = Spec(ANY, "What the fault does", "name", choices=FAULT_KINDS)
 
 
 @dataclass(frozen=True)
@@ -65,27 +76,6 @@ class Fault:
 _DEFAULTS = {f.name: f.default for f in fields(Fault) if f.name not in ("kind", "at")}
 
 
-def _num(key: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(key, v, "a finite number")
-    return float(v)
-
-
-def _until(key: str, v: Any) -> float:
-    """An end time: a finite number or ``inf`` (open-ended)."""
-    if v == math.inf and not isinstance(v, bool):
-        return math.inf
-    return _num(key, v)
-
-
-def _node(key: str, v: Any, n_duavs: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ConfigError(key, v, "an integer dUAV id")
-    if not 0 <= v < n_duavs:
-        raise ConfigError(key, v, f"a dUAV id in 0..{n_duavs - 1}")
-    return v
-
-
 def _is_default(name: str, v: Any) -> bool:
     """Whether ``v`` is the :class:`Fault` default of field ``name``.
 
@@ -104,8 +94,47 @@ def _is_default(name: str, v: Any) -> bool:
     return v == d
 
 
+def _duav_id(n_duavs: int) -> Kind:
+    """An integer dUAV id in ``0..n_duavs - 1``."""
+    def convert(key: str, v: Any) -> Any:
+        v = integer("an integer dUAV id").coerce(key, v)
+        if not 0 <= v < n_duavs:
+            raise ConfigError(key, v, f"a dUAV id in 0..{n_duavs - 1}")
+        return v
+    return Kind("an integer dUAV id", convert)
+
+
+#: The fields every fault has (``kind`` is checked first, on its own).
+AT = Spec(FINITE, "Start time of the fault", "tick", (Rule(lambda v: v >= 0, "a time >= 0"),),
+          bound=(TINY, TIME_MAX), required="a start time 'at'")
+UNTIL = Spec(FINITE_OR_INF, "End time of a cut or jam; inf (the default) never ends", "tick",
+             bound=(TINY, TIME_MAX), default=math.inf)
+CENTER = Spec(vector(3, "three coordinates [x, y, z]", FINITE), "Centre of a jamming sphere",
+              "u", bound=(-LENGTH_MAX, LENGTH_MAX))
+RADIUS = Spec(FINITE, "Radius of a jamming sphere", "u",
+              (Rule(lambda v: v > 0, "a jamming radius > 0"),), bound=(TINY, LENGTH_MAX),
+              required="a jamming radius > 0")
+CROSSING = Spec(BOOL, "A jam also drops a message whose path crosses the sphere", "bool",
+                default=True)
+
+
+@functools.lru_cache(maxsize=64)
+def fault_tables(n_duavs: int) -> dict[str, Table]:
+    """The :class:`~duavnet.schema.Table` of each fault kind in a swarm of ``n_duavs``."""
+    ident = _duav_id(n_duavs)
+    node = Spec(ident, "Killed dUAV", "id", required="the id of the dUAV to kill")
+    nodes = Spec(vector(2, "two dUAV ids [a, b]", ident, list), "The two dUAVs of the cut link",
+                 "id", (Rule(lambda v: v[0] != v[1], "two different dUAV ids"),))
+    specs = {"kill": {"at": AT, "node": node},
+             "cut_link": {"at": AT, "until": UNTIL, "nodes": nodes},
+             "jam": {"at": AT, "until": UNTIL, "center": CENTER, "radius": RADIUS,
+                     "crossing": CROSSING}}
+    return {kind: Table(f, unknown=f"a field of a {kind} fault: {{names}}",
+                        tolerate=_is_default, extra=("kind",)) for kind, f in specs.items()}
+
+
 def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
-    """Validate a list of fault tables.
+    """Validate a list of fault tables against :func:`fault_tables`.
 
     Args:
         raw: The ``[[faults]]`` tables as parsed from TOML.
@@ -117,6 +146,7 @@ def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
     Raises:
         ConfigError: Unknown kind or field, bad node id, ``until < at``, bad geometry.
     """
+    tables = fault_tables(n_duavs)
     out: list[Fault] = []
     for i, item in enumerate(raw):
         key = f"faults[{i}]"
@@ -126,51 +156,38 @@ def parse_faults(raw: list[Any], n_duavs: int) -> tuple[Fault, ...]:
             raise ConfigError(f"{key}.kind", None,
                               f"a fault kind, one of {list(FAULT_KINDS)}: every [[faults]] "
                               f"table needs one", f"the table has {sorted(item)}")
-        kind = item.get("kind")
-        if kind not in FAULT_KINDS:
-            raise UnknownNameError(f"{key}.kind", kind, f"one of {list(FAULT_KINDS)}",
-                                   suggest(str(kind), FAULT_KINDS))
-        allowed = _FIELDS[kind]
-        for name in item:
-            if name not in allowed and not _is_default(name, item[name]):
-                raise UnknownNameError(f"{key}.{name}", name,
-                                       f"a field of a {kind} fault: {sorted(allowed)}",
-                                       suggest(str(name), sorted(allowed)))
-        if "at" not in item:
-            raise ConfigError(f"{key}.at", None, "a start time 'at'")
-        at = _num(f"{key}.at", item["at"])
-        if at < 0:
-            raise ConfigError(f"{key}.at", at, "a time >= 0")
-        until = _until(f"{key}.until", item["until"]) if "until" in item else math.inf
-        if until < at:
-            raise ConfigError(f"{key}.until", until, f"a time >= at ({at})")
+        kind = item["kind"]
+        KIND.check_value(f"{key}.kind", kind)
+        v = tables[kind].validate(key, item)
+        until = v.get("until", math.inf)
+        if until < v["at"]:
+            raise ConfigError(f"{key}.until", until, f"a time >= at ({v['at']})")
         if kind == "kill":
-            if "node" not in item:
-                raise ConfigError(f"{key}.node", None, "the id of the dUAV to kill")
-            out.append(Fault(kind, at, node=_node(f"{key}.node", item["node"], n_duavs)))
+            out.append(Fault(kind, v["at"], node=v["node"]))
         elif kind == "cut_link":
-            nodes = item.get("nodes")
-            if not isinstance(nodes, (list, tuple)) or len(nodes) != 2:
-                raise ConfigError(f"{key}.nodes", nodes, "two dUAV ids [a, b]")
-            a, b = (_node(f"{key}.nodes", v, n_duavs) for v in nodes)
-            if a == b:
-                raise ConfigError(f"{key}.nodes", nodes, "two different dUAV ids")
-            out.append(Fault(kind, at, until, nodes=(a, b)))
+            out.append(Fault(kind, v["at"], until, nodes=tuple(v["nodes"])))
         else:
-            center = item.get("center")
-            if not isinstance(center, (list, tuple)) or len(center) != 3:
-                raise ConfigError(f"{key}.center", center, "three coordinates [x, y, z]")
-            c = tuple(_num(f"{key}.center", v) for v in center)
-            if "radius" not in item:
-                raise ConfigError(f"{key}.radius", None, "a jamming radius > 0")
-            r = _num(f"{key}.radius", item["radius"])
-            if r <= 0:
-                raise ConfigError(f"{key}.radius", r, "a jamming radius > 0")
-            crossing = item.get("crossing", True)
-            if not isinstance(crossing, bool):
-                raise ConfigError(f"{key}.crossing", crossing, "true or false")
-            out.append(Fault(kind, at, until, center=c, radius=r, crossing=crossing))
+            out.append(Fault(kind, v["at"], until, center=v["center"], radius=v["radius"],
+                             crossing=v["crossing"]))
     return tuple(out)
+
+
+def check_fault_bounds(faults: tuple[Fault, ...]) -> None:
+    """The bounds of the faults' times and geometry (after the whole configuration is built).
+
+    Raises:
+        ConfigError: The first fault field out of its bound.
+    """
+    for i, f in enumerate(faults):
+        AT.check_bound(f"faults[{i}].at", f.at, offer_zero=False)
+        if math.isfinite(f.until):
+            UNTIL.check_bound(f"faults[{i}].until", f.until, offer_zero=False)
+        if f.kind == "jam":
+            RADIUS.check_bound(f"faults[{i}].radius", f.radius, offer_zero=False)
+            lo, hi = CENTER.bound or (0.0, 0.0)
+            if any(not lo <= c <= hi for c in f.center):
+                raise ConfigError(f"faults[{i}].center", list(f.center),
+                                  f"coordinates in [{lo:g}, {hi:g}]")
 
 
 def _detail(index: int, f: Fault) -> dict[str, Any]:
