@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from duavnet.bounds import INT_MAX
-from duavnet.errors import ConfigError, UnknownNameError, shown
+from duavnet.errors import ConfigError, UnknownNameError
 from duavnet.registry import suggest
 
 #: How a bound message points to its reasons.
@@ -187,6 +187,7 @@ class Table:
             showing the key name (unknown) or None (absent), as faults do.
         tolerate: An unknown key that is let through with this value (a
             fault's field of another kind at its default, as ``to_dict`` writes it).
+        extra: Keys the table has that its caller checks (a fault's ``kind``).
     """
 
     fields: Mapping[str, Spec]
@@ -314,6 +315,17 @@ def vector(n: int, expected: str, element: Kind, shown_as: type = tuple) -> Kind
     return Kind(expected, convert)
 
 
+def checked(expected: str, ok: Callable[[Any], bool],
+            convert: Callable[[Any], Any] = lambda v: v) -> Kind:
+    """A kind whose values are those ``ok`` accepts (converted by ``convert``)."""
+    return Kind(expected, lambda _k, v: convert(v) if ok(v) else _WRONG)
+
+
+def optional(kind: Kind) -> Kind:
+    """``kind``, or None (an absent key whose default is worked out later)."""
+    return Kind(kind.expected, lambda k, v: None if v is None else kind.convert(k, v))
+
+
 def integer(expected: str) -> Kind:
     """An integer (not a bool, not a float), saying ``expected`` otherwise."""
     return Kind(expected, lambda _k, v: v if isinstance(v, int) and not isinstance(v, bool)
@@ -358,5 +370,5 @@ __all__ = [
     "ANGLE", "ANY", "BOOL", "BOUND_HINT", "FINITE", "FINITE_OR_INF", "FLOAT", "FRACTION", "INT",
     "NON_NEGATIVE", "NUMBERS", "NUMBERS3", "POINTS", "POINT_OR_EMPTY", "POSITIVE", "PROBABILITY",
     "STR", "Kind", "MissingError", "Rule", "Spec", "Table", "UnknownKeyError", "at_least",
-    "bound_text", "describe", "finite", "integer", "shown", "vector",
+    "bound_text", "checked", "describe", "finite", "integer", "optional", "vector",
 ]

@@ -150,3 +150,51 @@ def test_fault_tables_are_the_fields_of_each_kind():
     }
     assert math.isinf(tables["jam"].validate("f", {"at": 1, "center": [1, 2, 3],
                                                    "radius": 4})["until"])
+
+
+# ---------------------------------------------------------------------------- study tables
+def test_study_tables_have_a_spec_with_unit_and_doc_for_every_key():
+    from duavnet.study import constants as c
+    from duavnet.study import spec
+
+    tables = [(spec.STUDY_TABLE, c.STUDY_KEYS), (spec.SWEEP_TABLE, c.SWEEP_KEYS),
+              (spec.POINT_TABLE, c.POINT_KEYS), (spec.PAPER_TABLE, c.PAPER_KEYS),
+              (spec.CHECK_TABLE, c.CHECK_KEYS), (spec.TOP_TABLE, ("study", "base", "sweeps"))]
+    for table, keys in tables:
+        assert tuple(table.fields) == keys
+        assert all(s.unit and s.doc and "\n" not in s.doc for s in table.fields.values())
+
+
+STUDY = {"study": {"name": "s", "runs": 1, "max_time": 10.0},
+         "sweeps": [{"name": "n", "key": "swarm.n_duavs", "values": [3]}]}
+
+
+@pytest.mark.parametrize("table, key, value, good, needle", [
+    ("study", "include_base", "no", False,
+     "s.toml [study] include_base: got 'no', expected true or false"),
+    ("study", "note", 3, "3", "s.toml [study] note: got 3, expected a string"),
+    ("sweep", "verdict", "no", False, "s.toml sweep 'n' verdict: got 'no', expected true or false"),
+    ("sweep", "label", ["x"], "x", "s.toml sweep 'n' label: got ['x'], expected a string"),
+    ("sweep", "key", 7, "swarm.n_branches", "s.toml sweep 'n' key: got 7, expected a string"),
+    ("sweep", "set", 3, {"swarm.n_branches": 2},
+     "s.toml sweep 'n' set: got 3, expected a table of key = value overrides"),
+])
+def test_study_text_and_switches_must_have_their_type(table, key, value, good, needle):
+    """A switch was bool() of anything (verdict = "no" was true), a text str() of anything."""
+    import copy
+
+    from duavnet.errors import StudyError
+    from duavnet.study import parse_study
+
+    def with_value(v: object) -> dict:
+        d = copy.deepcopy(STUDY)
+        (d["study"] if table == "study" else d["sweeps"][0])[key] = v
+        return d
+
+    with pytest.raises(StudyError) as e:
+        parse_study(with_value(value), "s.toml")
+    assert str(e.value) == needle
+    study = parse_study(with_value(good), "s.toml")  # a value of the right type is taken
+    if key in ("note", "label", "verdict", "key"):
+        holder = study if table == "study" else study.sweeps[0]
+        assert getattr(holder, key) == good

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import re
 import sys
 from collections.abc import Iterable, Mapping
@@ -16,22 +15,33 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from duavnet.errors import ConfigError, StudyError, shown
+from duavnet.errors import ConfigError, StudyError
 from duavnet.registry import suggest
+from duavnet.schema import MissingError
 from duavnet.study.constants import (
     _SAFE_NAME,
-    CHECK_KEYS,
-    EXPECTATIONS,
     FAIL_EXPECTATIONS,
     MAX_RUNS,
-    PAPER_KEYS,
     PER_DUAV,
-    POINT_KEYS,
-    STUDY_KEYS,
-    STUDY_KINDS,
-    SWEEP_KEYS,
 )
 from duavnet.study.definition import Point, Study, Sweep, resolve_study
+from duavnet.study.spec import (
+    BASE,
+    CHECK_TABLE,
+    NUMBER,
+    PAPER,
+    PAPER_TABLE,
+    POINT,
+    POINT_TABLE,
+    POINTS,
+    STUDY_TABLE,
+    SWEEP_TABLE,
+    SWEEPS,
+    TABLE,
+    TOP_TABLE,
+    VALUES,
+    study_int,
+)
 
 
 def _n(count: int, word: str, plural: str = "") -> str:
@@ -60,19 +70,14 @@ def check_name(where: str, name: Any) -> str:
     return name
 
 
-def _check_keys(where: str, table: Mapping[str, Any], allowed: Iterable[str]) -> None:
-    allowed = list(allowed)
-    for k in table:
-        if k not in allowed:
-            hint = suggest(k, allowed)
-            raise StudyError(f"{where}: unknown key {k!r}, expected one of {allowed}"
-                             + (f" ({hint})" if hint else ""))
-
-
 def _flatten(where: str, table: Any, prefix: str = "") -> list[tuple[str, Any]]:
-    """Dotted pairs of a ``set`` table; nested tables and quoted dotted keys both work."""
+    """Dotted pairs of a ``set`` table; nested tables and quoted dotted keys both work.
+
+    Raises:
+        ConfigError: ``table`` is not a table (``where set``).
+    """
     if not isinstance(table, Mapping):
-        raise StudyError(f"{where}: 'set' must be a table of key = value overrides")
+        raise ConfigError(f"{where} set", table, "a table of key = value overrides")
     out: list[tuple[str, Any]] = []
     for k, v in table.items():
         key = f"{prefix}{k}"
@@ -97,20 +102,13 @@ def label_value(v: Any) -> str:
     return str(v)
 
 
-def _compare_name(where: str, v: Any) -> str:
-    if not isinstance(v, str):
-        raise StudyError(f"{where}: compare: got {v!r}, expected the name of another sweep "
-                         "(a string)")
-    return v
-
-
 def _check_compares(source: str, sweeps: list[Sweep]) -> None:
     """Each ``compare`` names another sweep with the same unit (and key) and a shared x value."""
     by_name = {s.name: s for s in sweeps}
     for s in sweeps:
         if not s.compare:
             continue
-        where = f"{source} sweep {s.name!r}: compare"
+        where = f"{source} sweep {s.name!r} compare"
         other = by_name.get(s.compare)
         if other is None or other is s:
             others = [n for n in by_name if n != s.name]
@@ -129,28 +127,6 @@ def _check_compares(source: str, sweeps: list[Sweep]) -> None:
         if not set(map(label_value, s.xs)) & set(map(label_value, other.xs)):
             raise StudyError(f"{where}: sweep {s.compare!r} has none of this sweep's x values "
                              f"{list(s.xs)} (it has {list(other.xs)}); nothing to compare")
-
-
-def _int(where: str, v: Any, lo: int, hi: int = 2**63 - 1) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise StudyError(f"{where}: got {shown(v)}, expected an integer in [{lo}, {hi}]"
-                         if isinstance(v, int) and v > hi else
-                         f"{where}: got {shown(v)}, expected an integer >= {lo}")
-    return v
-
-
-def _finite(v: int | float) -> bool:
-    """Whether ``v`` is a finite float (an int too large for a float is not)."""
-    try:
-        return math.isfinite(v)
-    except OverflowError:
-        return False
-
-
-def _number(where: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
-        raise StudyError(f"{where}: got {shown(v)}, expected a number")
-    return float(v)
 
 
 def _numeric_xs(xs: Iterable[Any]) -> bool:
@@ -182,53 +158,37 @@ def _parse_paper(where: str, paper: Any) -> tuple[dict[str, Any], list[tuple[str
         names are checked against the record fields once the points are built.
 
     Raises:
-        StudyError: Unknown keys, a check without ``metric`` or ``expect``, an
+        ConfigError: Unknown keys, a check without ``metric`` or ``expect``, an
             unknown expectation (with a "did you mean"), ``at`` missing for
             ``fails_above`` / ``fails_below`` or given for another expectation,
             ``at`` / ``from`` not a number.
     """
-    if not isinstance(paper, Mapping):
-        raise StudyError(f"{where}: 'paper' must be a table (claim, figure, checks)")
-    _check_keys(f"{where} paper", paper, PAPER_KEYS)
-    for k in ("claim", "figure"):
-        if k in paper and not isinstance(paper[k], str):
-            raise StudyError(f"{where} paper {k}: got {paper[k]!r}, expected a string")
-    checks = paper.get("checks", [])
-    if not isinstance(checks, list):
-        raise StudyError(f"{where} paper checks: got {checks!r}, expected an array of tables "
-                         "{metric = ..., expect = ...}")
+    paper = PAPER.coerce(f"{where} paper", paper)
+    checks = PAPER_TABLE.validate(f"{where} paper", paper)["checks"]
     metrics: list[tuple[str, str]] = []
     for j, c in enumerate(checks):
         cw = f"{where} paper checks[{j}]"
         if not isinstance(c, Mapping):
-            raise StudyError(f"{cw}: got {c!r}, expected a table {{metric = ..., expect = ...}}")
-        _check_keys(cw, c, CHECK_KEYS)
-        if "expect" not in c:
-            raise StudyError(f"{cw} expect: missing, expected one of {list(EXPECTATIONS)}")
-        expect = c["expect"]
-        if expect not in EXPECTATIONS:
-            hint = suggest(str(expect), EXPECTATIONS)
-            raise StudyError(f"{cw} expect: got {expect!r}, expected one of {list(EXPECTATIONS)}"
-                             + (f" ({hint})" if hint else ""))
-        metric = c.get("metric")
-        if not isinstance(metric, str) or not metric:
-            raise StudyError(f"{cw} metric: got {metric!r}, expected the name of a record field, "
-                             "e.g. 'mission_time'")
-        if expect in FAIL_EXPECTATIONS:
-            if "at" not in c:
-                raise StudyError(f"{cw} at: missing, expected the x value beyond which the "
-                                 f"mission fails ({expect!r} needs it)")
-            _number(f"{cw} at", c["at"])
-            if metric != "success":
-                raise StudyError(f"{cw} metric: got {metric!r}, expected 'success' ({expect!r} "
-                                 "tests the success rate)")
-        elif "at" in c:
-            raise StudyError(f"{cw} at: got {c['at']!r}, expected no 'at' with expect = "
-                             f"{expect!r} (only {' and '.join(FAIL_EXPECTATIONS)} use it)")
-        if "from" in c:
-            _number(f"{cw} from", c["from"])
-        metrics.append((f"{cw} metric", metric))
+            raise ConfigError(cw, c, "a table {metric = ..., expect = ...}")
+        v = CHECK_TABLE.validate(cw, c)
+        _check_at(cw, c, v["expect"], v["metric"])
+        metrics.append((f"{cw} metric", v["metric"]))
     return json.loads(json.dumps(paper)), metrics
+
+
+def _check_at(cw: str, check: Mapping[str, Any], expect: str, metric: str) -> None:
+    """``at``: a number with :data:`FAIL_EXPECTATIONS` (of the success rate), else absent."""
+    if expect in FAIL_EXPECTATIONS:
+        if "at" not in check:
+            raise MissingError(f"{cw} at", "the x value beyond which the mission fails",
+                               f"{expect!r} needs it")
+        NUMBER.coerce(f"{cw} at", check["at"])
+        if metric != "success":
+            raise ConfigError(f"{cw} metric", metric, f"'success' ({expect!r} tests the "
+                              "success rate)")
+    elif "at" in check:
+        raise ConfigError(f"{cw} at", check["at"], f"no 'at' with expect = {expect!r} (only "
+                          f"{' and '.join(FAIL_EXPECTATIONS)} use it)")
 
 
 def _check_paper_xs(where: str, paper: Mapping[str, Any], xs: list[Any]) -> None:
@@ -340,47 +300,34 @@ class _Meta:
     base_runs: int
     max_time: float | int | None
     fields: list[str]
+    include_base: bool
+    description: str
+    note: str
 
 
 def _parse_meta(source: str, data: Mapping[str, Any], runs: int | None,
                 max_time: float | None, base_runs: int | None) -> _Meta:
     """Check the file's top-level keys and its ``[study]`` table (see :func:`parse_study`)."""
-    _check_keys(source, data, ("study", "base", "sweeps"))
-    meta = data.get("study", {})
-    if not isinstance(meta, Mapping):
-        raise StudyError(f"{source}: [study] must be a table")
-    _check_keys(f"{source} [study]", meta, STUDY_KEYS)
+    TOP_TABLE.check_keys(source, data)
+    meta = TABLE.coerce(f"{source} [study]", data.get("study", {}))
+    v = STUDY_TABLE.validate(f"{source} [study]", meta)
     name = check_name(f"{source} [study] name" if "name" in meta else
                       f"{source} [study] name (not given, so the file name)",
                       meta.get("name", Path(source).stem))
-    kind = meta.get("kind", "generic")
-    if kind not in STUDY_KINDS:
-        hint = suggest(str(kind), list(STUDY_KINDS))
-        raise StudyError(f"{source} [study] kind: got {kind!r}, expected one of "
-                         f"{list(STUDY_KINDS)}" + (f" ({hint})" if hint else ""))
-    seed = _int(f"{source} [study] seed", meta.get("seed", 0), 0)
-    n_runs = _int("--runs" if runs is not None else f"{source} [study] runs",
-                  runs if runs is not None else meta.get("runs", 10), 1, MAX_RUNS)
+    specs = STUDY_TABLE.fields
+    n_runs = v["runs"] if runs is None else specs["runs"].check("--runs", runs)
     # --runs N means N at every point, the base too, unless --base-runs says otherwise
-    n_base = (_int("--base-runs", base_runs, 1, MAX_RUNS) if base_runs is not None
-              else 0 if runs is not None
-              else _int(f"{source} [study] base_runs", meta.get("base_runs", 0), 0, MAX_RUNS))
-    mt = max_time if max_time is not None else meta.get("max_time")
-    if mt is not None and (isinstance(mt, bool) or not isinstance(mt, (int, float))
-                           or not _finite(mt) or mt <= 0):
-        raise StudyError(f"{source} [study] max_time: got {shown(mt)}, expected a number > 0 "
-                         "(tick)")
-    fields_ = meta.get("fields", ["success", "mission_time"])
-    if not isinstance(fields_, list) or not all(isinstance(f, str) for f in fields_):
-        raise StudyError(f"{source} [study] fields: expected a list of record field names")
-    return _Meta(name, kind, seed, n_runs, n_base, mt, fields_)
+    n_base = (study_int(1, MAX_RUNS).coerce("--base-runs", base_runs) if base_runs is not None
+              else 0 if runs is not None else v["base_runs"])
+    mt = v["max_time"] if max_time is None else specs["max_time"].check(
+        f"{source} [study] max_time", max_time)
+    return _Meta(name, v["kind"], v["seed"], n_runs, n_base, mt, v["fields"], v["include_base"],
+                 v["description"], v["note"])
 
 
 def _parse_base(source: str, data: Mapping[str, Any]) -> dict[str, Any]:
     """The ``[base]`` configuration table as plain, picklable, JSON-ready data."""
-    base = data.get("base", {})
-    if not isinstance(base, Mapping):
-        raise StudyError(f"{source}: [base] must be a configuration table")
+    base = BASE.coerce(f"{source} [base]", data.get("base", {}))
     base = json.loads(json.dumps(base))
     if isinstance(base.get("sim"), Mapping) and "seed" in base["sim"]:
         raise StudyError(f"{source} [base] sim.seed: got {base['sim']['seed']!r}, expected no "
@@ -422,9 +369,7 @@ def _value_points(where: str, sname: str, key: str, sw: Mapping[str, Any],
     """A sweep's ``key`` + ``values`` points: the xs and the point ids."""
     if not key:
         raise StudyError(f"{where}: 'values' needs a 'key' (dotted config key)")
-    values = sw["values"]
-    if not isinstance(values, list) or not values:
-        raise StudyError(f"{where}: 'values' must be a non-empty list")
+    values = VALUES.coerce(f"{where} values", sw["values"])
     xs: list[Any] = []
     pids: list[str] = []
     for v in values:
@@ -440,19 +385,15 @@ def _value_points(where: str, sname: str, key: str, sw: Mapping[str, Any],
 def _table_points(where: str, sname: str, sw: Mapping[str, Any],
                   common: list[tuple[str, Any]], points: _Points) -> tuple[list, list[str]]:
     """A sweep's ``[[sweeps.points]]``: the xs and the point ids."""
-    raw_points = sw["points"]
-    if not isinstance(raw_points, list) or not raw_points:
-        raise StudyError(f"{where}: 'points' must be a non-empty array of tables")
+    raw_points = POINTS.coerce(f"{where} points", sw["points"])
     xs: list[Any] = []
     pids: list[str] = []
     for j, pt in enumerate(raw_points):
         pw = f"{where} point {j}"
-        if not isinstance(pt, Mapping):
-            raise StudyError(f"{pw}: expected a table with x, label, set")
-        _check_keys(pw, pt, POINT_KEYS)
+        v = POINT_TABLE.validate(pw, POINT.coerce(pw, pt))
         x = pt.get("x", j)
-        label = str(pt.get("label", f"{sname}={label_value(x)}"))
-        pids.append(points.add(pw, label, [*common, *_flatten(pw, pt.get("set", {}))]))
+        label = v["label"] if v["label"] is not None else f"{sname}={label_value(x)}"
+        pids.append(points.add(pw, label, [*common, *_flatten(pw, v["set"])]))
         xs.append(x)
     return xs, pids
 
@@ -461,16 +402,16 @@ def _parse_sweep(source: str, i: int, sw: Any, kind: str, names: set[str], point
                  base_point: str) -> tuple[Sweep, list[tuple[str, Any]]]:
     """Sweep ``i``: the sweep and the metric names its ``paper`` table uses."""
     where = f"{source} sweeps[{i}]"
-    if not isinstance(sw, Mapping):
-        raise StudyError(f"{where}: expected a table")
-    _check_keys(where, sw, SWEEP_KEYS)
+    sw = TABLE.coerce(where, sw)
+    SWEEP_TABLE.check_keys(where, sw)
     sname = check_name(f"{where} name", sw.get("name", sw.get("key", f"sweep{i}")))
     where = f"{source} sweep {sname!r}"
     if sname in names:
         raise StudyError(f"{where}: duplicate sweep name")
     names.add(sname)
-    common = _flatten(where, sw.get("set", {}))
-    key = str(sw.get("key", ""))
+    v = SWEEP_TABLE.validate(where, sw)
+    common = _flatten(where, v["set"])
+    key = v["key"]
     if key == "sim.seed":
         raise StudyError(f"{where} key: got 'sim.seed', expected another configuration key "
                          f"(sweeping sim.seed means nothing: {_SEED_RULE})")
@@ -485,14 +426,13 @@ def _parse_sweep(source: str, i: int, sw: Any, kind: str, names: set[str], point
             raise StudyError(f"{where}: baseline_x needs the base point (include_base = true)")
         xs.insert(0, sw["baseline_x"])
         pids.insert(0, base_point)
-    paper, metrics = _parse_paper(where, sw.get("paper", {}))
+    paper, metrics = _parse_paper(where, v["paper"])
     _check_paper_xs(where, paper, xs)
     return Sweep(
-        name=sname, label=str(sw.get("label", key or sname)), unit=str(sw.get("unit", "")),
+        name=sname, label=key or sname if v["label"] is None else v["label"], unit=v["unit"],
         key=key, xs=tuple(xs), point_ids=tuple(pids), paper=paper,
-        verdict=bool(sw.get("verdict", kind == "resilience")),
-        log_x=bool(sw.get("log_x", False)), note=str(sw.get("note", "")),
-        compare=_compare_name(where, sw.get("compare", "")),
+        verdict=kind == "resilience" if v["verdict"] is None else v["verdict"],
+        log_x=v["log_x"], note=v["note"], compare=v["compare"],
     ), metrics
 
 
@@ -536,17 +476,23 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
             ``sim.seed`` among the overrides or in ``[base]`` (the study seeds
             every run), unknown field or metric names, unknown expectations.
     """
+    try:
+        return _build_study(data, source, runs, max_time, base_runs)
+    except ConfigError as e:  # a key of the definition itself, not a point's configuration
+        raise StudyError(str(e)) from None
+
+
+def _build_study(data: Mapping[str, Any], source: str, runs: int | None,
+                 max_time: float | None, base_runs: int | None) -> Study:
+    """:func:`parse_study`, raising a ConfigError for a key of the definition."""
     meta = _parse_meta(source, data, runs, max_time, base_runs)
-    study = data.get("study", {})
     base = _parse_base(source, data)
     mt = meta.max_time
     points = _Points(base, [] if mt is None else [("sim.max_time", float(mt))])
     base_point = ""
-    if study.get("include_base", True):
+    if meta.include_base:
         base_point = points.add(f"{source} [base]", "base", [])
-    raw_sweeps = data.get("sweeps", [])
-    if not isinstance(raw_sweeps, list):
-        raise StudyError(f"{source}: sweeps must be an array of tables [[sweeps]]")
+    raw_sweeps = SWEEPS.coerce(f"{source} sweeps", data.get("sweeps", []))
     sweeps: list[Sweep] = []
     names: set[str] = set()
     names_to_check: list[tuple[str, Any]] = [(f"{source} [study] fields", f)
@@ -562,11 +508,11 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>",
         for where, field_name in names_to_check:
             field_names.check(where, field_name)
     return Study(
-        name=meta.name, description=str(study.get("description", "")), kind=str(meta.kind),
+        name=meta.name, description=meta.description, kind=meta.kind,
         source=source, seed=meta.seed, runs=meta.runs,
         max_time=None if mt is None else float(mt), fields=tuple(meta.fields), base=base,
         base_point=base_point, points=tuple(points.points.values()), sweeps=tuple(sweeps),
-        note=str(study.get("note", "")), base_runs=meta.base_runs if base_point else 0,
+        note=meta.note, base_runs=meta.base_runs if base_point else 0,
     )
 
 
