@@ -64,6 +64,10 @@ def section_hint(sections: Sections, name: str, content: Any) -> str:
     if name == "study" or name == "sweeps":
         return "this looks like a study definition: run it with `duavnet study FILE`"
     if not isinstance(content, Mapping):  # a key written outside its [section]
+        if name in keys_of(sections):  # "swarm.eps_d" = 50: TOML reads one quoted name
+            section, key = name.split(".", 1)
+            return (f"a quoted dotted name is one key in TOML: write {section}.{key} without "
+                    f"quotes, or {key} under [{section}]")
         owners = [f"{s}.{name}" for s, cls in sections.items()
                   if name in {f.name for f in fields(cls)}]
         if owners:

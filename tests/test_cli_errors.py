@@ -53,6 +53,7 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
                  "--out", str(d / "res")]) == 0
     (d / "adir").mkdir()
     (d / "cfg.toml").write_text("[sim]\nmax_time = 30\n")
+    (d / "quoted.toml").write_text('"swarm.eps_d" = 50\n')
     (d / "strnum.toml").write_text('[sim]\nmax_time = "fifty"\n')
     (d / "latin1.toml").write_bytes(b"[sim]\n# caf\xe9\n")
     (d / "bad.toml").write_text("this = = not toml")
@@ -78,6 +79,8 @@ CASES = [
     ("config-dir", ["run", "--config", "{d}/adir"], ["--config", "adir", "directory"]),
     ("config-not-utf8", ["run", "--config", "{d}/latin1.toml"], ["--config", "UTF-8"]),
     ("config-bad-toml", ["run", "--config", "{d}/bad.toml"], ["--config", "valid TOML"]),
+    ("config-quoted-dotted-key", ["run", "--config", "{d}/quoted.toml"],
+     ["swarm.eps_d", "quoted dotted name", "without quotes", "eps_d under [swarm]"]),
     ("config-string-for-number", ["config", "show", "--config", "{d}/strnum.toml"],
      ["sim.max_time", "'fifty'", "a number"]),
     ("set-no-equals", ["run", "--set", "sim.max_time"], ["--set", "'sim.max_time'", "key=value"]),
