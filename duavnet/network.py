@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import simpy
 
+from duavnet.ahead import AheadRowsCache, AheadRowsDense, Rows, large_rows
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import (
     BROADCAST,
@@ -78,50 +79,6 @@ class NetworkCounters:
         return out
 
 
-class AheadRowsDense:
-    """Per sender of a small swarm: the neighbour tables its BEACON reaches, kept across steps.
-
-    One reason: positions change at every step, but who reaches whom rarely
-    does; a sender's row (:meth:`Network._ahead_rows`) is rebuilt only when its
-    row of the reception code changed. The code ``[s, j]`` is 0 (``j`` no
-    candidate of ``s``), 1 (a candidate out of range at delivery) or 2 (a
-    receiver). Valid for one set of attached tables.
-
-    Args:
-        tables: The network's neighbour tables by id (not copied: read at rebuilds).
-        attach_count: The network's attach count they belong to.
-        n: Number of dUAVs (senders).
-    """
-
-    __slots__ = ("tables", "attach_count", "code", "out")
-
-    def __init__(self, tables: list[NeighborTable | None], attach_count: int, n: int) -> None:
-        self.tables = tables
-        self.attach_count = attach_count
-        self.code: np.ndarray | None = None
-        self.out: tuple[list[list[NeighborTable] | None], list[int]] = ([None] * n, [0] * n)
-
-    def update(self, code: np.ndarray) -> tuple[list[list[NeighborTable] | None], list[int]]:
-        """The rows for reception code ``code`` (shape ``(n, M)``, uint8)."""
-        old = self.code
-        if old is None:
-            changed = range(code.shape[0])
-        else:
-            changed = np.flatnonzero(_any(code != old, axis=1)).tolist()
-            if not changed:
-                return self.out
-        self.code = code
-        tabs, oor = list(self.out[0]), list(self.out[1])  # a new pair: the old one may be held
-        tables = self.tables
-        for k in changed:
-            row = code[k]
-            got = [tables[j] for j in np.flatnonzero(row == 2).tolist()]
-            tabs[k] = None if None in got else got
-            oor[k] = int(np.count_nonzero(row == 1))
-        self.out = (tabs, oor)
-        return self.out
-
-
 class Network:
     """Unicast and broadcast between the dUAVs ``0..n_nodes-1``.
 
@@ -166,7 +123,7 @@ class Network:
         #: delivery event (:meth:`_receive_ahead`); the simulation sets it to its
         #: next mobility step. -inf: never.
         self.lazy_before = -math.inf
-        self._ahead: Any = None  # the _ahead_rows cache and what it belongs to
+        self._ahead = AheadRowsCache()
         self._ahead_dense: AheadRowsDense | None = None
         self._attach_count = 0  # bumped by attach(): the tables may have changed
         self._reach_a: np.ndarray | None = None
@@ -319,7 +276,7 @@ class Network:
                                     d["accept"], sent_at + self._const_delay, d.get("sight")))
         return True
 
-    def _ahead_rows(self) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
+    def _ahead_rows(self) -> Rows | None:
         """Per sender: the tables a BEACON reaches, and how many candidates are out of range.
 
         Row ``s`` is what a BEACON of ``s`` sent now meets at delivery with the
@@ -332,7 +289,7 @@ class Network:
         row is None if a receiver has no table. None for a random range model,
         and in a large swarm until the kinematics answers in bulk (then each
         BEACON is handled on its own). Cached per positions, liveness, range
-        model and attached tables.
+        model and attached tables (:class:`~duavnet.ahead.AheadRowsCache`).
         """
         kin = self.kin
         rng_model = self.channel.range
@@ -342,18 +299,22 @@ class Network:
             if key is None:
                 return None
         else:
-            key = kin._dense_d()
+            key = kin._dense
+            if key is None:
+                key = kin._dense_d()
         alive_key = self.alive.tobytes()
-        ent = self._ahead
-        if (ent is not None and ent[0] is key and ent[1] == alive_key and ent[2] is rng_model
-                and ent[3] == self._attach_count):
-            return ent[4]
-        out = self._ahead_rows_large(key) if large else self._ahead_rows_dense(key)
-        self._ahead = (key, alive_key, rng_model, self._attach_count, out)
+        cache = self._ahead
+        out = cache.get(key, alive_key, rng_model, self._attach_count)
+        if out is False:
+            if large:
+                got = np.asarray(rng_model.received(key[2]), dtype=bool)
+                out = large_rows(key, self.alive, got, self._tables, self.n)
+            else:
+                out = self._ahead_rows_dense(key)
+            cache.put(key, alive_key, rng_model, self._attach_count, out)
         return out
 
-    def _ahead_rows_dense(self, dm: np.ndarray
-                          ) -> tuple[list[list[NeighborTable] | None], list[int]] | None:
+    def _ahead_rows_dense(self, dm: np.ndarray) -> Rows | None:
         """:meth:`_ahead_rows` of a small swarm, from the dense distance matrix ``dm``.
 
         Each sender's row is rebuilt only if its receivers or out-of-range
@@ -374,37 +335,6 @@ class Network:
         if prev is None or prev.attach_count != self._attach_count:
             prev = self._ahead_dense = AheadRowsDense(self._tables, self._attach_count, n)
         return prev.update(code)
-
-    def _ahead_rows_large(self, ball: tuple[list[int], np.ndarray, np.ndarray]
-                          ) -> tuple[list[list[NeighborTable] | None], list[int]]:
-        """:meth:`_ahead_rows` of a large swarm, from the kinematics' bulk ball rows.
-
-        The rows of :meth:`~duavnet.kinematics.Kinematics._ball_rows` are the
-        candidates of :meth:`~duavnet.kinematics.Kinematics.within_ids` (before
-        the liveness filter), and their distances are the floats the
-        delivery-time check of :meth:`_deliver_many` computes (``pos[j] -
-        pos[s]``, squared, summed in axis order).
-        """
-        rng_model = self.channel.range
-        starts, ids, dists = ball
-        n = self.n
-        live = self.alive[ids]
-        got = np.asarray(rng_model.received(dists), dtype=bool)
-        oor_mask = live & ~got
-        ok_mask = live & got
-        counts = np.diff(np.asarray(starts, dtype=np.int64))
-        row_of = np.repeat(np.arange(len(counts)), counts)
-        oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
-        ok_starts = np.zeros(len(counts) + 1, dtype=np.int64)
-        np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
-        st = ok_starts.tolist()
-        tables = self._tables
-        flat = [tables[j] for j in ids[ok_mask].tolist()]
-        tabs: list[list[NeighborTable] | None] = []
-        for k in range(n):
-            row = flat[st[k]:st[k + 1]]
-            tabs.append(None if None in row else row)  # type: ignore[arg-type]
-        return tabs, oor
 
     def cancel_receptions(self, node_id: int) -> None:
         """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
@@ -442,11 +372,13 @@ class Network:
         return self._dist, self._reach_a
 
     def _cause(self, msg: Message, dst: int, lost: bool) -> str | None:
+        """Why the reception of unicast ``msg`` by ``dst`` fails now, or None if it succeeds."""
         if not self.alive[dst]:
             return "dead"
-        pos = self.kin.pos
+        kin = self.kin
         src = msg.src
         if not self._unblocked:
+            pos = kin.pos
             block = self.blocker.blocked(src, dst, self.env.now, pos[src], pos[dst])
             if block is not None:
                 return block
@@ -456,28 +388,40 @@ class Network:
         else:
             thr = self._thr = range_model.threshold
             self._thr_model = range_model
-        rows = self._distance_rows() if thr is not None else None
-        if rows is not None:
-            # The cached distance is summed in axis order, the exact one below by
-            # numpy's dot: they differ by a few ulps at most, so away from the
-            # threshold the cached one decides, and near it the exact one does.
-            ds = rows[0].item(src, dst)
-            if ds <= thr * (1.0 - THRESHOLD_MARGIN):
-                reached = True
-            elif ds > thr * (1.0 + THRESHOLD_MARGIN):
-                reached = False
-            else:
-                diff = pos[dst] - pos[src]
-                reached = norm3(diff) <= thr
-        else:
-            diff = pos[dst] - pos[src]
+        if thr is None:
             # norm3: the plain-order sum, not BLAS (see duavnet.vec3)
-            reached = range_model.received_one(norm3(diff))
+            reached = range_model.received_one(norm3(kin.pos[dst] - kin.pos[src]))
+        else:
+            dm = kin._dense
+            if dm is not None and dm is self._dist_key and self._dist_range is range_model:
+                dist = self._dist  # == self._distance_rows()[0], without the call
+            else:
+                rows = self._distance_rows()
+                dist = None if rows is None else rows[0]
+            reached = self._within_threshold(dist, src, dst, thr)
         if not reached:
             return "out_of_range"
         if lost:
             return "lost"
         return None
+
+    def _within_threshold(self, dist: np.ndarray | None, src: int, dst: int,
+                          thr: float) -> bool:
+        """Whether ``dst`` is within the range threshold ``thr`` (u) of ``src`` now.
+
+        The cached distance (``dist``, summed in axis order) and the exact one
+        (numpy's dot in :func:`~duavnet.vec3.norm3`) differ by a few ulps at
+        most, so away from the threshold the cached one decides, and near it
+        the exact one does; without a cache the exact one decides.
+        """
+        if dist is not None:
+            ds = dist.item(src, dst)
+            if ds <= thr * (1.0 - THRESHOLD_MARGIN):
+                return True
+            if ds > thr * (1.0 + THRESHOLD_MARGIN):
+                return False
+        pos = self.kin.pos
+        return norm3(pos[dst] - pos[src]) <= thr
 
     def _deliver(self, msg: Message, dst: int, lost: bool) -> None:
         cause = self._cause(msg, dst, lost)
@@ -489,69 +433,83 @@ class Network:
         if handler is not None:
             handler(msg)
 
+    def _reach_lists(self) -> list[list[bool]] | None:
+        """:meth:`_distance_rows`' reach matrix as lists (made once per positions), or None."""
+        rows = self._distance_rows()
+        if rows is None or self._reach_a is None:
+            return None
+        reach = self._reach
+        if reach is None:  # listed once per positions, when a delivery needs it
+            reach = self._reach = self._reach_a.tolist()
+        return reach
+
     def _deliver_many(self, msg: Message, idx: np.ndarray | None, ids: list[int],
                       lost: np.ndarray | None) -> None:
+        """Deliver broadcast ``msg`` to its candidates ``ids`` (``idx`` as an array, if made).
+
+        No blocker: the outcome of every receiver is known before any handler
+        runs, so they are classified first, counting the drops in receiver
+        order, then the handlers of the receivers that get the message run.
+        """
         src = msg.src
-        rows = self._distance_rows()
-        reach = None
-        if rows is not None and self._reach_a is not None:
-            reach = self._reach
-            if reach is None:  # listed once per positions, when a delivery needs it
-                reach = self._reach = self._reach_a.tolist()
-        if reach is None or not self._unblocked:
+        reach = self._reach_lists()
+        if reach is not None and self._unblocked:  # small swarm: liveness and reach by id
+            alive_l = self.alive.tolist()
+            row = reach[src]
+            if lost is None:
+                ok = [j for j in ids if alive_l[j] and row[j]]
+                if len(ok) < len(ids):
+                    ok = self._classify(msg.kind, ids, alive_l, row, None, True)
+            else:
+                ok = self._classify(msg.kind, ids, alive_l, row, lost.tolist(), True)
+        else:
             if idx is None:
                 idx = np.array(ids, dtype=np.int64)
-            if rows is None:
-                d = self.kin.distances_from(src, idx)
-            else:
-                d = rows[0][src].take(idx)
-            if reach is None:
-                in_range = self.channel.range.received(d)
-            else:
-                row = reach[src]
-                in_range = np.array([row[j] for j in ids], dtype=bool)
+            in_range = self._in_range(src, idx, ids, reach)
             if not self._unblocked:
                 if lost is None:
                     lost = np.zeros(len(idx), dtype=bool)
                 self._deliver_many_blocked(msg, idx, lost, self.alive[idx], in_range)
                 return
-            range_l = in_range.tolist()
-        else:
-            range_l = None
-        # No blocker: the outcome of every receiver is known before any handler
-        # runs, so classify them first, counting the drops in receiver order,
-        # then run the handlers of the receivers that get the message.
-        kind = msg.kind
-        if range_l is None:  # small swarm: liveness by id
-            alive_l = self.alive.tolist()
-            alive_k = None
-        else:  # liveness of the receivers only, by position in ids
-            alive_l = None
-            alive_k = self.alive[idx].tolist()
-        if range_l is None and lost is None:
+            # liveness and reach of the receivers only, by position in ids
+            ok = self._classify(msg.kind, ids, self.alive[idx].tolist(), in_range.tolist(),
+                                None if lost is None else lost.tolist(), False)
+        if ok:
+            self._hand_out(msg, ok)
+
+    def _in_range(self, src: int, idx: np.ndarray, ids: list[int],
+                  reach: list[list[bool]] | None) -> np.ndarray:
+        """Whether each candidate ``idx`` (``ids`` as a list) is in range of ``src`` now."""
+        if reach is not None:
             row = reach[src]
-            ok = [j for j in ids if alive_l[j] and row[j]]
-        else:
-            ok = None
-        if ok is None or len(ok) < len(ids):
-            lost_l = None if lost is None else lost.tolist()
-            ok = []
-            dropped = self.counters.dropped
-            row = reach[src] if reach is not None else None
-            for k, dst in enumerate(ids):
-                if not (alive_l[dst] if alive_k is None else alive_k[k]):
-                    cause = "dead"
-                elif not (row[dst] if row is not None else range_l[k]):
-                    cause = "out_of_range"
-                elif lost_l is not None and lost_l[k]:
-                    cause = "lost"
-                else:
-                    ok.append(dst)
-                    continue
-                dropped[(kind, cause)] += 1
-        if not ok:
-            return
-        self._hand_out(msg, ok)
+            return np.array([row[j] for j in ids], dtype=bool)
+        rows = self._distance_rows()
+        d = self.kin.distances_from(src, idx) if rows is None else rows[0][src].take(idx)
+        return self.channel.range.received(d)
+
+    def _classify(self, kind: str, ids: list[int], alive: list[bool], in_range: list[bool],
+                  lost: list[bool] | None, by_id: bool) -> list[int]:
+        """The receivers among ``ids`` that get the message; the others counted as drops.
+
+        Checked in receiver order: ``dead``, then ``out_of_range``, then ``lost``.
+        ``alive`` and ``in_range`` are indexed by receiver id if ``by_id``, else
+        by position in ``ids``; ``lost`` by position.
+        """
+        ok = []
+        dropped = self.counters.dropped
+        for k, dst in enumerate(ids):
+            x = dst if by_id else k
+            if not alive[x]:
+                cause = "dead"
+            elif not in_range[x]:
+                cause = "out_of_range"
+            elif lost is not None and lost[k]:
+                cause = "lost"
+            else:
+                ok.append(dst)
+                continue
+            dropped[(kind, cause)] += 1
+        return ok
 
     def _hand_out(self, msg: Message, ok: list[int]) -> None:
         """Count and run the receptions of ``msg`` by ``ok`` (non-empty), in order."""

@@ -1,0 +1,137 @@
+"""Which neighbour tables a BEACON reaches when it is received ahead of its delivery time.
+
+A BEACON sent under a constant latency, with no loss model and no fault
+schedule, and due before the next mobility step, reaches exactly the
+receivers its delivery-time check would find with the positions and liveness
+of its send time (:meth:`duavnet.network.Network._receive_ahead`). The rows
+here say, per sender, which neighbour tables those are and how many of its
+candidates are out of range: every BEACON of a step asks, and the answer
+changes only when the positions, the liveness, the range model or the
+attached tables do.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from duavnet.neighbors import NeighborTable
+
+_any = np.logical_or.reduce
+
+#: Per sender: the tables its BEACON reaches (None if a receiver has no
+#: table), and how many of its candidates are out of range.
+Rows = tuple[list[list[NeighborTable] | None], list[int]]
+
+
+class AheadRowsDense:
+    """Per sender of a small swarm: the neighbour tables its BEACON reaches, kept across steps.
+
+    One reason: positions change at every step, but who reaches whom rarely
+    does; a sender's row (:meth:`duavnet.network.Network._ahead_rows`) is
+    rebuilt only when its row of the reception code changed. The code
+    ``[s, j]`` is 0 (``j`` no candidate of ``s``), 1 (a candidate out of range
+    at delivery) or 2 (a receiver). Valid for one set of attached tables.
+
+    Args:
+        tables: The network's neighbour tables by id (not copied: read at rebuilds).
+        attach_count: The network's attach count they belong to.
+        n: Number of dUAVs (senders).
+    """
+
+    __slots__ = ("tables", "attach_count", "code", "out")
+
+    def __init__(self, tables: list[NeighborTable | None], attach_count: int, n: int) -> None:
+        self.tables = tables
+        self.attach_count = attach_count
+        self.code: np.ndarray | None = None
+        self.out: Rows = ([None] * n, [0] * n)
+
+    def update(self, code: np.ndarray) -> Rows:
+        """The rows for reception code ``code`` (shape ``(n, M)``, uint8)."""
+        old = self.code
+        if old is None:
+            changed = range(code.shape[0])
+        else:
+            changed = np.flatnonzero(_any(code != old, axis=1)).tolist()
+            if not changed:
+                return self.out
+        self.code = code
+        tabs, oor = list(self.out[0]), list(self.out[1])  # a new pair: the old one may be held
+        tables = self.tables
+        for k in changed:
+            row = code[k]
+            got = [tables[j] for j in np.flatnonzero(row == 2).tolist()]
+            tabs[k] = None if None in got else got
+            oor[k] = int(np.count_nonzero(row == 1))
+        self.out = (tabs, oor)
+        return self.out
+
+
+class AheadRowsCache:
+    """The rows of the current positions, liveness, range model and tables.
+
+    One reason: every BEACON of a step asks for the rows (one per BEACON, N
+    per tick), and they are built once for all of them. The positions are
+    told by the identity of the kinematics' distance matrix or bulk ball
+    rows (both are dropped at every step), the liveness by its bytes.
+    """
+
+    __slots__ = ("key", "alive", "model", "attach", "rows")
+
+    def __init__(self) -> None:
+        self.key: Any = None
+        self.alive = b""
+        self.model: Any = None
+        self.attach = -1
+        self.rows: Rows | None = None
+
+    def get(self, key: Any, alive: bytes, model: Any, attach: int) -> Rows | None | bool:
+        """The rows stored for these arguments, or False if they are not the stored ones."""
+        if key is self.key and alive == self.alive and model is self.model \
+                and attach == self.attach:
+            return self.rows
+        return False
+
+    def put(self, key: Any, alive: bytes, model: Any, attach: int, rows: Rows | None) -> None:
+        """Store ``rows`` for these arguments."""
+        self.key, self.alive, self.model, self.attach, self.rows = key, alive, model, attach, rows
+
+
+def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray,
+               received: np.ndarray, tables: list[NeighborTable | None], n: int) -> Rows:
+    """The rows of a large swarm, from the kinematics' bulk ball rows.
+
+    The rows of :meth:`~duavnet.kinematics.Kinematics._ball_rows` are the
+    candidates of :meth:`~duavnet.kinematics.Kinematics.within_ids` (before
+    the liveness filter), and their distances are the floats the
+    delivery-time check of :meth:`~duavnet.network.Network._deliver_many`
+    computes (``pos[j] - pos[s]``, squared, summed in axis order).
+
+    Args:
+        ball: ``(row starts, ids, distances)`` of the bulk rows.
+        alive: Liveness of every UAV.
+        received: The range model's verdict on each of those distances.
+        tables: The attached neighbour tables by id.
+        n: Number of dUAVs (senders).
+
+    Returns:
+        The rows.
+    """
+    starts, ids, _ = ball
+    live = alive[ids]
+    oor_mask = live & ~received
+    ok_mask = live & received
+    counts = np.diff(np.asarray(starts, dtype=np.int64))
+    row_of = np.repeat(np.arange(len(counts)), counts)
+    oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
+    ok_starts = np.zeros(len(counts) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
+    st = ok_starts.tolist()
+    flat = [tables[j] for j in ids[ok_mask].tolist()]
+    tabs: list[list[NeighborTable] | None] = []
+    for k in range(n):
+        row = flat[st[k]:st[k + 1]]
+        tabs.append(None if None in row else row)  # type: ignore[arg-type]
+    return tabs, oor
