@@ -123,25 +123,53 @@ def structure(states: Sequence[NodeState]) -> Structure:
         The :class:`Structure`.
     """
     st = Structure()
+    _find_links(states, st)
+    resolved = _resolve_heads(states, st)
+    for s in states:
+        if s.alive and s.role == "CH":
+            st.members[s.id] = []
+    for x, h in resolved.items():
+        if h >= 0:
+            st.head[x] = h
+            st.members[h].append(x)
+    for v in st.members.values():
+        v.sort()
+    _true_branches(st)
+    return st
+
+
+def _find_links(states: Sequence[NodeState], st: Structure) -> None:
+    """Fill ``st.links`` and ``st.kids`` (sorted) with the tree links of ``states``."""
     n = len(states)
+    links, kids = st.links, st.kids
     for s in states:
         p = s.parent
-        if s.alive and p is not None and 0 <= p < n:
+        if p is not None and s.alive and 0 <= p < n:
             ps = states[p]
             if ps.alive and s.id in ps.children:
-                st.links[s.id] = p
-                st.kids.setdefault(p, []).append(s.id)
-    for v in st.kids.values():
+                links[s.id] = p
+                if p in kids:
+                    kids[p].append(s.id)
+                else:
+                    kids[p] = [s.id]
+    for v in kids.values():
         v.sort()
-    # head of every node: walk up links, memoised; a walk that revisits a node loops.
-    resolved: dict[int, int] = {}  # node -> CH id, or -1 (no cluster)
+
+
+def _resolve_heads(states: Sequence[NodeState], st: Structure) -> dict[int, int]:
+    """Node -> the CH its links lead up to, or -1 (no cluster), for every alive node.
+
+    Walks up the links, memoised; a walk that revisits a node loops, and the
+    loop's nodes go into ``st.cyclic``. Keys in the order they are resolved.
+    """
+    resolved: dict[int, int] = {}
+    links = st.links
     for s in states:
         if not s.alive or s.id in resolved:
             continue
         path: list[int] = []
         on_path: set[int] = set()
         x = s.id
-        result = -1
         while True:
             if x in resolved:
                 result = resolved[x]
@@ -152,7 +180,7 @@ def structure(states: Sequence[NodeState]) -> Structure:
                 break
             path.append(x)
             on_path.add(x)
-            up = st.links.get(x)
+            up = links.get(x)
             if up is None:
                 xs = states[x]
                 result = x if xs.role == "CH" and xs.parent is None else -1
@@ -160,19 +188,17 @@ def structure(states: Sequence[NodeState]) -> Structure:
             x = up
         for y in path:
             resolved[y] = result
-    for s in states:
-        if s.alive and s.role == "CH":
-            st.members[s.id] = []
-    for x, h in resolved.items():
-        if h >= 0:
-            st.head[x] = h
-            st.members[h].append(x)
-    for v in st.members.values():
-        v.sort()
-    # true heights: 1 + the highest linked child (0 without one). A CH's linked
-    # subtree is a tree (a node has one parent link, and a node below a CH
-    # reaches it), so its nodes in breadth-first order, reversed, come after
-    # all their children.
+    return resolved
+
+
+def _true_branches(st: Structure) -> None:
+    """Fill ``st.true_branches`` from the links of the CHs in ``st.members``.
+
+    True heights: 1 + the highest linked child (0 without one). A CH's linked
+    subtree is a tree (a node has one parent link, and a node below a CH
+    reaches it), so its nodes in breadth-first order, reversed, come after
+    all their children.
+    """
     kids = st.kids
     height: dict[int, int] = {}
     for h in st.members:
@@ -188,7 +214,6 @@ def structure(states: Sequence[NodeState]) -> Structure:
             below = kids.get(u)
             height[u] = 1 if below is None else 1 + max([height[c] for c in below])
         st.true_branches[h] = {r: height[r] for r in roots}
-    return st
 
 
 @dataclass(frozen=True)
@@ -290,70 +315,107 @@ def check_invariants(
     """
     st = structure(states)
     bad: list[str] = []
-    n = len(states)
     for s in states:
         if not s.alive:
             continue
-        i = s.id
         if max_w is not None:
-            if s.role == "CH" and s.w_k != max_w:
-                bad.append(f"CH {i} has w_k {s.w_k} != MAX {max_w}")
-            if s.role != "CH" and s.w_k >= max_w:
-                bad.append(f"non-CH {i} ({s.role}) has w_k {s.w_k} >= MAX {max_w}")
+            _weight_violations(s, max_w, bad)
         if s.role == "UAV":
-            if s.parent is not None or s.children or s.branches:
-                bad.append(f"UAV {i} has tree pointers (parent {s.parent}, children "
-                           f"{s.children})")
-            if s.cluster != -1:
-                bad.append(f"UAV {i} has cluster {s.cluster}")
-            if s.accept and chains:
-                bad.append(f"UAV {i} accepts children")
+            _uav_violations(s, chains, bad)
             continue
         if s.role == "CH":
-            if s.parent is not None:
-                bad.append(f"CH {i} has parent {s.parent}")
-            if s.w_b != 0 or s.cluster != i:
-                bad.append(f"CH {i} has w_b {s.w_b}, cluster {s.cluster}")
-            if n_branches is not None and len(s.branches) > n_branches:
-                bad.append(f"CH {i} has {len(s.branches)} branches > n_B {n_branches}")
-            if set(s.branches) != set(s.children):
-                bad.append(f"CH {i} branches {sorted(s.branches)} != children "
-                           f"{sorted(s.children)}")
-            if n_branches is not None and chains and s.accept != (len(s.branches) < n_branches):
-                bad.append(f"CH {i} accept={s.accept} with {len(s.branches)} branches")
+            _ch_violations(s, n_branches, chains, bad)
         elif s.role == "DUAV":
-            p = s.parent
-            if p is None or not 0 <= p < n:
-                bad.append(f"dUAV {i} has no valid parent ({p})")
+            if not _duav_violations(s, states, st, chains, bad):
                 continue
-            ps = states[p]
-            if not ps.alive:
-                bad.append(f"dUAV {i} has dead parent {p}")
-            elif i not in ps.children:
-                bad.append(f"dUAV {i}'s parent {p} does not list it as a child")
-            if ps.role == "UAV":
-                bad.append(f"dUAV {i}'s parent {p} is a UAV")
-            if s.w_b != ps.w_b + 1:
-                bad.append(f"dUAV {i} w_b {s.w_b} != parent {p} w_b {ps.w_b} + 1")
-            if s.cluster != ps.cluster:
-                bad.append(f"dUAV {i} cluster {s.cluster} != parent {p} cluster {ps.cluster}")
-            if i not in st.head:
-                bad.append(f"dUAV {i}'s chain of parents does not end at a CH"
-                           + (" (cycle)" if i in st.cyclic else ""))
-            elif st.head[i] != s.cluster:
-                bad.append(f"dUAV {i} believes cluster {s.cluster}, is in {st.head[i]}")
-            if chains:
-                if len(s.children) > 1:
-                    bad.append(f"dUAV {i} has {len(s.children)} children")
-                if s.accept and s.children:
-                    bad.append(f"dUAV {i} accepts although it has a child")
         else:
-            bad.append(f"node {i} has unknown role {s.role!r}")
-        for c in s.children:
-            if not 0 <= c < n or not states[c].alive:
-                bad.append(f"node {i} lists dead or invalid child {c}")
-            elif states[c].parent != i:
-                bad.append(f"node {i} lists child {c} whose parent is {states[c].parent}")
+            bad.append(f"node {s.id} has unknown role {s.role!r}")
+        _children_violations(s, states, bad)
+    _branch_violations(states, st, chains, bad)
+    return bad
+
+
+def _weight_violations(s: NodeState, max_w: int, bad: list[str]) -> None:
+    """KHOPCA weights: a CH has ``w_k = max_w``, every other node less."""
+    if s.role == "CH" and s.w_k != max_w:
+        bad.append(f"CH {s.id} has w_k {s.w_k} != MAX {max_w}")
+    if s.role != "CH" and s.w_k >= max_w:
+        bad.append(f"non-CH {s.id} ({s.role}) has w_k {s.w_k} >= MAX {max_w}")
+
+
+def _uav_violations(s: NodeState, chains: bool, bad: list[str]) -> None:
+    """A UAV has no tree pointers, no cluster and (with ``chains``) accepts no child."""
+    i = s.id
+    if s.parent is not None or s.children or s.branches:
+        bad.append(f"UAV {i} has tree pointers (parent {s.parent}, children "
+                   f"{s.children})")
+    if s.cluster != -1:
+        bad.append(f"UAV {i} has cluster {s.cluster}")
+    if s.accept and chains:
+        bad.append(f"UAV {i} accepts children")
+
+
+def _ch_violations(s: NodeState, n_branches: int | None, chains: bool, bad: list[str]) -> None:
+    """A CH: no parent, ``w_b = 0``, its own cluster, at most n_B branches, ``accept`` by n_B."""
+    i = s.id
+    if s.parent is not None:
+        bad.append(f"CH {i} has parent {s.parent}")
+    if s.w_b != 0 or s.cluster != i:
+        bad.append(f"CH {i} has w_b {s.w_b}, cluster {s.cluster}")
+    if n_branches is not None and len(s.branches) > n_branches:
+        bad.append(f"CH {i} has {len(s.branches)} branches > n_B {n_branches}")
+    if set(s.branches) != set(s.children):
+        bad.append(f"CH {i} branches {sorted(s.branches)} != children "
+                   f"{sorted(s.children)}")
+    if n_branches is not None and chains and s.accept != (len(s.branches) < n_branches):
+        bad.append(f"CH {i} accept={s.accept} with {len(s.branches)} branches")
+
+
+def _duav_violations(s: NodeState, states: Sequence[NodeState], st: Structure, chains: bool,
+                     bad: list[str]) -> bool:
+    """A dUAV's parent link, depth, cluster and chain shape; False if it has no valid parent."""
+    i = s.id
+    p = s.parent
+    if p is None or not 0 <= p < len(states):
+        bad.append(f"dUAV {i} has no valid parent ({p})")
+        return False
+    ps = states[p]
+    if not ps.alive:
+        bad.append(f"dUAV {i} has dead parent {p}")
+    elif i not in ps.children:
+        bad.append(f"dUAV {i}'s parent {p} does not list it as a child")
+    if ps.role == "UAV":
+        bad.append(f"dUAV {i}'s parent {p} is a UAV")
+    if s.w_b != ps.w_b + 1:
+        bad.append(f"dUAV {i} w_b {s.w_b} != parent {p} w_b {ps.w_b} + 1")
+    if s.cluster != ps.cluster:
+        bad.append(f"dUAV {i} cluster {s.cluster} != parent {p} cluster {ps.cluster}")
+    if i not in st.head:
+        bad.append(f"dUAV {i}'s chain of parents does not end at a CH"
+                   + (" (cycle)" if i in st.cyclic else ""))
+    elif st.head[i] != s.cluster:
+        bad.append(f"dUAV {i} believes cluster {s.cluster}, is in {st.head[i]}")
+    if chains:
+        if len(s.children) > 1:
+            bad.append(f"dUAV {i} has {len(s.children)} children")
+        if s.accept and s.children:
+            bad.append(f"dUAV {i} accepts although it has a child")
+    return True
+
+
+def _children_violations(s: NodeState, states: Sequence[NodeState], bad: list[str]) -> None:
+    """Every child a node lists is alive and has it as parent."""
+    n = len(states)
+    for c in s.children:
+        if not 0 <= c < n or not states[c].alive:
+            bad.append(f"node {s.id} lists dead or invalid child {c}")
+        elif states[c].parent != s.id:
+            bad.append(f"node {s.id} lists child {c} whose parent is {states[c].parent}")
+
+
+def _branch_violations(states: Sequence[NodeState], st: Structure, chains: bool,
+                       bad: list[str]) -> None:
+    """Recorded branch lengths equal the true ones; with ``chains`` they differ by at most 1."""
     for h, true in st.true_branches.items():
         rec = dict(states[h].branches)
         linked = {r: rec[r] for r in true if r in rec}
@@ -362,7 +424,6 @@ def check_invariants(
                        f"{dict(sorted(true.items()))}")
         if chains and true and max(true.values()) - min(true.values()) > 1:
             bad.append(f"CH {h} unbalanced: {dict(sorted(true.items()))}")
-    return bad
 
 
 class StateCache:
@@ -372,23 +433,27 @@ class StateCache:
     reading a state (:func:`state_of`) builds a tuple and copies a dict. A
     node's state is read again when its protocol's ``state_version`` (bumped on
     every change of the public state) or its liveness differs from the last
-    read; the list is then what :func:`node_states` returns.
+    read; the list is then what :func:`node_states` returns. After each
+    :meth:`read`, :attr:`replaced` holds the states it replaced (id order).
 
     Args:
         nodes: The simulation's nodes, by id.
     """
 
-    __slots__ = ("nodes", "keys", "states")
+    __slots__ = ("nodes", "keys", "states", "replaced")
 
     def __init__(self, nodes: Sequence[Any]) -> None:
         self.nodes = nodes
         self.keys: list[tuple[int, bool] | None] = [None] * len(nodes)
         self.states: list[NodeState] = []
+        self.replaced: list[NodeState] = []
 
     def read(self) -> list[NodeState]:
         """Every node's :class:`NodeState` now, indexed by id (do not modify the list)."""
         keys = self.keys
         states = self.states
+        replaced: list[NodeState] = []
+        self.replaced = replaced
         if not states:
             states.extend(node_states_of(self.nodes))
             self.keys = [(node.protocol.state_version, node.alive) for node in self.nodes]
@@ -398,8 +463,21 @@ class StateCache:
             key = (p.state_version, node.alive)
             if key != keys[i]:
                 keys[i] = key
+                replaced.append(states[i])
                 states[i] = state_of(node.id, node.alive, p)
         return states
+
+
+def same_shape(old: NodeState, new: NodeState) -> bool:
+    """Whether two states of a node agree on every field :func:`summarize` depends on.
+
+    :func:`structure` and :func:`summarize` read only ``id``, ``alive``,
+    ``role``, ``parent`` and ``children`` (weights, depths, cluster ids,
+    ``accept`` and the recorded branch lengths only matter to
+    :func:`check_invariants`).
+    """
+    return (old.alive == new.alive and old.role == new.role and old.parent == new.parent
+            and old.children == new.children)
 
 
 def node_states_of(nodes: Sequence[Any]) -> list[NodeState]:
@@ -483,7 +561,12 @@ class ClusterObserver(Observer):
             if fp == self._fp:
                 return
             self._fp = fp
-            s = summarize(self._states.read())
+            cache = self._states
+            states = cache.read()
+            if self.history and all([same_shape(old, states[old.id])
+                                     for old in cache.replaced]):
+                return  # == summarize(states): the same as the last one
+            s = summarize(states)
         else:
             s = summarize(node_states(self.sim))
         if self.history and self.history[-1].summary == s:

@@ -21,6 +21,77 @@ if TYPE_CHECKING:
     from duavnet.simulation import Simulation
 
 
+class MainClusterCache:
+    """The main cluster's CH, size and members, found again only when some protocol state changed.
+
+    One reason: they depend only on the nodes' liveness, roles and cluster
+    ids, which are public protocol state and change at few of the steps,
+    while finding them walks every node twice. The key is the sum of the
+    protocols' ``state_version`` (bumped on every change of the public state,
+    and at death; versions only grow, so an equal sum means no change) and
+    the number of live dUAVs. Without versioned protocols every step finds
+    them anew.
+
+    Args:
+        sim: The simulation observed.
+    """
+
+    __slots__ = ("sim", "protos", "versioned", "key", "value")
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        self.protos = [node.protocol for node in sim.nodes]
+        self.versioned = all(hasattr(p, "state_version") for p in self.protos)
+        self.key: tuple[int, int] | None = None
+        self.value: tuple[int | None, int, list[PaperMission]] = (None, 0, [])
+
+    def get(self) -> tuple[int | None, int, list[PaperMission]]:
+        """``(CH id, size, members' missions)`` of :func:`main_cluster` and :func:`members`."""
+        if self.versioned:
+            key = (sum([p.state_version for p in self.protos]),
+                   int(self.sim.kin.alive[: self.sim.n].sum()))
+            if key == self.key:
+                return self.value
+            self.key = key
+        main, size = main_cluster(self.sim.nodes)
+        self.value = (main, size, [] if main is None else members(self.sim.nodes, main))
+        return self.value
+
+
+def main_cluster(nodes: list[Any]) -> tuple[int | None, int]:
+    """Id and size of the live cluster with most members (CH included; ties: lower CH id)."""
+    counts: dict[int, int] = {}
+    heads = set()
+    get = counts.get
+    for node in nodes:
+        if not node.alive:
+            continue
+        p = node.protocol
+        if p.role == "CH":
+            heads.add(node.id)
+        c = p.cluster
+        if c >= 0:
+            counts[c] = get(c, 0) + 1
+    best: int | None = None
+    size = 0
+    for ch in sorted(heads):
+        c = counts.get(ch, 1)
+        if c > size:
+            best, size = ch, c
+    return best, size
+
+
+def members(nodes: list[Any], main: int) -> list[PaperMission]:
+    """The live members of cluster ``main`` (CH excluded) flying a PaperMission, in id order.
+
+    Returns:
+        Their :class:`~duavnet.protocols.mission.PaperMission` instances.
+    """
+    return [node.mission for node in nodes
+            if node.alive and node.protocol.cluster == main and node.id != main
+            and isinstance(node.mission, PaperMission)]
+
+
 class MissionObserver(Observer):
     """Mission fields of the run record (stable keys, NaN when undefined).
 
@@ -69,6 +140,7 @@ class MissionObserver(Observer):
         self.time_enclosed = 0.0
         self.captured = False
         self._enc_r = sim.cfg.mission.enclosure_radius
+        self._main_cache = MainClusterCache(sim)
 
     def enclosure_gap(self) -> float:
         """Largest angular gap (rad) of the live dUAVs within the enclosure radius of the mUAV."""
@@ -82,31 +154,13 @@ class MissionObserver(Observer):
 
     def main_cluster(self) -> tuple[int | None, int]:
         """Id and size of the live cluster with most members (CH included)."""
-        counts: dict[int, int] = {}
-        heads = set()
-        get = counts.get
-        for node in self.sim.nodes:
-            if not node.alive:
-                continue
-            p = node.protocol
-            if p.role == "CH":
-                heads.add(node.id)
-            c = p.cluster
-            if c >= 0:
-                counts[c] = get(c, 0) + 1
-        best: int | None = None
-        size = 0
-        for ch in sorted(heads):
-            c = counts.get(ch, 1)
-            if c > size:
-                best, size = ch, c
-        return best, size
+        return main_cluster(self.sim.nodes)
 
     def observe(self, now: float) -> None:
         """Accumulate phase times and formation error of the main cluster."""
         dt = now - self._last
         self._last = now
-        main, size = self.main_cluster()
+        main, size, missions = self._main_cache.get()
         self._main, self._main_size = main, size
         if main is None:
             return
@@ -128,12 +182,10 @@ class MissionObserver(Observer):
             self.captured = self.enclosure_gap() < math.pi
         ids = []
         targets = []
-        for node in sim.nodes:
-            if node.alive and node.protocol.cluster == main and node.id != main:
-                mi = node.mission
-                if isinstance(mi, PaperMission) and mi.has_target(now):
-                    ids.append(node.id)
-                    targets.append(mi.target)
+        for mi in missions:
+            if mi.has_target(now):
+                ids.append(mi.node.id)
+                targets.append(mi.target)
         if ids:
             d = sim.kin.pos[ids] - np.array(targets)
             # == [norm3(pos[i] - target_i) ...] bit for bit

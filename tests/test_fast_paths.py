@@ -158,3 +158,62 @@ def test_true_branch_lengths_equal_the_memoised_post_order(states):
     ref = _heights_reference(got)
     assert [(h, list(b.items())) for h, b in got.true_branches.items()] == \
         [(h, list(b.items())) for h, b in ref.items()]
+
+
+@settings(max_examples=300, deadline=None)
+@given(states=_states(), data=st.data())
+def test_summary_depends_only_on_the_fields_same_shape_compares(states, data):
+    """ClusterObserver skips summarize() when every re-read state has the same shape;
+    so changing any other field of any node must leave the summary as it was."""
+    from duavnet.clusters import NodeState, same_shape, summarize
+
+    other = [NodeState(s.id, s.alive, s.role, s.parent, s.children,
+                       data.draw(st.dictionaries(st.integers(0, 30), st.integers(1, 9),
+                                                 max_size=3)),
+                       data.draw(st.integers(0, 9)), data.draw(st.integers(0, 9)),
+                       data.draw(st.integers(-1, 30)), data.draw(st.booleans()))
+             for s in states]
+    assert all(same_shape(a, b) for a, b in zip(states, other, strict=True))
+    assert summarize(other) == summarize(states)
+    # and a change of a compared field is seen
+    k = data.draw(st.integers(0, len(states) - 1))
+    s = states[k]
+    moved = s._replace(alive=not s.alive)
+    assert not same_shape(s, moved)
+
+
+SHAPE_CASES = [
+    ([], 3),
+    (["sim.max_time=400", "protocol.name=khopca"], 2),
+    (["sim.max_time=400", "channel.loss=bernoulli", "channel.loss_p=0.3",
+      'faults=[{kind = "kill", at = 50.0, node = 1}, {kind = "kill", at = 200.0, node = 4}]'], 4),
+]
+
+
+@pytest.mark.parametrize(("overrides", "seed"), SHAPE_CASES)
+def test_observers_without_their_caches_give_the_same_record(monkeypatch, overrides, seed):
+    """The plain paths: ClusterObserver summarising at every state change (no shape
+    skip) and MissionObserver finding the main cluster at every step."""
+    import duavnet.clusters as clusters
+    from duavnet.protocols.mission_observer import MainClusterCache
+
+    fast = _record(overrides, seed)
+    calls = {"shape": 0}
+    real = clusters.same_shape
+
+    def never_same(a, b):
+        calls["shape"] += real(a, b)
+        return False
+
+    monkeypatch.setattr(clusters, "same_shape", never_same)
+    init = MainClusterCache.__init__
+
+    def unversioned(self, sim):
+        init(self, sim)
+        self.versioned = False
+
+    monkeypatch.setattr(MainClusterCache, "__init__", unversioned)
+    slow = _record(overrides, seed)
+    assert calls["shape"] > 0  # the fast path would have skipped some summaries
+    assert slow.keys() == fast.keys()
+    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
