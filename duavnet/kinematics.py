@@ -93,6 +93,27 @@ class PairGeometry:
         return d
 
 
+class PositionRows:
+    """Every UAV's position at the current step, each as its own read-only array.
+
+    One reason: every BEACON carries its sender's position at send time, which
+    the receivers' tables keep after later steps have moved the sender; one
+    copy of all positions per step, cut into rows, replaces a copy of one row
+    per BEACON. The rows are read-only, as a payload is (no receiver writes
+    to one).
+
+    Args:
+        pos: Positions, shape ``(M, 3)`` (u); copied.
+    """
+
+    __slots__ = ("rows",)
+
+    def __init__(self, pos: np.ndarray) -> None:
+        copy = pos.copy()
+        copy.flags.writeable = False
+        self.rows: list[np.ndarray] = list(copy)
+
+
 class Kinematics:
     """State and stepping of every UAV.
 
@@ -153,6 +174,7 @@ class Kinematics:
         # (radius, limit) -> (dense matrix, alive bytes, id list of every row)
         self._id_rows: dict[tuple[float, int | None], tuple[np.ndarray, bytes,
                                                             list[list[int]]]] = {}
+        self._pos_rows: PositionRows | None = None
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -240,6 +262,18 @@ class Kinematics:
         self._ball_calls = {}
         self._dense_cache = {}
         self._id_rows = {}
+        self._pos_rows = None
+
+    def position_row(self, i: int) -> np.ndarray:
+        """A read-only copy of UAV ``i``'s current position (u), shared until the next step.
+
+        Equal to ``pos[i].copy()``; every call between two steps returns the
+        same array (:class:`PositionRows`).
+        """
+        rows = self._pos_rows
+        if rows is None:
+            rows = self._pos_rows = PositionRows(self.pos)
+        return rows.rows[i]
 
     def _dense_d(self) -> np.ndarray:
         if self._dense is None:

@@ -176,7 +176,7 @@ class Node:
             return False
         fields = protocol.beacon_fields()
         sim = self.sim
-        fields["pos"] = sim.kin.pos[self.id].copy()
+        fields["pos"] = sim.kin.position_row(self.id)  # == pos[id].copy(), read-only
         if self._relay:
             fields["sight"] = self.sighting()
         sim.network.broadcast(self.id, "BEACON", fields)

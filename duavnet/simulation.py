@@ -88,7 +88,9 @@ class CountingEnvironment(simpy.Environment):
         """
         if delay < 0:
             raise ValueError(f"Negative delay {delay}")
-        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), _wrap(fn)))
+        t = type(fn)  # == _wrap(fn), without the call
+        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid),
+                               fn if t is _FUNC or t is _METH else _Call(fn)))
 
     def call_soon(self, fn: Callable[[Any], None]) -> None:
         """Call ``fn(event)`` now, before NORMAL events (as a process is initialised)."""

@@ -217,3 +217,24 @@ def test_observers_without_their_caches_give_the_same_record(monkeypatch, overri
     assert calls["shape"] > 0  # the fast path would have skipped some summaries
     assert slow.keys() == fast.keys()
     assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+
+
+def test_position_rows_are_the_copies_each_beacon_made():
+    """Kinematics.position_row(i) == pos[i].copy() (the BEACON payload before issue 17),
+    read-only, shared between steps and new after a step or moved()."""
+    from conftest import make_kin
+
+    kin = make_kin(np.random.default_rng(3).uniform(0, 300, (12, 3)))
+    before = [kin.position_row(i) for i in range(kin.m)]
+    assert all(np.array_equal(r, kin.pos[i]) and r is not kin.pos[i]
+               for i, r in enumerate(before))
+    assert all(kin.position_row(i) is before[i] for i in range(kin.m))
+    with pytest.raises(ValueError):
+        before[0][0] = 1.0
+    kin.step(1.0, 1.0, np.ones((kin.m, 3)))
+    after = [kin.position_row(i) for i in range(kin.m)]
+    assert all(np.array_equal(r, kin.pos[i]) for i, r in enumerate(after))
+    assert not np.array_equal(after[0], before[0])  # the old rows kept the old positions
+    kin.pos[2] += 5.0
+    kin.moved()
+    assert np.array_equal(kin.position_row(2), kin.pos[2])
