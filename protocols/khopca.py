@@ -240,13 +240,19 @@ class KhopcaProtocol(ClusteringProtocol):
                              self.node.id, self.max_w)
 
     def _fingerprint(self) -> tuple[Any, ...]:
+        """The public state, to tell a change (``branches`` as a copy: equal dicts, equal maps)."""
         return (self.role, self.parent, self.child, self.w_b, self.cluster, self.accept,
-                self.w_k, tuple(sorted(self.branches.items())))
+                self.w_k, dict(self.branches))
+
+    def _same_as(self, fp: tuple[Any, ...]) -> bool:
+        """``self._fingerprint() == fp``, field by field, without building the tuple."""
+        return (self.w_k == fp[6] and self.role == fp[0] and self.parent == fp[1]
+                and self.child == fp[2] and self.w_b == fp[3] and self.cluster == fp[4]
+                and self.accept == fp[5] and self.branches == fp[7])
 
     def _sync(self) -> None:
-        fp = self._fingerprint()
-        if fp != self._fp:
-            self._fp = fp
+        if not self._same_as(self._fp):
+            self._fp = self._fingerprint()
             self.state_version += 1
             self.changed_at = self.node.now
             if self.watch is not None:
@@ -300,7 +306,10 @@ class PlainKhopca(KhopcaProtocol):
         return tuple(sorted(self._kids))
 
     def _fingerprint(self) -> tuple[Any, ...]:
-        return super()._fingerprint() + (tuple(sorted(self._kids.items())),)
+        return super()._fingerprint() + (dict(self._kids),)
+
+    def _same_as(self, fp: tuple[Any, ...]) -> bool:
+        return super()._same_as(fp) and self._kids == fp[8]
 
     def _height(self) -> int:
         return 1 + max(self._kids.values(), default=0)

@@ -238,3 +238,36 @@ def test_position_rows_are_the_copies_each_beacon_made():
     kin.pos[2] += 5.0
     kin.moved()
     assert np.array_equal(kin.position_row(2), kin.pos[2])
+
+
+FIELD_VALUES = {
+    "w_k": st.integers(-2, 8), "role": st.sampled_from(["UAV", "DUAV", "CH"]),
+    "parent": st.one_of(st.none(), st.integers(0, 4)),
+    "child": st.one_of(st.none(), st.integers(0, 4)), "w_b": st.integers(0, 4),
+    "cluster": st.integers(-1, 4), "accept": st.booleans(),
+    "branches": st.dictionaries(st.integers(0, 4), st.integers(1, 4), max_size=3),
+}
+
+
+@pytest.mark.parametrize("name", ["balanced", "khopca"])
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_sync_change_test_equals_comparing_fingerprints(name, data):
+    """KhopcaProtocol._sync compares the state field by field (_same_as) instead of
+    building the fingerprint tuple; both must tell the same changes."""
+    from duavnet.config import load_config
+    from duavnet.simulation import Simulation
+
+    sim = Simulation(load_config(overrides=["swarm.n_duavs=5", f"protocol.name={name}"],
+                                 seed=0))
+    p = sim.nodes[0].protocol
+    for key in data.draw(st.lists(st.sampled_from(sorted(FIELD_VALUES)), max_size=3)):
+        setattr(p, key, data.draw(FIELD_VALUES[key]))
+    if name == "khopca" and data.draw(st.booleans()):
+        p._kids = data.draw(FIELD_VALUES["branches"])
+    fp = p._fingerprint()
+    for key in data.draw(st.lists(st.sampled_from(sorted(FIELD_VALUES)), max_size=2)):
+        setattr(p, key, data.draw(FIELD_VALUES[key]))
+    if name == "khopca" and data.draw(st.booleans()):
+        p._kids = data.draw(FIELD_VALUES["branches"])
+    assert p._same_as(fp) == (p._fingerprint() == fp)
