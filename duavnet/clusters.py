@@ -563,8 +563,7 @@ class ClusterObserver(Observer):
             self._fp = fp
             cache = self._states
             states = cache.read()
-            if self.history and all([same_shape(old, states[old.id])
-                                     for old in cache.replaced]):
+            if self.history and self._same_shapes(states, cache.replaced):
                 return  # == summarize(states): the same as the last one
             s = summarize(states)
         else:
@@ -581,6 +580,14 @@ class ClusterObserver(Observer):
         elif not s.balance_violated and self._viol_start is not None:
             self.episodes.append((self._viol_start, now))
             self._viol_start = None
+
+    @staticmethod
+    def _same_shapes(states: list[NodeState], replaced: list[NodeState]) -> bool:
+        """Whether every replaced state has the shape of its successor (stops at the first not)."""
+        for old in replaced:
+            if not same_shape(old, states[old.id]):
+                return False
+        return True
 
     # ------------------------------------------------------------------ record
     def convergence_time(self, end: float) -> float:

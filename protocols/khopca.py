@@ -74,6 +74,42 @@ def khopca_update(
     return w
 
 
+def khopca_update_beacons(
+    w: int,
+    neighbors: Mapping[int, Beacon],
+    own_id: int,
+    max_w: int,
+    min_w: int = MIN_WEIGHT,
+) -> int:
+    """:func:`khopca_update` over the neighbours' beacons, without the id -> weight map.
+
+    Equal to ``khopca_update(w, {j: b.w_k for j, b in neighbors.items()},
+    own_id, max_w, min_w)`` (the hypothesis tests compare the two); the
+    protocols call it at every update.
+
+    Args:
+        w: The node's current weight.
+        neighbors: Neighbour id -> its last beacon (``w_k`` its weight).
+        own_id: The node's id (rule 4's criterion).
+        max_w: MAX.
+        min_w: MIN.
+
+    Returns:
+        The new weight.
+    """
+    top = max([b.w_k for b in neighbors.values()], default=min_w)
+    if top > w:
+        w = top - 1
+    if top == min_w and w == min_w:
+        w = max_w
+    if top <= w and w != max_w:
+        w -= 1
+    if top == max_w and w == max_w and any(
+            j < own_id for j, b in neighbors.items() if b.w_k == max_w):
+        w -= 1
+    return w
+
+
 class Arq:
     """Hop-by-hop ARQ: stop-and-wait per message, duplicates dropped at the receiver.
 
@@ -236,8 +272,7 @@ class KhopcaProtocol(ClusteringProtocol):
     # ------------------------------------------------------------------ helpers
     def khopca(self, neighbors: Mapping[int, Beacon]) -> int:
         """KHOPCA rules over the current neighbour set (does not store the result)."""
-        return khopca_update(self.w_k, {j: b.w_k for j, b in neighbors.items()},
-                             self.node.id, self.max_w)
+        return khopca_update_beacons(self.w_k, neighbors, self.node.id, self.max_w)
 
     def _fingerprint(self) -> tuple[Any, ...]:
         """The public state, to tell a change (``branches`` as a copy: equal dicts, equal maps)."""

@@ -271,3 +271,20 @@ def test_sync_change_test_equals_comparing_fingerprints(name, data):
     if name == "khopca" and data.draw(st.booleans()):
         p._kids = data.draw(FIELD_VALUES["branches"])
     assert p._same_as(fp) == (p._fingerprint() == fp)
+
+
+@settings(max_examples=500, deadline=None)
+@given(w=st.integers(-1, 6), own=st.integers(0, 8), max_w=st.integers(2, 6),
+       weights=st.dictionaries(st.integers(0, 8), st.integers(-1, 6), max_size=6))
+def test_khopca_update_over_beacons_equals_the_rules_over_a_weight_map(w, own, max_w,
+                                                                      weights):
+    """The protocols' weight update reads the beacons' w_k directly; it must equal the
+    four rules applied to the id -> weight map it no longer builds."""
+    from duavnet.messages import Beacon
+    from duavnet.protocols.khopca import khopca_update, khopca_update_beacons
+
+    beacons = {j: Beacon(j, np.zeros(3), v, "UAV", -1, 0, False, 0.0)
+               for j, v in weights.items()}
+    for min_w in (-1, 0):
+        assert khopca_update_beacons(w, beacons, own, max_w, min_w) == \
+            khopca_update(w, weights, own, max_w, min_w)
