@@ -28,6 +28,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+import numpy as np
+
 from duavnet.observers import Observer
 
 if TYPE_CHECKING:
@@ -557,7 +559,7 @@ class ClusterObserver(Observer):
         self._scan_events()
         if self._versioned:
             fp = (sum([p.state_version for p in self._protos]),
-                  int(self.sim.kin.alive[: self.sim.n].sum()))
+                  int(np.count_nonzero(self.sim.kin.alive[: self.sim.n])))
             if fp == self._fp:
                 return
             self._fp = fp

@@ -49,7 +49,7 @@ class MainClusterCache:
         """``(CH id, size, members' missions)`` of :func:`main_cluster` and :func:`members`."""
         if self.versioned:
             key = (sum([p.state_version for p in self.protos]),
-                   int(self.sim.kin.alive[: self.sim.n].sum()))
+                   int(np.count_nonzero(self.sim.kin.alive[: self.sim.n])))
             if key == self.key:
                 return self.value
             self.key = key
