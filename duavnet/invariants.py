@@ -31,7 +31,7 @@ Two kinds of invariants, over the protocols' public state:
   stretch has then been noticed, which changes the structure, and every CM of
   the last change has arrived or been given up), every CH's true branch lengths must
   differ by at most 1 and equal its recorded ones
-  (:func:`duavnet.clusters.check_invariants` on the whole swarm). Checked
+  (:func:`duavnet.cluster_invariants.check_invariants` on the whole swarm). Checked
   once per quiet stretch, at the first mobility step of it.
 
 A violation is counted once per episode (per node and invariant, until it
@@ -49,7 +49,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from duavnet.clusters import check_invariants, node_states, structure
+from duavnet.cluster_invariants import check_invariants
+from duavnet.clusters import node_states, structure
 from duavnet.observers import Observer
 
 if TYPE_CHECKING:

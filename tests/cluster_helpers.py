@@ -8,7 +8,8 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from duavnet.clusters import ClusterObserver, check_invariants, node_states
+from duavnet.cluster_invariants import check_invariants
+from duavnet.clusters import ClusterObserver, node_states
 from duavnet.config import Config, build_config
 from duavnet.protocols.base import ClusteringProtocol, MissionBehaviour
 from duavnet.simulation import Simulation

@@ -7,12 +7,12 @@ from types import SimpleNamespace
 
 import pytest
 
+from duavnet.cluster_invariants import check_invariants
 from duavnet.clusters import (
     ClusterObserver,
     NodeState,
     Summary,
     _Segment,
-    check_invariants,
     structure,
     summarize,
 )
