@@ -74,6 +74,42 @@ def khopca_update(
     return w
 
 
+def khopca_update_beacons(
+    w: int,
+    neighbors: Mapping[int, Beacon],
+    own_id: int,
+    max_w: int,
+    min_w: int = MIN_WEIGHT,
+) -> int:
+    """:func:`khopca_update` over the neighbours' beacons, without the id -> weight map.
+
+    Equal to ``khopca_update(w, {j: b.w_k for j, b in neighbors.items()},
+    own_id, max_w, min_w)`` (the hypothesis tests compare the two); the
+    protocols call it at every update.
+
+    Args:
+        w: The node's current weight.
+        neighbors: Neighbour id -> its last beacon (``w_k`` its weight).
+        own_id: The node's id (rule 4's criterion).
+        max_w: MAX.
+        min_w: MIN.
+
+    Returns:
+        The new weight.
+    """
+    top = max([b.w_k for b in neighbors.values()], default=min_w)
+    if top > w:
+        w = top - 1
+    if top == min_w and w == min_w:
+        w = max_w
+    if top <= w and w != max_w:
+        w -= 1
+    if top == max_w and w == max_w and any(
+            j < own_id for j, b in neighbors.items() if b.w_k == max_w):
+        w -= 1
+    return w
+
+
 class Arq:
     """Hop-by-hop ARQ: stop-and-wait per message, duplicates dropped at the receiver.
 
@@ -244,17 +280,22 @@ class KhopcaProtocol(ClusteringProtocol):
     # ------------------------------------------------------------------ helpers
     def khopca(self, neighbors: Mapping[int, Beacon]) -> int:
         """KHOPCA rules over the current neighbour set (does not store the result)."""
-        return khopca_update(self.w_k, {j: b.w_k for j, b in neighbors.items()},
-                             self.node.id, self.max_w)
+        return khopca_update_beacons(self.w_k, neighbors, self.node.id, self.max_w)
 
     def _fingerprint(self) -> tuple[Any, ...]:
+        """The public state, to tell a change (``branches`` as a copy: equal dicts, equal maps)."""
         return (self.role, self.parent, self.child, self.w_b, self.cluster, self.accept,
-                self.w_k, tuple(sorted(self.branches.items())))
+                self.w_k, dict(self.branches))
+
+    def _same_as(self, fp: tuple[Any, ...]) -> bool:
+        """``self._fingerprint() == fp``, field by field, without building the tuple."""
+        return (self.w_k == fp[6] and self.role == fp[0] and self.parent == fp[1]
+                and self.child == fp[2] and self.w_b == fp[3] and self.cluster == fp[4]
+                and self.accept == fp[5] and self.branches == fp[7])
 
     def _sync(self) -> None:
-        fp = self._fingerprint()
-        if fp != self._fp:
-            self._fp = fp
+        if not self._same_as(self._fp):
+            self._fp = self._fingerprint()
             self.state_version += 1
             self.changed_at = self.node.now
             if self.watch is not None:
@@ -308,7 +349,10 @@ class PlainKhopca(KhopcaProtocol):
         return tuple(sorted(self._kids))
 
     def _fingerprint(self) -> tuple[Any, ...]:
-        return super()._fingerprint() + (tuple(sorted(self._kids.items())),)
+        return super()._fingerprint() + (dict(self._kids),)
+
+    def _same_as(self, fp: tuple[Any, ...]) -> bool:
+        return super()._same_as(fp) and self._kids == fp[8]
 
     def _height(self) -> int:
         return 1 + max(self._kids.values(), default=0)

@@ -158,3 +158,133 @@ def test_true_branch_lengths_equal_the_memoised_post_order(states):
     ref = _heights_reference(got)
     assert [(h, list(b.items())) for h, b in got.true_branches.items()] == \
         [(h, list(b.items())) for h, b in ref.items()]
+
+
+@settings(max_examples=300, deadline=None)
+@given(states=_states(), data=st.data())
+def test_summary_depends_only_on_the_fields_same_shape_compares(states, data):
+    """ClusterObserver skips summarize() when every re-read state has the same shape;
+    so changing any other field of any node must leave the summary as it was."""
+    from duavnet.clusters import NodeState, same_shape, summarize
+
+    other = [NodeState(s.id, s.alive, s.role, s.parent, s.children,
+                       data.draw(st.dictionaries(st.integers(0, 30), st.integers(1, 9),
+                                                 max_size=3)),
+                       data.draw(st.integers(0, 9)), data.draw(st.integers(0, 9)),
+                       data.draw(st.integers(-1, 30)), data.draw(st.booleans()))
+             for s in states]
+    assert all(same_shape(a, b) for a, b in zip(states, other, strict=True))
+    assert summarize(other) == summarize(states)
+    # and a change of a compared field is seen
+    k = data.draw(st.integers(0, len(states) - 1))
+    s = states[k]
+    moved = s._replace(alive=not s.alive)
+    assert not same_shape(s, moved)
+
+
+SHAPE_CASES = [
+    ([], 3),
+    (["sim.max_time=400", "protocol.name=khopca"], 2),
+    (["sim.max_time=400", "channel.loss=bernoulli", "channel.loss_p=0.3",
+      'faults=[{kind = "kill", at = 50.0, node = 1}, {kind = "kill", at = 200.0, node = 4}]'], 4),
+]
+
+
+@pytest.mark.parametrize(("overrides", "seed"), SHAPE_CASES)
+def test_observers_without_their_caches_give_the_same_record(monkeypatch, overrides, seed):
+    """The plain paths: ClusterObserver summarising at every state change (no shape
+    skip) and MissionObserver finding the main cluster at every step."""
+    import duavnet.clusters as clusters
+    from duavnet.protocols.mission_observer import MainClusterCache
+
+    fast = _record(overrides, seed)
+    calls = {"shape": 0}
+    real = clusters.same_shape
+
+    def never_same(a, b):
+        calls["shape"] += real(a, b)
+        return False
+
+    monkeypatch.setattr(clusters, "same_shape", never_same)
+    init = MainClusterCache.__init__
+
+    def unversioned(self, sim):
+        init(self, sim)
+        self.versioned = False
+
+    monkeypatch.setattr(MainClusterCache, "__init__", unversioned)
+    slow = _record(overrides, seed)
+    assert calls["shape"] > 0  # the fast path would have skipped some summaries
+    assert slow.keys() == fast.keys()
+    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+
+
+def test_position_rows_are_the_copies_each_beacon_made():
+    """Kinematics.position_row(i) == pos[i].copy() (the BEACON payload before issue 17),
+    read-only, shared between steps and new after a step or moved()."""
+    from conftest import make_kin
+
+    kin = make_kin(np.random.default_rng(3).uniform(0, 300, (12, 3)))
+    before = [kin.position_row(i) for i in range(kin.m)]
+    assert all(np.array_equal(r, kin.pos[i]) and r is not kin.pos[i]
+               for i, r in enumerate(before))
+    assert all(kin.position_row(i) is before[i] for i in range(kin.m))
+    with pytest.raises(ValueError):
+        before[0][0] = 1.0
+    kin.step(1.0, 1.0, np.ones((kin.m, 3)))
+    after = [kin.position_row(i) for i in range(kin.m)]
+    assert all(np.array_equal(r, kin.pos[i]) for i, r in enumerate(after))
+    assert not np.array_equal(after[0], before[0])  # the old rows kept the old positions
+    kin.pos[2] += 5.0
+    kin.moved()
+    assert np.array_equal(kin.position_row(2), kin.pos[2])
+
+
+FIELD_VALUES = {
+    "w_k": st.integers(-2, 8), "role": st.sampled_from(["UAV", "DUAV", "CH"]),
+    "parent": st.one_of(st.none(), st.integers(0, 4)),
+    "child": st.one_of(st.none(), st.integers(0, 4)), "w_b": st.integers(0, 4),
+    "cluster": st.integers(-1, 4), "accept": st.booleans(),
+    "branches": st.dictionaries(st.integers(0, 4), st.integers(1, 4), max_size=3),
+}
+
+
+@pytest.mark.parametrize("name", ["balanced", "khopca"])
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_sync_change_test_equals_comparing_fingerprints(name, data):
+    """KhopcaProtocol._sync compares the state field by field (_same_as) instead of
+    building the fingerprint tuple; both must tell the same changes."""
+    from duavnet.config import load_config
+    from duavnet.simulation import Simulation
+
+    sim = Simulation(load_config(overrides=["swarm.n_duavs=5", f"protocol.name={name}"],
+                                 seed=0))
+    p = sim.nodes[0].protocol
+    for key in data.draw(st.lists(st.sampled_from(sorted(FIELD_VALUES)), max_size=3)):
+        setattr(p, key, data.draw(FIELD_VALUES[key]))
+    if name == "khopca" and data.draw(st.booleans()):
+        p._kids = data.draw(FIELD_VALUES["branches"])
+    fp = p._fingerprint()
+    for key in data.draw(st.lists(st.sampled_from(sorted(FIELD_VALUES)), max_size=2)):
+        setattr(p, key, data.draw(FIELD_VALUES[key]))
+    if name == "khopca" and data.draw(st.booleans()):
+        p._kids = data.draw(FIELD_VALUES["branches"])
+    assert p._same_as(fp) == (p._fingerprint() == fp)
+
+
+@settings(max_examples=500, deadline=None)
+@given(w=st.integers(-1, 6), own=st.integers(0, 8), max_w=st.integers(2, 6),
+       weights=st.dictionaries(st.integers(0, 8), st.integers(-1, 6), max_size=6))
+def test_khopca_update_over_beacons_equals_the_rules_over_a_weight_map(w, own, max_w,
+                                                                      weights):
+    """The protocols' weight update reads the beacons' w_k directly; it must equal the
+    four rules applied to the id -> weight map it no longer builds."""
+    from duavnet.messages import Beacon
+    from duavnet.protocols.khopca import khopca_update, khopca_update_beacons
+
+    beacons = {j: Beacon(j, np.zeros(3), v, "UAV", -1, 0, False, 0.0)
+               for j, v in weights.items()}
+    for min_w in (-1, 0):
+        assert khopca_update_beacons(w, beacons, own, max_w, min_w) == \
+            khopca_update(w, weights, own, max_w, min_w)
