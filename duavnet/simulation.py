@@ -180,25 +180,7 @@ class Simulation:
         self._zone_l = self.zone.tolist()
         sw, mu = cfg.swarm, cfg.muav
         k = mu.count  # intruders: kinematics indices n .. n + k - 1 (duavnet.intruders)
-        if k == 1:
-            start = np.asarray(cfg.zone.point_or_centre(mu.start), dtype=float)[None, :]
-        else:
-            from duavnet.intruders import intruder_starts
-
-            start = intruder_starts(cfg, self.random)
-        positions = np.vstack([deploy(cfg, self.random.deployment), start])
-        self.kin = Kinematics(
-            positions,
-            eps=np.r_[np.full(n, sw.eps_d), np.full(k, mu.eps_m)],
-            vmax=np.r_[np.full(n, sw.speed), np.full(k, mu.speed)],
-            wobble_radius=np.r_[np.full(n, sw.wobble_radius), np.full(k, mu.wobble_radius)],
-            wobble_frequency=np.r_[np.full(n, sw.wobble_frequency),
-                                   np.full(k, mu.wobble_frequency)],
-            body_radius=sw.body_radius,
-            separation_c=sw.separation_c,
-            horizon=cfg.sim.max_time,
-            rng=self.random.wobble,
-        )
+        self.kin = self._build_kinematics(n, k)
         self.events: list[tuple[float, str, int, dict[str, Any]]] = []
         self.fault_schedule = None
         if cfg.faults:
@@ -235,6 +217,30 @@ class Simulation:
         self.mission_time = float("nan")
         self._done = self.env.event()
         self.wall_time_s = 0.0
+
+    def _build_kinematics(self, n: int, k: int) -> Kinematics:
+        """The kinematics of ``n`` dUAVs (indices ``0 .. n - 1``) and ``k`` intruders after them."""
+        cfg = self.cfg
+        sw, mu = cfg.swarm, cfg.muav
+        if k == 1:
+            start = np.asarray(cfg.zone.point_or_centre(mu.start), dtype=float)[None, :]
+        else:
+            from duavnet.intruders import intruder_starts
+
+            start = intruder_starts(cfg, self.random)
+        positions = np.vstack([deploy(cfg, self.random.deployment), start])
+        return Kinematics(
+            positions,
+            eps=np.r_[np.full(n, sw.eps_d), np.full(k, mu.eps_m)],
+            vmax=np.r_[np.full(n, sw.speed), np.full(k, mu.speed)],
+            wobble_radius=np.r_[np.full(n, sw.wobble_radius), np.full(k, mu.wobble_radius)],
+            wobble_frequency=np.r_[np.full(n, sw.wobble_frequency),
+                                   np.full(k, mu.wobble_frequency)],
+            body_radius=sw.body_radius,
+            separation_c=sw.separation_c,
+            horizon=cfg.sim.max_time,
+            rng=self.random.wobble,
+        )
 
     # ------------------------------------------------------------------ actions
     def kill(self, node_id: int) -> None:

@@ -39,17 +39,7 @@ MAX_FUNCTION_LINES = 60
 #: functions do not fail the check yet: they are being split elsewhere. The one allow-list;
 #: remove an entry once its file is within the limits.
 ALLOWED: tuple[str, ...] = (
-    "duavnet/network.py",
-    "duavnet/clusters.py",
-    "duavnet/faults.py",
-    "duavnet/study/parse.py",
-    "duavnet/config*.py",
-    "duavnet/bounds.py",
-    "benchmarks/*",
-    "protocols/mission.py",
-    "duavnet/muav.py",
-    "duavnet/kinematics.py",
-    "duavnet/simulation.py",  # Simulation.__init__ (63 lines)
+    "benchmarks/*",  # command-line mains and table builders of the benchmark scripts
 )
 
 
