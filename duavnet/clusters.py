@@ -383,12 +383,16 @@ class ClusterObserver(Observer):
 
     Args:
         sim: The simulation observed.
+        versioned: Re-read a node's state only when its protocol's
+            ``state_version`` moved; None: when every protocol has one. False
+            re-reads every step (the plain path the fast one is tested against).
     """
 
-    def __init__(self, sim: Simulation) -> None:
+    def __init__(self, sim: Simulation, versioned: bool | None = None) -> None:
         super().__init__(sim)
         self._protos = [node.protocol for node in sim.nodes]
-        self._versioned = all(hasattr(p, "state_version") for p in self._protos)
+        self._versioned = (all(hasattr(p, "state_version") for p in self._protos)
+                           if versioned is None else bool(versioned))
         self._states = StateCache(sim.nodes)
         self._fp: tuple[int, int] | None = None
         self._ev_idx = 0

@@ -101,6 +101,35 @@ class Node:
             return s.pos, None, 0.0
         return s.pos, s.prev_pos, s.t - s.prev_t
 
+    # ------------------------------------------------------------------ replacing parts
+    def set_protocol(self, protocol: ClusteringProtocol) -> None:
+        """Use ``protocol`` for clustering from now on (a plugin under study, a test stub).
+
+        The mission follows it, and received messages of ``protocol.kinds``
+        go to it.
+        """
+        self.protocol = protocol
+        self.mission.protocol = protocol
+        self._proto_kinds = protocol.kinds
+
+    def set_mission(self, mission: MissionBehaviour) -> None:
+        """Use ``mission`` from now on; received messages of ``mission.kinds`` go to it."""
+        self.mission = mission
+        self._mission_kinds = mission.kinds
+
+    def forget_sighting(self) -> None:
+        """Drop the sighting this node remembers (:meth:`sighting` then looks afresh)."""
+        self._known = None
+
+    @property
+    def relay_sightings(self) -> bool:
+        """Whether its BEACONs carry its freshest sighting (``monitor.source = "sensed"``)."""
+        return self._relay
+
+    @relay_sightings.setter
+    def relay_sightings(self, on: bool) -> None:
+        self._relay = bool(on)
+
     def sighting(self) -> Sighting | None:
         """The freshest mUAV sighting this node knows now (``monitor.source = "sensed"``).
 

@@ -62,8 +62,7 @@ class StaticRun:
         self.cfg = cfg
         self.sim = sim = Simulation(cfg)
         for node in sim.nodes:
-            node.mission = Hover(node, node.protocol)
-            node._mission_kinds = frozenset()
+            node.set_mission(Hover(node, node.protocol))
         if sim.fault_schedule is not None:
             sim.fault_schedule.start()
         env = sim.env
@@ -215,9 +214,7 @@ def frozen_sim(*overrides: str, n: int = 4) -> tuple[Simulation, list[Frozen]]:
     protos = []
     for node in sim.nodes:
         p = Frozen(node)
-        node.protocol = p
-        node.mission.protocol = p
-        node._proto_kinds = frozenset()
+        node.set_protocol(p)
         protos.append(p)
     return sim, protos
 

@@ -161,8 +161,7 @@ def test_observer_records_violation_episodes(monkeypatch):
 
     sim = SimpleNamespace(nodes=[], events=[], n=0, env=SimpleNamespace(now=50.0),
                           cfg=SimpleNamespace(sim=SimpleNamespace(stable_window=10.0)))
-    obs = ClusterObserver(sim)
-    obs._versioned = False
+    obs = ClusterObserver(sim, versioned=False)
     monkeypatch.setattr(cl, "node_states", lambda _sim: [])
     seq = {1.0: False, 3.0: True, 6.0: False, 9.0: True, 10.0: True, 12.0: False, 40.0: True}
     for t, v in seq.items():

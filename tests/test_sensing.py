@@ -179,9 +179,7 @@ def _blind_ch(*overrides: str) -> tuple[Simulation, object]:
     sim = _line(2, "channel.range=1000", *overrides)
     _place(sim, 2, [480.0, 480.0, 480.0])
     for node in sim.nodes:
-        p = Frozen(node)
-        node.protocol = node.mission.protocol = p
-        node._proto_kinds = frozenset()
+        node.set_protocol(Frozen(node))
     ch, member = sim.nodes[0].protocol, sim.nodes[1].protocol
     ch.role, ch.cluster, ch.branches = "CH", 0, {1: 1}
     member.role, member.cluster, member.parent, member.w_b = "DUAV", 0, 0, 1
@@ -314,8 +312,8 @@ def _relay_then_lose(read: str) -> tuple[object, object]:
     _start(sim)
     sim.env.run(until=6.0)
     node = sim.nodes[1]
-    node._known = None  # forget what its own beacons made it read
-    node._relay = sim.nodes[2]._relay = False  # no more reads at beacons, dUAV 2 carries none
+    node.forget_sighting()  # forget what its own beacons made it read
+    node.relay_sightings = sim.nodes[2].relay_sightings = False  # dUAV 2 carries none
     sim.env.run(until=7.5)  # dUAV 2's next beacon (without a sighting) reaches dUAV 1
     first = getattr(node, read)()
     sim.kill(0)
