@@ -88,14 +88,31 @@ def border_rule(f: np.ndarray, pos: np.ndarray, anchor: np.ndarray, zone: np.nda
     Returns:
         The force with every component pointing out through a near face zeroed.
     """
-    near_low = (pos < margin) | (anchor < margin)
-    near_high = (pos > zone - margin) | (anchor > zone - margin)
+    near_low, near_high = near_faces(pos, anchor, zone, margin)
     out = (near_low & (f < 0)) | (near_high & (f > 0))
     if not out.any():
         return f
     f = f.copy()
     f[out] = 0.0
     return f
+
+
+def near_faces(pos: np.ndarray, anchor: np.ndarray, zone: np.ndarray,
+               margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis, whether the position or the anchor is within ``margin`` of the low / high face.
+
+    Args:
+        pos: Current position (u).
+        anchor: Current anchor (u).
+        zone: Zone edge lengths (u).
+        margin: Distance from a face (u).
+
+    Returns:
+        ``(near_low, near_high)``, boolean arrays of shape ``(3,)``.
+    """
+    near_low = (pos < margin) | (anchor < margin)
+    near_high = (pos > zone - margin) | (anchor > zone - margin)
+    return near_low, near_high
 
 
 BEHAVIOURS: Registry[type[MuavBehaviour]] = Registry("mUAV behaviour", "muav.behaviour")
@@ -242,11 +259,9 @@ class Resister(MuavBehaviour):
 
     def _walls(self, x: np.ndarray, anchor: np.ndarray) -> list[np.ndarray]:
         """Outward normals of the faces that the border rule closes (``border_margin = "wind"``)."""
-        b, z = self.border, self.zone
+        low, high = near_faces(x, anchor, self.zone, self.border)
         return [sign * np.eye(3)[axis] for axis in range(3)
-                for sign, near in ((-1.0, min(x[axis], anchor[axis]) < b),
-                                   (1.0, max(x[axis], anchor[axis]) > z[axis] - b))
-                if near]
+                for sign, near in ((-1.0, low[axis]), (1.0, high[axis])) if near]
 
     def yield_force(self, x: np.ndarray, others: np.ndarray) -> np.ndarray:
         """SPEC-3 separation from the dUAVs closer than ``eps_m`` (u/tick)."""

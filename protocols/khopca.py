@@ -62,14 +62,20 @@ def khopca_update(
         The new weight.
     """
     top = max(neighbors.values(), default=min_w)
+    w = _rules_1_to_3(w, top, max_w, min_w)
+    if top == max_w and w == max_w and any(
+            j < own_id for j, v in neighbors.items() if v == max_w):
+        w -= 1
+    return w
+
+
+def _rules_1_to_3(w: int, top: int, max_w: int, min_w: int) -> int:
+    """KHOPCA rules 1-3 of :func:`khopca_update`, given ``top = max(W)``."""
     if top > w:
         w = top - 1
     if top == min_w and w == min_w:
         w = max_w
     if top <= w and w != max_w:
-        w -= 1
-    if top == max_w and w == max_w and any(
-            j < own_id for j, v in neighbors.items() if v == max_w):
         w -= 1
     return w
 
@@ -98,12 +104,7 @@ def khopca_update_beacons(
         The new weight.
     """
     top = max([b.w_k for b in neighbors.values()], default=min_w)
-    if top > w:
-        w = top - 1
-    if top == min_w and w == min_w:
-        w = max_w
-    if top <= w and w != max_w:
-        w -= 1
+    w = _rules_1_to_3(w, top, max_w, min_w)
     if top == max_w and w == max_w and any(
             j < own_id for j, b in neighbors.items() if b.w_k == max_w):
         w -= 1

@@ -105,6 +105,31 @@ def make_kin(positions: Any, vmax: float = 1.0) -> Kinematics:
                       rng=np.random.default_rng(0))
 
 
+def intruder_kin(duavs: Any, muav: Any, duav_speed: float = 0.0) -> Kinematics:
+    """Kinematics without wobble of dUAVs (eps 40) and one resisting intruder last (eps 60).
+
+    The dUAVs are pinned (speed 0) unless ``duav_speed`` is given; the intruder
+    steers clear itself (no separation force for it).
+    """
+    pos = np.vstack([np.asarray(duavs, float).reshape(-1, 3), np.asarray(muav, float)[None]])
+    m = len(pos)
+    kin = Kinematics(pos, eps=np.r_[np.full(m - 1, 40.0), 60.0],
+                     vmax=np.r_[np.full(m - 1, duav_speed), 0.75], wobble_radius=np.zeros(m),
+                     wobble_frequency=np.full(m, 0.005), body_radius=10.0, separation_c=0.0,
+                     horizon=5000.0, rng=np.random.default_rng(1))
+    kin.steers_clear = m - 1
+    return kin
+
+
+def resister(*overrides: str) -> tuple[Any, Any]:
+    """The configuration with ``overrides`` and its ``resister`` behaviour (the default)."""
+    from duavnet.muav import BEHAVIOURS
+
+    cfg = load_config(overrides=list(overrides))
+    assert cfg.muav.behaviour == "resister"  # the default
+    return cfg, BEHAVIOURS.get("resister")(cfg, np.random.default_rng(0))
+
+
 def run_record(overrides: Sequence[str], seed: int, *, preset: str | None = None,
                drop: Sequence[str] = ("wall_time_s",)) -> tuple[Simulation, dict[str, Any]]:
     """Run the default mission with ``overrides``; the simulation and its record less ``drop``."""

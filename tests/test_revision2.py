@@ -10,38 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cluster_helpers import frozen_sim, place, set_muav
+from conftest import intruder_kin as _kin
+from conftest import resister as _resister
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
 from duavnet.config import load_config
 from duavnet.errors import UnknownNameError
 from duavnet.formation import largest_gap, member_target
-from duavnet.kinematics import Kinematics
-from duavnet.muav import BEHAVIOURS
 from duavnet.presets import PRESETS
 from duavnet.protocols.mission import CLUSTER, ESCORT, move_to
 from duavnet.simulation import run
 
 DATA = Path(__file__).parent / "data"
 CENTRE = np.array([250.0, 250.0, 250.0])
-
-
-def _kin(duavs, muav, duav_speed=0.0):
-    """Kinematics without wobble; dUAVs pinned (speed 0) unless told otherwise."""
-    pos = np.vstack([np.asarray(duavs, float).reshape(-1, 3), np.asarray(muav, float)[None]])
-    m = len(pos)
-    kin = Kinematics(pos, eps=np.r_[np.full(m - 1, 40.0), 60.0],
-                     vmax=np.r_[np.full(m - 1, duav_speed), 0.75], wobble_radius=np.zeros(m),
-                     wobble_frequency=np.full(m, 0.005), body_radius=10.0, separation_c=0.0,
-                     horizon=5000.0, rng=np.random.default_rng(1))
-    kin.steers_clear = m - 1
-    return kin
-
-
-def _resister(*overrides):
-    cfg = load_config(overrides=list(overrides))
-    assert cfg.muav.behaviour == "resister"  # the default
-    return cfg, BEHAVIOURS.get("resister")(cfg, np.random.default_rng(0))
 
 
 def _fly(kin, beh, steps):

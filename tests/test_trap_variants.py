@@ -5,33 +5,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import intruder_kin
+from conftest import resister as _resister
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from duavnet.config import load_config
 from duavnet.errors import ConfigError
-from duavnet.kinematics import Kinematics
-from duavnet.muav import BEHAVIOURS
 from duavnet.simulation import Simulation
 
 CENTRE = np.array([250.0, 250.0, 250.0])
 
 
 def _kin(duavs, muav, duav_speed=0.8):
-    """Two-sided kinematics without wobble; the intruder (last) steers clear itself."""
-    pos = np.vstack([np.asarray(duavs, float).reshape(-1, 3), np.asarray(muav, float)[None]])
-    m = len(pos)
-    kin = Kinematics(pos, eps=np.r_[np.full(m - 1, 40.0), 60.0],
-                     vmax=np.r_[np.full(m - 1, duav_speed), 0.75], wobble_radius=np.zeros(m),
-                     wobble_frequency=np.full(m, 0.005), body_radius=10.0, separation_c=0.0,
-                     horizon=5000.0, rng=np.random.default_rng(1))
-    kin.steers_clear = m - 1
-    return kin
-
-
-def _resister(*overrides):
-    cfg = load_config(overrides=list(overrides))
-    return cfg, BEHAVIOURS.get("resister")(cfg, np.random.default_rng(0))
+    """:func:`conftest.intruder_kin` with moving dUAVs (top speed 0.8)."""
+    return intruder_kin(duavs, muav, duav_speed)
 
 
 # --------------------------------------------------------------------------- dUAV steering
