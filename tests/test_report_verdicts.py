@@ -162,6 +162,20 @@ def test_time_to_success_counts_failures_at_the_limit_and_reverses_survivorship_
     assert out == "appears" and f"{ref:.1f}" in text
 
 
+def test_a_success_slope_is_in_percentage_points():
+    # success falls from every run to none across x = 0..1: about -100 points per unit
+    x = np.repeat(np.linspace(0.0, 1.0, 5), 10)
+    won = np.concatenate([np.arange(10) < k for k in (10, 8, 5, 2, 0)])
+    rows = pd.DataFrame({"x": x, "status": "ok", "success": won})
+    data, y = check_values("success", rows)
+    assert np.array_equal(y.to_numpy(), np.where(won, 100.0, 0.0))
+    slope = np.polyfit(x, np.where(won, 100.0, 0.0), 1)[0]
+    table = pd.DataFrame({"x": np.linspace(0.0, 1.0, 5)})
+    sweep = {"name": "l", "label": "loss", "unit": ""}
+    out, text = check_trend({"metric": "success", "expect": "decreasing"}, sweep, table, rows)
+    assert out == "appears" and f"slope {slope:.3f} percentage points per unit" in text
+
+
 def test_no_censored_twin_when_every_run_succeeds():
     table = pd.DataFrame({"x": XS, "success_rate": 1.0})
     checks = [{"metric": "mission_time", "expect": "increasing"}]

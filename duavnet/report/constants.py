@@ -18,7 +18,7 @@ AD_SEED = 20170
 _METRIC_LABELS = {
     "mission_time": ("mission time", "ticks"),
     "time_to_success": ("time to success (failed runs counted at the time limit)", "ticks"),
-    "success": ("success rate", "%"),
+    "success": ("success rate", "percentage points"),
     "clusterless_end": ("clusterless dUAVs at the end", "dUAVs"),
     "restore_time_mean": ("mean time to restore balance", "ticks"),
     "messages_per_duav": ("messages sent per dUAV", "messages"),

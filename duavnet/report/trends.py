@@ -307,9 +307,11 @@ def check_values(metric: str, rows: pd.DataFrame) -> tuple[pd.DataFrame, pd.Seri
     """The runs a check uses and their ``metric``.
 
     ``mission_time`` uses the successful runs only (the paper's simulation
-    time). ``time_to_success`` uses every completed run: a successful run's
-    mission time, a failed run's ``end_time`` (the time limit at which it was
-    stopped), so the mean is the restricted mean time to success.
+    time). ``success`` is each run's 0 or 100 (%), so a slope is in
+    percentage points per unit of x. ``time_to_success`` uses every
+    completed run: a successful run's mission time, a failed run's
+    ``end_time`` (the time limit at which it was stopped), so the mean is
+    the restricted mean time to success.
     """
     ok = rows["status"] == "ok"
     if metric == "mission_time":
@@ -321,6 +323,9 @@ def check_values(metric: str, rows: pd.DataFrame) -> tuple[pd.DataFrame, pd.Seri
             return data, None
         won = data["success"].astype(bool)
         return data, data["mission_time"].where(won, data["end_time"]).astype(float)
+    if metric == "success":
+        values = field_values(data, metric)
+        return data, None if values is None else 100.0 * values.astype(float)
     return data, field_values(data, metric)
 
 
