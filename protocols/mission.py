@@ -25,7 +25,7 @@ fields to the run record.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -38,11 +38,22 @@ from duavnet.formation import (
     reference_perpendicular,
     rodrigues_floats,
     transport,
-    unit,
 )
 from duavnet.protocols import MISSIONS
 from duavnet.protocols.base import MissionBehaviour
-from duavnet.vec3 import dot3, norm3, row_norms3
+from duavnet.protocols.steering import CHASE as CHASE_PLAN
+from duavnet.protocols.steering import (
+    FLOCK,
+    FOLLOW,
+    HOVER_PLAN,
+    MOVE,
+    Plan,
+    chase_force,  # noqa: F401 - re-exported: the rule's old home
+    move_to,  # noqa: F401 - re-exported
+    steer,
+    steer_rows,
+)
+from duavnet.vec3 import dot3, norm3
 
 if TYPE_CHECKING:
     from duavnet.messages import Message
@@ -53,67 +64,6 @@ ESCORT = "escort"
 CLUSTER = "cluster"
 #: Angle (rad) by which a detouring escort CH aims further round the mUAV.
 DETOUR_ANGLE = math.pi / 4
-
-
-def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
-    """Steering ``unit(t - x) * min(vmax, |t - x|)`` (u/tick)."""
-    d = target - x
-    n = norm3(d)
-    if n < 1e-12:
-        return np.zeros(3)
-    if d.dtype != np.float64:
-        return d / n * min(vmax, n)
-    # == d / n * min(vmax, n) elementwise, without the temporaries
-    d /= n
-    d *= min(vmax, n)
-    return d
-
-
-def move_to_rows(x: np.ndarray, target: np.ndarray, vmax: np.ndarray) -> np.ndarray:
-    """:func:`move_to` of every row, bit for bit.
-
-    Args:
-        x: Positions, shape ``(K, 3)`` (u).
-        target: Targets, shape ``(K, 3)`` (u).
-        vmax: Top speeds, shape ``(K,)`` (u/tick).
-
-    Returns:
-        The steering of every row, shape ``(K, 3)`` (u/tick).
-    """
-    d = target - x
-    n = row_norms3(d)  # == norm3 of every row (duavnet.vec3: not BLAS)
-    if np.isnan(n).any():  # min() and np.minimum treat NaN differently: row by row
-        return np.array([move_to(xi, ti, vi) for xi, ti, vi in zip(x, target, vmax.tolist(),
-                                                                    strict=True)])
-    tiny = n < 1e-12
-    d /= np.where(tiny, 1.0, n)[:, None]
-    d *= np.minimum(vmax, n)[:, None]
-    d[tiny] = 0.0
-    return d
-
-
-def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: float,
-                w1: float) -> np.ndarray:
-    """Algorithm 6: ``w0 * v_p + w1 * n``.
-
-    ``n = mUAV - x``, ``v = predicted - x`` and ``v_p = v - n_hat (v . n_hat)``,
-    the part of ``v`` perpendicular to the heading ``n``.
-
-    Args:
-        x: Own position (u).
-        muav: Monitored mUAV position (u).
-        predicted: Predicted mUAV position (u).
-        w0: Weight of ``v_p``.
-        w1: Weight of ``n``.
-
-    Returns:
-        The weighted force before the speed cap (u/tick).
-    """
-    n = muav - x
-    v = predicted - x
-    nh = unit(n)
-    v_p = v - nh * dot3(v, nh)
-    return w0 * v_p + w1 * n
 
 
 @MISSIONS.register("paper")
@@ -215,48 +165,50 @@ class PaperMission(MissionBehaviour):
         self.node.event("phase", **detail)
 
     # ------------------------------------------------------------------ forces
+    #: True: :meth:`forces` computes the arithmetic of all nodes' plans together
+    #: (:func:`~duavnet.protocols.steering.steer_rows`); False: every node's
+    #: :meth:`force` in turn, the plain per-dUAV reference path (same floats).
+    batched: ClassVar[bool] = True
+
     def force(self, now: float) -> np.ndarray:
         """Weighted force of this dUAV for the next step, by role (u/tick)."""
+        return steer(self.plan(now), self.node.position, self.vmax)
+
+    def plan(self, now: float) -> Plan:
+        """This step's steering rule and its inputs, by role (:mod:`duavnet.protocols.steering`).
+
+        Everything a step changes in the mission's state (role, phase,
+        formation target, the CH's decisions and events) happens here; the
+        plan's arithmetic has no side effect.
+        """
         role = self._sync_role()
         if role == "CH":
-            return self._ch_force(now)
+            return self._ch_plan(now)
         self._forget_ch_state(now)
         if role == "DUAV":
-            return self._member_force(now)
+            return self._member_plan(now)
         self.phase = CLUSTER
         self.target = None
-        return self._flock()
+        return self._flock_plan()
 
     @classmethod
     def forces(cls, missions: list[MissionBehaviour], now: float, out: np.ndarray) -> None:
-        """:meth:`force` of every mission, the formation members' steering batched.
+        """:meth:`force` of every mission: the plans node by node, their arithmetic together.
 
-        A member with a fresh ROTATION target steers with
-        ``move_to(position, target, vmax)`` and has no side effect left once its
-        role is synced, so those are computed together after the loop (bit for
-        bit: :func:`numpy.vecdot` is the per-row ``dot`` of :func:`move_to`);
-        every other node runs :meth:`force` in list order, as the loop would.
+        The plans are made in list order, as the loop of :meth:`force` calls
+        would make them (every side effect in the same order); then one
+        numpy pass per steering rule computes all the forces, the same floats
+        as :meth:`force` (:func:`~duavnet.protocols.steering.steer_rows`). A
+        subclass that overrides :meth:`force`, or ``batched = False``, gets the
+        plain loop.
         """
-        if cls.force is not PaperMission.force or cls._member_force is not \
-                PaperMission._member_force:
+        if not cls.batched or cls.force is not PaperMission.force:
             super().forces(missions, now, out)
             return
-        ids: list[int] = []
-        targets: list[np.ndarray] = []
-        vmax: list[float] = []
-        for m in missions:
-            mi: PaperMission = m  # type: ignore[assignment]
-            if mi._sync_role() == "DUAV":
-                mi._forget_ch_state(now)
-                if mi.has_target(now):
-                    ids.append(mi.node.id)
-                    targets.append(mi.target)  # type: ignore[arg-type]
-                    vmax.append(mi.vmax)
-                    continue
-            out[mi.node.id] = mi.force(now)
-        if ids:
-            pos = missions[0].node.sim.kin.pos  # type: ignore[attr-defined]
-            out[ids] = move_to_rows(pos[ids], np.array(targets), np.array(vmax))
+        plans = [m.plan(now) for m in missions]  # type: ignore[attr-defined]
+        steer_rows([m.node.id for m in missions], plans,
+                   missions[0].node.sim.kin.pos,  # type: ignore[attr-defined]
+                   [m.vmax for m in missions], out)  # type: ignore[attr-defined]
 
     def _sync_role(self) -> str:
         """The current role; a changed role starts from scratch.
@@ -280,7 +232,7 @@ class PaperMission(MissionBehaviour):
             self._slots.clear()
             self.escort_dir = None
 
-    def _ch_force(self, now: float) -> np.ndarray:
+    def _ch_plan(self, now: float) -> Plan:
         node = self.node
         x = node.position
         self.target = None
@@ -288,12 +240,12 @@ class PaperMission(MissionBehaviour):
             # clusterless (SPEC 13): no part in chase or escort, keep looking for a cluster
             if self.phase != CLUSTER:
                 self._set_phase(CLUSTER, now, x)
-            return self._flock()
+            return self._flock_plan()
         est = self.estimate()
         if est is None:  # sensed monitoring and no sighting known yet: search
             if self.guard is None:
-                return np.zeros(3)  # mission.search = "hover"
-            return move_to(x, self.guard, self.vmax)
+                return HOVER_PLAN  # mission.search = "hover"
+            return (MOVE, self.guard)
         m, prev, gap = est
         if self.phase == CLUSTER:
             self.phase = CHASE
@@ -306,9 +258,9 @@ class PaperMission(MissionBehaviour):
         elif self.phase == ESCORT and d > 2.0 * r_f:
             self._set_phase(CHASE, now, m)
         if self.phase == ESCORT and self.escort_dir is not None:
-            return move_to(x, self.escort_goal(x, m), self.vmax)
+            return (MOVE, self.escort_goal(x, m))
         predicted = predict(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction else m
-        return chase_force(x, m, predicted, self.mc.w0, self.mc.w1)
+        return (CHASE_PLAN, m, predicted, self.mc.w0, self.mc.w1)
 
     def escort_goal(self, x: np.ndarray, m: np.ndarray) -> np.ndarray:
         """Where an escorting CH steers: the push point, or a detour waypoint.
@@ -343,27 +295,17 @@ class PaperMission(MissionBehaviour):
         way = r_hat * math.cos(DETOUR_ANGLE) + tangent * math.sin(DETOUR_ANGLE)
         return m + way * radius
 
-    def _member_force(self, now: float) -> np.ndarray:
-        node = self.node
-        x = node.position
+    def _member_plan(self, now: float) -> Plan:
         if self.has_target(now):
-            return move_to(x, self.target, self.vmax)
+            return (MOVE, self.target)
         self.target = None
-        nbrs = node.neighbors()
+        nbrs = self.node.neighbors()
         parent = self.protocol.parent
         if parent is not None and parent in nbrs:
-            p = nbrs[parent].pos
-            away = x - p
-            na = norm3(away)
-            if na < TINY:  # == not unit(x - p).any()
-                return np.zeros(3)
-            away /= na
-            away *= self.eps_d
-            away += p  # == p + unit(x - p) * eps_d
-            return move_to(x, away, self.vmax)
-        return self._flock()
+            return (FOLLOW, nbrs[parent].pos, self.eps_d)
+        return self._flock_plan()
 
-    def _flock(self) -> np.ndarray:
+    def _flock_plan(self) -> Plan:
         """Algorithm 1: move to the mean position of N; search or hover when N is empty.
 
         With N empty and ``mission.standoff > 0`` it flies to the point at that
@@ -375,18 +317,15 @@ class PaperMission(MissionBehaviour):
             standoff = self.mc.standoff
             est = self.estimate() if standoff > 0.0 else None
             if est is None:
-                return np.zeros(3)
+                return HOVER_PLAN
             x = self.node.position
             m = est[0]
             away = x - m
             n = norm3(away)
             if n < TINY:
-                return np.zeros(3)
-            return move_to(x, m + away * (standoff / n), self.vmax)
-        # == np.mean(..., axis=0) bit for bit: numpy's mean is add.reduce, then / count
-        mean = np.add.reduce(np.array([b.pos for b in nbrs.values()]), axis=0)
-        mean /= len(nbrs)
-        return move_to(self.node.position, mean, self.vmax)
+                return HOVER_PLAN
+            return (MOVE, m + away * (standoff / n))
+        return (FLOCK, [b.pos for b in nbrs.values()])
 
     # ------------------------------------------------------------------ ROTATION
     def process(self):  # noqa: ANN201 - SimPy generator

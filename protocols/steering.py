@@ -1,0 +1,312 @@
+"""The arithmetic of a dUAV's steering, one node at a time or every node of a step at once.
+
+:class:`~duavnet.protocols.mission.PaperMission` decides, node by node, what
+each dUAV does this step (its role, phase and formation target: the side
+effects) and states the result as a *plan*, a tuple whose first item names the
+rule:
+
+- ``(HOVER,)``: the zero force;
+- ``(MOVE, target)``: :func:`move_to` the target;
+- ``(FOLLOW, parent_pos, eps_d)``: a member without a formation target keeps
+  ``eps_d`` from its parent (:func:`follow_point`, then :func:`move_to`);
+- ``(FLOCK, positions)``: :func:`move_to` the mean of the neighbours'
+  positions (Algorithm 1, :func:`flock_mean`);
+- ``(CHASE, muav, predicted, w0, w1)``: Algorithm 6 (:func:`chase_force`).
+
+:func:`steer` turns one plan into its force: the plain per-dUAV reference
+path. :func:`steer_rows` computes the forces of every plan of a mobility step
+in a few numpy passes over the swarm, one per rule, and returns exactly the
+floats of :func:`steer` for every node: each row runs the same IEEE operations
+in the same order as the scalar path (elementwise operations on rows; norms
+and dots as :mod:`duavnet.vec3` sums them; the neighbour mean summed row after
+row as ``np.add.reduce`` does along the first axis). tests/test_steering.py
+compares the two, function by function and over whole runs.
+
+Pure functions: no state, no randomness. Lengths in u, speeds in u/tick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from duavnet.formation import TINY, unit
+from duavnet.vec3 import dot3, norm3, row_norms3
+
+HOVER = "hover"
+MOVE = "move"
+FOLLOW = "follow"
+FLOCK = "flock"
+CHASE = "chase"
+#: The plan of a dUAV that stays where it is (zero force).
+HOVER_PLAN = (HOVER,)
+
+Plan = tuple[Any, ...]
+
+
+# --------------------------------------------------------------------------- one dUAV
+def move_to(x: np.ndarray, target: np.ndarray, vmax: float) -> np.ndarray:
+    """Steering ``unit(t - x) * min(vmax, |t - x|)`` (u/tick)."""
+    d = target - x
+    n = norm3(d)
+    if n < 1e-12:
+        return np.zeros(3)
+    if d.dtype != np.float64:
+        return d / n * min(vmax, n)
+    # == d / n * min(vmax, n) elementwise, without the temporaries
+    d /= n
+    d *= min(vmax, n)
+    return d
+
+
+def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: float,
+                w1: float) -> np.ndarray:
+    """Algorithm 6: ``w0 * v_p + w1 * n``.
+
+    ``n = mUAV - x``, ``v = predicted - x`` and ``v_p = v - n_hat (v . n_hat)``,
+    the part of ``v`` perpendicular to the heading ``n``.
+
+    Args:
+        x: Own position (u).
+        muav: Monitored mUAV position (u).
+        predicted: Predicted mUAV position (u).
+        w0: Weight of ``v_p``.
+        w1: Weight of ``n``.
+
+    Returns:
+        The weighted force before the speed cap (u/tick).
+    """
+    n = muav - x
+    v = predicted - x
+    nh = unit(n)
+    v_p = v - nh * dot3(v, nh)
+    return w0 * v_p + w1 * n
+
+
+def follow_point(x: np.ndarray, parent: np.ndarray, eps_d: float) -> np.ndarray | None:
+    """Where a member without a formation target steers: ``eps_d`` from its parent.
+
+    Args:
+        x: Own position (u).
+        parent: The parent's position from its last BEACON (u).
+        eps_d: dUAV collision threshold (u).
+
+    Returns:
+        ``parent + unit(x - parent) * eps_d`` (u), or None when ``x`` is the
+        parent's position (no direction: the member hovers).
+    """
+    away = x - parent
+    na = norm3(away)
+    if na < TINY:  # == not unit(x - p).any()
+        return None
+    away /= na
+    away *= eps_d
+    away += parent  # == p + unit(x - p) * eps_d
+    return away
+
+
+def flock_mean(positions: Sequence[np.ndarray]) -> np.ndarray:
+    """The mean of the neighbours' positions, ``np.mean(positions, axis=0)`` bit for bit.
+
+    numpy's mean is ``add.reduce`` along the first axis (the rows summed one
+    after the other), then a division by the count.
+    """
+    mean = np.add.reduce(np.array(positions), axis=0)
+    mean /= len(positions)
+    return mean
+
+
+def steer(plan: Plan, x: np.ndarray, vmax: float) -> np.ndarray:
+    """The force of one plan (see the module docstring), the per-dUAV reference path.
+
+    Args:
+        plan: The plan.
+        x: The dUAV's position (u).
+        vmax: Its top speed (u/tick).
+
+    Returns:
+        The force (u/tick), a new array.
+    """
+    kind = plan[0]
+    if kind == MOVE:
+        return move_to(x, plan[1], vmax)
+    if kind == FOLLOW:
+        point = follow_point(x, plan[1], plan[2])
+        return np.zeros(3) if point is None else move_to(x, point, vmax)
+    if kind == FLOCK:
+        return move_to(x, flock_mean(plan[1]), vmax)
+    if kind == CHASE:
+        return chase_force(x, plan[1], plan[2], plan[3], plan[4])
+    if kind == HOVER:
+        return np.zeros(3)
+    raise ValueError(f"unknown steering plan {kind!r}")
+
+
+# --------------------------------------------------------------------------- every dUAV
+def move_to_rows(x: np.ndarray, target: np.ndarray, vmax: np.ndarray) -> np.ndarray:
+    """:func:`move_to` of every row, bit for bit.
+
+    Args:
+        x: Positions, shape ``(K, 3)`` (u).
+        target: Targets, shape ``(K, 3)`` (u).
+        vmax: Top speeds, shape ``(K,)`` (u/tick).
+
+    Returns:
+        The steering of every row, shape ``(K, 3)`` (u/tick).
+    """
+    d = target - x
+    n = row_norms3(d)  # == norm3 of every row (duavnet.vec3: not BLAS)
+    if np.isnan(n).any():  # min() and np.minimum treat NaN differently: row by row
+        return np.array([move_to(xi, ti, vi) for xi, ti, vi in zip(x, target, vmax.tolist(),
+                                                                    strict=True)])
+    tiny = n < 1e-12
+    d /= np.where(tiny, 1.0, n)[:, None]
+    d *= np.minimum(vmax, n)[:, None]
+    d[tiny] = 0.0
+    return d
+
+
+def chase_force_rows(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray,
+                     w0: np.ndarray, w1: np.ndarray) -> np.ndarray:
+    """:func:`chase_force` of every row, bit for bit.
+
+    Args:
+        x: Positions, shape ``(K, 3)`` (u).
+        muav: Monitored mUAV positions, shape ``(K, 3)`` (u).
+        predicted: Predicted mUAV positions, shape ``(K, 3)`` (u).
+        w0: Weights of ``v_p``, shape ``(K,)``.
+        w1: Weights of ``n``, shape ``(K,)``.
+
+    Returns:
+        Shape ``(K, 3)`` (u/tick).
+    """
+    n = muav - x
+    v = predicted - x
+    nn = row_norms3(n)
+    tiny = nn < TINY  # unit(): the zero vector (a NaN norm is not tiny, as there)
+    nh = n / np.where(tiny, 1.0, nn)[:, None]
+    nh[tiny] = 0.0
+    vn = (v[:, 0] * nh[:, 0] + v[:, 1] * nh[:, 1]) + v[:, 2] * nh[:, 2]  # == dot3(v, nh)
+    v_p = v - nh * vn[:, None]
+    v_p *= w0[:, None]
+    n *= w1[:, None]
+    v_p += n  # == w0 * v_p + w1 * n
+    return v_p
+
+
+def follow_points_rows(x: np.ndarray, parent: np.ndarray,
+                       eps_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`follow_point` of every row, bit for bit.
+
+    Args:
+        x: Positions, shape ``(K, 3)`` (u).
+        parent: The parents' positions, shape ``(K, 3)`` (u).
+        eps_d: Collision thresholds, shape ``(K,)`` (u).
+
+    Returns:
+        ``(points, none)``: the points, shape ``(K, 3)`` (u), and where
+        :func:`follow_point` returns None (those rows of ``points`` are
+        meaningless), shape ``(K,)``.
+    """
+    away = x - parent
+    na = row_norms3(away)
+    none = na < TINY
+    away /= np.where(none, 1.0, na)[:, None]
+    away *= eps_d[:, None]
+    away += parent
+    return away, none
+
+
+def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
+    """:func:`flock_mean` of every group of positions, bit for bit.
+
+    The groups are laid out as ``(G, K_max, 3)`` with ``-0.0`` after each
+    group's rows: adding ``-0.0`` leaves every float as it is (IEEE), so the
+    sum along the second axis, row after row, is each group's own sum.
+
+    Args:
+        groups: ``G`` non-empty sequences of positions (u).
+
+    Returns:
+        Shape ``(G, 3)``: the mean of each group (u).
+    """
+    counts = [len(g) for g in groups]
+    k_max = max(counts)
+    laid = np.full((len(groups), k_max, 3), -0.0)
+    flat = np.array([p for g in groups for p in g])
+    rows = np.repeat(np.arange(len(groups)), counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    laid[rows, np.arange(len(flat)) - starts] = flat
+    mean = np.add.reduce(laid, axis=1)
+    mean /= np.array(counts, dtype=float)[:, None]
+    return mean
+
+
+def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
+               vmax: Sequence[float], out: np.ndarray) -> None:
+    """``out[ids[i]] = steer(plans[i], pos[ids[i]], vmax[i])`` for every ``i``, bit for bit.
+
+    One numpy pass per rule over all the plans that use it: the FOLLOW and
+    FLOCK plans first become MOVE rows (their points and means), then every
+    MOVE row is one :func:`move_to_rows`, every CHASE row one
+    :func:`chase_force_rows`.
+
+    Args:
+        ids: Distinct kinematics indices of the dUAVs.
+        plans: Their plans (see the module docstring).
+        pos: Every position, shape ``(M, 3)`` (u).
+        vmax: Their top speeds (u/tick).
+        out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
+    """
+    move: tuple[list, list, list] = ([], [], [])
+    follow: tuple[list, list, list, list] = ([], [], [], [])
+    flock: tuple[list, list, list] = ([], [], [])
+    chase: tuple[list, list, list, list, list] = ([], [], [], [], [])
+    hover: list[int] = []
+    for i, plan, vm in zip(ids, plans, vmax, strict=True):
+        kind = plan[0]
+        if kind == MOVE:
+            move[0].append(i)
+            move[1].append(plan[1])
+            move[2].append(vm)
+        elif kind == FOLLOW:
+            for col, v in zip(follow, (i, plan[1], plan[2], vm), strict=True):
+                col.append(v)
+        elif kind == FLOCK:
+            flock[0].append(i)
+            flock[1].append(plan[1])
+            flock[2].append(vm)
+        elif kind == CHASE:
+            for col, v in zip(chase, (i, *plan[1:]), strict=True):
+                col.append(v)
+        elif kind == HOVER:
+            hover.append(i)
+        else:
+            raise ValueError(f"unknown steering plan {kind!r}")
+    m_ids, m_targets, m_vmax = move
+    if follow[0]:
+        f_ids = follow[0]
+        points, none = follow_points_rows(pos[f_ids], np.array(follow[1]),
+                                          np.array(follow[2], dtype=float))
+        for i, point, is_none, vm in zip(f_ids, points, none.tolist(), follow[3], strict=True):
+            if is_none:
+                hover.append(i)
+            else:
+                m_ids.append(i)
+                m_targets.append(point)
+                m_vmax.append(vm)
+    if flock[0]:
+        m_ids.extend(flock[0])
+        m_targets.extend(flock_means_rows(flock[1]))
+        m_vmax.extend(flock[2])
+    if m_ids:
+        out[m_ids] = move_to_rows(pos[m_ids], np.array(m_targets), np.array(m_vmax, dtype=float))
+    if chase[0]:
+        c_ids = chase[0]
+        out[c_ids] = chase_force_rows(pos[c_ids], np.array(chase[1]), np.array(chase[2]),
+                                      np.array(chase[3], dtype=float),
+                                      np.array(chase[4], dtype=float))
+    if hover:
+        out[hover] = 0.0

@@ -1,0 +1,212 @@
+"""The mission's steering computed for the whole swarm at once equals the per-dUAV path.
+
+:func:`duavnet.protocols.steering.steer_rows` must return, for every node, the
+very floats of :func:`~duavnet.protocols.steering.steer` (the plain reference
+path, one dUAV at a time); whole runs with ``PaperMission.batched`` on and off
+must give identical records and traces.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import duavnet.protocols.mission as mission_mod
+from duavnet.config import load_config
+from duavnet.protocols.mission import PaperMission
+from duavnet.protocols.steering import (
+    CHASE,
+    FLOCK,
+    FOLLOW,
+    HOVER,
+    HOVER_PLAN,
+    MOVE,
+    chase_force,
+    chase_force_rows,
+    flock_mean,
+    flock_means_rows,
+    follow_point,
+    follow_points_rows,
+    move_to,
+    move_to_rows,
+    steer,
+    steer_rows,
+)
+from duavnet.simulation import run
+from duavnet.trace import EVENTS_SUFFIX
+
+coord = st.floats(-1e4, 1e4, allow_nan=False, width=64)
+vec = arrays(np.float64, 3, elements=coord)
+
+
+def _bits(a: np.ndarray) -> bytes:
+    return np.ascontiguousarray(a, dtype=np.float64).tobytes()
+
+
+def _rows(draw, k, near=None):
+    """``k`` vectors; with ``near``, some of them equal to the rows of ``near`` (zero offsets)."""
+    out = []
+    for i in range(k):
+        if near is not None and draw(st.booleans()):
+            out.append(near[i].copy())  # the degenerate case: no direction
+        else:
+            out.append(draw(vec))
+    return np.array(out).reshape(k, 3)
+
+
+@st.composite
+def pairs(draw):
+    k = draw(st.integers(1, 8))
+    x = _rows(draw, k)
+    return x, _rows(draw, k, near=x)
+
+
+@settings(max_examples=100, deadline=None)
+@given(pairs(), st.lists(st.floats(0.01, 5.0), min_size=8, max_size=8))
+def test_move_to_rows_is_move_to_of_each_row(xt, speeds):
+    x, t = xt
+    vmax = np.array(speeds[:len(x)])
+    got = move_to_rows(x, t.copy(), vmax)
+    for i in range(len(x)):
+        assert _bits(got[i]) == _bits(move_to(x[i], t[i], float(vmax[i])))
+
+
+@settings(max_examples=100, deadline=None)
+@given(pairs(), st.data())
+def test_chase_force_rows_is_chase_force_of_each_row(xm, data):
+    x, m = xm
+    k = len(x)
+    pred = _rows(data.draw, k, near=x)
+    w0 = np.array([data.draw(st.floats(0.0, 5.0)) for _ in range(k)])
+    w1 = np.array([data.draw(st.floats(0.0, 5.0)) for _ in range(k)])
+    got = chase_force_rows(x, m, pred, w0, w1)
+    for i in range(k):
+        want = chase_force(x[i], m[i], pred[i], float(w0[i]), float(w1[i]))
+        assert _bits(got[i]) == _bits(want)
+
+
+@settings(max_examples=100, deadline=None)
+@given(pairs(), st.floats(1.0, 100.0))
+def test_follow_points_rows_is_follow_point_of_each_row(xp, eps_d):
+    x, p = xp
+    points, none = follow_points_rows(x, p, np.full(len(x), eps_d))
+    for i in range(len(x)):
+        want = follow_point(x[i].copy(), p[i], eps_d)
+        assert none[i] == (want is None)
+        if want is not None:
+            assert _bits(points[i]) == _bits(want)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.lists(vec, min_size=1, max_size=25), min_size=1, max_size=6))
+def test_flock_means_rows_is_the_mean_of_each_group(groups):
+    got = flock_means_rows(groups)
+    for i, g in enumerate(groups):
+        assert _bits(got[i]) == _bits(flock_mean(g))
+        assert _bits(got[i]) == _bits(np.mean(np.array(g), axis=0))  # numpy's own mean
+
+
+@st.composite
+def plans(draw):
+    """A swarm of positions and one plan of every kind at random, as a step would make them."""
+    n = draw(st.integers(1, 10))
+    pos = _rows(draw, n)
+    out = []
+    for i in range(n):
+        kind = draw(st.sampled_from([HOVER, MOVE, FOLLOW, FLOCK, CHASE]))
+        near = pos[i:i + 1]
+        if kind == HOVER:
+            out.append(HOVER_PLAN)
+        elif kind == MOVE:
+            out.append((MOVE, _rows(draw, 1, near=near)[0]))
+        elif kind == FOLLOW:
+            out.append((FOLLOW, _rows(draw, 1, near=near)[0], draw(st.floats(1.0, 60.0))))
+        elif kind == FLOCK:
+            out.append((FLOCK, list(_rows(draw, draw(st.integers(1, 12))))))
+        else:
+            out.append((CHASE, _rows(draw, 1, near=near)[0], _rows(draw, 1, near=near)[0],
+                        draw(st.floats(0.0, 3.0)), draw(st.floats(0.0, 3.0))))
+    return pos, out
+
+
+@settings(max_examples=150, deadline=None)
+@given(plans(), st.floats(0.1, 2.0))
+def test_steer_rows_writes_what_steer_returns_for_every_node(swarm, vmax):
+    pos, plan_list = swarm
+    n = len(pos)
+    order = list(range(n))[::-1]  # any node order
+    out = np.full((n + 1, 3), np.nan)  # one row more (the mUAV's): left alone
+    steer_rows(order, [plan_list[i] for i in order], pos, [vmax] * n, out)
+    for i in range(n):
+        assert _bits(out[i]) == _bits(steer(plan_list[i], pos[i], vmax))
+    assert np.isnan(out[n]).all()
+
+
+def test_steer_rejects_an_unknown_plan():
+    with pytest.raises(ValueError, match="unknown steering plan 'fly'"):
+        steer(("fly",), np.zeros(3), 1.0)
+    with pytest.raises(ValueError, match="unknown steering plan 'fly'"):
+        steer_rows([0], [("fly",)], np.zeros((1, 3)), [1.0], np.zeros((1, 3)))
+
+
+# --------------------------------------------------------------------------- whole runs
+#: (overrides, seed, preset, the rules the batched run must have used)
+ALL4 = {MOVE, FOLLOW, FLOCK, CHASE}
+RUNS = [
+    (["sim.max_time=400"], 1, None, ALL4),  # escort from t = 322
+    (["sim.max_time=250", "protocol.name=khopca"], 2, None, ALL4),
+    (["sim.max_time=300", "channel.loss=bernoulli", "channel.loss_p=0.3"], 3, None, ALL4),
+    (["sim.max_time=250", "monitor.source=sensed", "monitor.sense_range=220",
+      "mission.search=guard"], 0, None, ALL4 | {HOVER}),
+    # no sighting in 250 ticks: the CHs hover (mission.search = "hover")
+    (["sim.max_time=250", "monitor.source=sensed", "monitor.sense_range=150"], 4, None,
+     {HOVER, FOLLOW, FLOCK}),
+    (["sim.max_time=300"], 0, "literal", ALL4 | {HOVER}),  # escort from t = 191
+    (["swarm.n_duavs=60", "zone.size=[740.0, 740.0, 740.0]", "sim.max_time=50"], 0, None, ALL4),
+]
+
+
+def _traced(tmp_path, name, overrides, seed, preset):
+    path = tmp_path / f"{name}.parquet"
+    rec = run(load_config(overrides=[*overrides, "sim.trace_every=3"], seed=seed, preset=preset),
+              trace=path)
+    rec.pop("wall_time_s")
+    tables = []
+    for p in (path, path.with_name(path.name[:-len(".parquet")] + EVENTS_SUFFIX)):
+        t = pq.read_table(p)
+        tables.append({c: t.column(c).to_pylist() for c in t.column_names})
+    return rec, tables
+
+
+def _same(a, b):
+    return [k for k in a if not (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))]
+
+
+@pytest.mark.parametrize(("overrides", "seed", "preset", "kinds"), RUNS)
+def test_batched_forces_give_the_records_and_traces_of_the_per_duav_path(
+        monkeypatch, tmp_path, overrides, seed, preset, kinds):
+    used: Counter[str] = Counter()
+    real = mission_mod.steer_rows
+
+    def counting(ids, plan_list, pos, vmax, out):
+        used.update(p[0] for p in plan_list)
+        real(ids, plan_list, pos, vmax, out)
+
+    monkeypatch.setattr(mission_mod, "steer_rows", counting)
+    fast, fast_tables = _traced(tmp_path, "fast", overrides, seed, preset)
+    assert kinds <= set(used), used  # the rules this configuration exercises
+    monkeypatch.setattr(PaperMission, "batched", False)
+    used.clear()
+    slow, slow_tables = _traced(tmp_path, "slow", overrides, seed, preset)
+    assert not used  # the reference path: every node's force() in turn
+    assert slow.keys() == fast.keys()
+    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+    assert fast_tables == slow_tables
+    assert not math.isnan(fast["min_distance_muav"])
