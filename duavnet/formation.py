@@ -358,8 +358,20 @@ def free_angles(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     """
     if len(bearings) == 0:
         return np.full(len(dirs), math.pi)
+    return angles_of_dots(bearing_dots(bearings, dirs))
+
+
+def angles_of_dots(dots: np.ndarray) -> np.ndarray:
+    """:func:`free_angles` from the :func:`bearing_dots` of its bearings (rad).
+
+    Args:
+        dots: ``bearing_dots(bearings, dirs)``, shape ``(K, D)``, ``K >= 1``.
+
+    Returns:
+        Shape ``(D,)``: the angle from each candidate to its nearest bearing.
+    """
     # == free_angles_reference bit for bit: the same dots, and max is exact in any order
-    cos = np.maximum.reduce(bearing_dots(bearings, dirs), axis=0)
+    cos = np.maximum.reduce(dots, axis=0)
     np.minimum(cos, 1.0, out=cos)
     np.maximum(cos, -1.0, out=cos)  # == np.clip(cos, -1, 1)
     return np.arccos(cos, out=cos)

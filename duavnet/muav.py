@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from duavnet.formation import facing_any, free_angles, sphere_directions
+from duavnet.formation import angles_of_dots, bearing_dots, sphere_directions
 from duavnet.registry import Registry
 from duavnet.vec3 import norm3
 
@@ -178,6 +178,35 @@ FACE_PENALTY = math.pi
 WALL_TOLERANCE = math.sin(math.radians(5.0))
 
 
+#: The outward unit normals of the zone's faces, ``FACE_NORMALS[axis][high]`` (read-only).
+FACE_NORMALS = tuple((-np.eye(3)[axis], np.eye(3)[axis]) for axis in range(3))
+for _low, _high in FACE_NORMALS:
+    _low.flags.writeable = _high.flags.writeable = False
+
+
+def closed_by_wall(n_f: np.ndarray) -> np.ndarray:
+    """The candidates of ``ESCAPE_DIRECTIONS`` that a near face of normal ``n_f`` closes.
+
+    ``ESCAPE_DIRECTIONS @ n_f > WALL_TOLERANCE``; a face normal is one of six
+    vectors, so each mask is computed once (:data:`_WALL_MASKS`) and shared.
+
+    Args:
+        n_f: An outward face normal (a signed unit axis).
+
+    Returns:
+        Shape ``(len(ESCAPE_DIRECTIONS),)``, bool, read-only.
+    """
+    key = tuple(n_f.tolist())
+    mask = _WALL_MASKS.get(key)
+    if mask is None:
+        mask = _WALL_MASKS[key] = ESCAPE_DIRECTIONS @ n_f > WALL_TOLERANCE
+        mask.flags.writeable = False
+    return mask
+
+
+_WALL_MASKS: dict[tuple[float, ...], np.ndarray] = {}
+
+
 @BEHAVIOURS.register("resister")
 class Resister(MuavBehaviour):
     """The default intruder: holds its goal, escapes toward open space, steers clear (SPEC 13).
@@ -219,6 +248,7 @@ class Resister(MuavBehaviour):
         self.border = self.margin if mu.border_margin == "wind" else self.eps
         #: ``wind``: a face within ``border`` closes its half-space of directions.
         self.faces_close = mu.border_margin == "wind"
+        self._zone_l = self.zone.tolist()
 
     def escape(self, x: np.ndarray, others: np.ndarray,
                anchor: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -237,25 +267,34 @@ class Resister(MuavBehaviour):
         rel = others - x
         d = np.sqrt((rel * rel).sum(axis=1))
         bear = rel / np.maximum(d, 1e-9)[:, None]
-        dirs = ESCAPE_DIRECTIONS
         a = x if anchor is None else anchor
-        faces = [sign * np.eye(3)[axis] for axis in range(3)
-                 for dist, sign in ((a[axis], -1.0), (self.zone[axis] - a[axis], 1.0))
-                 if dist < self.margin]
-        score = free_angles(np.vstack([bear, *faces]) if faces else bear, dirs)
+        faces = self._near_faces(a)
+        # one table of dots, bearings then faces: the free angles of both, and the
+        # closed directions from the rows of the close bearings (the same floats
+        # that bearing_dots of those rows alone would give)
+        dots = bearing_dots(np.vstack([bear, *faces]) if faces else bear, ESCAPE_DIRECTIONS)
+        score = angles_of_dots(dots)
         close = d < self.avoid
-        walls = self._walls(x, a) if self.faces_close else []
         if close.any():
-            blocked = facing_any(bear[close], dirs)  # (dirs . b > 0).any(), plain-order dots
-            for n_f in walls:
-                blocked = blocked | (dirs @ n_f > WALL_TOLERANCE)
+            # == facing_any(bear[close], dirs): some close dUAV ahead (positive dot)
+            blocked = np.logical_or.reduce(dots[:len(bear)][close] > 0.0, axis=0)
+            if self.faces_close:
+                for n_f in self._walls(x, a):
+                    blocked = blocked | closed_by_wall(n_f)
             if blocked.all():
                 return np.zeros(3), True
             score = np.where(blocked, -np.inf, score)
         best = int(np.argmax(score))
         if not score[best] > 0.0:
             return np.zeros(3), False
-        return dirs[best] * self.vmax, False
+        return ESCAPE_DIRECTIONS[best] * self.vmax, False
+
+    def _near_faces(self, a: np.ndarray) -> list[np.ndarray]:
+        """Outward normals of the faces nearer to ``a`` than ``margin``, ``-x, +x, -y, ...``."""
+        zone = self._zone_l
+        margin = self.margin
+        return [FACE_NORMALS[axis][high] for axis, ai in enumerate(a.tolist())
+                for high, dist in ((0, ai), (1, zone[axis] - ai)) if dist < margin]
 
     def _walls(self, x: np.ndarray, anchor: np.ndarray) -> list[np.ndarray]:
         """Outward normals of the faces that the border rule closes (``border_margin = "wind"``)."""

@@ -184,7 +184,8 @@ class PaperMission(MissionBehaviour):
         role = self._sync_role()
         if role == "CH":
             return self._ch_plan(now)
-        self._forget_ch_state(now)
+        if self._k is not None or self.escort_dir is not None:
+            self._forget_ch_state(now)
         if role == "DUAV":
             return self._member_plan(now)
         self.phase = CLUSTER

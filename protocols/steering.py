@@ -27,13 +27,16 @@ Pure functions: no state, no randomness. Lengths in u, speeds in u/tick.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from duavnet.formation import TINY, unit
-from duavnet.vec3 import dot3, norm3, row_norms3
+from duavnet.formation import TINY
+from duavnet.vec3 import norm3, row_norms3
+
+_sqrt = math.sqrt
 
 HOVER = "hover"
 MOVE = "move"
@@ -78,11 +81,27 @@ def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: floa
     Returns:
         The weighted force before the speed cap (u/tick).
     """
-    n = muav - x
-    v = predicted - x
-    nh = unit(n)
-    v_p = v - nh * dot3(v, nh)
-    return w0 * v_p + w1 * n
+    # == n = muav - x; v = predicted - x; nh = unit(n); v_p = v - nh * dot3(v, nh);
+    # w0 * v_p + w1 * n, elementwise in the same IEEE operations, in plain floats
+    x0, x1, x2 = _floats3(x)
+    m0, m1, m2 = _floats3(muav)
+    p0, p1, p2 = _floats3(predicted)
+    n0, n1, n2 = m0 - x0, m1 - x1, m2 - x2
+    v0, v1, v2 = p0 - x0, p1 - x1, p2 - x2
+    nn = _sqrt((n0 * n0 + n1 * n1) + n2 * n2)
+    if nn < TINY:
+        h0 = h1 = h2 = 0.0
+    else:
+        h0, h1, h2 = n0 / nn, n1 / nn, n2 / nn
+    vh = (v0 * h0 + v1 * h1) + v2 * h2
+    return np.array([w0 * (v0 - h0 * vh) + w1 * n0,
+                     w0 * (v1 - h1 * vh) + w1 * n1,
+                     w0 * (v2 - h2 * vh) + w1 * n2])
+
+
+def _floats3(v: np.ndarray) -> list[float]:
+    """The three coordinates of a 3-vector as Python floats (IEEE doubles, as in the array)."""
+    return np.asarray(v, dtype=float).tolist()
 
 
 def follow_point(x: np.ndarray, parent: np.ndarray, eps_d: float) -> np.ndarray | None:
@@ -244,6 +263,12 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     return mean
 
 
+#: Below this many plans of one rule a step computes them one dUAV at a time: a
+#: numpy pass over rows costs some twenty small-array calls whatever its length,
+#: :func:`steer` of one plan a few (the floats are the same either way).
+ROWS_MIN = 6
+
+
 def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
                vmax: Sequence[float], out: np.ndarray) -> None:
     """``out[ids[i]] = steer(plans[i], pos[ids[i]], vmax[i])`` for every ``i``, bit for bit.
@@ -251,7 +276,8 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
     One numpy pass per rule over all the plans that use it: the FOLLOW and
     FLOCK plans first become MOVE rows (their points and means), then every
     MOVE row is one :func:`move_to_rows`, every CHASE row one
-    :func:`chase_force_rows`.
+    :func:`chase_force_rows`. A rule with fewer than :data:`ROWS_MIN` plans
+    is computed by :func:`steer`, one plan at a time.
 
     Args:
         ids: Distinct kinematics indices of the dUAVs.
@@ -260,53 +286,53 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         vmax: Their top speeds (u/tick).
         out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
     """
-    move: tuple[list, list, list] = ([], [], [])
-    follow: tuple[list, list, list, list] = ([], [], [], [])
-    flock: tuple[list, list, list] = ([], [], [])
-    chase: tuple[list, list, list, list, list] = ([], [], [], [], [])
+    m_ids: list[int] = []
+    m_targets: list[np.ndarray] = []
+    m_vmax: list[float] = []
     hover: list[int] = []
+    by_rule: dict[str, list[tuple[int, Plan, float]]] = {FOLLOW: [], FLOCK: [], CHASE: []}
     for i, plan, vm in zip(ids, plans, vmax, strict=True):
         kind = plan[0]
         if kind == MOVE:
-            move[0].append(i)
-            move[1].append(plan[1])
-            move[2].append(vm)
-        elif kind == FOLLOW:
-            for col, v in zip(follow, (i, plan[1], plan[2], vm), strict=True):
-                col.append(v)
-        elif kind == FLOCK:
-            flock[0].append(i)
-            flock[1].append(plan[1])
-            flock[2].append(vm)
-        elif kind == CHASE:
-            for col, v in zip(chase, (i, *plan[1:]), strict=True):
-                col.append(v)
+            m_ids.append(i)
+            m_targets.append(plan[1])
+            m_vmax.append(vm)
         elif kind == HOVER:
             hover.append(i)
+        elif kind in by_rule:
+            by_rule[kind].append((i, plan, vm))
         else:
             raise ValueError(f"unknown steering plan {kind!r}")
-    m_ids, m_targets, m_vmax = move
-    if follow[0]:
-        f_ids = follow[0]
-        points, none = follow_points_rows(pos[f_ids], np.array(follow[1]),
-                                          np.array(follow[2], dtype=float))
-        for i, point, is_none, vm in zip(f_ids, points, none.tolist(), follow[3], strict=True):
+    for group in by_rule.values():
+        if len(group) < ROWS_MIN:
+            for i, plan, vm in group:
+                out[i] = steer(plan, pos[i], vm)
+            group.clear()
+    follow = by_rule[FOLLOW]
+    if follow:
+        f_ids = [i for i, _, _ in follow]
+        points, none = follow_points_rows(pos[f_ids], np.array([p[1] for _, p, _ in follow]),
+                                          np.array([p[2] for _, p, _ in follow], dtype=float))
+        for (i, _, vm), point, is_none in zip(follow, points, none.tolist(), strict=True):
             if is_none:
                 hover.append(i)
             else:
                 m_ids.append(i)
                 m_targets.append(point)
                 m_vmax.append(vm)
-    if flock[0]:
-        m_ids.extend(flock[0])
-        m_targets.extend(flock_means_rows(flock[1]))
-        m_vmax.extend(flock[2])
+    flock = by_rule[FLOCK]
+    if flock:
+        m_ids.extend(i for i, _, _ in flock)
+        m_targets.extend(flock_means_rows([p[1] for _, p, _ in flock]))
+        m_vmax.extend(vm for _, _, vm in flock)
     if m_ids:
         out[m_ids] = move_to_rows(pos[m_ids], np.array(m_targets), np.array(m_vmax, dtype=float))
-    if chase[0]:
-        c_ids = chase[0]
-        out[c_ids] = chase_force_rows(pos[c_ids], np.array(chase[1]), np.array(chase[2]),
-                                      np.array(chase[3], dtype=float),
-                                      np.array(chase[4], dtype=float))
+    chase = by_rule[CHASE]
+    if chase:
+        c_ids = [i for i, _, _ in chase]
+        cols = list(zip(*(p[1:] for _, p, _ in chase), strict=True))
+        out[c_ids] = chase_force_rows(pos[c_ids], np.array(cols[0]), np.array(cols[1]),
+                                      np.array(cols[2], dtype=float),
+                                      np.array(cols[3], dtype=float))
     if hover:
         out[hover] = 0.0
