@@ -151,15 +151,24 @@ def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray
     Returns:
         A unit vector perpendicular to ``k_new``.
     """
-    axis = _cross(k_old, k_new)
-    s = norm3(axis)
-    c = _dot(k_old, k_new)
+    # == axis = k_old x k_new; s = |axis|; c = k_old . k_new; v = rodrigues(v, axis / s,
+    # atan2(s, c)) if s > TINY; w = v - k_new (k_new . v); unit(w), in plain floats: the
+    # same IEEE operations in the same order as the arrays (dots as duavnet.vec3 sums)
+    a0, a1, a2 = _floats(k_old)
+    b0, b1, b2 = _floats(k_new)
+    x0, x1, x2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    s = _sqrt((x0 * x0 + x1 * x1) + x2 * x2)
+    c = (a0 * b0 + a1 * b1) + a2 * b2
     if s > TINY:
-        v = rodrigues(v, axis / s, math.atan2(s, c))
-    w = v - k_new * _dot(k_new, v)
-    if norm3(w) < 1e-6:
-        return reference_perpendicular(k_new)
-    return unit(w)
+        v0, v1, v2 = rodrigues_floats(v, (x0 / s, x1 / s, x2 / s), math.atan2(s, c))
+    else:
+        v0, v1, v2 = _floats(v)
+    kv = (b0 * v0 + b1 * v1) + b2 * v2
+    w0, w1, w2 = v0 - b0 * kv, v1 - b1 * kv, v2 - b2 * kv
+    nw = _sqrt((w0 * w0 + w1 * w1) + w2 * w2)
+    if nw < 1e-6:
+        return reference_perpendicular(np.asarray(k_new, dtype=float))
+    return np.array([w0 / nw, w1 / nw, w2 / nw])
 
 
 def branch_directions(v: np.ndarray, k: np.ndarray, n_branches: int) -> np.ndarray:

@@ -210,3 +210,43 @@ def test_batched_forces_give_the_records_and_traces_of_the_per_duav_path(
     assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
     assert fast_tables == slow_tables
     assert not math.isnan(fast["min_distance_muav"])
+
+
+# --------------------------------------------------------------------------- the CH's frame
+def _transport_numpy(v, k_old, k_new):
+    """duavnet.formation.transport as first written, with arrays (the oracle)."""
+    from duavnet.formation import TINY, reference_perpendicular, rodrigues, unit
+    from duavnet.vec3 import dot3, norm3
+
+    axis = np.cross(k_old, k_new)
+    s = norm3(axis)
+    c = dot3(k_old, k_new)
+    if s > TINY:
+        v = rodrigues(v, axis / s, math.atan2(s, c))
+    w = v - k_new * dot3(k_new, v)
+    if norm3(w) < 1e-6:
+        return reference_perpendicular(k_new)
+    return unit(w)
+
+
+unit_vec = arrays(np.float64, 3, elements=st.floats(-1.0, 1.0, width=64)).filter(
+    lambda a: np.linalg.norm(a) > 1e-3).map(lambda a: a / np.linalg.norm(a))
+
+
+@settings(max_examples=300, deadline=None)
+@given(unit_vec, unit_vec, st.sampled_from(["any", "same", "reversed", "near"]), st.data())
+def test_transport_in_floats_equals_the_array_formula_bit_for_bit(v0, k_old, case, data):
+    from duavnet.formation import reference_perpendicular, transport
+
+    v = v0 - k_old * float(np.dot(v0, k_old))  # perpendicular to k_old, as a CH keeps it
+    v = v / np.linalg.norm(v) if np.linalg.norm(v) > 1e-6 else reference_perpendicular(k_old)
+    if case == "same":
+        k_new = k_old.copy()
+    elif case == "reversed":
+        k_new = -k_old
+    elif case == "near":
+        k_new = k_old + data.draw(arrays(np.float64, 3, elements=st.floats(-1e-9, 1e-9)))
+    else:
+        k_new = data.draw(unit_vec)
+    got = transport(v, k_old, k_new)
+    assert _bits(got) == _bits(_transport_numpy(v, k_old, k_new))
