@@ -269,22 +269,14 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
 ROWS_MIN = 6
 
 
-def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
-               vmax: Sequence[float], out: np.ndarray) -> None:
-    """``out[ids[i]] = steer(plans[i], pos[ids[i]], vmax[i])`` for every ``i``, bit for bit.
+def _by_rule(ids: Sequence[int], plans: Sequence[Plan], vmax: Sequence[float]) -> tuple[
+        list[int], list[np.ndarray], list[float], list[int],
+        dict[str, list[tuple[int, Plan, float]]]]:
+    """The plans of a step sorted by rule, in their order.
 
-    One numpy pass per rule over all the plans that use it: the FOLLOW and
-    FLOCK plans first become MOVE rows (their points and means), then every
-    MOVE row is one :func:`move_to_rows`, every CHASE row one
-    :func:`chase_force_rows`. A rule with fewer than :data:`ROWS_MIN` plans
-    is computed by :func:`steer`, one plan at a time.
-
-    Args:
-        ids: Distinct kinematics indices of the dUAVs.
-        plans: Their plans (see the module docstring).
-        pos: Every position, shape ``(M, 3)`` (u).
-        vmax: Their top speeds (u/tick).
-        out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
+    Returns:
+        The MOVE plans' ids, targets and top speeds, the HOVER plans' ids, and
+        ``(id, plan, vmax)`` of the FOLLOW, FLOCK and CHASE plans by rule.
     """
     m_ids: list[int] = []
     m_targets: list[np.ndarray] = []
@@ -303,6 +295,27 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
             by_rule[kind].append((i, plan, vm))
         else:
             raise ValueError(f"unknown steering plan {kind!r}")
+    return m_ids, m_targets, m_vmax, hover, by_rule
+
+
+def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
+               vmax: Sequence[float], out: np.ndarray) -> None:
+    """``out[ids[i]] = steer(plans[i], pos[ids[i]], vmax[i])`` for every ``i``, bit for bit.
+
+    One numpy pass per rule over all the plans that use it: the FOLLOW and
+    FLOCK plans first become MOVE rows (their points and means), then every
+    MOVE row is one :func:`move_to_rows`, every CHASE row one
+    :func:`chase_force_rows`. A rule with fewer than :data:`ROWS_MIN` plans
+    is computed by :func:`steer`, one plan at a time.
+
+    Args:
+        ids: Distinct kinematics indices of the dUAVs.
+        plans: Their plans (see the module docstring).
+        pos: Every position, shape ``(M, 3)`` (u).
+        vmax: Their top speeds (u/tick).
+        out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
+    """
+    m_ids, m_targets, m_vmax, hover, by_rule = _by_rule(ids, plans, vmax)
     for group in by_rule.values():
         if len(group) < ROWS_MIN:
             for i, plan, vm in group:
