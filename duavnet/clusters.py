@@ -347,7 +347,14 @@ def node_states_of(nodes: Sequence[Any]) -> list[NodeState]:
     return [state_of(node.id, node.alive, node.protocol) for node in nodes]
 
 
-class _Segment(NamedTuple):
+class Segment(NamedTuple):
+    """One entry of :attr:`ClusterObserver.history`: the summary in force from ``t`` on.
+
+    Attributes:
+        t: The step at which the summary was first observed (tick).
+        summary: The cluster summary.
+    """
+
     t: float
     summary: Summary
 
@@ -399,7 +406,8 @@ class ClusterObserver(Observer):
         self.first_ch_event = math.nan
         self.first_ch_seen = math.nan
         self.rebalance_events = 0
-        self.history: list[_Segment] = []
+        #: The summaries observed, one :class:`Segment` per change, in time order.
+        self.history: list[Segment] = []
         self.ever_mask = 0
         self.max_branch_len = 0
         self._viol_start: float | None = None
@@ -436,7 +444,7 @@ class ClusterObserver(Observer):
             s = summarize(node_states(self.sim))
         if self.history and self.history[-1].summary == s:
             return
-        self.history.append(_Segment(now, s))
+        self.history.append(Segment(now, s))
         self.ever_mask |= s.cluster_mask
         self.max_branch_len = max(self.max_branch_len, s.max_branch_len)
         if s.n_ch and math.isnan(self.first_ch_seen):

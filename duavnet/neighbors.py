@@ -85,6 +85,13 @@ class NeighborTable:
             self._oldest = min((b.heard_at for b in entries.values()), default=math.inf)
         return dict(self._entries)
 
+    def in_flight(self, now: float) -> int:
+        """How many receptions stored ahead are not yet due at ``now`` (``heard_at >= now``, tick).
+
+        A read only: nothing is settled or dropped.
+        """
+        return sum(not b.heard_at < now for b in self._pending)
+
     def forget(self, node_id: int) -> None:
         """Drop a neighbour at once (e.g. a link known to be broken); pending receptions stay."""
         self._entries.pop(node_id, None)

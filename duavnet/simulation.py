@@ -216,6 +216,7 @@ class Simulation:
         self.success = False
         self.mission_time = float("nan")
         self._done = self.env.event()
+        self._started = False
         self.wall_time_s = 0.0
 
     def _build_kinematics(self, n: int, k: int) -> Kinematics:
@@ -300,12 +301,23 @@ class Simulation:
                 self._done.succeed()
                 return
 
-    def run(self) -> dict[str, Any]:
-        """Run until the mUAV leaves the zone or ``sim.max_time``; return the record."""
-        from duavnet.record import build_record
+    def start(self) -> None:
+        """Schedule the run's processes at time 0 without running the event loop.
 
+        In this order: the trace's first sample, the fault schedule, the
+        monitor, the intruders, every node (in node order) and the mobility
+        step every ``sim.dt`` seconds. :meth:`run` calls it; a caller that
+        drives ``env`` itself (``env.run(until=t)``, with ``t`` in seconds)
+        calls it once instead of :meth:`run`, after it has replaced any
+        node's mission (:meth:`duavnet.node.Node.set_mission`).
+
+        Raises:
+            RuntimeError: If the simulation was already started.
+        """
+        if self._started:
+            raise RuntimeError("this simulation was already started")
+        self._started = True
         env = self.env
-        t0 = time.perf_counter()
         if self.tracer is not None:
             self.tracer.sample(0.0)
         if self.fault_schedule is not None:
@@ -316,6 +328,14 @@ class Simulation:
         for node in self.nodes:
             node.start()
         env.process(self._mobility())
+
+    def run(self) -> dict[str, Any]:
+        """Run until the mUAV leaves the zone or ``sim.max_time``; return the record."""
+        from duavnet.record import build_record
+
+        env = self.env
+        t0 = time.perf_counter()
+        self.start()
         limit = env.timeout(self.cfg.sim.max_time)
         env.run(until=env.any_of([self._done, limit]))
         self.wall_time_s = time.perf_counter() - t0

@@ -349,6 +349,14 @@ class PlainKhopca(KhopcaProtocol):
         """Every node that announced itself as a child and has not left."""
         return tuple(sorted(self._kids))
 
+    @property
+    def child_heights(self) -> dict[int, int]:
+        """Subtree height (number of nodes) each child last reported in its CM, by id (a copy).
+
+        Part of the public state: a change bumps :attr:`state_version`.
+        """
+        return dict(self._kids)
+
     def _fingerprint(self) -> tuple[Any, ...]:
         return super()._fingerprint() + (dict(self._kids),)
 

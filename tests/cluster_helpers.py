@@ -63,13 +63,7 @@ class StaticRun:
         self.sim = sim = Simulation(cfg)
         for node in sim.nodes:
             node.set_mission(Hover(node, node.protocol))
-        if sim.fault_schedule is not None:
-            sim.fault_schedule.start()
-        env = sim.env
-        env.process(sim.monitor.process())
-        for node in sim.nodes:
-            node.start()
-        env.process(sim._mobility())
+        sim.start()
         self.observer = next(o for o in sim.observers if isinstance(o, ClusterObserver))
 
     @property

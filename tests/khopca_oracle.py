@@ -67,7 +67,8 @@ class UpdateLog:
     """The updates, BEACONs and BM_D removals of one simulation, in simulation order."""
 
     entries: list[tuple[Any, ...]] = field(default_factory=list)
-    _keep: list[Any] = field(default_factory=list)
+    #: The BEACON position arrays, held so that their ids stay unique for the run.
+    keep: list[Any] = field(default_factory=list)
 
     @classmethod
     def attach(cls, sim: Any) -> UpdateLog:
@@ -89,7 +90,7 @@ class UpdateLog:
 
         def broadcast(src, kind, data):
             if kind == "BEACON":
-                log._keep.append(data["pos"])
+                log.keep.append(data["pos"])
                 out.append(("B", float(sim.env.now), src, id(data["pos"])))
             bcast(src, kind, data)
 

@@ -11,8 +11,8 @@ from duavnet.cluster_invariants import check_invariants
 from duavnet.clusters import (
     ClusterObserver,
     NodeState,
+    Segment,
     Summary,
-    _Segment,
     structure,
     summarize,
 )
@@ -129,7 +129,7 @@ def _observer(history, window=10.0):
         sim=SimpleNamespace(stable_window=window)), kin=None, n=0,
         env=SimpleNamespace(now=100.0))
     obs = ClusterObserver(sim)
-    obs.history = [_Segment(t, s) for t, s in history]
+    obs.history = [Segment(t, s) for t, s in history]
     for _, s in history:
         obs.ever_mask |= s.cluster_mask
     return obs

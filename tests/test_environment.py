@@ -5,7 +5,8 @@ duavnet's environment inlines SimPy's event loop and adds ``call_later`` /
 programs of processes, timeouts, conditions, shared events and callbacks on
 both environments and require the same order of actions, the same clock and
 the same results; the plain environment emulates ``call_later(d, f)`` by
-``env.timeout(d).callbacks.append(f)`` and ``call_soon`` by an URGENT event.
+``env.timeout(d).callbacks.append(f)`` and ``call_soon`` by starting a process
+(one URGENT event now).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import pytest
 import simpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from simpy.core import URGENT
 
 from duavnet.simulation import CountingEnvironment
 
@@ -31,11 +31,12 @@ def _later(env: simpy.Environment, delay: float, fn) -> None:
 def _soon(env: simpy.Environment, fn) -> None:
     if isinstance(env, CountingEnvironment):
         env.call_soon(fn)
-    else:
-        ev = simpy.Event(env)
-        ev._ok, ev._value = True, None
-        ev.callbacks.append(fn)
-        env.schedule(ev, URGENT)
+    else:  # a process starts with one URGENT event now, as call_soon schedules
+        def once():
+            fn(None)
+            yield from ()
+
+        env.process(once())
 
 
 def _execute(env: simpy.Environment, program, untils) -> tuple[list, list]:

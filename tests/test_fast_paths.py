@@ -249,28 +249,50 @@ FIELD_VALUES = {
 }
 
 
+def _public_state(p) -> tuple:
+    """Everything a protocol's ``state_version`` stands for, read through public attributes."""
+    return (p.role, p.parent, p.child, p.w_b, p.cluster, p.accept, p.w_k, dict(p.branches),
+            getattr(p, "child_heights", None))
+
+
+def _actions(name: str):
+    """One change of a protocol's state: a public field set by hand, or (plain KHOPCA) a CM
+    or LEAVE from a would-be child, which changes the children it keeps."""
+    field_set = st.sampled_from(sorted(FIELD_VALUES)).flatmap(
+        lambda key: st.tuples(st.just("set"), st.just(key), FIELD_VALUES[key]))
+    if name != "khopca":
+        return field_set
+    kid = st.integers(1, 4)
+    return st.one_of(field_set, st.tuples(st.just("CM"), kid, st.integers(1, 4)),
+                     st.tuples(st.just("LEAVE"), kid, st.just(0)))
+
+
 @pytest.mark.parametrize("name", ["balanced", "khopca"])
 @settings(max_examples=200, deadline=None)
 @given(data=st.data())
-def test_sync_change_test_equals_comparing_fingerprints(name, data):
-    """KhopcaProtocol._sync compares the state field by field (_same_as) instead of
-    building the fingerprint tuple; both must tell the same changes."""
+def test_state_version_moves_exactly_when_the_public_state_changes(name, data):
+    """KhopcaProtocol compares its state field by field at every sync (a fast path for
+    building the whole state tuple); after every change, publish() (or the message
+    handler) must bump ``state_version`` exactly when the state read through the public
+    attributes differs from the state before."""
     from duavnet.config import load_config
+    from duavnet.messages import Message
     from duavnet.simulation import Simulation
 
     sim = Simulation(load_config(overrides=["swarm.n_duavs=5", f"protocol.name={name}"],
                                  seed=0))
     p = sim.nodes[0].protocol
-    for key in data.draw(st.lists(st.sampled_from(sorted(FIELD_VALUES)), max_size=3)):
-        setattr(p, key, data.draw(FIELD_VALUES[key]))
-    if name == "khopca" and data.draw(st.booleans()):
-        p._kids = data.draw(FIELD_VALUES["branches"])
-    fp = p._fingerprint()
-    for key in data.draw(st.lists(st.sampled_from(sorted(FIELD_VALUES)), max_size=2)):
-        setattr(p, key, data.draw(FIELD_VALUES[key]))
-    if name == "khopca" and data.draw(st.booleans()):
-        p._kids = data.draw(FIELD_VALUES["branches"])
-    assert p._same_as(fp) == (p._fingerprint() == fp)
+    before, version = _public_state(p), p.state_version
+    for t, (kind, a, b) in enumerate(data.draw(st.lists(_actions(name), max_size=6))):
+        if kind == "set":
+            setattr(p, a, b)
+            p.publish()
+        else:
+            p.on_message(Message(kind, a, 0, {"height": b, "t": float(t)}))
+        now = _public_state(p)
+        assert (p.state_version != version) == (now != before), (kind, a, b)
+        assert p.state_version - version in (0, 1)
+        before, version = now, p.state_version
 
 
 @settings(max_examples=500, deadline=None)

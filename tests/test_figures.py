@@ -29,20 +29,6 @@ def table(xs, mt_mean, mt_lo, mt_hi, mt_n, success=None):
     })
 
 
-@pytest.fixture
-def drawn(monkeypatch):
-    """The figures drawn, instead of only their PNG files."""
-    figs = []
-    save = figures._save
-
-    def keep(fig, path):
-        figs.append(fig)
-        return save(fig, path)
-
-    monkeypatch.setattr(figures, "_save", keep)
-    return figs
-
-
 def mt_axes(fig):
     return next(a for a in fig.axes if a.get_title() == "mission time of successful runs")
 
@@ -51,25 +37,24 @@ def mean_line(ax):
     return ax.containers[0].lines[0]  # the errorbar's data line
 
 
-def test_numeric_x_is_drawn_in_increasing_order(tmp_path, drawn):
+def test_numeric_x_is_drawn_in_increasing_order(tmp_path):
     # the sensing study's order: the baseline 200 first, then 50, 100, 400
     t = table([200, 50, 100, 400], [1000, 4000, 2000, 900], [900, 3000, 1500, 800],
               [1100, 5000, 2500, 1000], [20, 20, 20, 20])
     sw = {"label": "sensing range (network loss-free)", "unit": "u"}
     path = figures.sweep_figure(sw, t, ["BEACON"], [], "t", tmp_path / "s.png")
     assert path.read_bytes()[:8] == PNG
-    line = mean_line(mt_axes(drawn[0]))
+    fig = figures.draw_sweep(sw, t, ["BEACON"], [], "t")
+    line = mean_line(mt_axes(fig))
     assert list(line.get_xdata()) == [50, 100, 200, 400]
     assert list(line.get_ydata()) == [4000, 2000, 1000, 900]  # each y stays with its x
     assert line.get_linestyle() == "-"
-    assert mt_axes(drawn[0]).get_xlabel() == "sensing range (network loss-free) [u]"
+    assert mt_axes(fig).get_xlabel() == "sensing range (network loss-free) [u]"
 
 
-def test_categorical_x_is_points_not_lines(tmp_path, drawn):
+def test_categorical_x_is_points_not_lines():
     t = table(["balanced", "khopca"], [1300, 1100], [1200, 1000], [1400, 1200], [30, 30])
-    figures.sweep_figure({"label": "clustering protocol"}, t, ["BEACON"], [], "t",
-                         tmp_path / "c.png")
-    ax = mt_axes(drawn[0])
+    ax = mt_axes(figures.draw_sweep({"label": "clustering protocol"}, t, ["BEACON"], [], "t"))
     assert mean_line(ax).get_linestyle() == "None"
     assert [tl.get_text() for tl in ax.get_xticklabels()] == ["balanced", "khopca"]
     median = next(ln for ln in ax.get_lines() if ln.get_label() == "median")
@@ -82,28 +67,28 @@ def _bar_segments(container):
     return [(seg[0][1], seg[1][1]) for seg in bars.get_segments()]
 
 
-def test_two_runs_per_point_give_no_interval_and_no_negative_time(tmp_path, drawn):
+def test_two_runs_per_point_give_no_interval_and_no_negative_time():
     # 2 successful runs: the t interval 1000 +- 12.7 * s / sqrt(2) reaches below 0
     t = table([10, 20, 30], [1000, 1200, 800], [-3000, -2000, 700], [5000, 4400, 900],
               [2, 2, 5])
-    figures.sweep_figure({"label": "number of dUAVs"}, t, ["BEACON"], [], "t",
-                         tmp_path / "n.png")
-    ax = mt_axes(drawn[0])
+    fig = figures.draw_sweep({"label": "number of dUAVs"}, t, ["BEACON"], [], "t")
+    ax = mt_axes(fig)
     segs = _bar_segments(ax.containers[0])
     assert segs[0] == (1000, 1000) and segs[1] == (1200, 1200)  # not drawn: zero length
     assert segs[2] == (700, 900)
     assert NO_INTERVAL in [h.get_label() for h in ax.get_legend().legend_handles]
-    clusterless = next(a for a in drawn[0].axes if a.get_title() == "clusterless dUAVs")
+    clusterless = next(a for a in fig.axes if a.get_title() == "clusterless dUAVs")
     assert min(lo for lo, _ in _bar_segments(clusterless.containers[0])) >= 0  # clipped
     assert "(dUAVs)" not in clusterless.get_ylabel()
 
 
-def test_verdict_figure_keeps_the_baseline_and_explains_its_lines(tmp_path, drawn):
+def test_verdict_figure_keeps_the_baseline_and_explains_its_lines(tmp_path):
     t = table([0.0, 0.5, 0.2], [1000, 3000, 1200], [900, 2500, 1100], [1100, 3500, 1300],
               [20, 20, 20], success=[1.0, 0.5, 0.95])
     sw = {"label": "dUAVs killed at t = 150 (highest ids)", "unit": "dUAVs"}
-    figures.verdict_figure([sw], [t], "v", tmp_path / "v.png")
-    a1, a2 = drawn[0].axes[:2]
+    path = figures.verdict_figure([sw], [t], "v", tmp_path / "v.png")
+    assert path.read_bytes()[:8] == PNG
+    a1, a2 = figures.draw_verdict([sw], [t], "v").axes[:2]
     assert a1.get_xlabel() == "dUAVs killed at t = 150 (highest ids)"
     assert list(mean_line(a2).get_xdata()) == [0.0, 0.2, 0.5]
     # relative to the baseline (x = 0, first in the table): +20 % and +200 %

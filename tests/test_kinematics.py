@@ -46,11 +46,13 @@ def test_speed_capped_but_wobble_not():
     k.step(1.0, 1.0, np.array([[100.0, 0, 0], [0, 0, 0]]))
     assert np.linalg.norm(k.pos[0]) == pytest.approx(0.8)
     kw = make([[0, 0, 0]], radius=50.0)
-    before = kw.pos.copy()
+    before, offset0 = kw.pos.copy(), kw.offset.copy()
+    assert np.linalg.norm(offset0) > 0.0  # the start position already wobbles
     kw.step(1.0, 1.0, np.zeros((1, 3)))
     # wobble moves it even with no force; anchor does not move
     assert not np.allclose(kw.pos, before)
-    np.testing.assert_allclose(kw.anchor, before - kw._wobble(0.0))
+    np.testing.assert_allclose(kw.anchor, before - offset0)
+    np.testing.assert_allclose(kw.pos, kw.anchor + kw.offset)
 
 
 def test_separation_each_uav_yields_at_own_threshold():
@@ -72,12 +74,18 @@ def test_separation_constant_c():
 
 
 def test_collision_onsets_counted_once():
-    k = make([[0, 0, 0], [15, 0, 0]], eps=0.001, vmax=0.0)
-    k._count_collisions()
+    # bodies of radius 10 u, 15 u apart: in contact; separation off (eps tiny)
+    k = make([[0, 0, 0], [15, 0, 0]], eps=0.001, vmax=100.0)
+    still = np.zeros((2, 3))
+    k.step(1.0, 1.0, still)
     assert k.collisions == 1
-    k.step(1.0, 1.0, np.zeros((2, 3)))
-    k.step(2.0, 1.0, np.zeros((2, 3)))
+    k.step(2.0, 1.0, still)
+    k.step(3.0, 1.0, still)
     assert k.collisions == 1  # still the same contact
+    k.step(4.0, 1.0, np.array([[0.0, 0, 0], [10.0, 0, 0]]))  # 25 u apart: contact ends
+    assert k.collisions == 1
+    k.step(5.0, 1.0, np.array([[0.0, 0, 0], [-10.0, 0, 0]]))  # 15 u again: a new onset
+    assert k.collisions == 2
 
 
 def test_dead_uav_does_not_move_or_separate():

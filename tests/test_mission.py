@@ -147,14 +147,23 @@ def test_branches_get_distinct_stable_meridians():
         radial.append(unit(t - k * np.dot(t, k)))
     for a, b in ((0, 1), (1, 2), (2, 0)):
         assert float(np.dot(radial[a], radial[b])) == pytest.approx(math.cos(2 * math.pi / 3))
-    slots = dict(ch._slots)
-    # branch 2 disappears and comes back: the others keep their meridians
+    first = {i: sim.nodes[i].mission.target.copy() for i in range(1, 7)}
+    # branch 2 disappears and comes back: the others keep their meridians (re-numbering
+    # the two roots left, 1 and 3, would move branch 3 onto branch 2's meridian)
     del p[0].branches[2]
+    for i in (2, 5):
+        sim.nodes[i].mission.target = None  # no ROTATION reaches the dropped branch
     ch.send_rotation(1.0)
-    assert ch._slots == {r: s for r, s in slots.items() if r != 2}
+    sim.env.run(until=1.5)
+    assert sim.nodes[2].mission.target is None and sim.nodes[5].mission.target is None
+    for i in (1, 3, 4, 6):
+        np.testing.assert_allclose(sim.nodes[i].mission.target, first[i], atol=1e-9)
+    assert not np.allclose(first[3], first[2], atol=1.0)
     p[0].branches[2] = 2
     ch.send_rotation(2.0)
-    assert ch._slots == slots
+    sim.env.run(until=2.5)
+    for i in range(1, 7):
+        np.testing.assert_allclose(sim.nodes[i].mission.target, first[i], atol=1e-9)
 
 
 # --------------------------------------------------------------------------- phases

@@ -1,11 +1,13 @@
 """BEACONs received ahead (no delivery event) are the BEACONs delivered by events.
 
-``Network._receive_ahead`` stores a BEACON in its receivers' neighbour tables
-at send time, to be shown from its delivery time on, when nothing that decides
-the delivery can change before it is due (see docs/developer.md, "Event loop").
-These tests compare it with the delivery events it replaces: a neighbour table
-against an eager reference on random interleavings, and whole runs, with and
-without nodes killed while BEACONs are in flight.
+The network stores a BEACON in its receivers' neighbour tables at send time, to
+be shown from its delivery time on, when nothing that decides the delivery can
+change before it is due (see docs/developer.md, "Event loop"); a fault schedule
+(any :class:`~duavnet.network.Blocker` but the base class) turns this off, and
+every BEACON is then delivered by an event. These tests compare it with the
+delivery events it replaces: a neighbour table against an eager reference on
+random interleavings, and whole runs, with and without nodes killed while
+BEACONs are in flight.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import duavnet.simulation as simulation
 from duavnet.config import load_config
 from duavnet.messages import Beacon
 from duavnet.neighbors import NeighborTable
-from duavnet.network import Network
+from duavnet.network import Blocker
 
 
 def _beacon(src: int, t: float) -> Beacon:
@@ -76,29 +78,27 @@ def test_cancel_pending_keeps_what_was_due():
     tab = NeighborTable(5.0)
     tab.expect(_beacon(1, 1.0))
     tab.expect(_beacon(2, 2.0))
+    # due strictly after heard_at: at 1.0 the first is still in flight
+    assert [tab.in_flight(t) for t in (0.5, 1.0, 1.5, 2.0, 2.5)] == [2, 2, 1, 1, 0]
+    assert tab.in_flight(1.5) == 1  # a read does not settle
     assert tab.cancel_pending(1.5) == 1
     assert list(tab.current(3.0)) == [1]
 
 
-def _run(monkeypatch, ahead: bool, overrides: list[str], seed: int,
-         kills: tuple[tuple[float, int], ...] = ()) -> tuple[dict, int]:
-    calls = []
-    real = Network._receive_ahead
+class _NeverBlocks(Blocker):
+    """A fault schedule with no faults: the network can no longer receive BEACONs ahead."""
 
-    def spy(self, *args):
-        ok = real(self, *args)
-        calls.append(ok)
-        return ok
 
-    monkeypatch.setattr(Network, "_receive_ahead", spy if ahead else lambda *a: False)
+def _run(ahead: bool, overrides: list[str], seed: int,
+         kills: tuple[tuple[float, int], ...] = ()) -> dict:
     sim = simulation.Simulation(load_config(overrides=overrides, seed=seed))
+    if not ahead:
+        sim.network.blocker = _NeverBlocks()
     for t, node in kills:
         sim.env.call_later(t, lambda _e, node=node: sim.kill(node))
     rec = sim.run()
-    monkeypatch.undo()
-    for key in ("wall_time_s", "events"):
-        rec.pop(key)
-    return rec, sum(calls)
+    rec.pop("wall_time_s")
+    return rec
 
 
 def _same(a: dict, b: dict) -> list[str]:
@@ -118,10 +118,11 @@ def _same(a: dict, b: dict) -> list[str]:
     (["swarm.n_duavs=150", "zone.size=[900.0, 900.0, 900.0]", "sim.max_time=40"], 8,
      ((20.0, 5), (20.02, 77), (25.5, 140))),
 ])
-def test_whole_runs_equal_event_delivery(monkeypatch, overrides, seed, kills):
-    fast, ahead = _run(monkeypatch, True, overrides, seed, kills)
-    slow, none = _run(monkeypatch, False, overrides, seed, kills)
-    assert ahead > 1000 and none == 0  # the fast path was taken, and then not
+def test_whole_runs_equal_event_delivery(overrides, seed, kills):
+    fast = _run(True, overrides, seed, kills)
+    slow = _run(False, overrides, seed, kills)
+    # the fast path was taken: each BEACON received ahead is a delivery event fewer
+    assert slow.pop("events") - fast.pop("events") > 1000
     if "monitor.source=sensed" in overrides:  # BEACONs did carry sightings
         from duavnet.messages import MESSAGE_SIZES
 
@@ -143,7 +144,7 @@ def test_kill_while_beacons_in_flight_counts_them_dead():
         if counted:
             return
         table = sim.nodes[victim].table
-        in_flight = sum(not b.heard_at < env.now for b in table._pending)
+        in_flight = table.in_flight(env.now)
         if not in_flight:
             return
         before = sim.network.counters.dropped[("BEACON", "dead")]

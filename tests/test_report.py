@@ -326,17 +326,17 @@ def test_no_network_sentence_needs_a_baseline_with_a_network():
 
 
 def test_sensed_points_follow_the_base_and_the_overrides():
-    from duavnet.report import _sensed_points
+    from duavnet.report import sensed_points
 
     points = [{"id": "a", "overrides": []},
               {"id": "b", "overrides": [["channel.loss_p", 1.0]]},
               {"id": "c", "overrides": [["monitor.source", "global"]]},
               {"id": "d", "overrides": [["monitor.source", "sensed"]]}]
     sensed = {"base_config": {"monitor": {"source": "sensed"}}, "points": points}
-    assert _sensed_points(sensed) == {"a", "b", "d"}
-    assert _sensed_points({"base_config": {"monitor": {"source": "global"}},
+    assert sensed_points(sensed) == {"a", "b", "d"}
+    assert sensed_points({"base_config": {"monitor": {"source": "global"}},
                            "points": points}) == {"d"}
-    assert _sensed_points({"points": points}) == {"d"}  # a manifest of an older version
+    assert sensed_points({"points": points}) == {"d"}  # a manifest of an older version
 
 
 def test_anderson_darling_against_scipy():

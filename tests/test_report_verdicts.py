@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from duavnet.report.build import _rel, overall_outcome
+from duavnet.report.build import overall_outcome
 from duavnet.report.collapse import (
     decide_collapse,
     decide_success_trend,
@@ -20,6 +20,7 @@ from duavnet.report.collapse import (
 )
 from duavnet.report.network_sections import Outcome, aside_met, classify, lone_met
 from duavnet.report.paper_sections import ad_agrees, near_fail, spread
+from duavnet.report.provenance import source_path
 from duavnet.report.resilience import decide_breaks
 from duavnet.report.statistics import fisher_less, mean_difference
 from duavnet.report.timeouts import TimeoutRow, decide_timeout, render_timeout
@@ -264,6 +265,6 @@ def test_network_decides_targets():
 def test_provenance_path_is_relative_or_a_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "results" / "paper").mkdir(parents=True)
-    assert _rel(str(tmp_path / "results" / "paper")) == "results/paper"
-    assert _rel("/elsewhere/regen/paper") == "paper"
-    assert _rel("") == ""
+    assert source_path(str(tmp_path / "results" / "paper")) == "results/paper"
+    assert source_path("/elsewhere/regen/paper") == "paper"
+    assert source_path("") == ""

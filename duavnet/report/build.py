@@ -10,7 +10,6 @@ written). The decisions behind the sentences are the pure functions of
 from __future__ import annotations
 
 import math
-import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -24,7 +23,8 @@ from duavnet.report.constants import PAPER_AD_P, VERDICT_SUCCESS_POINTS, VERDICT
 from duavnet.report.document import Doc, _config_table, _format_table, _overrides_text
 from duavnet.report.network_sections import network_section
 from duavnet.report.paper_sections import expected_section
-from duavnet.report.points import _point, _sensed_points, has_baseline
+from duavnet.report.points import _point, has_baseline, sensed_points
+from duavnet.report.provenance import source_path
 from duavnet.report.statistics import anderson_normal
 from duavnet.report.stress_sections import collapse_section, timeout_section
 from duavnet.report.tables import (
@@ -161,7 +161,7 @@ def _header(r: _Report) -> None:
         _wall_line(r),
         f"duavnet {r.manifest.get('duavnet_version', '?')}, commit "
         f"{r.manifest.get('git_commit') or 'unknown'}, base configuration hash {r.base_hash}; "
-        f"generated from {_rel(study.get('source', ''))}.",
+        f"generated from {source_path(study.get('source', ''))}.",
         "Mission time statistics use the successful runs of a point; success rates use every "
         "run that completed. Every sentence below is generated from the numbers.",
     ])
@@ -278,7 +278,7 @@ def _sweep_sentences(r: _Report, sw: dict[str, Any], table: pd.DataFrame,
         r.doc.p(f"{sw['label']}: no resilience verdict, since the sweep has no baseline point "
                 "(baseline_x): its points are compared with each other.")
     elif sw.get("verdict"):
-        status, text = resilience_verdict(sw, table, _sensed_points(r.study))
+        status, text = resilience_verdict(sw, table, sensed_points(r.study))
         r.doc.p(text)
         r.verdict_inputs.append((sw, table))
         r.verdicts.append((sw["label"], status, text))
@@ -386,22 +386,6 @@ def _configuration(r: _Report) -> None:
 
 
 # --------------------------------------------------------------------------- helpers
-def _rel(path: str) -> str:
-    """``path`` relative to the current directory if inside it, else its last component.
-
-    A report records where its results and definition came from without the
-    absolute path of the machine that made it (often a temporary folder):
-    ``results/paper`` from the repository, ``paper`` from elsewhere.
-    """
-    if not path:
-        return path
-    try:
-        rel = os.path.relpath(path)
-    except ValueError:  # another drive (Windows)
-        return Path(path).name
-    return Path(path).name if rel.startswith("..") else rel
-
-
 def _mean_load(sessions: Sequence[dict[str, Any]]) -> float:
     loads = [s["load_avg"] for s in sessions if isinstance(s.get("load_avg"), (int, float))]
     return float(np.mean(loads)) if loads else math.nan

@@ -39,7 +39,16 @@ def _figure(nrows: int, ncols: int, w: float, h: float) -> Any:
     return Figure(figsize=(w, h), dpi=100, layout="constrained")
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save_png(fig: Any, path: Path) -> Path:
+    """Write ``fig`` to ``path`` as a PNG with no software stamp (same figure, same bytes).
+
+    Args:
+        fig: A :class:`matplotlib.figure.Figure`.
+        path: Output file; its folder is created if missing.
+
+    Returns:
+        ``path``.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, format="png", metadata={"Software": None})
     return path
@@ -112,7 +121,17 @@ def _ci_plot(ax: Any, xp: list[float], mean: Any, lo: Any, hi: Any, label: str,
 
 def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str],
                  causes: Sequence[str], title: str, path: Path) -> Path:
-    """Six panels along one sweep: mission time, success, clusterless, restore, messages, drops."""
+    """:func:`draw_sweep`, written to ``path`` (PNG); returns ``path``."""
+    return save_png(draw_sweep(sweep, table, kinds, causes, title), path)
+
+
+def draw_sweep(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str],
+               causes: Sequence[str], title: str) -> Any:
+    """Six panels along one sweep: mission time, success, clusterless, restore, messages, drops.
+
+    Returns:
+        The :class:`matplotlib.figure.Figure` (not saved).
+    """
     table = table.iloc[sweep_order(list(table["x"]))].reset_index(drop=True)
     fig = _figure(2, 3, 15, 8.5)
     axs = fig.subplots(2, 3, sharex=True)
@@ -128,7 +147,7 @@ def sweep_figure(sweep: dict[str, Any], table: pd.DataFrame, kinds: Sequence[str
     _mean_panels(axs, xp, table, lines)
     _bar_panels(axs, xp, table, kinds, causes)
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return fig
 
 
 def _time_panel(ax: Any, xp: list[float], table: pd.DataFrame, lines: bool) -> None:
@@ -203,10 +222,19 @@ def _bar_width(xp: list[float]) -> float:
 
 def verdict_figure(sweeps: Sequence[dict[str, Any]], tables: Sequence[pd.DataFrame],
                    title: str, path: Path) -> Path:
+    """:func:`draw_verdict`, written to ``path`` (PNG); returns ``path``."""
+    return save_png(draw_verdict(sweeps, tables, title), path)
+
+
+def draw_verdict(sweeps: Sequence[dict[str, Any]], tables: Sequence[pd.DataFrame],
+                 title: str) -> Any:
     """Per condition: success rate and mission time relative to baseline, with the rule's lines.
 
     The baseline is each table's first row (the sweep's ``baseline_x``), as in
     :func:`duavnet.report.resilience_verdict`; the points are then drawn in x order.
+
+    Returns:
+        The :class:`matplotlib.figure.Figure` (not saved).
     """
     fig = _figure(len(sweeps), 2, 11, 3.0 * len(sweeps) + 0.6)
     axs = np.asarray(fig.subplots(len(sweeps), 2)).reshape(len(sweeps), 2)
@@ -241,11 +269,25 @@ def verdict_figure(sweeps: Sequence[dict[str, Any]], tables: Sequence[pd.DataFra
         a2.set_ylabel("mission time vs baseline (%)")
         a2.set_title(sw["label"], fontsize=9)
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return fig
 
 
 def distribution_figure(mt: pd.Series, ad: dict[str, Any], title: str, path: Path) -> Path:
-    """Histogram with the fitted normal density, and a normal Q-Q plot of mission time."""
+    """:func:`draw_distribution`, written to ``path`` (PNG); returns ``path``."""
+    return save_png(draw_distribution(mt, ad, title), path)
+
+
+def draw_distribution(mt: pd.Series, ad: dict[str, Any], title: str) -> Any:
+    """Histogram with the fitted normal density, and a normal Q-Q plot of mission time (ticks).
+
+    Args:
+        mt: Mission times of the successful runs (ticks; NaN are dropped).
+        ad: The Anderson-Darling test, ``statistic`` and ``pvalue``.
+        title: Figure title.
+
+    Returns:
+        The :class:`matplotlib.figure.Figure` (not saved).
+    """
     from scipy import stats
 
     fig = _figure(1, 2, 11, 4.5)
@@ -267,4 +309,4 @@ def distribution_figure(mt: pd.Series, ad: dict[str, Any], title: str, path: Pat
     a2.set_ylabel("ordered mission time (ticks)")
     a2.set_title("normal Q-Q plot")
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return fig

@@ -29,7 +29,7 @@ def base_setting(study: dict[str, Any], key: str) -> Any:
     return (study.get("base_config") or {}).get(section, {}).get(name)
 
 
-def _sensed_points(study: dict[str, Any]) -> frozenset[str]:
+def sensed_points(study: dict[str, Any]) -> frozenset[str]:
     """Ids of the points whose dUAVs sense the mUAV themselves (``monitor.source = "sensed"``)."""
     base = (study.get("base_config") or {}).get("monitor", {}).get("source", "global")
     return frozenset(p["id"] for p in study["points"]

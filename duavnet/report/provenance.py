@@ -3,16 +3,32 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 from typing import Any
 
 from duavnet.errors import StudyError
-from duavnet.report.build import _rel
 
 #: First line of a ``report.md``: which results it was written from (see :func:`report_source`).
 _SOURCE_LINE = "<!-- duavnet report of {} -->"
 _SOURCE_RE = re.compile(r"<!-- duavnet report of (\{.*\}) -->")
+
+
+def source_path(path: str) -> str:
+    """``path`` relative to the current directory if inside it, else its last component.
+
+    A report records where its results and definition came from without the
+    absolute path of the machine that made it (often a temporary folder):
+    ``results/paper`` from the repository, ``paper`` from elsewhere.
+    """
+    if not path:
+        return path
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:  # another drive (Windows)
+        return Path(path).name
+    return Path(path).name if rel.startswith("..") else rel
 
 
 def report_source(manifest: dict[str, Any], results: str | Path) -> dict[str, Any]:
@@ -25,7 +41,7 @@ def report_source(manifest: dict[str, Any], results: str | Path) -> dict[str, An
     """
     study = manifest.get("study", {})
     return {"study": study.get("name", ""), "seed": study.get("seed"),
-            "created": manifest.get("created", ""), "results": _rel(str(results))}
+            "created": manifest.get("created", ""), "results": source_path(str(results))}
 
 
 def written_from(md: Path) -> dict[str, Any] | None:
