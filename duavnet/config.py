@@ -41,7 +41,7 @@ from duavnet.config_spec import (  # noqa: F401 - the choice lists and BOUNDS ar
 )
 from duavnet.config_text import *  # noqa: F403
 from duavnet.config_text import _relative_to_file, _with_preset, parse_override, read_toml
-from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.errors import ConfigError, UnknownKeyError
 from duavnet.plugins import check_plugin_names
 
 
@@ -526,8 +526,8 @@ def build_config(
     values: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
     for section, content in data.items():
         if section not in SECTIONS:
-            raise UnknownNameError(section, section, f"a section in {sorted(SECTIONS)}",
-                                   section_hint(SECTIONS, section, content))
+            raise UnknownKeyError(section, content, f"a section in {sorted(SECTIONS)}",
+                                  section_hint(SECTIONS, section, content))
         if not isinstance(content, Mapping):
             raise ConfigError(section, content, "a table of keys")
         for name, value in content.items():

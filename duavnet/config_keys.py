@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import fields
 from typing import Any
 
-from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.errors import NO_VALUE, ConfigError, UnknownKeyError
 from duavnet.registry import suggest
 
 #: Keys whose value is a list of points ``[[x, y, z], ...]``.
@@ -25,7 +25,7 @@ def _check(key: str, value: Any, ok: bool, expected: str) -> None:
         raise ConfigError(key, value, expected)
 
 
-_NO_VALUE = object()
+_NO_VALUE = NO_VALUE
 
 #: Section name to its dataclass (:data:`duavnet.config.SECTIONS`).
 Sections = Mapping[str, type]
@@ -38,23 +38,22 @@ def keys_of(sections: Sections) -> list[str]:
 
 def split_key(sections: Sections, key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
     """Split a dotted key of ``sections``; an unknown one raises with the value it was given."""
-    shown = key if value is _NO_VALUE else _UnknownKey(key, value)
     if key.startswith("faults[") or key.startswith("faults."):
-        raise UnknownNameError(key, shown, "a key section.name",
+        raise UnknownKeyError(key, value, "a key section.name",
                                "faults are set as a whole: [[faults]] tables in a --config "
                                "file, or --set 'faults=[{kind = \"kill\", at = 5, node = 3}]'")
     if "." not in key:
-        raise UnknownNameError(key, shown, "a dotted key section.name",
+        raise UnknownKeyError(key, value, "a dotted key section.name",
                                suggest(key, keys_of(sections)))
     section, name = key.split(".", 1)
     if section not in sections:
-        raise UnknownNameError(key, shown, f"a key in one of {sorted(sections)}",
+        raise UnknownKeyError(key, value, f"a key in one of {sorted(sections)}",
                                suggest(key, keys_of(sections)))
     names = [f.name for f in fields(sections[section])]
     if not name:  # "swarm.": no name to match, so list them instead of guessing one
-        raise UnknownNameError(key, shown, f"a key of [{section}]: one of {names}")
+        raise UnknownKeyError(key, value, f"a key of [{section}]: one of {names}")
     if name not in names:
-        raise UnknownNameError(key, shown, f"a key of [{section}]",
+        raise UnknownKeyError(key, value, f"a key of [{section}]",
                                suggest(key, keys_of(sections)))
     return section, name
 
@@ -76,13 +75,3 @@ def section_hint(sections: Sections, name: str, content: Any) -> str:
         if hint:
             return hint
     return suggest(name, sorted(sections))
-
-
-class _UnknownKey:
-    """How an unknown key and its value show in an error: ``unknown key (= 3)``."""
-
-    def __init__(self, key: str, value: Any) -> None:
-        self.key, self.value = key, value
-
-    def __repr__(self) -> str:
-        return f"unknown key ({self.key} = {self.value!r})"

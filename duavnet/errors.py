@@ -62,6 +62,35 @@ class UnknownNameError(ConfigError, KeyError):
         return Exception.__str__(self)
 
 
+#: The value of an unknown key that was named without one (``cfg.get("swarm.n_duav")``).
+NO_VALUE = object()
+
+
+class UnknownKeyError(UnknownNameError):
+    """A key a table does not have: ``key: unknown key, got VALUE, expected WHAT (hint)``.
+
+    The one form of every unknown key: a configuration key or section (a
+    ``--config`` file, ``--set``, a study's ``[base]``), a ``[[faults]]`` field
+    and a study table's key. It names the key as written, shows the value it
+    was given (left out for a key named without one), says what is accepted
+    and, for a misspelt name, suggests the right one.
+
+    Args:
+        key: The key as written, with its place (``swarm.n_branchs``,
+            ``faults[0].nod``, ``study.toml sweeps[0] labl``).
+        value: The value given to it, or :data:`NO_VALUE`.
+        expected: What would have been accepted.
+        hint: Optional extra text, e.g. a "did you mean" suggestion.
+    """
+
+    def __init__(self, key: str, value: object = NO_VALUE, expected: str = "a known key",
+                 hint: str = "") -> None:
+        super().__init__(key, None if value is NO_VALUE else value, expected, hint)
+        got = "" if value is NO_VALUE else f", got {shown(value)}"
+        msg = f"{key}: unknown key{got}, expected {expected}" + (f" ({hint})" if hint else "")
+        Exception.__init__(self, msg)
+
+
 class SimulationError(DuavnetError, RuntimeError):
     """The simulation reached an inconsistent state (a bug, not bad input)."""
 

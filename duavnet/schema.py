@@ -11,7 +11,8 @@ them. The configuration's sections check their fields with :meth:`Spec.check_val
 Every error is a :class:`~duavnet.errors.ConfigError` (or its
 :class:`~duavnet.errors.UnknownNameError`): ``key: got VALUE, expected WHAT (hint)``.
 Two presentations of it cover an absent key (:class:`MissingError`, ``key:
-missing, expected WHAT``) and a study table's unknown key (:class:`UnknownKeyError`).
+missing, expected WHAT``) and an unknown key (:class:`~duavnet.errors.UnknownKeyError`,
+``key: unknown key, got VALUE, expected WHAT (hint)``, the one form of every unknown key).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from duavnet.bounds import INT_MAX
-from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.errors import ConfigError, UnknownKeyError, UnknownNameError
 from duavnet.registry import suggest
 
 #: How a bound message points to its reasons.
@@ -35,15 +36,6 @@ class MissingError(ConfigError):
     def __init__(self, key: str, expected: str, hint: str = "") -> None:
         super().__init__(key, None, expected, hint)
         msg = f"{key}: missing, expected {expected}" + (f" ({hint})" if hint else "")
-        Exception.__init__(self, msg)
-
-
-class UnknownKeyError(UnknownNameError):
-    """A key a table does not have: ``where: unknown key 'k', expected WHAT (hint)``."""
-
-    def __init__(self, where: str, name: str, expected: str, hint: str = "") -> None:
-        super().__init__(where, name, expected, hint)
-        msg = f"{where}: unknown key {name!r}, expected {expected}" + (f" ({hint})" if hint else "")
         Exception.__init__(self, msg)
 
 
@@ -182,9 +174,10 @@ class Table:
         fields: Key name to spec, in the order they are checked.
         sep: Joins the table's place and a key name (``faults[0]`` ``.`` ``at``).
         unknown: What an unknown key expects (``{names}`` is the list of keys).
-        study_style: Unknown keys as :class:`UnknownKeyError` and absent ones as
-            :class:`MissingError` (a study file); else both as a ConfigError
-            showing the key name (unknown) or None (absent), as faults do.
+        study_style: Absent keys as :class:`MissingError` and the known keys
+            listed in their order (a study file); else an absent key is a
+            ConfigError showing None, as faults do. An unknown key is always an
+            :class:`~duavnet.errors.UnknownKeyError`.
         tolerate: An unknown key that is let through with this value (a
             fault's field of another kind at its default, as ``to_dict`` writes it).
         extra: Keys the table has that its caller checks (a fault's ``kind``).
@@ -205,10 +198,8 @@ class Table:
                 continue
             shown_names = names if self.study_style else sorted(names)
             expected = self.unknown.format(names=shown_names)
-            hint = suggest(str(k), shown_names)
-            if self.study_style:
-                raise UnknownKeyError(where, k, expected, hint)
-            raise UnknownNameError(f"{where}{self.sep}{k}", k, expected, hint)
+            raise UnknownKeyError(f"{where}{self.sep}{k}", table[k], expected,
+                                  suggest(str(k), shown_names))
 
     def validate(self, where: str, table: Mapping[str, Any]) -> dict[str, Any]:
         """Check a raw table: no unknown key, every key converted and checked.

@@ -7,6 +7,7 @@ files (traces, configurations, study results, report figures) untouched.
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -142,6 +143,9 @@ CASES = [
      ["--workers", "0", ">= 1"]),
     ("study-max-time-not-number", ["study", "{d}/tiny.toml", "--max-time", "x"],
      ["--max-time", "'x'", "a number"]),
+    # the option's value is checked by the spec of the key it overrides, under its own name
+    ("study-max-time-negative", ["study", "{d}/tiny.toml", "--max-time", "-5", "--dry-run"],
+     ["--max-time: got -5.0, expected a number > 0"]),
     # a dry run checks the options a real run checks
     ("study-workers-0-dry-run", ["study", "{d}/tiny.toml", "--workers", "0", "--dry-run"],
      ["--workers", "0", ">= 1"]),
@@ -241,6 +245,44 @@ def test_bad_input_is_one_line_exit_2(ws, capsys, argv, needles):
     rc, err = call([a.replace("{d}", str(ws)) for a in argv], capsys)
     assert_one_line_error(rc, err, *needles)
     assert _tree(ws) == before  # a failing command changes no file (and creates none)
+
+
+# (file name, its text, argv with {f} for the file, key as named, value as shown, right name)
+UNKNOWN_KEYS = [
+    ("set-key", None, None, ["run", "--set", "swarm.n_branchs=3"], "swarm.n_branchs", "3",
+     "swarm.n_branches"),
+    ("set-section", None, None, ["run", "--set", "simm.max_time=5"], "simm.max_time", "5",
+     "sim.max_time"),
+    ("file-key", "k.toml", "[swarm]\nn_duav = 5\n", ["run", "--config", "{f}"],
+     "swarm.n_duav", "5", "swarm.n_duavs"),
+    ("file-section", "s.toml", "[swarmm]\nn_duavs = 5\n", ["config", "show", "--config", "{f}"],
+     "swarmm", "{'n_duavs': 5}", "swarm"),
+    ("fault-field", None, None, ["run", "--set", "faults=[{kind='kill', at=1.0, node=1, nod=3}]"],
+     "faults[0].nod", "3", "node"),
+    ("study-key", "st.toml", TINY_STUDY.replace("seed = 1", "sede = 1"),
+     ["study", "{f}", "--dry-run"], "st.toml [study] sede", "1", "seed"),
+    ("study-sweep-key", "sw.toml", TINY_STUDY + '[[sweeps]]\nkey = "swarm.n_duavs"\n'
+     'values = [3]\nlabl = "n"\n', ["study", "{f}", "--dry-run"], "sweeps[0] labl", "'n'",
+     "label"),
+    ("study-base-key", "b.toml", TINY_STUDY + "[base.sim]\nmax_tim = 5\n",
+     ["study", "{f}", "--dry-run"], "sim.max_tim", "5", "sim.max_time"),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "argv", "key", "value", "right"),
+                         [c[1:] for c in UNKNOWN_KEYS], ids=[c[0] for c in UNKNOWN_KEYS])
+def test_every_unknown_key_has_one_form(tmp_path, capsys, name, text, argv, key, value, right):
+    """Configuration keys and sections, fault fields and study keys: the key as written,
+    its value, what is expected and the right name, in one form."""
+    if name is not None:
+        (tmp_path / name).write_text(text)
+    rc, err = call([a.replace("{f}", str(tmp_path / (name or ""))) for a in argv], capsys)
+    assert_one_line_error(rc, err)
+    form = re.compile(r"duavnet: error: (?P<key>.+?): unknown key, got (?P<value>.+?), "
+                      r"expected (?P<what>.+) \(did you mean '(?P<right>[^']+)'\?")
+    m = form.match(err)
+    assert m is not None, err
+    assert m["key"].endswith(key) and m["value"] == value and m["right"] == right, err
 
 
 def test_report_keeps_unrelated_figures_and_drops_its_stale_ones(ws, capsys):

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from duavnet.config import SECTIONS, all_keys, build_config
 from duavnet.config_spec import BOUNDS, SPECS
-from duavnet.errors import ConfigError, UnknownNameError
+from duavnet.errors import ConfigError
 from duavnet.faults import fault_tables
 from duavnet.schema import (
     FLOAT,
@@ -127,8 +127,8 @@ def test_table_converts_applies_defaults_and_names_each_key():
         TABLE.validate("t", {"n": 1, "x": "far"})
     with pytest.raises(ConfigError, match=r"^t\.n: got None, expected a count n$"):
         TABLE.validate("t", {})
-    with pytest.raises(UnknownNameError, match=r"^t\.nn: got 'nn', expected one of \['n', 'x'\] "
-                                               r"\(did you mean 'n'\?\)$"):
+    with pytest.raises(UnknownKeyError, match=r"^t\.nn: unknown key, got 2, expected one of "
+                                              r"\['n', 'x'\] \(did you mean 'n'\?\)$"):
         TABLE.validate("t", {"n": 1, "nn": 2})
 
 
@@ -136,8 +136,8 @@ def test_study_style_table_says_missing_and_unknown_key():
     table = dataclasses.replace(TABLE, sep=" ", study_style=True)
     with pytest.raises(MissingError, match=r"^f\.toml \[t\] n: missing, expected a count n$"):
         table.validate("f.toml [t]", {})
-    with pytest.raises(UnknownKeyError, match=r"^f\.toml \[t\]: unknown key 'xx', expected one "
-                                              r"of \['n', 'x'\] \(did you mean 'x'\?\)$"):
+    with pytest.raises(UnknownKeyError, match=r"^f\.toml \[t\] xx: unknown key, got 1, expected "
+                                              r"one of \['n', 'x'\] \(did you mean 'x'\?\)$"):
         table.validate("f.toml [t]", {"n": 1, "xx": 1})
 
 

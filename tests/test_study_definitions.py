@@ -52,7 +52,7 @@ def write(tmp_path: Path, text: str) -> Path:
     (checks('{ metric = "mission_time", expect = "flat", from = "x" }'),
      ["checks[0] from: got 'x', expected a number"]),
     (checks('{ metric = "mission_time", expcet = "flat" }'),
-     ["unknown key 'expcet'", "did you mean 'expect'?"]),
+     ["checks[0] expcet: unknown key, got 'flat'", "did you mean 'expect'?"]),
     (checks('{ expect = "flat" }'), ["checks[0] metric: got None, expected the name"]),
     (HEAD + SWEEP + '[sweeps.paper]\nclaims = "x"\n', ["did you mean 'claim'?"]),
     (HEAD + '[[sweeps]]\nname = "p"\nkey = "protocol.name"\nvalues = ["balanced", "khopca"]\n'

@@ -14,6 +14,7 @@ from typing import Any
 
 from duavnet.errors import StudyError
 from duavnet.study.definition import RunTask
+from duavnet.study.spec import study_int
 
 
 # --------------------------------------------------------------------------- one run
@@ -271,10 +272,10 @@ def check_workers(workers: int, scheduler: str | None = None) -> None:
     """Reject a bad ``--workers`` or ``--scheduler`` (also for ``--dry-run``).
 
     Raises:
-        StudyError: ``workers`` < 1, or ``scheduler`` is not a Dask address.
+        ConfigError: ``workers`` < 1 (the schema's integer check, under ``--workers``).
+        StudyError: ``scheduler`` is not a Dask address.
     """
-    if workers < 1:
-        raise StudyError(f"--workers: got {workers}, expected an integer >= 1")
+    study_int(1).coerce("--workers", workers)
     if scheduler:
         _check_scheduler(scheduler)
         from duavnet.extras import require

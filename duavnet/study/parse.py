@@ -319,8 +319,7 @@ def _parse_meta(source: str, data: Mapping[str, Any], runs: int | None,
     # --runs N means N at every point, the base too, unless --base-runs says otherwise
     n_base = (study_int(1, MAX_RUNS).coerce("--base-runs", base_runs) if base_runs is not None
               else 0 if runs is not None else v["base_runs"])
-    mt = v["max_time"] if max_time is None else specs["max_time"].check(
-        f"{source} [study] max_time", max_time)
+    mt = v["max_time"] if max_time is None else specs["max_time"].check("--max-time", max_time)
     return _Meta(name, v["kind"], v["seed"], n_runs, n_base, mt, v["fields"], v["include_base"],
                  v["description"], v["note"])
 
