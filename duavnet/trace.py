@@ -366,23 +366,6 @@ def _json_default(o: Any) -> Any:
     return str(o)
 
 
-def read_trace(path: str | Path) -> tuple[Any, dict[str, Any]]:
-    """Read a trace as a pandas DataFrame and its metadata dict."""
-    from duavnet.errors import TraceError
-
-    p = Path(path)
-    if not p.exists():
-        raise TraceError(f"trace {str(p)!r} does not exist")
-    try:
-        table = pq.read_table(p)
-    except (OSError, pa.ArrowInvalid) as e:
-        raise TraceError(f"trace {str(p)!r} is not a Parquet file: {e}") from None
-    raw = (table.schema.metadata or {}).get(b"duavnet")
-    if raw is None:
-        raise TraceError(f"{str(p)!r} is a Parquet file but not a duavnet trace")
-    return table.to_pandas(), json.loads(raw)
-
-
 #: How far into an existing ``--out`` file :func:`check_picture_out` looks for its marker (bytes).
 _MARKER_WINDOW = 1 << 16
 

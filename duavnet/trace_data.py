@@ -1,4 +1,8 @@
-"""A trace file read as dense per-frame arrays: :class:`TraceData` and :func:`load_trace`.
+"""Reading a trace file, as dense per-frame arrays or as its rows, with one set of checks.
+
+:func:`read_trace` gives the rows (a pandas DataFrame) and the metadata, after
+the checks every reading starts with (a duavnet trace of version 1 with its
+required columns).
 
 :func:`load_trace` turns a trace (``OUT.parquet`` plus the optional
 ``OUT.events.parquet`` beside it, written by :mod:`duavnet.trace`) into one row
@@ -310,6 +314,32 @@ def load_trace(trace_path: str | Path, *, events: bool = True) -> TraceData:
         phase=grid.fill(phase_codes, 0, np.uint8), phase_names=phase_names, events=ev,
         n_intruders=k, intruder=intruder,
     )
+
+
+def read_trace(trace_path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """Read a trace's rows as a pandas DataFrame, one row per UAV and frame, and its metadata.
+
+    The file is recognised and checked as :func:`load_trace` does it (a duavnet
+    trace, version 1, with the required columns), without the events file.
+
+    Args:
+        trace_path: The trace ``OUT.parquet``.
+
+    Returns:
+        ``(rows, meta)``: every column of the file, and its ``duavnet`` metadata.
+
+    Raises:
+        TraceError: The file is missing, not Parquet, not a duavnet trace or
+            lacks a required column.
+    """
+    path = Path(trace_path)
+    name = f"trace {str(path)!r}"
+    _, meta = _trace_schema(path, name)
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as e:
+        raise TraceError(f"{name} cannot be read ({e})") from None
+    return table.to_pandas(), meta
 
 
 def _trace_schema(path: Path, name: str) -> tuple[pa.Schema, dict[str, Any]]:

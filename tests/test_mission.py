@@ -13,7 +13,7 @@ from duavnet.formation import formation_radius, predict, unit
 from duavnet.messages import Beacon
 from duavnet.protocols.mission import CHASE, CLUSTER, ESCORT, chase_force, move_to
 from duavnet.simulation import run
-from duavnet.trace import read_trace
+from duavnet.trace_data import read_trace
 
 
 def _chain(protos, ch, chain):

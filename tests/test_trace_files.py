@@ -215,3 +215,36 @@ def test_trace_name_problem_names_what_a_trace_file_name_must_be():
     assert trace_name_problem("Run.Events.Parquet") == (
         "a name ending with .events.parquet is the events file of the trace 'Run.parquet'; "
         "choose another name")
+
+
+# ---------------------------------------------------------------- one reader
+def test_rows_and_frames_are_read_by_one_reader(tmp_path):
+    """read_trace (rows) and load_trace (frames) recognise a trace alike: the same rows,
+    the same metadata, and the same refusal of what is not a duavnet trace."""
+    import pyarrow as pa
+
+    from duavnet.trace_data import read_trace
+
+    good = _run(tmp_path / "t.parquet")
+    rows, meta = read_trace(good)
+    frames = load_trace(good)
+    assert meta == frames.meta == _meta(good)
+    assert sorted(rows["t"].unique()) == list(frames.ticks)
+    assert len(rows) == pq.read_metadata(good).num_rows
+    foreign = tmp_path / "foreign.parquet"
+    pq.write_table(pa.table({"a": [1, 2]}), foreign)
+    newer = tmp_path / "newer.parquet"
+    table = pq.read_table(good)
+    pq.write_table(table.replace_schema_metadata(
+        {"duavnet": json.dumps({**meta, "version": 2})}), newer)
+    (tmp_path / "text.parquet").write_text("hello")
+    for bad, needle in ((tmp_path / "none.parquet", "does not exist"),
+                        (tmp_path / "text.parquet", "is not a Parquet file"),
+                        (foreign, "not a duavnet trace"),
+                        (newer, "trace version 2 is not supported")):
+        with pytest.raises(TraceError) as rows_error:
+            read_trace(bad)
+        with pytest.raises(TraceError) as frames_error:
+            load_trace(bad)
+        assert needle in str(rows_error.value)
+        assert str(rows_error.value) == str(frames_error.value)
