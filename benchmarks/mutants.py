@@ -264,18 +264,8 @@ def main(argv: list[str] | None = None) -> int:
         for m in chosen:
             print(f"{m.name:26s} {m.file:24s} {m.what}")
         return 0
-    if not a.no_baseline:
-        tests = tuple(dict.fromkeys(t for m in chosen for t in m.tests))
-        t0 = time.perf_counter()
-        base = run_tests(tests, None, a.timeout * 2)
-        broken = {t: o for t, o in base.items() if o != "passed"}
-        print(f"baseline: {len(tests)} killing tests on the real sources, "
-              f"{len(tests) - len(broken)} pass ({time.perf_counter() - t0:.0f} s)")
-        if broken:
-            for t, o in broken.items():
-                print(f"  {o}: {t}")
-            print("the killing tests must pass on the real sources first")
-            return 1
+    if not a.no_baseline and not _baseline_passes(chosen, a.timeout * 2):
+        return 1
     rows = []
     for m in chosen:
         t0 = time.perf_counter()
@@ -289,6 +279,26 @@ def main(argv: list[str] | None = None) -> int:
         status = "killed" if killed else "SURVIVED"
         print(f"{m.name:26s} {status:8s} {time.perf_counter() - t0:6.0f} s  "
               f"{', '.join(t.split('::')[-1] for t in killed) or '-'}", flush=True)
+    return _print_table(rows)
+
+
+def _baseline_passes(chosen: list[Mutant], timeout: float) -> bool:
+    """Whether every killing test of ``chosen`` passes on the real sources (printed)."""
+    tests = tuple(dict.fromkeys(t for m in chosen for t in m.tests))
+    t0 = time.perf_counter()
+    base = run_tests(tests, None, timeout)
+    broken = {t: o for t, o in base.items() if o != "passed"}
+    print(f"baseline: {len(tests)} killing tests on the real sources, "
+          f"{len(tests) - len(broken)} pass ({time.perf_counter() - t0:.0f} s)")
+    if broken:
+        for t, o in broken.items():
+            print(f"  {o}: {t}")
+        print("the killing tests must pass on the real sources first")
+    return not broken
+
+
+def _print_table(rows: list[tuple[Mutant, bool, list[str], float]]) -> int:
+    """The results as a Markdown table and the kill rate; 0 iff every mutant was killed."""
     n_killed = sum(1 for r in rows if r[1])
     print()
     print("| mutant | what it breaks | killing tests | killed by | time (s) |")

@@ -206,6 +206,12 @@ def bench_beacon(t: Table, args: argparse.Namespace, raw: dict) -> None:
                   f"{max(r['rss_peak_mb'] for r in runs):.0f} MB")
         t.add(f"beacon N={n}", "deliveries, every run of all four", f"{expected:,}",
               f"= 10 x sum(degree), mean degree {degree:.2f}", True)
+    _beacon_ratio_rows(t, ns, rate, cpu_rate)
+
+
+def _beacon_ratio_rows(t: Table, ns: tuple[int, ...], rate: dict[tuple[str, int], float],
+                       cpu_rate: dict[tuple[str, int], float]) -> None:
+    """duavnet's deliveries/s (wall and CPU) over wsnsimpy's and minimal SimPy's, per N."""
     for n in ns:
         for impl in ("duavnet", "duavnet (callback)"):
             gated = n == 1000 and impl == "duavnet"
@@ -266,7 +272,7 @@ def floor_row(t: Table, raw: dict) -> None:
           "one event per delivery, no model code: a floor for such a design")
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="benchmarks.run", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
                     help="1 repeat, fewer seeds, wsnsimpy without its O(N^3) add_node setup")
@@ -285,12 +291,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default="", help="also write the raw figures to this file")
     ap.add_argument("--markdown", default="", help="also write the table as Markdown here")
     ap.add_argument("--worker", default="", help=argparse.SUPPRESS)
-    args = ap.parse_args(argv)
+    return ap
 
-    if args.worker:
-        print(json.dumps(worker(json.loads(args.worker))))
-        return 0
 
+def _sections(ap: argparse.ArgumentParser, args: argparse.Namespace) -> set[str]:
+    """The sections to run; fills in the repeats and seeds ``--quick`` decides."""
     which = set(filter(None, args.only.split(","))) or (
         set(SECTIONS) - QUICK_SKIPS if args.quick else set(SECTIONS))
     unknown = which - set(SECTIONS)
@@ -304,7 +309,16 @@ def main(argv: list[str] | None = None) -> int:
         args.mission_repeats = 1 if args.quick else 3
     if args.mission_repeats < 1:
         ap.error(f"--mission-repeats: got {args.mission_repeats}, expected an integer >= 1")
+    return which
 
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.worker:
+        print(json.dumps(worker(json.loads(args.worker))))
+        return 0
+    which = _sections(ap, args)
     m = machine()
     t = Table()
     raw: dict = {"machine": m}
@@ -317,7 +331,14 @@ def main(argv: list[str] | None = None) -> int:
         bench_startup(t, args, raw)
     floor_row(t, raw)
     elapsed = time.perf_counter() - t0
+    _write(t, args, raw, elapsed, argv)
+    return 0 if all(r[4] != "FAIL" for r in t.rows) else 1
 
+
+def _write(t: Table, args: argparse.Namespace, raw: dict, elapsed: float,
+           argv: list[str] | None) -> None:
+    """Print the table under its header; also to ``--json`` (``raw``) and ``--markdown``."""
+    m = raw["machine"]
     header = (f"duavnet benchmarks, commit {m['commit']}, {m['date']}\n"
               f"machine: {m['cpu']}, {m['cores']} cores, {m['mem_gb']} GB, {m['os']}\n"
               f"python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, "
@@ -333,7 +354,6 @@ def main(argv: list[str] | None = None) -> int:
             "Measured with `.venv/bin/python -m benchmarks.run "
             + " ".join(a for a in (argv if argv is not None else sys.argv[1:])) + "`.\n\n"
             + "```\n" + header + "\n```\n\n" + t.markdown() + "\n")
-    return 0 if all(r[4] != "FAIL" for r in t.rows) else 1
 
 
 if __name__ == "__main__":

@@ -91,6 +91,10 @@ def test_nothing_outside_the_allow_list_is_too_long():
     assert bad == []
 
 
+def test_every_module_and_benchmark_script_is_within_the_limits():
+    assert oversized(source_files(ROOT)) == []
+
+
 def test_command_line_exit_status_and_summary():
     res = subprocess.run([sys.executable, "-m", "duavnet.tools.sizes"], capture_output=True,
                          text=True, cwd=ROOT, check=False)

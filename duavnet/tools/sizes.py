@@ -38,9 +38,7 @@ MAX_FUNCTION_LINES = 60
 #: Files (paths relative to the repository, ``fnmatch`` patterns) whose long modules and
 #: functions do not fail the check yet: they are being split elsewhere. The one allow-list;
 #: remove an entry once its file is within the limits.
-ALLOWED: tuple[str, ...] = (
-    "benchmarks/*",  # command-line mains and table builders of the benchmark scripts
-)
+ALLOWED: tuple[str, ...] = ()  # empty: every module and benchmark script is within the limits
 
 
 @dataclass(frozen=True)
