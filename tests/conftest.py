@@ -1,4 +1,5 @@
-"""Shared test fixtures: small study definitions, static kinematics, one run's record.
+"""Shared test fixtures: small study definitions, static kinematics, one run's record,
+synthetic study results for the report tests.
 
 The builders are plain functions (importable as ``from conftest import ...`` where a
 module-level helper needs them); the fixtures wrap them for ``tmp_path``.
@@ -6,6 +7,8 @@ module-level helper needs them); the fixtures wrap them for ``tmp_path``.
 
 from __future__ import annotations
 
+import json
+import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -138,3 +141,74 @@ def run_record(overrides: Sequence[str], seed: int, *, preset: str | None = None
     for key in drop:
         rec.pop(key)
     return sim, rec
+
+
+# --------------------------------------------------------------------------- report results
+#: The first bytes of every PNG file.
+PNG = b"\x89PNG\r\n\x1a\n"
+
+#: A paper study of two sweeps (12 runs a point) for the synthetic results of the report tests.
+SYNTH_DEF = {
+    "study": {"name": "synth", "kind": "paper", "seed": 1, "runs": 12, "max_time": 500.0,
+              # sent_CUSTOM: a message kind no protocol registers, so only the runs can tell
+              # whether it is recorded (it is not: the report says so)
+              "fields": ["success", "mission_time", "clusterless_end", "sent_CUSTOM"]},
+    "sweeps": [
+        {"name": "n", "label": "number of dUAVs", "key": "swarm.n_duavs",
+         "values": [10, 20, 30, 40],
+         "paper": {"figure": "F", "claim": "time grows with n",
+                   "checks": [{"metric": "mission_time", "expect": "increasing"},
+                              {"metric": "clusterless_end", "expect": "flat"}]}},
+        {"name": "eps", "label": "dUAV collision threshold", "unit": "u", "key": "swarm.eps_d",
+         "values": [30, 40, 50, 70],
+         "paper": {"figure": "G", "claim": "fails above 60",
+                   "checks": [{"metric": "success", "expect": "fails_above", "at": 60}]}},
+    ],
+}
+
+
+def synth_results(tmp_path: Path, definition: dict | None = None) -> tuple[Path, Any]:
+    """A results directory with synthetic rows written by the real storage code.
+
+    Args:
+        tmp_path: Where the directory ``res`` is made.
+        definition: The study (default :data:`SYNTH_DEF`).
+
+    Returns:
+        The directory and its rows as a pandas DataFrame.
+    """
+    import pandas as pd
+
+    from duavnet.study import MANIFEST, RUNS_DIR, parse_study, write_row
+
+    study = parse_study(definition or SYNTH_DEF, "synth.toml")
+    out = tmp_path / "res"
+    (out / RUNS_DIR).mkdir(parents=True)
+    (out / MANIFEST).write_text(json.dumps({
+        "format": 1, "study": study.to_dict(), "sessions": [{"wall_s": 12.5, "workers": 2}],
+        "cpu_count": 2}))
+    rng = np.random.default_rng(5)
+    rows = []
+    for p in study.points:
+        cfg = study.config(p)
+        n, eps = cfg.swarm.n_duavs, cfg.swarm.eps_d
+        p_succ = 0.05 if eps > 60 else 0.9 - 2 * cfg.channel.loss_p
+        for r in range(study.runs_of(p.id)):
+            if r == 11 and p.index == 1:
+                row = {"point": p.id, "point_index": p.index, "point_label": p.label,
+                       "run_index": r, "seed": r, "status": "error", "error": "Boom: x",
+                       "success": False, "config_hash": p.id, "wall_time_s": 0.1}
+            else:
+                ok = bool(rng.random() < p_succ)
+                row = {"point": p.id, "point_index": p.index, "point_label": p.label,
+                       "run_index": r, "seed": r, "status": "ok", "error": "",
+                       "config_hash": p.id, "n_duavs": n, "success": ok,
+                       "mission_time": float(300 + 5 * n + rng.normal(0, 20)) if ok else math.nan,
+                       "clusterless_end": float(rng.integers(0, 3)),
+                       "messages": int(100 * n + rng.integers(0, 50)),
+                       "sent_BEACON": int(80 * n), "sent_CM": int(rng.integers(0, 40)),
+                       "sent_JOIN_REQ": 0, "dropped_lost": int(rng.integers(0, 9)),
+                       "wall_time_s": 0.5}
+            rows.append(row)
+            write_row(out / RUNS_DIR, row)
+    return out, pd.DataFrame(rows)

@@ -8,11 +8,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import PNG
 
 import duavnet.report.figures as figures
 from duavnet.figures import NO_INTERVAL, axis_label, sweep_order
-
-PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def table(xs, mt_mean, mt_lo, mt_hi, mt_n, success=None):
