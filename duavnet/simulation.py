@@ -306,8 +306,8 @@ class Simulation:
 
         In this order: the trace's first sample, the fault schedule, the
         monitor, the intruders, every node (in node order) and the mobility
-        step every ``sim.dt`` seconds. :meth:`run` calls it; a caller that
-        drives ``env`` itself (``env.run(until=t)``, with ``t`` in seconds)
+        step every ``sim.dt`` ticks. :meth:`run` calls it; a caller that
+        drives ``env`` itself (``env.run(until=t)``, with ``t`` in ticks)
         calls it once instead of :meth:`run`, after it has replaced any
         node's mission (:meth:`duavnet.node.Node.set_mission`).
 

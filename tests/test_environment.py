@@ -11,6 +11,7 @@ the same results; the plain environment emulates ``call_later(d, f)`` by
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import simpy
 from hypothesis import given, settings
@@ -191,3 +192,26 @@ def test_run_on_plain_simpy_equals_the_fast_paths(monkeypatch, overrides, seed):
     differ = [k for k in fast if not (slow[k] == fast[k] or (slow[k] != slow[k]
                                                             and fast[k] != fast[k]))]
     assert differ == [], {k: (fast[k], slow[k]) for k in differ}
+
+
+def test_start_schedules_the_run_once_and_the_caller_drives_the_loop():
+    """Simulation.start() is run()'s set-up alone: the same processes, scheduled once."""
+    from duavnet.config import load_config
+    from duavnet.simulation import Simulation
+
+    cfg = load_config(overrides=["swarm.n_duavs=4", "sim.max_time=20"], seed=3)
+    driven = Simulation(cfg)
+    driven.start()
+    with pytest.raises(RuntimeError, match="already started"):
+        driven.start()
+    assert driven.kin.t == 0.0 and driven.network.counters.sent["BEACON"] == 0  # nothing ran
+    # run() stops after the events of max_time that precede its stop event, the last
+    # mobility step among them; the driven loop runs a little past it
+    driven.env.run(until=cfg.sim.max_time + 1e-6)
+    whole = Simulation(cfg)
+    rec = whole.run()
+    assert rec["end_time"] == whole.kin.t == driven.kin.t == cfg.sim.max_time
+    assert np.array_equal(driven.kin.pos, whole.kin.pos)  # the same steps, the same world
+    assert driven.network.counters.sent["BEACON"] > 0
+    with pytest.raises(RuntimeError, match="already started"):
+        whole.run()
