@@ -75,6 +75,30 @@ def _state(i: int, t: float) -> tuple[str, int, int, str]:
     return "DUAV", 4, par, "cluster"
 
 
+def _append(cols: dict[str, list], t: float, i: int, kind: str, p: np.ndarray, role: str,
+            cl: int, par: int, ph: str, w_k: int) -> None:
+    """Append one UAV's row at time ``t`` to the column lists."""
+    for key, value in (("t", t), ("id", i), ("kind", kind), ("x", p[0]), ("y", p[1]),
+                       ("z", p[2]), ("role", role), ("cluster", cl), ("parent", par),
+                       ("w_b", 0 if par < 0 else 1), ("w_k", w_k), ("phase", ph)):
+        cols[key].append(value)
+
+
+def _write_events(path: Path) -> None:
+    """Write the scenario's events beside ``path`` (``*.events.parquet``)."""
+    ev = [(10.0, "ch_elected", 0, {}), (15.0, "join", 1, {"parent": 0}),
+          (60.0, "merge", 4, {"into": 0}), (70.0, "kill", 7, {"fault": "kill"}),
+          (300.0, "escort_start", 0, {})]
+    ev += [(0.5 + k * 0.1, "beacon", k % N, {}) for k in range(4000)]
+    ev_table = pa.table({
+        "t": pa.array([e[0] for e in ev], pa.float64()),
+        "kind": pa.array([e[1] for e in ev], pa.string()),
+        "node": pa.array([e[2] for e in ev], pa.int32()),
+        "detail": pa.array([json.dumps(e[3]) for e in ev], pa.string()),
+    })
+    pq.write_table(ev_table, path.with_name(path.stem + ".events.parquet"))
+
+
 def write_scenario_trace(
     path: Path, *, t_end: float = 400.0, every: float = 1.0, events: bool = True,
     meta: dict | None = None,
@@ -99,46 +123,14 @@ def write_scenario_trace(
             s = 0.0 if i == 7 else s
             p = start[i] * (1 - s) + (muav + offsets[i]) * s
             p = p + 5 * np.sin(tt / 17 + i)
-            cols["t"].append(t)
-            cols["id"].append(i)
-            cols["kind"].append("duav")
-            cols["x"].append(p[0])
-            cols["y"].append(p[1])
-            cols["z"].append(p[2])
-            cols["role"].append(role)
-            cols["cluster"].append(cl)
-            cols["parent"].append(par)
-            cols["w_b"].append(0 if par < 0 else 1)
-            cols["w_k"].append(16 if role == "CH" else 0)
-            cols["phase"].append(ph)
-        cols["t"].append(t)
-        cols["id"].append(N)
-        cols["kind"].append("muav")
-        cols["x"].append(muav[0])
-        cols["y"].append(muav[1])
-        cols["z"].append(muav[2])
-        cols["role"].append("MUAV")
-        cols["cluster"].append(-1)
-        cols["parent"].append(-1)
-        cols["w_b"].append(0)
-        cols["w_k"].append(0)
-        cols["phase"].append("")
+            _append(cols, t, i, "duav", p, role, cl, par, ph, 16 if role == "CH" else 0)
+        _append(cols, t, N, "muav", muav, "MUAV", -1, -1, "", 0)
     assert len(cols["t"]) == len(ts) * m
     table = _table(cols, meta or _meta(N))
     path.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(table, path)
     if events:
-        ev = [(10.0, "ch_elected", 0, {}), (15.0, "join", 1, {"parent": 0}),
-              (60.0, "merge", 4, {"into": 0}), (70.0, "kill", 7, {"fault": "kill"}),
-              (300.0, "escort_start", 0, {})]
-        ev += [(0.5 + k * 0.1, "beacon", k % N, {}) for k in range(4000)]
-        ev_table = pa.table({
-            "t": pa.array([e[0] for e in ev], pa.float64()),
-            "kind": pa.array([e[1] for e in ev], pa.string()),
-            "node": pa.array([e[2] for e in ev], pa.int32()),
-            "detail": pa.array([json.dumps(e[3]) for e in ev], pa.string()),
-        })
-        pq.write_table(ev_table, path.with_name(path.stem + ".events.parquet"))
+        _write_events(path)
     return path
 
 

@@ -378,22 +378,9 @@ def _cluster_csv(tmp_path, n=8):
     return f, pts
 
 
-def test_simulation_kill_neighbours_forget_within_timeout(tmp_path):
-    from duavnet.simulation import Simulation
-
-    csv, _ = _cluster_csv(tmp_path)
-    t_kill, victim = 15.0, 3
-    cfg = build_config({
-        "swarm": {"n_duavs": 8, "deployment": "file", "deployment_file": str(csv),
-                  "wobble_radius": 0.0},
-        "sim": {"max_time": 40.0},
-        "faults": [{"kind": "kill", "at": t_kill, "node": victim},
-                   {"kind": "jam", "at": 25.0, "until": 30.0, "center": [100.0, 30.0, 250.0],
-                    "radius": 400.0}],
-    })
-    sim = Simulation(cfg)
+def _record_traffic(sim, victim: int) -> tuple[list[float], list[tuple[float, int, int]]]:
+    """Times the victim sent something, and every reception (time, src, dst), as they happen."""
     net = sim.network
-    timeout = cfg.protocol.neighbor_timeout * cfg.protocol.beacon_interval
     sent_by_victim: list[float] = []
     received: list[tuple[float, int, int]] = []
 
@@ -416,6 +403,25 @@ def test_simulation_kill_neighbours_forget_within_timeout(tmp_path):
             received.append((sim.env.now, msg.src, j))
             h(msg)
         net.handlers[j] = g
+    return sent_by_victim, received
+
+
+def test_simulation_kill_neighbours_forget_within_timeout(tmp_path):
+    from duavnet.simulation import Simulation
+
+    csv, _ = _cluster_csv(tmp_path)
+    t_kill, victim = 15.0, 3
+    cfg = build_config({
+        "swarm": {"n_duavs": 8, "deployment": "file", "deployment_file": str(csv),
+                  "wobble_radius": 0.0},
+        "sim": {"max_time": 40.0},
+        "faults": [{"kind": "kill", "at": t_kill, "node": victim},
+                   {"kind": "jam", "at": 25.0, "until": 30.0, "center": [100.0, 30.0, 250.0],
+                    "radius": 400.0}],
+    })
+    sim = Simulation(cfg)
+    timeout = cfg.protocol.neighbor_timeout * cfg.protocol.beacon_interval
+    sent_by_victim, received = _record_traffic(sim, victim)
     checks = {}
 
     def checker():

@@ -76,13 +76,13 @@ def test_allow_list_patterns_and_stale_entries():
     ]
 
 
-def test_source_files_cover_the_packages_and_the_benchmarks():
+def test_source_files_cover_the_packages_the_benchmarks_and_the_tests():
     files = source_files(ROOT)
     for rel in ("duavnet/replay.py", "duavnet/study/runner.py", "protocols/balanced.py",
-                "channels/__init__.py", "duavnet/tools/sizes.py"):
+                "channels/__init__.py", "duavnet/tools/sizes.py", "tests/conftest.py",
+                "tests/test_sizes_tool.py"):
         assert rel in files, rel
     assert any(rel.startswith("benchmarks/") for rel in files)
-    assert not any(rel.startswith("tests/") for rel in files)
 
 
 def test_nothing_outside_the_allow_list_is_too_long():

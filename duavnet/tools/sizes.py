@@ -2,8 +2,8 @@
 
 Reads every module of the installed packages (the roots of
 :mod:`duavnet.tools.imports`) and, when run from a source checkout, the
-``benchmarks/`` scripts beside them, with :mod:`ast` (nothing is imported), and
-prints every module longer than :data:`MAX_MODULE_LINES` lines and every
+``benchmarks/`` scripts and ``tests/`` modules beside them, with :mod:`ast`
+(nothing is imported), and prints every module longer than :data:`MAX_MODULE_LINES` lines and every
 function or method longer than :data:`MAX_FUNCTION_LINES` lines.
 
 A module's length is its number of lines. A function's length runs from its
@@ -127,7 +127,9 @@ def stale_entries(found: Iterable[Oversize], allowed: Iterable[str] = ALLOWED) -
 
 
 def source_files(root: Path | None = None) -> dict[str, Path]:
-    """The files the check reads: every package module, and ``benchmarks/*.py`` if present.
+    """The files the check reads: package modules, ``benchmarks/*.py``, ``tests/*.py``.
+
+    The last two only where they are present (a source checkout).
 
     Args:
         root: The repository (default: the parent of the ``duavnet`` package).
@@ -137,7 +139,8 @@ def source_files(root: Path | None = None) -> dict[str, Path]:
     """
     dirs = package_dirs()
     root = root or dirs["duavnet"].parent
-    files = list(discover(dirs).values()) + sorted((root / "benchmarks").glob("*.py"))
+    files = (list(discover(dirs).values()) + sorted((root / "benchmarks").glob("*.py"))
+             + sorted((root / "tests").glob("*.py")))
     out = {}
     for f in files:
         try:
