@@ -45,6 +45,61 @@ def sum_xyz(sq: np.ndarray) -> np.ndarray:
     return out
 
 
+def ball_rows_from_pairs(pairs: np.ndarray, m: int,
+                         limit: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every UAV's neighbour rows from the unordered pairs of a k-d tree query.
+
+    One reason: ``query_ball_point`` of all ``m`` positions returns a list of
+    Python ints per UAV, 5-6x slower than ``query_pairs`` returning one array;
+    each pair ``(i, j)``, ``i < j``, within the radius stands for ``j`` in row
+    ``i`` and ``i`` in row ``j``. Sorted by row, then id, this is the
+    flattened ``query_ball_point(pos, r, return_sorted=True)`` without each
+    UAV itself (:func:`ball_rows_from_lists`, the plain reference path).
+
+    Args:
+        pairs: ``(k, 2)`` int array of the pairs ``i < j`` (``query_pairs`` as ndarray).
+        m: Number of UAVs (rows).
+        limit: Only ids below ``limit`` in the rows (None: all).
+
+    Returns:
+        ``(starts, rows, ids)``: row ``i`` is ``ids[starts[i]:starts[i + 1]]``,
+        ascending; ``rows`` is each entry's row (int64 arrays).
+    """
+    a = pairs[:, 0].astype(np.int64)
+    b = pairs[:, 1].astype(np.int64)
+    rows = np.concatenate((a, b))
+    ids = np.concatenate((b, a))
+    if limit is not None:
+        keep = ids < limit
+        rows, ids = rows[keep], ids[keep]
+    order = np.argsort(rows * m + ids)  # the keys are distinct: no tie to break
+    rows, ids = rows[order], ids[order]
+    starts = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+    return starts, rows, ids
+
+
+def ball_rows_from_lists(lists: list[list[int]], m: int,
+                         limit: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`ball_rows_from_pairs` from ``query_ball_point(pos, r, return_sorted=True)``.
+
+    The plain reference path (the tests compare the two bit for bit): row
+    ``i`` is the sorted list ``lists[i]`` without ``i`` and, with ``limit``,
+    without ids ``>= limit``.
+    """
+    counts = np.fromiter(map(len, lists), dtype=np.int64, count=m)
+    flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
+                       count=int(counts.sum()))
+    rows = np.repeat(np.arange(m), counts)
+    keep = flat != rows
+    if limit is not None:
+        keep &= flat < limit
+    flat, rows = flat[keep], rows[keep]
+    starts = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+    return starts, rows, flat
+
+
 class PairGeometry:
     """Every pairwise difference of the UAVs at one set of positions, squared, and its distances.
 
@@ -335,6 +390,10 @@ class Kinematics:
         gives as long as the positions are unchanged: the rows live until the
         next :meth:`step`; code that moves UAVs by hand must call :meth:`moved`.
 
+        The rows are made from the tree's pairs (:func:`ball_rows_from_pairs`):
+        the same ids as a ``query_ball_point`` of every position, without its
+        lists of Python ints (the tests compare the two).
+
         Returns:
             ``(row starts, ids, distances)``, or None.
         """
@@ -350,17 +409,8 @@ class Kinematics:
         if calls < BULK_AFTER:
             return None
         m = self.m
-        lists = self._kdtree().query_ball_point(pos, r, return_sorted=True)
-        counts = np.fromiter(map(len, lists), dtype=np.int64, count=m)
-        flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
-                           count=int(counts.sum()))
-        rows = np.repeat(np.arange(m), counts)
-        keep = flat != rows
-        if limit is not None:
-            keep &= flat < limit
-        flat, rows = flat[keep], rows[keep]
-        starts = np.zeros(m + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+        pairs = self._kdtree().query_pairs(r, output_type="ndarray")
+        starts, rows, flat = ball_rows_from_pairs(pairs, m, limit)
         diff = pos[flat] - pos[rows]
         dist = np.sqrt(np.add.reduce(diff * diff, axis=1))
         ent = (starts.tolist(), flat, dist)

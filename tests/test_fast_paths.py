@@ -310,3 +310,59 @@ def test_khopca_update_over_beacons_equals_the_rules_over_a_weight_map(w, own, m
     for min_w in (-1, 0):
         assert khopca_update_beacons(w, beacons, own, max_w, min_w) == \
             khopca_update(w, weights, own, max_w, min_w)
+
+
+@settings(max_examples=200, deadline=None)
+@given(pos=st.integers(1, 60).flatmap(lambda m: arrays(
+           np.float64, (m, 3), elements=st.integers(0, 12).map(lambda k: 10.0 * k) | COORD)),
+       r=st.sampled_from([0.0, 10.0, 25.0, 100.0, 3e3]), data=st.data())
+def test_ball_rows_from_pairs_equal_the_ball_point_lists(pos, r, data):
+    """The bulk neighbour rows come from the tree's pairs; they must equal the rows of
+    query_ball_point of every position (duplicates and distances exactly r included)."""
+    from scipy.spatial import cKDTree
+
+    from duavnet.kinematics import ball_rows_from_lists, ball_rows_from_pairs
+
+    m = len(pos)
+    limit = data.draw(st.none() | st.integers(0, m))
+    tree = cKDTree(pos)
+    got = ball_rows_from_pairs(tree.query_pairs(r, output_type="ndarray"), m, limit)
+    ref = ball_rows_from_lists(tree.query_ball_point(pos, r, return_sorted=True), m, limit)
+    for a, b in zip(got, ref, strict=True):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    # and the rows are what they say: ids j != i (j < limit) within r, ascending
+    starts, _, ids = got
+    for i in range(m):
+        row = ids[starts[i]:starts[i + 1]].tolist()
+        want = [j for j in tree.query_ball_point(pos[i], r) if j != i
+                and (limit is None or j < limit)]
+        assert row == sorted(want)
+
+
+def test_large_swarm_run_with_ball_point_rows_equals_the_pair_rows(monkeypatch):
+    """A swarm above DENSE_LIMIT takes its bulk rows from query_pairs; the same run with
+    the rows of query_ball_point (the plain path) must give the very same record."""
+    import duavnet.kinematics as kin
+
+    overrides = ["swarm.n_duavs=150", "zone.size=[940.0, 940.0, 940.0]", "sim.max_time=25"]
+    fast = _record(overrides, 0)
+    calls = {"n": 0}
+
+    def from_lists(pairs, m, limit):
+        calls["n"] += 1
+        tree = kin.Kinematics._kdtree(sim_kin["k"])
+        return kin.ball_rows_from_lists(
+            tree.query_ball_point(sim_kin["k"].pos, sim_kin["r"], return_sorted=True), m, limit)
+
+    sim_kin: dict = {}
+    ball_rows = kin.Kinematics._ball_rows
+
+    def spy(self, r, limit):
+        sim_kin["k"], sim_kin["r"] = self, r
+        return ball_rows(self, r, limit)
+
+    monkeypatch.setattr(kin.Kinematics, "_ball_rows", spy)
+    monkeypatch.setattr(kin, "ball_rows_from_pairs", from_lists)
+    slow = _record(overrides, 0)
+    assert calls["n"] > 0
+    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
