@@ -8,8 +8,12 @@ is as lossy as every other message.
 from __future__ import annotations
 
 import math
+from operator import attrgetter
 
 from duavnet.messages import Beacon
+
+#: A beacon's reception time, read in C by ``min(map(...))`` (no generator per entry).
+_HEARD_AT = attrgetter("heard_at")
 
 
 class NeighborTable:
@@ -82,7 +86,7 @@ class NeighborTable:
             stale = [k for k, b in entries.items() if b.heard_at < limit]
             for k in stale:
                 del entries[k]
-            self._oldest = min((b.heard_at for b in entries.values()), default=math.inf)
+            self._oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
         return dict(self._entries)
 
     def in_flight(self, now: float) -> int:

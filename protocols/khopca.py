@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
+from operator import attrgetter
 from typing import TYPE_CHECKING, Any
 
 from duavnet.messages import HEADER_BYTES, Beacon, Message, register_kind
@@ -30,6 +31,9 @@ MIN_WEIGHT = 0
 #: Acknowledgement of one ARQ-protected message (carries its sequence number).
 ARQ_ACK = "ARQ_ACK"
 register_kind(ARQ_ACK, HEADER_BYTES + 4)
+
+#: A beacon's KHOPCA weight, read in C by ``max(map(...))`` (no Python loop per neighbour).
+_W_K = attrgetter("w_k")
 
 
 def khopca_update(
@@ -103,7 +107,7 @@ def khopca_update_beacons(
     Returns:
         The new weight.
     """
-    top = max([b.w_k for b in neighbors.values()], default=min_w)
+    top = max(map(_W_K, neighbors.values()), default=min_w)
     w = _rules_1_to_3(w, top, max_w, min_w)
     if top == max_w and w == max_w and any(
             j < own_id for j, b in neighbors.items() if b.w_k == max_w):
