@@ -128,10 +128,14 @@ def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray
     oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
     ok_starts = np.zeros(len(counts) + 1, dtype=np.int64)
     np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
-    st = ok_starts.tolist()
-    flat = [tables[j] for j in ids[ok_mask].tolist()]
-    tabs: list[list[NeighborTable] | None] = []
-    for k in range(n):
-        row = flat[st[k]:st[k + 1]]
-        tabs.append(None if None in row else row)  # type: ignore[arg-type]
+    st = ok_starts[:n + 1].tolist()
+    ok_ids = ids[ok_mask]
+    # the receivers' tables by one gather of an object array, not a lookup per receiver
+    flat = np.fromiter(tables, dtype=object, count=len(tables))[ok_ids].tolist()
+    tabs: list[list[NeighborTable] | None] = [
+        flat[a:b] for a, b in zip(st[:-1], st[1:], strict=True)]
+    missing = np.fromiter((t is None for t in tables), dtype=bool, count=len(tables))
+    if missing.any():  # a row with a receiver that has no table is None
+        bad = np.bincount(row_of[ok_mask][missing[ok_ids]], minlength=n)[:n].tolist()
+        tabs = [None if b else row for b, row in zip(bad, tabs, strict=True)]
     return tabs, oor

@@ -366,3 +366,36 @@ def test_large_swarm_run_with_ball_point_rows_equals_the_pair_rows(monkeypatch):
     slow = _record(overrides, 0)
     assert calls["n"] > 0
     assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data(), m=st.integers(1, 16))
+def test_large_rows_equal_each_senders_receivers_read_one_by_one(data, m):
+    """large_rows gathers every sender's receiving tables at once; each row must be the
+    tables of its live, received candidates in id order (None if one has no table) and
+    the count of its live candidates out of range."""
+    from duavnet.ahead import large_rows
+
+    n = data.draw(st.integers(1, m))
+    rows = [sorted(data.draw(st.sets(st.integers(0, m - 1), max_size=6)) - {i})
+            for i in range(m)]
+    starts = [0]
+    for row in rows:
+        starts.append(starts[-1] + len(row))
+    ids = np.array([j for row in rows for j in row], dtype=np.int64)
+    alive = np.array(data.draw(st.lists(st.booleans(), min_size=m, max_size=m)), dtype=bool)
+    received = np.array(data.draw(st.lists(st.booleans(), min_size=len(ids),
+                                           max_size=len(ids))), dtype=bool)
+    tables = [None if data.draw(st.booleans()) and j % 3 == 0 else object() for j in range(m)]
+    tabs, oor = large_rows((starts, ids, np.zeros(len(ids))), alive, received, tables, n)
+    assert len(tabs) == len(oor) == n
+    for i in range(n):
+        a, b = starts[i], starts[i + 1]
+        pairs = list(zip(ids[a:b].tolist(), received[a:b].tolist(), strict=True))
+        got = [tables[j] for j, ok in pairs if alive[j] and ok]
+        if any(t is None for t in got):
+            assert tabs[i] is None
+        else:
+            assert len(tabs[i]) == len(got)
+            assert all(x is y for x, y in zip(tabs[i], got, strict=True))
+        assert oor[i] == sum(bool(alive[j]) and not ok for j, ok in pairs)
