@@ -234,6 +234,7 @@ class Kinematics:
         self._id_rows: dict[tuple[float, int | None], tuple[np.ndarray, bytes,
                                                             list[list[int]]]] = {}
         self._pos_rows: PositionRows | None = None
+        self._pos_lists: list[list[float]] | None = None
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -348,6 +349,22 @@ class Kinematics:
         self._dense_cache = {}
         self._id_rows = {}
         self._pos_rows = None
+        self._pos_lists = None
+
+    def position_lists(self) -> list[list[float]]:
+        """Every UAV's current position as Python floats (u), ``pos.tolist()`` once per step.
+
+        One reason: a unicast's delivery-time range check of a large swarm
+        (:meth:`~duavnet.network.Network._within_threshold`) needs one
+        distance, which three float subtractions give faster than a numpy
+        difference of two rows; :func:`~duavnet.vec3.distance3` of two rows
+        equals ``norm3(pos[j] - pos[i])`` bit for bit. Valid until the next
+        :meth:`moved` (every :meth:`step` calls it).
+        """
+        rows = self._pos_lists
+        if rows is None:
+            rows = self._pos_lists = self.pos.tolist()
+        return rows
 
     def position_row(self, i: int) -> np.ndarray:
         """A read-only copy of UAV ``i``'s current position (u), shared until the next step.

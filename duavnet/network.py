@@ -30,7 +30,7 @@ from duavnet.messages import (
     Message,
 )
 from duavnet.neighbors import NeighborTable, expect_all, hear_all
-from duavnet.vec3 import norm3
+from duavnet.vec3 import distance3
 
 if TYPE_CHECKING:
     from duavnet.channels.base import Channel
@@ -389,8 +389,9 @@ class Network:
             thr = self._thr = range_model.threshold
             self._thr_model = range_model
         if thr is None:
-            # norm3: the plain-order sum, not BLAS (see duavnet.vec3)
-            reached = range_model.received_one(norm3(kin.pos[dst] - kin.pos[src]))
+            # distance3: norm3 of the difference, the plain-order sum, not BLAS (duavnet.vec3)
+            pos = kin.position_lists()
+            reached = range_model.received_one(distance3(pos[dst], pos[src]))
         else:
             dm = kin._dense
             if dm is not None and dm is self._dist_key and self._dist_range is range_model:
@@ -420,8 +421,8 @@ class Network:
                 return True
             if ds > thr * (1.0 + THRESHOLD_MARGIN):
                 return False
-        pos = self.kin.pos
-        return norm3(pos[dst] - pos[src]) <= thr
+        pos = self.kin.position_lists()  # == norm3(pos[dst] - pos[src]), without arrays
+        return distance3(pos[dst], pos[src]) <= thr
 
     def _deliver(self, msg: Message, dst: int, lost: bool) -> None:
         cause = self._cause(msg, dst, lost)

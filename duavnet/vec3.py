@@ -42,6 +42,20 @@ def norm3(v: np.ndarray | Sequence[float]) -> float:
     return _sqrt(float((v0 * v0 + v1 * v1) + v2 * v2))
 
 
+def distance3(a: Sequence[float], b: Sequence[float]) -> float:
+    """``norm3(np.subtract(a, b))`` of two 3-vectors given as floats, bit for bit (their unit).
+
+    Each difference is the IEEE double subtraction numpy makes elementwise, and
+    the sum is :func:`norm3`'s plain order, without making an array.
+    """
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    d0 = a0 - b0
+    d1 = a1 - b1
+    d2 = a2 - b2
+    return _sqrt(float((d0 * d0 + d1 * d1) + d2 * d2))
+
+
 def row_norms3(d: np.ndarray) -> np.ndarray:
     """The :func:`norm3` of every row of a ``(K, 3)`` array, vectorised (its unit)."""
     d = np.asarray(d, dtype=float)

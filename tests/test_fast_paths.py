@@ -399,3 +399,32 @@ def test_large_rows_equal_each_senders_receivers_read_one_by_one(data, m):
             assert len(tabs[i]) == len(got)
             assert all(x is y for x, y in zip(tabs[i], got, strict=True))
         assert oor[i] == sum(bool(alive[j]) and not ok for j, ok in pairs)
+
+
+@settings(max_examples=500, deadline=None)
+@given(a=arrays(np.float64, 3, elements=COORD), b=arrays(np.float64, 3, elements=COORD))
+def test_distance3_of_float_rows_equals_norm3_of_the_array_difference(a, b):
+    """The large swarm's delivery-time range check subtracts the positions as Python
+    floats (Kinematics.position_lists); it must equal norm3 of the numpy difference."""
+    from duavnet.vec3 import distance3, norm3
+
+    assert distance3(a.tolist(), b.tolist()) == norm3(a - b)
+    assert distance3(a.tolist(), a.tolist()) == 0.0
+
+
+def test_position_lists_follow_every_step_and_moved():
+    """position_lists is pos.tolist() of the current step: a new list after step() and
+    moved(), and the same list object in between."""
+    from duavnet.config import load_config
+    from duavnet.simulation import Simulation
+
+    sim = Simulation(load_config(overrides=["swarm.n_duavs=5", "sim.max_time=3"], seed=0))
+    kin = sim.kin
+    first = kin.position_lists()
+    assert first == kin.pos.tolist() and kin.position_lists() is first
+    sim.run()
+    now = kin.position_lists()
+    assert now == kin.pos.tolist() and now is not first and now != first
+    kin.pos[0] += 1.0
+    kin.moved()
+    assert kin.position_lists() == kin.pos.tolist()
