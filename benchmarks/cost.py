@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -138,8 +139,9 @@ def main(argv: list[str] | None = None) -> int:
         k, v = item.split("=", 1)
         overrides.append([k, json.loads(v)])
     pythons = {"this": sys.executable}
-    if args.python:
-        pythons = {"baseline": args.python, **pythons}
+    if args.python:  # absolute, not resolved: the workers run in /tmp, and a venv's
+        # python is a symlink that must stay the venv's
+        pythons = {"baseline": os.path.abspath(args.python), **pythons}
     res = side_by_side(pythons, overrides, args.seeds, args.repeats, args.together)
     if args.json:
         args.json.write_text(json.dumps({"overrides": overrides, "runs": res}, indent=1))
