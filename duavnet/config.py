@@ -28,7 +28,7 @@ from typing import Any
 # names stay importable from duavnet.config (each module's __all__).
 from duavnet.bounds import *  # noqa: F403
 from duavnet.bounds import DEPTH_MAX, _Nested, check_plain
-from duavnet.config_keys import _NO_VALUE, _check, keys_of, section_hint, split_key
+from duavnet.config_keys import _check, keys_of, section_hint, split_key
 from duavnet.config_spec import (  # noqa: F401 - the choice lists and BOUNDS are public here
     ASSIGNMENTS,
     BOUNDS,
@@ -41,7 +41,7 @@ from duavnet.config_spec import (  # noqa: F401 - the choice lists and BOUNDS ar
 )
 from duavnet.config_text import *  # noqa: F403
 from duavnet.config_text import _relative_to_file, _with_preset, parse_override, read_toml
-from duavnet.errors import ConfigError, UnknownKeyError
+from duavnet.errors import NO_VALUE, ConfigError, UnknownKeyError
 from duavnet.plugins import check_plugin_names
 
 
@@ -497,7 +497,7 @@ def all_keys() -> list[str]:
     return keys_of(SECTIONS)
 
 
-def _split_key(key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
+def _split_key(key: str, value: Any = NO_VALUE) -> tuple[str, str]:
     """Split a dotted key; an unknown one raises with the value it was given."""
     return split_key(SECTIONS, key, value)
 

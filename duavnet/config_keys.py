@@ -25,8 +25,6 @@ def _check(key: str, value: Any, ok: bool, expected: str) -> None:
         raise ConfigError(key, value, expected)
 
 
-_NO_VALUE = NO_VALUE
-
 #: Section name to its dataclass (:data:`duavnet.config.SECTIONS`).
 Sections = Mapping[str, type]
 
@@ -36,7 +34,7 @@ def keys_of(sections: Sections) -> list[str]:
     return [f"{s}.{f.name}" for s, cls in sections.items() for f in fields(cls)]
 
 
-def split_key(sections: Sections, key: str, value: Any = _NO_VALUE) -> tuple[str, str]:
+def split_key(sections: Sections, key: str, value: Any = NO_VALUE) -> tuple[str, str]:
     """Split a dotted key of ``sections``; an unknown one raises with the value it was given."""
     if key.startswith("faults[") or key.startswith("faults."):
         raise UnknownKeyError(key, value, "a key section.name",

@@ -48,8 +48,6 @@ from duavnet.protocols.steering import (
     HOVER_PLAN,
     MOVE,
     Plan,
-    chase_force,  # noqa: F401 - re-exported: the rule's old home
-    move_to,  # noqa: F401 - re-exported
     steer,
     steer_rows,
 )
@@ -184,8 +182,7 @@ class PaperMission(MissionBehaviour):
         role = self._sync_role()
         if role == "CH":
             return self._ch_plan(now)
-        if self._k is not None or self.escort_dir is not None:
-            self._forget_ch_state(now)
+        self._forget_ch_state(now)
         if role == "DUAV":
             return self._member_plan(now)
         self.phase = CLUSTER

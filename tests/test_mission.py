@@ -11,7 +11,8 @@ from cluster_helpers import frozen_sim, place, set_muav
 from duavnet.config import load_config
 from duavnet.formation import formation_radius, predict, unit
 from duavnet.messages import Beacon
-from duavnet.protocols.mission import CHASE, CLUSTER, ESCORT, chase_force, move_to
+from duavnet.protocols.mission import CHASE, CLUSTER, ESCORT
+from duavnet.protocols.steering import chase_force, move_to
 from duavnet.simulation import run
 from duavnet.trace_data import read_trace
 

@@ -19,7 +19,8 @@ from duavnet.config import load_config
 from duavnet.errors import UnknownNameError
 from duavnet.formation import largest_gap, member_target
 from duavnet.presets import PRESETS
-from duavnet.protocols.mission import CLUSTER, ESCORT, move_to
+from duavnet.protocols.mission import CLUSTER, ESCORT
+from duavnet.protocols.steering import move_to
 from duavnet.simulation import run
 
 DATA = Path(__file__).parent / "data"
