@@ -78,7 +78,7 @@ def add_rows(t, args, raw: dict, which: set[str], measure: Callable[[dict], dict
     if "huge" in which:
         _huge_rows(t, raw, measure)
     if "large" in which:
-        _large_rows(t, raw, measure)
+        _large_rows(t, raw, measure, getattr(args, "large_n", 1000))
 
 
 def _default_rows(t, args, raw: dict, measure: Callable[[dict], dict]) -> None:
@@ -192,15 +192,19 @@ def _huge_rows(t, raw: dict, measure: Callable[[dict], dict]) -> None:
         t.add(name, "peak RSS", f"{r['rss_peak_mb']:.0f} MB")
 
 
-def _large_rows(t, raw: dict, measure: Callable[[dict], dict]) -> None:
-    """One full mission of 1000 dUAVs."""
-    n = 1000
+def _large_rows(t, raw: dict, measure: Callable[[dict], dict], n: int = 1000) -> None:
+    """One full mission of ``n`` dUAVs at the default density (10 000: the 30-minute target)."""
     r = measure({"kind": "mission", "overrides": scaled_overrides(n, 0, None)})
     raw["mission/large"] = r
     name = f"full mission {n} dUAVs, zone {zone_side(n):.0f} u"
     t.add(name, "completed", "yes", f"success={r['success']}, {r['end_time']:.0f} ticks", True)
-    t.add(name, "wall time", f"{r['wall_s']:.1f} s", f"CPU {r['cpu_s']:.1f} s")
-    t.add(name, "wall time per tick", f"{r['wall_s'] / r['end_time'] * 1e3:.1f} ms")
+    target, ok = ("< 1800 s (issue 17)", r["wall_s"] < 1800.0) if n >= 10_000 else ("", None)
+    t.add(name, "wall time", f"{r['wall_s']:.1f} s", target or f"CPU {r['cpu_s']:.1f} s", ok)
+    if target:
+        t.add(name, "CPU time", f"{r['cpu_s']:.1f} s")
+    t.add(name, "wall time per tick", f"{r['wall_s'] / r['end_time'] * 1e3:.1f} ms",
+          f"CPU {r['cpu_s'] / r['end_time'] * 1e3:.1f} ms")
+    t.add(name, "event-costs per tick", f"{r['ec_per_tick']:,.0f}", "world building included")
     t.add(name, "events", f"{r['events']:,}", f"{r['events'] / r['wall_s']:,.0f} events/s")
     t.add(name, "peak RSS", f"{r['rss_peak_mb']:.0f} MB",
           f"interpreter + imports {r['rss_import_mb']:.0f} MB")

@@ -285,6 +285,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=1, help="seed of the beacon workload")
     ap.add_argument("--ticks", type=int, default=300,
                     help="simulated ticks of the scaling missions (sim.max_time)")
+    ap.add_argument("--large-n", type=int, default=1000,
+                    help="dUAVs of the full mission of section large (10000: the issue-17 target "
+                         "of 30 minutes, about 1-2 h today)")
     ap.add_argument("--baseline", default="",
                     help="duavnet executable of another installation (e.g. a git worktree of an "
                          "older commit with its own venv): start-up timed side by side with it")
