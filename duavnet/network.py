@@ -109,8 +109,9 @@ class Network:
         self.alive = kin.alive  # shared view: index < n_nodes are dUAVs
         later = getattr(env, "call_later", None)
         if later is None:  # a plain simpy.Environment
-            def later(delay: float, fn: Callable[[Any], None]) -> None:
-                env.timeout(delay).callbacks.append(fn)
+            def later(delay: float, fn: Callable[[Any], None], arg: Any = None) -> None:
+                env.timeout(delay).callbacks.append(fn if arg is None else lambda _e: fn(arg))
+        #: ``later(delay, fn[, arg])``: call ``fn(arg)`` (or ``fn(event)``) after ``delay``.
         self._later = later
         self._const_delay: float | None = None
         self._const_lat: Any = None  # the latency model _const_delay belongs to
@@ -129,6 +130,7 @@ class Network:
         self._reach_a: np.ndarray | None = None
         self._thr: float | None = None
         self._thr_model: Any = None  # the range model _thr belongs to
+        self._thr_lo = self._thr_hi = math.nan  # _thr less and plus THRESHOLD_MARGIN
 
     @property
     def blocker(self) -> Blocker:
@@ -185,7 +187,7 @@ class Network:
         else:
             d = np.array([self.kin.distance(src, dst)])
             delay = self._constant_delay(d) if lat.constant else float(lat.delay(d)[0])
-        self._later(delay, lambda _e: self._deliver(msg, dst, lost))
+        self._later(delay, self._arrive_lost if lost else self._arrive, msg)
 
     def broadcast(self, src: int, kind: str, data: dict[str, Any]) -> None:
         """Send ``kind`` from ``src`` to every node within range."""
@@ -383,28 +385,45 @@ class Network:
             if block is not None:
                 return block
         range_model = self.channel.range
-        if range_model is self._thr_model:
-            thr = self._thr
-        else:
-            thr = self._thr = range_model.threshold
-            self._thr_model = range_model
+        if range_model is not self._thr_model:
+            self._set_threshold(range_model)
+        thr = self._thr
         if thr is None:
             # distance3: norm3 of the difference, the plain-order sum, not BLAS (duavnet.vec3)
             pos = kin.position_lists()
             reached = range_model.received_one(distance3(pos[dst], pos[src]))
+        elif kin.m > DENSE_LIMIT:  # == _within_threshold(None, ...): no cached distances
+            pos = kin.position_lists()
+            reached = distance3(pos[dst], pos[src]) <= thr
         else:
             dm = kin._dense
             if dm is not None and dm is self._dist_key and self._dist_range is range_model:
-                dist = self._dist  # == self._distance_rows()[0], without the call
+                # == _within_threshold(self._dist, ...), with the margins computed once
+                ds = self._dist.item(src, dst)
+                if ds <= self._thr_lo:
+                    reached = True
+                elif ds > self._thr_hi:
+                    reached = False
+                else:
+                    pos = kin.position_lists()
+                    reached = distance3(pos[dst], pos[src]) <= thr
             else:
                 rows = self._distance_rows()
-                dist = None if rows is None else rows[0]
-            reached = self._within_threshold(dist, src, dst, thr)
+                reached = self._within_threshold(None if rows is None else rows[0], src, dst,
+                                                 thr)
         if not reached:
             return "out_of_range"
         if lost:
             return "lost"
         return None
+
+    def _set_threshold(self, range_model: Any) -> None:
+        """Take the threshold of ``range_model`` (None for a random one) and its margins."""
+        thr = self._thr = range_model.threshold
+        self._thr_model = range_model
+        if thr is not None:
+            self._thr_lo = thr * (1.0 - THRESHOLD_MARGIN)
+            self._thr_hi = thr * (1.0 + THRESHOLD_MARGIN)
 
     def _within_threshold(self, dist: np.ndarray | None, src: int, dst: int,
                           thr: float) -> bool:
@@ -433,6 +452,22 @@ class Network:
         handler = self.handlers[dst]
         if handler is not None:
             handler(msg)
+
+    def _arrive(self, msg: Message) -> None:
+        """A unicast the loss draw kept comes up: ``_deliver(msg, msg.dst, False)``."""
+        dst = msg.dst
+        cause = self._cause(msg, dst, False)
+        if cause is not None:
+            self.counters.dropped[(msg.kind, cause)] += 1
+            return
+        self.counters.delivered[msg.kind] += 1
+        handler = self.handlers[dst]
+        if handler is not None:
+            handler(msg)
+
+    def _arrive_lost(self, msg: Message) -> None:
+        """A unicast the loss draw lost comes up: ``_deliver(msg, msg.dst, True)``."""
+        self._deliver(msg, msg.dst, True)
 
     def _reach_lists(self) -> list[list[bool]] | None:
         """:meth:`_distance_rows`' reach matrix as lists (made once per positions), or None."""

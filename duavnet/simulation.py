@@ -15,7 +15,7 @@ from typing import Any, TextIO
 
 import numpy as np
 import simpy
-from simpy.core import NORMAL, URGENT, StopSimulation
+from simpy.core import NORMAL, URGENT, EmptySchedule, StopSimulation
 from simpy.events import EventPriority
 
 from duavnet.config import Config
@@ -30,28 +30,17 @@ from duavnet.rng import RunRandom
 
 
 class _Call:
-    """A lightweight timed callback for :meth:`CountingEnvironment.call_later`.
+    """A timed callback for :meth:`CountingEnvironment.call_later` that is no plain function.
 
-    :meth:`CountingEnvironment.run` calls ``fn(self)`` when it comes up; it
-    never fails and has no other callbacks, so none of an event's bookkeeping
-    is needed.
+    :meth:`CountingEnvironment.run` and :meth:`~CountingEnvironment.step` call
+    ``fn(self)`` when it comes up; it never fails and has no other callbacks,
+    so none of an event's bookkeeping is needed.
     """
 
     __slots__ = ("fn",)
 
     def __init__(self, fn: Callable[[Any], None]) -> None:
         self.fn = fn
-
-    @property
-    def callbacks(self) -> list[Callable[[Any], None]]:
-        """The callback, as an event's callback list (for :meth:`simpy.Environment.step`)."""
-        return [self.fn]
-
-    @callbacks.setter
-    def callbacks(self, value: Any) -> None:
-        pass
-
-    _ok = True
 
 
 #: Callback types queued as they are (no :class:`_Call` wrapper); the loop calls them with None.
@@ -72,6 +61,8 @@ class CountingEnvironment(simpy.Environment):
     :meth:`simpy.Environment.run` (time, priority, then scheduling order),
     with the stepping inlined; :meth:`call_later` schedules a plain callback
     in that same order, as ``env.timeout(delay)`` with one callback would.
+    Every queue entry is ``(time, priority, id, event or callback, argument)``:
+    the ids are unique, so the entries order as SimPy's four-tuples do.
     """
 
     def __init__(self) -> None:
@@ -80,33 +71,59 @@ class CountingEnvironment(simpy.Environment):
         #: Per-run state shared by periodic loops that batch their wake-ups.
         self.shared: dict[Any, Any] = {}
 
-    def call_later(self, delay: float, fn: Callable[[Any], None]) -> None:
-        """Call ``fn(event)`` after ``delay`` ticks (a NORMAL-priority timed event).
+    def schedule(self, event: simpy.Event, priority: EventPriority = NORMAL,
+                 delay: Any = 0) -> None:
+        """Schedule a SimPy ``event``, as :meth:`simpy.Environment.schedule` (entry of five)."""
+        heappush(self._queue, (self._now + delay, priority, next(self._eid), event, None))
 
-        The argument is a stand-in event (None for a plain function or method,
-        which is queued without a wrapper); callbacks must not rely on it.
+    def call_later(self, delay: float, fn: Callable[[Any], None], arg: Any = None) -> None:
+        """Call ``fn(arg)`` after ``delay`` ticks (a NORMAL-priority timed event).
+
+        Ordered as ``env.timeout(delay)`` with one callback would be. A plain
+        function or method is queued as it is, with ``arg``; anything else
+        callable is wrapped and called with a stand-in event (it takes no
+        ``arg``). The argument lets a caller hand a callback its data without
+        a closure per call (the network's unicasts).
         """
         if delay < 0:
             raise ValueError(f"Negative delay {delay}")
         t = type(fn)  # == _wrap(fn), without the call
-        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid),
-                               fn if t is _FUNC or t is _METH else _Call(fn)))
+        if t is not _FUNC and t is not _METH:
+            if arg is not None:
+                raise TypeError("call_later passes an argument to plain functions and methods only")
+            fn = _Call(fn)
+        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), fn, arg))
 
     def call_soon(self, fn: Callable[[Any], None]) -> None:
-        """Call ``fn(event)`` now, before NORMAL events (as a process is initialised)."""
-        heappush(self._queue, (self._now, URGENT, next(self._eid), _wrap(fn)))
+        """Call ``fn(None)`` now, before NORMAL events (as a process is initialised)."""
+        heappush(self._queue, (self._now, URGENT, next(self._eid), _wrap(fn), None))
 
     def step(self) -> None:
         """Process the next event and count it."""
         self.events_processed += 1
         queue = self._queue
-        if queue:
-            t = type(queue[0][3])
-            if t is _FUNC or t is _METH:
-                self._now, _, _, fn = heappop(queue)
-                fn(None)
-                return
-        super().step()
+        if not queue:
+            raise EmptySchedule
+        self._now, _, _, event, arg = heappop(queue)
+        t = type(event)
+        if t is _FUNC or t is _METH:
+            event(arg)
+            return
+        if t is _Call:
+            event.fn(event)
+            return
+        callbacks, event.callbacks = event.callbacks, None
+        try:
+            for callback in callbacks:
+                callback(event)
+        except StopSimulation:
+            event.callbacks = callbacks[callbacks.index(callback) + 1:]
+            self.schedule(event, EventPriority(-1))  # resume first
+            raise
+        if not event._ok and not hasattr(event, "_defused"):
+            exc = type(event._value)(*event._value.args)
+            exc.__cause__ = event._value
+            raise exc
 
     def run(self, until: Any = None) -> Any:
         """Like :meth:`simpy.Environment.run`, with the event loop inlined."""
@@ -128,11 +145,11 @@ class CountingEnvironment(simpy.Environment):
         count = 0
         try:
             while queue:
-                self._now, _, _, event = pop(queue)
+                self._now, _, _, event, arg = pop(queue)
                 count += 1
                 t = type(event)
                 if t is _FUNC or t is _METH:
-                    event(None)
+                    event(arg)
                     continue
                 if t is _Call:
                     event.fn(event)
