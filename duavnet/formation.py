@@ -209,6 +209,43 @@ def member_target(ch: np.ndarray, k: np.ndarray, v_i: np.ndarray, r_f: float,
                      (c2 + k2 * r_f) - k2 * ca + v2 * sa])
 
 
+def cap_centre(ch: np.ndarray | tuple[float, float, float],
+               k: np.ndarray | tuple[float, float, float],
+               r_f: float) -> tuple[float, float, float]:
+    """The centre ``C = ch + k r_F`` of a cap, the floats :func:`member_target` computes.
+
+    A CH computes it once per ROTATION (:func:`cap_target` of every member then
+    starts from it).
+    """
+    c0, c1, c2 = _floats(ch)
+    k0, k1, k2 = _floats(k)
+    r_f = float(r_f)
+    return (c0 + k0 * r_f, c1 + k1 * r_f, c2 + k2 * r_f)
+
+
+def cap_target(centre: tuple[float, float, float], k: tuple[float, float, float],
+               v_i: tuple[float, float, float], r_f: float, alpha: float) -> np.ndarray:
+    """:func:`member_target` from the cap's :func:`cap_centre`, the same floats.
+
+    Args:
+        centre: ``cap_centre(ch, k, r_f)``.
+        k: Unit axis towards the mUAV, as floats.
+        v_i: Unit meridian direction, as floats.
+        r_f: Formation radius (u), a float.
+        alpha: Polar angle (rad).
+
+    Returns:
+        The target position (u).
+    """
+    k0, k1, k2 = k
+    v0, v1, v2 = v_i
+    ca = r_f * math.cos(alpha)
+    sa = r_f * math.sin(alpha)
+    return np.array([centre[0] - k0 * ca + v0 * sa,
+                     centre[1] - k1 * ca + v1 * sa,
+                     centre[2] - k2 * ca + v2 * sa])
+
+
 def formation_targets(ch: np.ndarray, k: np.ndarray, v: np.ndarray, r_f: float,
                       beta: float, lengths: list[int], n_branches: int) -> list[np.ndarray]:
     """Targets of every member of a frozen formation (for tests and plots).

@@ -31,6 +31,8 @@ import numpy as np
 
 from duavnet.formation import (
     TINY,
+    cap_centre,
+    cap_target,
     formation_radius,
     member_target,
     nearest_face_normal,
@@ -450,10 +452,14 @@ class PaperMission(MissionBehaviour):
         beta = self.mc.beta_escort if self.phase == ESCORT else self.mc.beta
         n_slots = max(self.n_branches, len(self.protocol.branches))
         k_f, pole_f = tuple(k.tolist()), tuple(pole.tolist())  # the frame sent in plain floats
+        r_f = float(r_f)
+        # the cap's centre, computed once for every member (derived, not sent: no bytes)
+        centre = cap_centre(pole_f, k_f, r_f)
+        frac, phase, ch = beta / max_len, self.phase, node.id
         for root, slot in self._branch_slots().items():
             v_i = rodrigues_floats(v, k_f, 2.0 * math.pi * slot / n_slots)
-            node.send(root, "ROTATION", frac=beta / max_len, k=k_f, v=v_i, r_f=r_f,
-                      ch_pos=pole_f, phase=self.phase, time=now, ch=node.id)
+            node.send(root, "ROTATION", frac=frac, k=k_f, v=v_i, r_f=r_f, ch_pos=pole_f,
+                      phase=phase, time=now, ch=ch, centre=centre)
 
     def on_message(self, msg: Message) -> None:
         """ROTATION from the parent: compute own target, then forward to the child."""
@@ -462,17 +468,24 @@ class PaperMission(MissionBehaviour):
                 self.assign.on_message(msg)
             return
         proto = self.protocol
-        if self._sync_role() != "DUAV" or msg.src != proto.parent:
+        role = self._role if proto.role == self._role else self._sync_role()
+        parent = proto.parent
+        if role != "DUAV" or msg.src != parent:
             return  # stale: not (or no longer) on this chain
         d = msg.data
         self._rot = d
-        self._rot_time = self.node.now
-        self._rot_parent = proto.parent
+        self._rot_time = self.node.env.now
+        self._rot_parent = parent
         self.phase = d["phase"]
-        self.target = member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
-                                    d["frac"] * proto.w_b)
-        if proto.child is not None:
-            self.node.forward(proto.child, msg)
+        centre = d.get("centre")
+        if centre is None:  # a ROTATION made by hand (tests): the frame alone
+            self.target = member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
+                                        d["frac"] * proto.w_b)
+        else:  # == member_target(...) of the same frame, bit for bit
+            self.target = cap_target(centre, d["k"], d["v"], d["r_f"], d["frac"] * proto.w_b)
+        child = proto.child
+        if child is not None:
+            self.node.forward(child, msg)
 
 
 class _RotationClock:
