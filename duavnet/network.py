@@ -55,6 +55,20 @@ class Blocker:
         return None
 
 
+class Tally(Counter):
+    """A :class:`~collections.Counter` whose item assignment is dict's own.
+
+    ``Counter`` defines ``__delitem__`` in Python, which makes every ``c[k] += 1``
+    go through a Python-level slot (about 150 ns instead of 70 ns); counting
+    messages is done per message. Unlike a ``Counter``, deleting a missing key
+    raises ``KeyError`` (no counter of the network is ever deleted from).
+    """
+
+    __slots__ = ()
+    __setitem__ = dict.__setitem__
+    __delitem__ = dict.__delitem__
+
+
 class NetworkCounters:
     """Message counters of one run.
 
@@ -66,10 +80,10 @@ class NetworkCounters:
     """
 
     def __init__(self) -> None:
-        self.sent: Counter[str] = Counter()
-        self.bytes_sent: Counter[str] = Counter()
-        self.delivered: Counter[str] = Counter()
-        self.dropped: Counter[tuple[str, str]] = Counter()
+        self.sent: Counter[str] = Tally()
+        self.bytes_sent: Counter[str] = Tally()
+        self.delivered: Counter[str] = Tally()
+        self.dropped: Counter[tuple[str, str]] = Tally()
 
     def dropped_by_cause(self) -> Counter[str]:
         """Drops summed over kinds."""
