@@ -180,6 +180,9 @@ class Network:
         if self._const_delay is None or self._const_lat is not lat:
             self._const_delay = float(lat.delay(dist[:1])[0])
             self._const_lat = lat
+            use_lane = getattr(self.env, "use_lane", None)
+            if use_lane is not None:  # the deliveries after it: a FIFO, not the heap
+                use_lane(self._const_delay)
         return self._const_delay
 
     def unicast(self, src: int, dst: int, kind: str, data: dict[str, Any]) -> None:

@@ -6,8 +6,10 @@ is a flat record (see :mod:`duavnet.record`) and, optionally, a trace.
 
 from __future__ import annotations
 
+import math
 import time
 import types
+from collections import deque
 from collections.abc import Callable
 from heapq import heappop, heappush
 from pathlib import Path
@@ -70,6 +72,30 @@ class CountingEnvironment(simpy.Environment):
         self.events_processed = 0
         #: Per-run state shared by periodic loops that batch their wake-ups.
         self.shared: dict[Any, Any] = {}
+        self._lane: deque[tuple[Any, ...]] = deque()
+        self._lane_delay = math.nan  # no lane until use_lane()
+
+    def use_lane(self, delay: float) -> None:
+        """Queue the callbacks of :meth:`call_later` with exactly ``delay`` in a FIFO lane.
+
+        Entries of one delay come in the order of their time, priority and id
+        (the clock never goes back, rounding is monotonic and ids grow), so a
+        first-in first-out lane holds them sorted, without the heap's work;
+        :meth:`run` and :meth:`step` take the smaller of the heap's and the
+        lane's first entry, the same order as one heap. The lane's delay is
+        set once (the network's constant latency): a later, different delay
+        is ignored (its callbacks go to the heap), as the lane would no longer
+        be sorted.
+        """
+        if self._lane_delay != self._lane_delay:  # NaN: not set yet
+            self._lane_delay = float(delay)
+
+    def peek(self) -> float:
+        """The time of the next event (the heap's or the lane's), or infinity."""
+        queue, lane = self._queue, self._lane
+        if lane and (not queue or lane[0] < queue[0]):
+            return lane[0][0]
+        return queue[0][0] if queue else simpy.core.Infinity
 
     def schedule(self, event: simpy.Event, priority: EventPriority = NORMAL,
                  delay: Any = 0) -> None:
@@ -92,7 +118,10 @@ class CountingEnvironment(simpy.Environment):
             if arg is not None:
                 raise TypeError("call_later passes an argument to plain functions and methods only")
             fn = _Call(fn)
-        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), fn, arg))
+        if delay == self._lane_delay:
+            self._lane.append((self._now + delay, NORMAL, next(self._eid), fn, arg))
+        else:
+            heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), fn, arg))
 
     def call_soon(self, fn: Callable[[Any], None]) -> None:
         """Call ``fn(None)`` now, before NORMAL events (as a process is initialised)."""
@@ -101,10 +130,13 @@ class CountingEnvironment(simpy.Environment):
     def step(self) -> None:
         """Process the next event and count it."""
         self.events_processed += 1
-        queue = self._queue
-        if not queue:
+        queue, lane = self._queue, self._lane
+        if lane and (not queue or lane[0] < queue[0]):
+            self._now, _, _, event, arg = lane.popleft()
+        elif queue:
+            self._now, _, _, event, arg = heappop(queue)
+        else:
             raise EmptySchedule
-        self._now, _, _, event, arg = heappop(queue)
         t = type(event)
         if t is _FUNC or t is _METH:
             event(arg)
@@ -140,12 +172,20 @@ class CountingEnvironment(simpy.Environment):
             elif until.callbacks is None:
                 return until.value
             until.callbacks.append(StopSimulation.callback)
-        queue = self._queue
-        pop = heappop
+        queue, lane = self._queue, self._lane
+        pop, lane_pop = heappop, lane.popleft
         count = 0
         try:
-            while queue:
-                self._now, _, _, event, arg = pop(queue)
+            while True:
+                if lane:  # the smaller first entry: the order of one heap
+                    if queue and queue[0] < lane[0]:
+                        self._now, _, _, event, arg = pop(queue)
+                    else:
+                        self._now, _, _, event, arg = lane_pop()
+                elif queue:
+                    self._now, _, _, event, arg = pop(queue)
+                else:
+                    break
                 count += 1
                 t = type(event)
                 if t is _FUNC or t is _METH:
