@@ -59,6 +59,8 @@ if TYPE_CHECKING:
     from duavnet.messages import Message
     from duavnet.protocols.base import ClusteringProtocol, NodeAPI
 
+_sqrt = math.sqrt
+
 CHASE = "chase"
 ESCORT = "escort"
 CLUSTER = "cluster"
@@ -100,7 +102,7 @@ class PaperMission(MissionBehaviour):
         self.escort_dir: np.ndarray | None = None
         self.chase_to_escort = 0
         self.escort_to_chase = 0
-        self._k: np.ndarray | None = None
+        self._k: tuple[float, float, float] | None = None  # the last ROTATION's axis
         self._v: np.ndarray | None = None
         self._slots: dict[int, int] = {}
         # member state
@@ -417,48 +419,74 @@ class PaperMission(MissionBehaviour):
         return self._slots
 
     def axis(self, x: np.ndarray, muav: np.ndarray) -> np.ndarray:
-        """The formation axis k = unit(mUAV - CH) (kept when the two coincide)."""
+        """The formation axis k = unit(mUAV - CH) (kept when the two coincide).
+
+        The plain array form of what :meth:`send_rotation` computes in floats
+        (:meth:`_axis_floats`).
+        """
         d = muav - x
         n = norm3(d)
         if n < TINY:  # unit() would give the zero vector
-            return self._k if self._k is not None else np.array([0.0, 1.0, 0.0])
+            return np.array(self._k) if self._k is not None else np.array([0.0, 1.0, 0.0])
         d /= n  # == unit(muav - x)
         return d
 
+    def _axis_floats(self, x: list[float], muav: list[float]) -> tuple[float, float, float]:
+        """:meth:`axis` of two positions given as floats, as floats: the same IEEE operations."""
+        d0, d1, d2 = muav[0] - x[0], muav[1] - x[1], muav[2] - x[2]
+        n = _sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # == norm3(d)
+        if n < TINY:
+            return tuple(self._k) if self._k is not None else (0.0, 1.0, 0.0)
+        return (d0 / n, d1 / n, d2 / n)
+
     def send_rotation(self, now: float) -> None:
-        """Send one ROTATION to the root of every branch (CH only)."""
+        """Send one ROTATION to the root of every branch (CH only).
+
+        The frame (axis ``k``, pole, radius) is computed once, in plain floats:
+        the IEEE operations of the array expressions in the comments, in the
+        same order.
+        """
         node = self.node
         est = self.estimate()
         if est is None:  # no sighting known: no axis, no ROTATION
             return
-        x = node.position.copy()
+        x = node.position.tolist()
         m = est[0]
-        k = self.axis(x, m)
-        enclose = (self.phase == ESCORT and self.escort_dir is not None
-                   and self.mc.escort_formation == "enclose")
-        if self.mc.escort_axis == "escort" and self.phase == ESCORT and self.escort_dir is not None:
-            k = self.escort_dir.copy()
+        m = m.tolist() if type(m) is np.ndarray else np.asarray(m, dtype=float).tolist()
+        escort = self.phase == ESCORT and self.escort_dir is not None
+        if escort and self.mc.escort_axis == "escort":
+            k = tuple(self.escort_dir.tolist())  # == escort_dir.copy()
+        else:
+            k = self._axis_floats(x, m)  # == axis(x, m)
         if self._v is None or self._k is None:
-            v = reference_perpendicular(k)
+            v = reference_perpendicular(np.array(k))
         else:
             v = transport(self._v, self._k, k)
         self._k, self._v = k, v
         max_len = self.max_branch()
         r_f = formation_radius(self.eps_d, max_len)
-        pole = x
-        if enclose:  # the cap around the mUAV: pole at the CH's push point, open toward e
+        if escort and self.mc.escort_formation == "enclose":
+            # the cap around the mUAV: pole at the CH's push point, open toward e
             r_f = self.mc.escort_radius
-            pole = m - k * (self.mc.escort_push * self.eps_m)
+            s = self.mc.escort_push * self.eps_m
+            pole = (m[0] - k[0] * s, m[1] - k[1] * s, m[2] - k[2] * s)  # == m - k * s
+        else:
+            pole = tuple(x)
         beta = self.mc.beta_escort if self.phase == ESCORT else self.mc.beta
+        self._send_frame(now, k, tuple(v.tolist()), float(r_f), pole, beta / max_len)
+
+    def _send_frame(self, now: float, k: tuple[float, float, float],
+                    v: tuple[float, float, float], r_f: float,
+                    pole: tuple[float, float, float], frac: float) -> None:
+        """Send the ROTATION of frame ``(k, v, r_f, pole)`` to every branch root."""
+        node = self.node
         n_slots = max(self.n_branches, len(self.protocol.branches))
-        k_f, pole_f = tuple(k.tolist()), tuple(pole.tolist())  # the frame sent in plain floats
-        r_f = float(r_f)
         # the cap's centre, computed once for every member (derived, not sent: no bytes)
-        centre = cap_centre(pole_f, k_f, r_f)
-        frac, phase, ch = beta / max_len, self.phase, node.id
+        centre = cap_centre(pole, k, r_f)
+        phase, ch = self.phase, node.id
         for root, slot in self._branch_slots().items():
-            v_i = rodrigues_floats(v, k_f, 2.0 * math.pi * slot / n_slots)
-            node.send(root, "ROTATION", frac=frac, k=k_f, v=v_i, r_f=r_f, ch_pos=pole_f,
+            v_i = rodrigues_floats(v, k, 2.0 * math.pi * slot / n_slots)
+            node.send(root, "ROTATION", frac=frac, k=k, v=v_i, r_f=r_f, ch_pos=pole,
                       phase=phase, time=now, ch=ch, centre=centre)
 
     def on_message(self, msg: Message) -> None:
