@@ -12,7 +12,6 @@ reception that fails is counted by kind and cause.
 from __future__ import annotations
 
 import math
-from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -20,6 +19,7 @@ import numpy as np
 import simpy
 
 from duavnet.ahead import AheadRowsCache, AheadRowsDense, Rows, large_rows
+from duavnet.counters import DROP_CAUSES, NetworkCounters, Tally
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import (
     BROADCAST,
@@ -42,9 +42,7 @@ THRESHOLD_MARGIN = 1e-9
 
 _any = np.logical_or.reduce
 
-#: Drop causes, in the order they are checked at delivery.
-DROP_CAUSES = ("dead", "cut", "jammed", "out_of_range", "lost")
-
+__all__ = ["DROP_CAUSES", "Blocker", "Network", "NetworkCounters", "Tally"]
 
 class Blocker:
     """Interface of the fault schedule as the network sees it."""
@@ -53,44 +51,6 @@ class Blocker:
                 dst_pos: np.ndarray) -> str | None:
         """Return ``"cut"`` or ``"jammed"`` if the fault schedule drops this reception."""
         return None
-
-
-class Tally(Counter):
-    """A :class:`~collections.Counter` whose item assignment is dict's own.
-
-    ``Counter`` defines ``__delitem__`` in Python, which makes every ``c[k] += 1``
-    go through a Python-level slot (about 150 ns instead of 70 ns); counting
-    messages is done per message. Unlike a ``Counter``, deleting a missing key
-    raises ``KeyError`` (no counter of the network is ever deleted from).
-    """
-
-    __slots__ = ()
-    __setitem__ = dict.__setitem__
-    __delitem__ = dict.__delitem__
-
-
-class NetworkCounters:
-    """Message counters of one run.
-
-    Attributes:
-        sent: Transmissions by kind (a broadcast counts once).
-        bytes_sent: Bytes transmitted by kind.
-        delivered: Successful receptions by kind.
-        dropped: Failed intended receptions by ``(kind, cause)``.
-    """
-
-    def __init__(self) -> None:
-        self.sent: Counter[str] = Tally()
-        self.bytes_sent: Counter[str] = Tally()
-        self.delivered: Counter[str] = Tally()
-        self.dropped: Counter[tuple[str, str]] = Tally()
-
-    def dropped_by_cause(self) -> Counter[str]:
-        """Drops summed over kinds."""
-        out: Counter[str] = Counter()
-        for (_, cause), n in self.dropped.items():
-            out[cause] += n
-        return out
 
 
 class Network:
@@ -129,6 +89,8 @@ class Network:
         self._later = later
         self._const_delay: float | None = None
         self._const_lat: Any = None  # the latency model _const_delay belongs to
+        #: The environment's lane delay once it is _const_delay (env.call_in_lane), else NaN.
+        self._lane_delay = math.nan
         # per-position cache of the delivery-time distances (small swarms only)
         self._dist_key: np.ndarray | None = None  # the kinematics' dense matrix they belong to
         self._dist: np.ndarray | None = None
@@ -183,6 +145,8 @@ class Network:
             use_lane = getattr(self.env, "use_lane", None)
             if use_lane is not None:  # the deliveries after it: a FIFO, not the heap
                 use_lane(self._const_delay)
+                if self.env.lane_delay == self._const_delay:
+                    self._lane_delay = self._const_delay
         return self._const_delay
 
     def unicast(self, src: int, dst: int, kind: str, data: dict[str, Any]) -> None:
@@ -204,7 +168,10 @@ class Network:
         else:
             d = np.array([self.kin.distance(src, dst)])
             delay = self._constant_delay(d) if lat.constant else float(lat.delay(d)[0])
-        self._later(delay, self._arrive_lost if lost else self._arrive, msg)
+        if delay == self._lane_delay:  # == self._later(delay, ...), without its checks
+            self.env.call_in_lane(self._arrive_lost if lost else self._arrive, msg)
+        else:
+            self._later(delay, self._arrive_lost if lost else self._arrive, msg)
 
     def broadcast(self, src: int, kind: str, data: dict[str, Any]) -> None:
         """Send ``kind`` from ``src`` to every node within range."""

@@ -90,6 +90,20 @@ class CountingEnvironment(simpy.Environment):
         if self._lane_delay != self._lane_delay:  # NaN: not set yet
             self._lane_delay = float(delay)
 
+    @property
+    def lane_delay(self) -> float:
+        """The delay of the FIFO lane (:meth:`use_lane`), NaN while there is none."""
+        return self._lane_delay
+
+    def call_in_lane(self, fn: Callable[[Any], None], arg: Any) -> None:
+        """``call_later(lane_delay, fn, arg)`` for a plain function or method ``fn``, unchecked.
+
+        For a caller that checked once that its delay is :attr:`lane_delay`
+        (the network's constant latency): the entry :meth:`call_later` would
+        make, without its checks.
+        """
+        self._lane.append((self._now + self._lane_delay, NORMAL, next(self._eid), fn, arg))
+
     def peek(self) -> float:
         """The time of the next event (the heap's or the lane's), or infinity."""
         queue, lane = self._queue, self._lane

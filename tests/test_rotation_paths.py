@@ -3,7 +3,7 @@
 - the members' targets from the CH's cap centre (``formation.cap_target``) against
   ``formation.member_target``; the CH's axis in floats against ``PaperMission.axis``;
 - the event loop's FIFO lane for the network's constant latency against one heap;
-- ``network.Tally`` against ``collections.Counter``;
+- ``counters.Tally`` against ``collections.Counter``;
 - whole runs with every fast path switched back to its reference (the CH's
   frame in arrays as before, targets by ``member_target``, no lane) against the
   default runs: the same records and traces.
@@ -31,7 +31,7 @@ from duavnet.formation import (
     rodrigues_floats,
     transport,
 )
-from duavnet.network import Tally
+from duavnet.counters import Tally
 from duavnet.protocols.mission import ESCORT, PaperMission
 from duavnet.simulation import CountingEnvironment, run
 from duavnet.trace import EVENTS_SUFFIX
@@ -68,7 +68,7 @@ def test_axis_floats_equal_the_array_axis(x, m, same, kept):
 
 # --------------------------------------------------------------------------- event loop
 STEP = st.tuples(st.sampled_from([0.0, 0.05, 0.05, 0.05, 0.5, 1.0, 0.10000000000000002]),
-                 st.sampled_from(["later", "later", "soon", "timeout"]))
+                 st.sampled_from(["later", "later", "soon", "timeout", "in_lane"]))
 
 
 def _order(program, lane: bool) -> list:
@@ -89,6 +89,11 @@ def _order(program, lane: bool) -> list:
         (delay, kind), rest = steps[0], steps[1:]
         if kind == "later":
             env.call_later(delay, chain(i, rest), (i, len(rest)))
+        elif kind == "in_lane":  # call_in_lane == call_later(lane delay, ...)
+            if lane:
+                env.call_in_lane(chain(i, rest), (i, len(rest)))
+            else:
+                env.call_later(0.05, chain(i, rest), (i, len(rest)))
         elif kind == "soon":
             env.call_soon(chain(i, rest))
         else:
