@@ -124,7 +124,8 @@ class PaperMission(MissionBehaviour):
     # ------------------------------------------------------------------ helpers
     def max_branch(self) -> int:
         """Length of the CH's longest recorded branch (0 without branches)."""
-        return max(self.protocol.branches.values(), default=0)
+        lengths = self.protocol.branches
+        return max(lengths.values()) if lengths else 0  # == max(..., default=0), faster
 
     def radius(self) -> float:
         """The CH's formation radius r_F (u); NaN without branches."""
