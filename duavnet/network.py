@@ -12,7 +12,6 @@ reception that fails is counted by kind and cause.
 from __future__ import annotations
 
 import math
-from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -20,6 +19,7 @@ import numpy as np
 import simpy
 
 from duavnet.ahead import AheadRowsCache, AheadRowsDense, Rows, large_rows
+from duavnet.counters import DROP_CAUSES, NetworkCounters, Tally
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import (
     BROADCAST,
@@ -42,9 +42,7 @@ THRESHOLD_MARGIN = 1e-9
 
 _any = np.logical_or.reduce
 
-#: Drop causes, in the order they are checked at delivery.
-DROP_CAUSES = ("dead", "cut", "jammed", "out_of_range", "lost")
-
+__all__ = ["DROP_CAUSES", "Blocker", "Network", "NetworkCounters", "Tally"]
 
 class Blocker:
     """Interface of the fault schedule as the network sees it."""
@@ -53,30 +51,6 @@ class Blocker:
                 dst_pos: np.ndarray) -> str | None:
         """Return ``"cut"`` or ``"jammed"`` if the fault schedule drops this reception."""
         return None
-
-
-class NetworkCounters:
-    """Message counters of one run.
-
-    Attributes:
-        sent: Transmissions by kind (a broadcast counts once).
-        bytes_sent: Bytes transmitted by kind.
-        delivered: Successful receptions by kind.
-        dropped: Failed intended receptions by ``(kind, cause)``.
-    """
-
-    def __init__(self) -> None:
-        self.sent: Counter[str] = Counter()
-        self.bytes_sent: Counter[str] = Counter()
-        self.delivered: Counter[str] = Counter()
-        self.dropped: Counter[tuple[str, str]] = Counter()
-
-    def dropped_by_cause(self) -> Counter[str]:
-        """Drops summed over kinds."""
-        out: Counter[str] = Counter()
-        for (_, cause), n in self.dropped.items():
-            out[cause] += n
-        return out
 
 
 class Network:
@@ -109,11 +83,14 @@ class Network:
         self.alive = kin.alive  # shared view: index < n_nodes are dUAVs
         later = getattr(env, "call_later", None)
         if later is None:  # a plain simpy.Environment
-            def later(delay: float, fn: Callable[[Any], None]) -> None:
-                env.timeout(delay).callbacks.append(fn)
+            def later(delay: float, fn: Callable[[Any], None], arg: Any = None) -> None:
+                env.timeout(delay).callbacks.append(fn if arg is None else lambda _e: fn(arg))
+        #: ``later(delay, fn[, arg])``: call ``fn(arg)`` (or ``fn(event)``) after ``delay``.
         self._later = later
         self._const_delay: float | None = None
         self._const_lat: Any = None  # the latency model _const_delay belongs to
+        #: The environment's lane delay once it is _const_delay (env.call_in_lane), else NaN.
+        self._lane_delay = math.nan
         # per-position cache of the delivery-time distances (small swarms only)
         self._dist_key: np.ndarray | None = None  # the kinematics' dense matrix they belong to
         self._dist: np.ndarray | None = None
@@ -129,6 +106,7 @@ class Network:
         self._reach_a: np.ndarray | None = None
         self._thr: float | None = None
         self._thr_model: Any = None  # the range model _thr belongs to
+        self._thr_lo = self._thr_hi = math.nan  # _thr less and plus THRESHOLD_MARGIN
 
     @property
     def blocker(self) -> Blocker:
@@ -164,6 +142,11 @@ class Network:
         if self._const_delay is None or self._const_lat is not lat:
             self._const_delay = float(lat.delay(dist[:1])[0])
             self._const_lat = lat
+            use_lane = getattr(self.env, "use_lane", None)
+            if use_lane is not None:  # the deliveries after it: a FIFO, not the heap
+                use_lane(self._const_delay)
+                if self.env.lane_delay == self._const_delay:
+                    self._lane_delay = self._const_delay
         return self._const_delay
 
     def unicast(self, src: int, dst: int, kind: str, data: dict[str, Any]) -> None:
@@ -185,7 +168,10 @@ class Network:
         else:
             d = np.array([self.kin.distance(src, dst)])
             delay = self._constant_delay(d) if lat.constant else float(lat.delay(d)[0])
-        self._later(delay, lambda _e: self._deliver(msg, dst, lost))
+        if delay == self._lane_delay:  # == self._later(delay, ...), without its checks
+            self.env.call_in_lane(self._arrive_lost if lost else self._arrive, msg)
+        else:
+            self._later(delay, self._arrive_lost if lost else self._arrive, msg)
 
     def broadcast(self, src: int, kind: str, data: dict[str, Any]) -> None:
         """Send ``kind`` from ``src`` to every node within range."""
@@ -383,28 +369,45 @@ class Network:
             if block is not None:
                 return block
         range_model = self.channel.range
-        if range_model is self._thr_model:
-            thr = self._thr
-        else:
-            thr = self._thr = range_model.threshold
-            self._thr_model = range_model
+        if range_model is not self._thr_model:
+            self._set_threshold(range_model)
+        thr = self._thr
         if thr is None:
             # distance3: norm3 of the difference, the plain-order sum, not BLAS (duavnet.vec3)
             pos = kin.position_lists()
             reached = range_model.received_one(distance3(pos[dst], pos[src]))
+        elif kin.m > DENSE_LIMIT:  # == _within_threshold(None, ...): no cached distances
+            pos = kin.position_lists()
+            reached = distance3(pos[dst], pos[src]) <= thr
         else:
             dm = kin._dense
             if dm is not None and dm is self._dist_key and self._dist_range is range_model:
-                dist = self._dist  # == self._distance_rows()[0], without the call
+                # == _within_threshold(self._dist, ...), with the margins computed once
+                ds = self._dist.item(src, dst)
+                if ds <= self._thr_lo:
+                    reached = True
+                elif ds > self._thr_hi:
+                    reached = False
+                else:
+                    pos = kin.position_lists()
+                    reached = distance3(pos[dst], pos[src]) <= thr
             else:
                 rows = self._distance_rows()
-                dist = None if rows is None else rows[0]
-            reached = self._within_threshold(dist, src, dst, thr)
+                reached = self._within_threshold(None if rows is None else rows[0], src, dst,
+                                                 thr)
         if not reached:
             return "out_of_range"
         if lost:
             return "lost"
         return None
+
+    def _set_threshold(self, range_model: Any) -> None:
+        """Take the threshold of ``range_model`` (None for a random one) and its margins."""
+        thr = self._thr = range_model.threshold
+        self._thr_model = range_model
+        if thr is not None:
+            self._thr_lo = thr * (1.0 - THRESHOLD_MARGIN)
+            self._thr_hi = thr * (1.0 + THRESHOLD_MARGIN)
 
     def _within_threshold(self, dist: np.ndarray | None, src: int, dst: int,
                           thr: float) -> bool:
@@ -433,6 +436,22 @@ class Network:
         handler = self.handlers[dst]
         if handler is not None:
             handler(msg)
+
+    def _arrive(self, msg: Message) -> None:
+        """A unicast the loss draw kept comes up: ``_deliver(msg, msg.dst, False)``."""
+        dst = msg.dst
+        cause = self._cause(msg, dst, False)
+        if cause is not None:
+            self.counters.dropped[(msg.kind, cause)] += 1
+            return
+        self.counters.delivered[msg.kind] += 1
+        handler = self.handlers[dst]
+        if handler is not None:
+            handler(msg)
+
+    def _arrive_lost(self, msg: Message) -> None:
+        """A unicast the loss draw lost comes up: ``_deliver(msg, msg.dst, True)``."""
+        self._deliver(msg, msg.dst, True)
 
     def _reach_lists(self) -> list[list[bool]] | None:
         """:meth:`_distance_rows`' reach matrix as lists (made once per positions), or None."""

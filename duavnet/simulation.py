@@ -6,8 +6,10 @@ is a flat record (see :mod:`duavnet.record`) and, optionally, a trace.
 
 from __future__ import annotations
 
+import math
 import time
 import types
+from collections import deque
 from collections.abc import Callable
 from heapq import heappop, heappush
 from pathlib import Path
@@ -15,7 +17,7 @@ from typing import Any, TextIO
 
 import numpy as np
 import simpy
-from simpy.core import NORMAL, URGENT, StopSimulation
+from simpy.core import NORMAL, URGENT, EmptySchedule, StopSimulation
 from simpy.events import EventPriority
 
 from duavnet.config import Config
@@ -30,28 +32,17 @@ from duavnet.rng import RunRandom
 
 
 class _Call:
-    """A lightweight timed callback for :meth:`CountingEnvironment.call_later`.
+    """A timed callback for :meth:`CountingEnvironment.call_later` that is no plain function.
 
-    :meth:`CountingEnvironment.run` calls ``fn(self)`` when it comes up; it
-    never fails and has no other callbacks, so none of an event's bookkeeping
-    is needed.
+    :meth:`CountingEnvironment.run` and :meth:`~CountingEnvironment.step` call
+    ``fn(self)`` when it comes up; it never fails and has no other callbacks,
+    so none of an event's bookkeeping is needed.
     """
 
     __slots__ = ("fn",)
 
     def __init__(self, fn: Callable[[Any], None]) -> None:
         self.fn = fn
-
-    @property
-    def callbacks(self) -> list[Callable[[Any], None]]:
-        """The callback, as an event's callback list (for :meth:`simpy.Environment.step`)."""
-        return [self.fn]
-
-    @callbacks.setter
-    def callbacks(self, value: Any) -> None:
-        pass
-
-    _ok = True
 
 
 #: Callback types queued as they are (no :class:`_Call` wrapper); the loop calls them with None.
@@ -72,6 +63,8 @@ class CountingEnvironment(simpy.Environment):
     :meth:`simpy.Environment.run` (time, priority, then scheduling order),
     with the stepping inlined; :meth:`call_later` schedules a plain callback
     in that same order, as ``env.timeout(delay)`` with one callback would.
+    Every queue entry is ``(time, priority, id, event or callback, argument)``:
+    the ids are unique, so the entries order as SimPy's four-tuples do.
     """
 
     def __init__(self) -> None:
@@ -79,34 +72,104 @@ class CountingEnvironment(simpy.Environment):
         self.events_processed = 0
         #: Per-run state shared by periodic loops that batch their wake-ups.
         self.shared: dict[Any, Any] = {}
+        self._lane: deque[tuple[Any, ...]] = deque()
+        self._lane_delay = math.nan  # no lane until use_lane()
 
-    def call_later(self, delay: float, fn: Callable[[Any], None]) -> None:
-        """Call ``fn(event)`` after ``delay`` ticks (a NORMAL-priority timed event).
+    def use_lane(self, delay: float) -> None:
+        """Queue the callbacks of :meth:`call_later` with exactly ``delay`` in a FIFO lane.
 
-        The argument is a stand-in event (None for a plain function or method,
-        which is queued without a wrapper); callbacks must not rely on it.
+        Entries of one delay come in the order of their time, priority and id
+        (the clock never goes back, rounding is monotonic and ids grow), so a
+        first-in first-out lane holds them sorted, without the heap's work;
+        :meth:`run` and :meth:`step` take the smaller of the heap's and the
+        lane's first entry, the same order as one heap. The lane's delay is
+        set once (the network's constant latency): a later, different delay
+        is ignored (its callbacks go to the heap), as the lane would no longer
+        be sorted.
+        """
+        if self._lane_delay != self._lane_delay:  # NaN: not set yet
+            self._lane_delay = float(delay)
+
+    @property
+    def lane_delay(self) -> float:
+        """The delay of the FIFO lane (:meth:`use_lane`), NaN while there is none."""
+        return self._lane_delay
+
+    def call_in_lane(self, fn: Callable[[Any], None], arg: Any) -> None:
+        """``call_later(lane_delay, fn, arg)`` for a plain function or method ``fn``, unchecked.
+
+        For a caller that checked once that its delay is :attr:`lane_delay`
+        (the network's constant latency): the entry :meth:`call_later` would
+        make, without its checks.
+        """
+        self._lane.append((self._now + self._lane_delay, NORMAL, next(self._eid), fn, arg))
+
+    def peek(self) -> float:
+        """The time of the next event (the heap's or the lane's), or infinity."""
+        queue, lane = self._queue, self._lane
+        if lane and (not queue or lane[0] < queue[0]):
+            return lane[0][0]
+        return queue[0][0] if queue else simpy.core.Infinity
+
+    def schedule(self, event: simpy.Event, priority: EventPriority = NORMAL,
+                 delay: Any = 0) -> None:
+        """Schedule a SimPy ``event``, as :meth:`simpy.Environment.schedule` (entry of five)."""
+        heappush(self._queue, (self._now + delay, priority, next(self._eid), event, None))
+
+    def call_later(self, delay: float, fn: Callable[[Any], None], arg: Any = None) -> None:
+        """Call ``fn(arg)`` after ``delay`` ticks (a NORMAL-priority timed event).
+
+        Ordered as ``env.timeout(delay)`` with one callback would be. A plain
+        function or method is queued as it is, with ``arg``; anything else
+        callable is wrapped and called with a stand-in event (it takes no
+        ``arg``). The argument lets a caller hand a callback its data without
+        a closure per call (the network's unicasts).
         """
         if delay < 0:
             raise ValueError(f"Negative delay {delay}")
         t = type(fn)  # == _wrap(fn), without the call
-        heappush(self._queue, (self._now + delay, NORMAL, next(self._eid),
-                               fn if t is _FUNC or t is _METH else _Call(fn)))
+        if t is not _FUNC and t is not _METH:
+            if arg is not None:
+                raise TypeError("call_later passes an argument to plain functions and methods only")
+            fn = _Call(fn)
+        if delay == self._lane_delay:
+            self._lane.append((self._now + delay, NORMAL, next(self._eid), fn, arg))
+        else:
+            heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), fn, arg))
 
     def call_soon(self, fn: Callable[[Any], None]) -> None:
-        """Call ``fn(event)`` now, before NORMAL events (as a process is initialised)."""
-        heappush(self._queue, (self._now, URGENT, next(self._eid), _wrap(fn)))
+        """Call ``fn(None)`` now, before NORMAL events (as a process is initialised)."""
+        heappush(self._queue, (self._now, URGENT, next(self._eid), _wrap(fn), None))
 
     def step(self) -> None:
         """Process the next event and count it."""
         self.events_processed += 1
-        queue = self._queue
-        if queue:
-            t = type(queue[0][3])
-            if t is _FUNC or t is _METH:
-                self._now, _, _, fn = heappop(queue)
-                fn(None)
-                return
-        super().step()
+        queue, lane = self._queue, self._lane
+        if lane and (not queue or lane[0] < queue[0]):
+            self._now, _, _, event, arg = lane.popleft()
+        elif queue:
+            self._now, _, _, event, arg = heappop(queue)
+        else:
+            raise EmptySchedule
+        t = type(event)
+        if t is _FUNC or t is _METH:
+            event(arg)
+            return
+        if t is _Call:
+            event.fn(event)
+            return
+        callbacks, event.callbacks = event.callbacks, None
+        try:
+            for callback in callbacks:
+                callback(event)
+        except StopSimulation:
+            event.callbacks = callbacks[callbacks.index(callback) + 1:]
+            self.schedule(event, EventPriority(-1))  # resume first
+            raise
+        if not event._ok and not hasattr(event, "_defused"):
+            exc = type(event._value)(*event._value.args)
+            exc.__cause__ = event._value
+            raise exc
 
     def run(self, until: Any = None) -> Any:
         """Like :meth:`simpy.Environment.run`, with the event loop inlined."""
@@ -123,16 +186,24 @@ class CountingEnvironment(simpy.Environment):
             elif until.callbacks is None:
                 return until.value
             until.callbacks.append(StopSimulation.callback)
-        queue = self._queue
-        pop = heappop
+        queue, lane = self._queue, self._lane
+        pop, lane_pop = heappop, lane.popleft
         count = 0
         try:
-            while queue:
-                self._now, _, _, event = pop(queue)
+            while True:
+                if lane:  # the smaller first entry: the order of one heap
+                    if queue and queue[0] < lane[0]:
+                        self._now, _, _, event, arg = pop(queue)
+                    else:
+                        self._now, _, _, event, arg = lane_pop()
+                elif queue:
+                    self._now, _, _, event, arg = pop(queue)
+                else:
+                    break
                 count += 1
                 t = type(event)
                 if t is _FUNC or t is _METH:
-                    event(None)
+                    event(arg)
                     continue
                 if t is _Call:
                     event.fn(event)
