@@ -13,7 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.kinematics import DENSE_LIMIT, sum_xyz
+from duavnet.kinematics import DENSE_LIMIT
+from duavnet.pair_geometry import sum_xyz
 
 _all = np.logical_and.reduce
 _any = np.logical_or.reduce

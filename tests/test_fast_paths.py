@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from duavnet.kinematics import PairGeometry
+from duavnet.pair_geometry import PairGeometry
 
 COORD = st.floats(min_value=-5e3, max_value=5e3, allow_nan=False, width=64)
 
@@ -321,7 +321,7 @@ def test_ball_rows_from_pairs_equal_the_ball_point_lists(pos, r, data):
     query_ball_point of every position (duplicates and distances exactly r included)."""
     from scipy.spatial import cKDTree
 
-    from duavnet.kinematics import ball_rows_from_lists, ball_rows_from_pairs
+    from duavnet.pair_geometry import ball_rows_from_lists, ball_rows_from_pairs
 
     m = len(pos)
     limit = data.draw(st.none() | st.integers(0, m))
@@ -343,6 +343,7 @@ def test_large_swarm_run_with_ball_point_rows_equals_the_pair_rows(monkeypatch):
     """A swarm above DENSE_LIMIT takes its bulk rows from query_pairs; the same run with
     the rows of query_ball_point (the plain path) must give the very same record."""
     import duavnet.kinematics as kin
+    from duavnet.pair_geometry import ball_rows_from_lists
 
     overrides = ["swarm.n_duavs=150", "zone.size=[940.0, 940.0, 940.0]", "sim.max_time=25"]
     fast = _record(overrides, 0)
@@ -351,7 +352,7 @@ def test_large_swarm_run_with_ball_point_rows_equals_the_pair_rows(monkeypatch):
     def from_lists(pairs, m, limit):
         calls["n"] += 1
         tree = kin.Kinematics._kdtree(sim_kin["k"])
-        return kin.ball_rows_from_lists(
+        return ball_rows_from_lists(
             tree.query_ball_point(sim_kin["k"].pos, sim_kin["r"], return_sorted=True), m, limit)
 
     sim_kin: dict = {}

@@ -1,0 +1,148 @@
+"""Pairwise geometry of the UAVs at one step, and the neighbour rows made from it.
+
+Helpers of :class:`~duavnet.kinematics.Kinematics` for its spatial queries:
+the squared differences of every pair (small swarms), each UAV's neighbour
+rows from a k-d tree's pairs (large swarms), and every position as its own
+read-only row (the BEACON payloads). Pure: no state beyond one set of
+positions.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+
+def sum_xyz(sq: np.ndarray) -> np.ndarray:
+    """``np.add.reduce(sq, axis=-1)`` of a last axis of length 3, bit for bit, faster.
+
+    numpy adds a 3-term reduction in axis order, ``(x + y) + z``; two adds do the same.
+    """
+    out = sq[..., 0] + sq[..., 1]
+    out += sq[..., 2]
+    return out
+
+
+def ball_rows_from_pairs(pairs: np.ndarray, m: int,
+                         limit: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every UAV's neighbour rows from the unordered pairs of a k-d tree query.
+
+    One reason: ``query_ball_point`` of all ``m`` positions returns a list of
+    Python ints per UAV, 5-6x slower than ``query_pairs`` returning one array;
+    each pair ``(i, j)``, ``i < j``, within the radius stands for ``j`` in row
+    ``i`` and ``i`` in row ``j``. Sorted by row, then id, this is the
+    flattened ``query_ball_point(pos, r, return_sorted=True)`` without each
+    UAV itself (:func:`ball_rows_from_lists`, the plain reference path).
+
+    Args:
+        pairs: ``(k, 2)`` int array of the pairs ``i < j`` (``query_pairs`` as ndarray).
+        m: Number of UAVs (rows).
+        limit: Only ids below ``limit`` in the rows (None: all).
+
+    Returns:
+        ``(starts, rows, ids)``: row ``i`` is ``ids[starts[i]:starts[i + 1]]``,
+        ascending; ``rows`` is each entry's row (int64 arrays).
+    """
+    a = pairs[:, 0].astype(np.int64)
+    b = pairs[:, 1].astype(np.int64)
+    rows = np.concatenate((a, b))
+    ids = np.concatenate((b, a))
+    if limit is not None:
+        keep = ids < limit
+        rows, ids = rows[keep], ids[keep]
+    order = np.argsort(rows * m + ids)  # the keys are distinct: no tie to break
+    rows, ids = rows[order], ids[order]
+    starts = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+    return starts, rows, ids
+
+
+def ball_rows_from_lists(lists: list[list[int]], m: int,
+                         limit: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`ball_rows_from_pairs` from ``query_ball_point(pos, r, return_sorted=True)``.
+
+    The plain reference path (the tests compare the two bit for bit): row
+    ``i`` is the sorted list ``lists[i]`` without ``i`` and, with ``limit``,
+    without ids ``>= limit``.
+    """
+    counts = np.fromiter(map(len, lists), dtype=np.int64, count=m)
+    flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
+                       count=int(counts.sum()))
+    rows = np.repeat(np.arange(m), counts)
+    keep = flat != rows
+    if limit is not None:
+        keep &= flat < limit
+    flat, rows = flat[keep], rows[keep]
+    starts = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
+    return starts, rows, flat
+
+
+class PairGeometry:
+    """Every pairwise difference of the UAVs at one set of positions, squared, and its distances.
+
+    One reason: after every step the kinematics (separation, collisions,
+    neighbour queries) and the network (reach at delivery time) both need the
+    distance between every two UAVs of a small swarm; the differences and
+    their squares are computed once for both (:data:`~duavnet.kinematics.DENSE_LIMIT`). The two
+    distance matrices are different floats, each the one its user has always
+    computed: :meth:`dense` sums the squares as ``(x + z) + y`` (the order of
+    ``sqrt(einsum("ijk,ijk->ij", diff, diff))`` on numpy's SIMD loops, checked
+    bit for bit by the tests), :meth:`axis_order` as ``(x + y) + z`` (a
+    per-message ``norm``). Entry ``[i, j]`` of the squares is
+    ``(pos[j] - pos[i])**2``, the same floats as ``(pos[i] - pos[j])**2``.
+
+    Args:
+        pos: Positions, shape ``(M, 3)`` (u); not kept.
+    """
+
+    __slots__ = ("sq", "_dense", "_axis")
+
+    def __init__(self, pos: np.ndarray) -> None:
+        sq = pos[None, :, :] - pos[:, None, :]
+        sq *= sq
+        self.sq = sq
+        self._dense: np.ndarray | None = None
+        self._axis: np.ndarray | None = None
+
+    def dense(self) -> np.ndarray:
+        """Distances ``[i, j]`` (u) as the kinematics uses them, shape ``(M, M)``."""
+        d = self._dense
+        if d is None:
+            sq = self.sq
+            d = sq[..., 0] + sq[..., 2]
+            d += sq[..., 1]
+            np.sqrt(d, out=d)
+            self._dense = d
+        return d
+
+    def axis_order(self) -> np.ndarray:
+        """Distances ``[i, j]`` (u) summed in axis order, as one message's check computes them."""
+        d = self._axis
+        if d is None:
+            d = sum_xyz(self.sq)
+            np.sqrt(d, out=d)
+            self._axis = d
+        return d
+
+
+class PositionRows:
+    """Every UAV's position at the current step, each as its own read-only array.
+
+    One reason: every BEACON carries its sender's position at send time, which
+    the receivers' tables keep after later steps have moved the sender; one
+    copy of all positions per step, cut into rows, replaces a copy of one row
+    per BEACON. The rows are read-only, as a payload is (no receiver writes
+    to one).
+
+    Args:
+        pos: Positions, shape ``(M, 3)`` (u); copied.
+    """
+
+    __slots__ = ("rows",)
+
+    def __init__(self, pos: np.ndarray) -> None:
+        copy = pos.copy()
+        copy.flags.writeable = False
+        self.rows: list[np.ndarray] = list(copy)
