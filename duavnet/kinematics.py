@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from duavnet.noise import PerlinField
+from duavnet.noise import NoiseAhead, PerlinField
 from duavnet.pair_geometry import PairGeometry, PositionRows, ball_rows_from_pairs, sum_xyz
 from duavnet.vec3 import norm3
 
@@ -72,6 +72,7 @@ class Kinematics:
         self.c = float(separation_c)
         self.alive = np.ones(m, dtype=bool)
         self.noise = PerlinField(3 * m, np.repeat(wobble_frequency, 3), horizon + 1.0, rng)
+        self._ahead = NoiseAhead(self.noise, np.repeat(self.radius, 3))
         self.t = 0.0
         self.offset = self._wobble(0.0)
         self.anchor = np.asarray(positions, dtype=float) - self.offset
@@ -104,7 +105,12 @@ class Kinematics:
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
+        """The wobble offsets at time ``t`` (u), shape ``(M, 3)``: the plain reference path."""
         return self.radius[:, None] * self.noise(t).reshape(self.m, 3)
+
+    def _wobble_step(self, t: float, dt: float) -> np.ndarray:
+        """:meth:`_wobble` at the end ``t`` of a step of length ``dt``, bit for bit (read-only)."""
+        return self._ahead.at(t, dt).reshape(self.m, 3)
 
     def step(self, t_new: float, dt: float, desired: np.ndarray) -> None:
         """Advance every live UAV by one mobility step.
@@ -132,7 +138,7 @@ class Kinematics:
             v[~moving] = 0.0
         self.velocity = v
         self.anchor += v * dt
-        self.offset = self._wobble(t_new)
+        self.offset = self._wobble_step(t_new, dt)
         if all_alive:
             np.add(self.anchor, self.offset, out=self.pos)
         else:

@@ -8,6 +8,8 @@ noise is [-0.5, 0.5]; it is scaled by 2 and clipped to [-1, 1].
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -45,7 +47,19 @@ class PerlinField:
 
     def __call__(self, t: float) -> np.ndarray:
         """Noise values in [-1, 1] of every stream at time ``t`` (tick)."""
-        x = t * self.frequency + self.offset
+        return self._values(t * self.frequency + self.offset)
+
+    def block(self, times: np.ndarray) -> np.ndarray:
+        """The values at several times at once, shape ``(len(times), n_streams)``.
+
+        Row ``k`` is ``self(times[k])`` bit for bit: every operation is
+        elementwise, the same IEEE operations on a longer array.
+        """
+        return self._values(np.asarray(times, dtype=float)[:, None] * self.frequency
+                            + self.offset)
+
+    def _values(self, x: np.ndarray) -> np.ndarray:
+        """The values at the lattice coordinates ``x = t * frequency + offset`` (any shape)."""
         n_cells = self.gradients.shape[1]
         x = np.mod(x, n_cells - 1)
         i0 = np.floor(x).astype(np.int64)
@@ -62,3 +76,56 @@ class PerlinField:
         # == np.clip(2 v, -1, 1) (min of max, NaN kept), without its wrapper
         np.maximum(v, -1.0, out=v)
         return np.minimum(v, 1.0, out=v)
+
+
+#: :class:`NoiseAhead` computes about this many values per block (few streams: many steps).
+AHEAD_VALUES = 16384
+#: At most this many steps per block.
+AHEAD_STEPS = 64
+
+
+class NoiseAhead:
+    """``scale * field(t)`` of the coming steps, computed for many steps at once.
+
+    One reason: a small swarm's wobble is some 60 streams, and one evaluation
+    of the field costs about twenty numpy calls whatever its length; the
+    mobility step asks for the times ``t, t + dt, (t + dt) + dt, ...`` (each
+    the float SimPy's clock reaches), so a block of them is computed by one
+    :meth:`PerlinField.block` and served row by row. A time off that sequence
+    is computed alone (:meth:`PerlinField.__call__`), and a block starts at the
+    second time of a regular sequence. Rows are read-only views of their block.
+
+    Args:
+        field: The noise field.
+        scale: Per-stream factor, shape ``(n_streams,)``.
+    """
+
+    __slots__ = ("_field", "_scale", "_times", "_rows", "_k", "_next", "_steps")
+
+    def __init__(self, field: PerlinField, scale: np.ndarray) -> None:
+        self._field = field
+        self._scale = np.asarray(scale, dtype=float)
+        self._times: list[float] = []
+        self._rows: np.ndarray | None = None
+        self._k = 0
+        self._next = math.nan
+        self._steps = max(2, min(AHEAD_STEPS, AHEAD_VALUES // max(1, len(self._scale))))
+
+    def at(self, t: float, dt: float) -> np.ndarray:
+        """``scale * field(t)`` (bit for bit), for a step of length ``dt`` ending at ``t``."""
+        k = self._k
+        times = self._times
+        if k < len(times) and times[k] == t:
+            self._k = k + 1
+            return self._rows[k]  # type: ignore[index]
+        if t != self._next:  # off the sequence: this time alone
+            self._next = t + dt
+            return self._scale * self._field(t)
+        times = [t]
+        for _ in range(self._steps - 1):
+            times.append(times[-1] + dt)
+        rows = self._scale * self._field.block(np.array(times))
+        rows.flags.writeable = False
+        self._times, self._rows, self._k = times, rows, 1
+        self._next = times[-1] + dt
+        return rows[0]
