@@ -380,7 +380,18 @@ def angles_of_dots(dots: np.ndarray) -> np.ndarray:
         Shape ``(D,)``: the angle from each candidate to its nearest bearing.
     """
     # == free_angles_reference bit for bit: the same dots, and max is exact in any order
-    cos = np.maximum.reduce(dots, axis=0)
+    return angles_of_cosines(np.maximum.reduce(dots, axis=0))
+
+
+def angles_of_cosines(cos: np.ndarray) -> np.ndarray:
+    """``arccos(clip(cos, -1, 1))`` (rad), in place: :func:`angles_of_dots` of the dots' maximum.
+
+    Args:
+        cos: Each candidate's largest dot with a bearing, shape ``(D,)``; overwritten.
+
+    Returns:
+        ``cos`` itself, holding the angles.
+    """
     np.minimum(cos, 1.0, out=cos)
     np.maximum(cos, -1.0, out=cos)  # == np.clip(cos, -1, 1)
     return np.arccos(cos, out=cos)

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from duavnet.formation import angles_of_dots, bearing_dots, sphere_directions
+from duavnet.formation import angles_of_cosines, bearing_dots, sphere_directions
 from duavnet.registry import Registry
 from duavnet.vec3 import norm3
 
@@ -86,15 +86,20 @@ def border_rule(f: np.ndarray, pos: np.ndarray, anchor: np.ndarray, zone: np.nda
         margin: Distance from a face within which outward motion is refused (u).
 
     Returns:
-        The force with every component pointing out through a near face zeroed.
+        The force with every component pointing out through a near face zeroed
+        (``f`` itself when none is).
     """
-    near_low, near_high = near_faces(pos, anchor, zone, margin)
-    out = (near_low & (f < 0)) | (near_high & (f > 0))
-    if not out.any():
-        return f
-    f = f.copy()
-    f[out] = 0.0
-    return f
+    # == near_faces(...), out = (near_low & (f < 0)) | (near_high & (f > 0)), f[out] = 0
+    # on a copy, in plain floats (comparisons and the subtraction zone - margin are exact)
+    out = None
+    for axis, (fi, pi, ai, zi) in enumerate(zip(f.tolist(), pos.tolist(), anchor.tolist(),
+                                                zone.tolist(), strict=True)):
+        if (fi < 0 and (pi < margin or ai < margin)) or (
+                fi > 0 and (pi > zi - margin or ai > zi - margin)):
+            if out is None:
+                out = f.copy()
+            out[axis] = 0.0
+    return f if out is None else out
 
 
 def near_faces(pos: np.ndarray, anchor: np.ndarray, zone: np.ndarray,
@@ -113,6 +118,22 @@ def near_faces(pos: np.ndarray, anchor: np.ndarray, zone: np.ndarray,
     near_low = (pos < margin) | (anchor < margin)
     near_high = (pos > zone - margin) | (anchor > zone - margin)
     return near_low, near_high
+
+
+def near_face_keys(pos: list[float], anchor: list[float], zone: list[float],
+                   margin: float) -> tuple[tuple[int, int], ...]:
+    """The faces :func:`near_faces` marks, as ``(axis, high)`` in the order ``-x, +x, -y, ...``.
+
+    Plain floats (the same comparisons); a tuple, so that it can key a cache.
+    """
+    keys = []
+    for axis in range(3):
+        p, a, z = pos[axis], anchor[axis], zone[axis]
+        if p < margin or a < margin:
+            keys.append((axis, 0))
+        if p > z - margin or a > z - margin:
+            keys.append((axis, 1))
+    return tuple(keys)
 
 
 BEHAVIOURS: Registry[type[MuavBehaviour]] = Registry("mUAV behaviour", "muav.behaviour")
@@ -207,6 +228,44 @@ def closed_by_wall(n_f: np.ndarray) -> np.ndarray:
 _WALL_MASKS: dict[tuple[float, ...], np.ndarray] = {}
 
 
+def closed_by_walls(faces: tuple[tuple[int, int], ...]) -> np.ndarray:
+    """The union of :func:`closed_by_wall` of the faces ``(axis, high)``, kept per face set.
+
+    One reason: the border rule's near faces are one of a few dozen sets, and
+    the union of their masks is the same array each time (read-only).
+    """
+    mask = _WALLS_MASKS.get(faces)
+    if mask is None:
+        mask = np.zeros(len(ESCAPE_DIRECTIONS), dtype=bool)
+        for axis, high in faces:
+            mask = mask | closed_by_wall(FACE_NORMALS[axis][high])
+        mask.flags.writeable = False
+        _WALLS_MASKS[faces] = mask
+    return mask
+
+
+_WALLS_MASKS: dict[tuple[tuple[int, int], ...], np.ndarray] = {}
+
+
+def face_dots(axis: int, high: int) -> np.ndarray:
+    """``bearing_dots`` of the face normal ``FACE_NORMALS[axis][high]`` with ``ESCAPE_DIRECTIONS``.
+
+    One reason: the resister's table of dots has a row per near face, and a
+    face normal is one of six constants: each row is computed once, by
+    :func:`~duavnet.formation.bearing_dots` itself (the same floats), and shared
+    (read-only).
+    """
+    row = _FACE_DOTS.get((axis, high))
+    if row is None:
+        row = bearing_dots(FACE_NORMALS[axis][high][None, :], ESCAPE_DIRECTIONS)[0]
+        row.flags.writeable = False
+        _FACE_DOTS[(axis, high)] = row
+    return row
+
+
+_FACE_DOTS: dict[tuple[int, int], np.ndarray] = {}
+
+
 @BEHAVIOURS.register("resister")
 class Resister(MuavBehaviour):
     """The default intruder: holds its goal, escapes toward open space, steers clear (SPEC 13).
@@ -268,19 +327,21 @@ class Resister(MuavBehaviour):
         d = np.sqrt((rel * rel).sum(axis=1))
         bear = rel / np.maximum(d, 1e-9)[:, None]
         a = x if anchor is None else anchor
-        faces = self._near_faces(a)
-        # one table of dots, bearings then faces: the free angles of both, and the
-        # closed directions from the rows of the close bearings (the same floats
-        # that bearing_dots of those rows alone would give)
-        dots = bearing_dots(np.vstack([bear, *faces]) if faces else bear, ESCAPE_DIRECTIONS)
-        score = angles_of_dots(dots)
+        dots = bearing_dots(bear, ESCAPE_DIRECTIONS)
+        # == angles_of_dots of the table of the bearings' rows and a row per near face:
+        # the face rows are constants (face_dots), and a maximum is exact in any order
+        cos = np.maximum.reduce(dots, axis=0)
+        for axis, high in self._near_faces(a.tolist()):
+            np.maximum(cos, face_dots(axis, high), out=cos)
+        score = angles_of_cosines(cos)
         close = d < self.avoid
         if close.any():
             # == facing_any(bear[close], dirs): some close dUAV ahead (positive dot)
-            blocked = np.logical_or.reduce(dots[:len(bear)][close] > 0.0, axis=0)
+            blocked = np.logical_or.reduce(dots[close] > 0.0, axis=0)
             if self.faces_close:
-                for n_f in self._walls(x, a):
-                    blocked = blocked | closed_by_wall(n_f)
+                walls = near_face_keys(x.tolist(), a.tolist(), self._zone_l, self.border)
+                if walls:
+                    blocked = blocked | closed_by_walls(walls)
             if blocked.all():
                 return np.zeros(3), True
             score = np.where(blocked, -np.inf, score)
@@ -289,18 +350,12 @@ class Resister(MuavBehaviour):
             return np.zeros(3), False
         return ESCAPE_DIRECTIONS[best] * self.vmax, False
 
-    def _near_faces(self, a: np.ndarray) -> list[np.ndarray]:
-        """Outward normals of the faces nearer to ``a`` than ``margin``, ``-x, +x, -y, ...``."""
+    def _near_faces(self, a: list[float]) -> list[tuple[int, int]]:
+        """The faces ``(axis, high)`` nearer to ``a`` than ``margin``, ``-x, +x, -y, ...``."""
         zone = self._zone_l
         margin = self.margin
-        return [FACE_NORMALS[axis][high] for axis, ai in enumerate(a.tolist())
+        return [(axis, high) for axis, ai in enumerate(a)
                 for high, dist in ((0, ai), (1, zone[axis] - ai)) if dist < margin]
-
-    def _walls(self, x: np.ndarray, anchor: np.ndarray) -> list[np.ndarray]:
-        """Outward normals of the faces that the border rule closes (``border_margin = "wind"``)."""
-        low, high = near_faces(x, anchor, self.zone, self.border)
-        return [sign * np.eye(3)[axis] for axis in range(3)
-                for sign, near in ((-1.0, low[axis]), (1.0, high[axis])) if near]
 
     def yield_force(self, x: np.ndarray, others: np.ndarray) -> np.ndarray:
         """SPEC-3 separation from the dUAVs closer than ``eps_m`` (u/tick)."""

@@ -8,10 +8,22 @@ the plain path it replaces, on random inputs (hypothesis) and over whole runs.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from duavnet.config import load_config
+from duavnet.formation import angles_of_dots, bearing_dots, facing_any
+from duavnet.muav import (
+    BEHAVIOURS,
+    ESCAPE_DIRECTIONS,
+    FACE_NORMALS,
+    border_rule,
+    closed_by_wall,
+    near_face_keys,
+    near_faces,
+)
 from duavnet.noise import NoiseAhead, PerlinField
 
 
@@ -47,3 +59,79 @@ def test_field_block_rows_equal_single_times(times, n, seed):
     block = field.block(times)
     for k, t in enumerate(times.tolist()):
         assert _bits(block[k]) == _bits(field(t))
+
+
+# --------------------------------------------------------------------------- the resister
+def _border_rule_arrays(f, pos, anchor, zone, margin):
+    """``border_rule`` as written with numpy masks (the plain reference path)."""
+    near_low, near_high = near_faces(pos, anchor, zone, margin)
+    out = (near_low & (f < 0)) | (near_high & (f > 0))
+    if not out.any():
+        return f
+    f = f.copy()
+    f[out] = 0.0
+    return f
+
+
+def _escape_reference(beh, x, others, anchor):
+    """``Resister.escape`` as written with the stacked table of dots (the reference path)."""
+    rel = others - x
+    d = np.sqrt((rel * rel).sum(axis=1))
+    bear = rel / np.maximum(d, 1e-9)[:, None]
+    a = anchor
+    zone = beh.zone.tolist()
+    faces = [FACE_NORMALS[axis][high] for axis, ai in enumerate(a.tolist())
+             for high, dist in ((0, ai), (1, zone[axis] - ai)) if dist < beh.margin]
+    dots = bearing_dots(np.vstack([bear, *faces]) if faces else bear, ESCAPE_DIRECTIONS)
+    score = angles_of_dots(dots)
+    close = d < beh.avoid
+    if close.any():
+        blocked = facing_any(bear[close], ESCAPE_DIRECTIONS)
+        if beh.faces_close:
+            low, high = near_faces(x, a, beh.zone, beh.border)
+            for n_f in [sign * np.eye(3)[axis] for axis in range(3)
+                        for sign, near in ((-1.0, low[axis]), (1.0, high[axis])) if near]:
+                blocked = blocked | closed_by_wall(n_f)
+        if blocked.all():
+            return np.zeros(3), True
+        score = np.where(blocked, -np.inf, score)
+    best = int(np.argmax(score))
+    if not score[best] > 0.0:
+        return np.zeros(3), False
+    return ESCAPE_DIRECTIONS[best] * beh.vmax, False
+
+
+_ZONE = np.array([1000.0, 1000.0, 1000.0])
+# near the border often: coordinates from a few chosen values as well as anywhere
+_coord = st.one_of(st.floats(-10.0, 1010.0), st.sampled_from(
+    [0.0, 60.0, 150.0, 850.0, 940.0, 1000.0, 59.999999999, 150.00000000001]))
+_point = st.tuples(_coord, _coord, _coord).map(lambda p: np.array(p, dtype=float))
+
+
+@settings(max_examples=300, deadline=None)
+@given(f=arrays(np.float64, 3, elements=st.sampled_from([-0.7, -0.0, 0.0, 0.3, np.nan])),
+       pos=_point, anchor=_point, margin=st.sampled_from([60.0, 150.0]))
+def test_border_rule_floats_equal_the_array_masks(f, pos, anchor, margin):
+    got = border_rule(f, pos, anchor, _ZONE, margin)
+    want = _border_rule_arrays(f, pos, anchor, _ZONE, margin)
+    assert _bits(got) == _bits(want)
+    assert (got is f) == (want is f)
+    low, high = near_faces(pos, anchor, _ZONE, margin)
+    assert near_face_keys(pos.tolist(), anchor.tolist(), _ZONE.tolist(), margin) == tuple(
+        (axis, h) for axis in range(3) for h, near in ((0, low[axis]), (1, high[axis])) if near)
+
+
+@pytest.mark.parametrize("margin", ["wind", "threshold"])
+@settings(max_examples=150, deadline=None)
+@given(x=_point, offset=arrays(np.float64, 3, elements=st.floats(-40.0, 40.0)),
+       others=st.lists(st.tuples(st.floats(-120.0, 120.0), st.floats(-120.0, 120.0),
+                                 st.floats(-120.0, 120.0)), min_size=1, max_size=12))
+def test_escape_equals_the_stacked_table(margin, x, offset, others):
+    cfg = load_config(overrides=["zone.size=[1000.0, 1000.0, 1000.0]",
+                                 f"muav.border_margin={margin}"])
+    beh = BEHAVIOURS.get("resister")(cfg, np.random.default_rng(0))
+    pts = x + np.array(others, dtype=float)
+    anchor = x + offset
+    f, boxed = beh.escape(x, pts, anchor)
+    g, boxed_ref = _escape_reference(beh, x, pts, anchor)
+    assert boxed == boxed_ref and _bits(f) == _bits(g)
