@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,8 @@ from duavnet.formation import TINY
 from duavnet.vec3 import norm3, row_norms3
 
 _sqrt = math.sqrt
+_ndarray = np.ndarray
+_F64 = np.dtype(np.float64)
 
 HOVER = "hover"
 MOVE = "move"
@@ -81,26 +84,13 @@ def chase_force(x: np.ndarray, muav: np.ndarray, predicted: np.ndarray, w0: floa
     Returns:
         The weighted force before the speed cap (u/tick).
     """
-    # == n = muav - x; v = predicted - x; nh = unit(n); v_p = v - nh * dot3(v, nh);
-    # w0 * v_p + w1 * n, elementwise in the same IEEE operations, in plain floats
-    x0, x1, x2 = _floats3(x)
-    m0, m1, m2 = _floats3(muav)
-    p0, p1, p2 = _floats3(predicted)
-    n0, n1, n2 = m0 - x0, m1 - x1, m2 - x2
-    v0, v1, v2 = p0 - x0, p1 - x1, p2 - x2
-    nn = _sqrt((n0 * n0 + n1 * n1) + n2 * n2)
-    if nn < TINY:
-        h0 = h1 = h2 = 0.0
-    else:
-        h0, h1, h2 = n0 / nn, n1 / nn, n2 / nn
-    vh = (v0 * h0 + v1 * h1) + v2 * h2
-    return np.array([w0 * (v0 - h0 * vh) + w1 * n0,
-                     w0 * (v1 - h1 * vh) + w1 * n1,
-                     w0 * (v2 - h2 * vh) + w1 * n2])
+    return np.array(chase_force_floats(_floats3(x), _floats3(muav), _floats3(predicted), w0, w1))
 
 
 def _floats3(v: np.ndarray) -> list[float]:
     """The three coordinates of a 3-vector as Python floats (IEEE doubles, as in the array)."""
+    if type(v) is _ndarray and v.dtype is _F64:
+        return v.tolist()
     return np.asarray(v, dtype=float).tolist()
 
 
@@ -160,6 +150,92 @@ def steer(plan: Plan, x: np.ndarray, vmax: float) -> np.ndarray:
         return chase_force(x, plan[1], plan[2], plan[3], plan[4])
     if kind == HOVER:
         return np.zeros(3)
+    raise ValueError(f"unknown steering plan {kind!r}")
+
+
+# --------------------------------------------------------------------------- one dUAV, floats
+# The functions above in plain Python floats, bit for bit: each array operation
+# above is elementwise (one IEEE double operation per coordinate), a norm is
+# norm3's (x x + y y) + z z, and min() and the comparisons are the same Python
+# calls. A few plans are cheaper so than as arrays (:data:`FLOAT_ROWS`).
+Floats3 = tuple[float, float, float]
+_ZERO3: Floats3 = (0.0, 0.0, 0.0)
+
+
+def move_to_floats(x: Sequence[float], target: Sequence[float], vmax: float) -> Floats3:
+    """:func:`move_to` of three floats (u/tick)."""
+    x0, x1, x2 = x
+    t0, t1, t2 = target
+    d0, d1, d2 = t0 - x0, t1 - x1, t2 - x2
+    n = _sqrt((d0 * d0 + d1 * d1) + d2 * d2)
+    if n < 1e-12:
+        return _ZERO3
+    s = min(vmax, n)
+    return (d0 / n * s, d1 / n * s, d2 / n * s)
+
+
+def chase_force_floats(x: Sequence[float], muav: Sequence[float], predicted: Sequence[float],
+                       w0: float, w1: float) -> Floats3:
+    """:func:`chase_force` of three floats (Algorithm 6, u/tick)."""
+    # == n = muav - x; v = predicted - x; nh = unit(n); v_p = v - nh * dot3(v, nh);
+    # w0 * v_p + w1 * n, elementwise in the same IEEE operations
+    x0, x1, x2 = x
+    m0, m1, m2 = muav
+    p0, p1, p2 = predicted
+    n0, n1, n2 = m0 - x0, m1 - x1, m2 - x2
+    v0, v1, v2 = p0 - x0, p1 - x1, p2 - x2
+    nn = _sqrt((n0 * n0 + n1 * n1) + n2 * n2)
+    if nn < TINY:
+        h0 = h1 = h2 = 0.0
+    else:
+        h0, h1, h2 = n0 / nn, n1 / nn, n2 / nn
+    vh = (v0 * h0 + v1 * h1) + v2 * h2
+    return (w0 * (v0 - h0 * vh) + w1 * n0,
+            w0 * (v1 - h1 * vh) + w1 * n1,
+            w0 * (v2 - h2 * vh) + w1 * n2)
+
+
+def follow_point_floats(x: Sequence[float], parent: Sequence[float],
+                        eps_d: float) -> Floats3 | None:
+    """:func:`follow_point` of three floats (u), or None."""
+    x0, x1, x2 = x
+    p0, p1, p2 = parent
+    a0, a1, a2 = x0 - p0, x1 - p1, x2 - p2
+    na = _sqrt((a0 * a0 + a1 * a1) + a2 * a2)
+    if na < TINY:
+        return None
+    return (a0 / na * eps_d + p0, a1 / na * eps_d + p1, a2 / na * eps_d + p2)
+
+
+def flock_mean_floats(positions: Sequence[Sequence[float]]) -> Floats3:
+    """:func:`flock_mean` of float rows: the rows summed one after the other, then divided.
+
+    numpy's ``add.reduce`` starts from its identity, ``0.0`` (so a column of
+    ``-0.0`` sums to ``0.0``), and adds the rows in order along the first axis.
+    """
+    s0 = s1 = s2 = 0.0
+    for r0, r1, r2 in positions:
+        s0 += r0
+        s1 += r1
+        s2 += r2
+    k = len(positions)
+    return (s0 / k, s1 / k, s2 / k)
+
+
+def steer_floats(plan: Plan, x: Sequence[float], vmax: float) -> Floats3:
+    """:func:`steer` with the dUAV's position as three floats: the same force, as floats."""
+    kind = plan[0]
+    if kind == MOVE:
+        return move_to_floats(x, _floats3(plan[1]), vmax)
+    if kind == FOLLOW:
+        point = follow_point_floats(x, _floats3(plan[1]), plan[2])
+        return _ZERO3 if point is None else move_to_floats(x, point, vmax)
+    if kind == FLOCK:
+        return move_to_floats(x, flock_mean_floats([_floats3(p) for p in plan[1]]), vmax)
+    if kind == CHASE:
+        return chase_force_floats(x, _floats3(plan[1]), _floats3(plan[2]), plan[3], plan[4])
+    if kind == HOVER:
+        return _ZERO3
     raise ValueError(f"unknown steering plan {kind!r}")
 
 
@@ -263,10 +339,10 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     return mean
 
 
-#: Below this many plans of one rule a step computes them one dUAV at a time: a
-#: numpy pass over rows costs some twenty small-array calls whatever its length,
-#: :func:`steer` of one plan a few (the floats are the same either way).
-ROWS_MIN = 6
+#: Below this many plans of one rule a step computes them in plain floats, one dUAV at a
+#: time (:func:`steer_floats`, about 1 us a plan): a numpy pass over rows costs some
+#: twenty small-array calls whatever its length (the floats are the same either way).
+FLOAT_ROWS = 24
 
 
 def _by_rule(ids: Sequence[int], plans: Sequence[Plan], vmax: Sequence[float]) -> tuple[
@@ -305,8 +381,8 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
     One numpy pass per rule over all the plans that use it: the FOLLOW and
     FLOCK plans first become MOVE rows (their points and means), then every
     MOVE row is one :func:`move_to_rows`, every CHASE row one
-    :func:`chase_force_rows`. A rule with fewer than :data:`ROWS_MIN` plans
-    is computed by :func:`steer`, one plan at a time.
+    :func:`chase_force_rows`. A rule with fewer than :data:`FLOAT_ROWS` plans
+    is computed in plain floats, one plan at a time (:func:`steer_floats`).
 
     Args:
         ids: Distinct kinematics indices of the dUAVs.
@@ -316,11 +392,24 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
     """
     m_ids, m_targets, m_vmax, hover, by_rule = _by_rule(ids, plans, vmax)
+    f_ids: list[int] = []  # the plans computed in floats, and their forces
+    f_rows: list[Floats3] = []
+    xs: list[list[float]] = []
+    if 0 < len(m_ids) < FLOAT_ROWS:
+        xs = pos.tolist()
+        f_ids.extend(m_ids)
+        f_rows.extend(move_to_floats(xs[i], _floats3(t), vm)
+                      for i, t, vm in zip(m_ids, m_targets, m_vmax, strict=True))
+        m_ids, m_targets, m_vmax = [], [], []
     for group in by_rule.values():
-        if len(group) < ROWS_MIN:
-            for i, plan, vm in group:
-                out[i] = steer(plan, pos[i], vm)
+        if 0 < len(group) < FLOAT_ROWS:
+            xs = xs or pos.tolist()
+            f_ids.extend(i for i, _, _ in group)
+            f_rows.extend(steer_floats(plan, xs[i], vm) for i, plan, vm in group)
             group.clear()
+    if f_ids:  # one array of the rows (fromiter: cheaper than from a list of tuples)
+        out[f_ids] = np.fromiter(chain.from_iterable(f_rows), np.float64,
+                                 3 * len(f_rows)).reshape(-1, 3)
     follow = by_rule[FOLLOW]
     if follow:
         f_ids = [i for i, _, _ in follow]

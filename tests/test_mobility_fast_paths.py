@@ -12,7 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from test_steering import plans
 
+import duavnet.protocols.steering as steering
 from duavnet.config import load_config
 from duavnet.formation import angles_of_dots, bearing_dots, facing_any
 from duavnet.muav import (
@@ -135,3 +137,46 @@ def test_escape_equals_the_stacked_table(margin, x, offset, others):
     f, boxed = beh.escape(x, pts, anchor)
     g, boxed_ref = _escape_reference(beh, x, pts, anchor)
     assert boxed == boxed_ref and _bits(f) == _bits(g)
+
+
+# --------------------------------------------------------------------------- steering in floats
+@pytest.mark.parametrize("float_rows", [1, 6, 24, 10**9])
+def test_steer_rows_with_every_split_between_floats_and_arrays(float_rows):
+    """Every plan in floats, every plan as numpy rows, and mixes: steer()'s floats each time."""
+    saved = steering.FLOAT_ROWS
+    steering.FLOAT_ROWS = float_rows
+    try:
+        _steer_rows_equal_steer()
+    finally:
+        steering.FLOAT_ROWS = saved
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.lists(plans(), min_size=1, max_size=4), st.floats(0.1, 2.0))
+def _steer_rows_equal_steer(swarms, vmax):
+    pos = np.vstack([p for p, _ in swarms])  # several swarms as one: long groups too
+    plan_list = [plan for _, ps in swarms for plan in ps]
+    n = len(pos)
+    order = list(range(n))[::-1]
+    out = np.full((n + 1, 3), np.nan)
+    steering.steer_rows(order, [plan_list[i] for i in order], pos, [vmax] * n, out)
+    for i in range(n):
+        assert _bits(out[i]) == _bits(steering.steer(plan_list[i], pos[i], vmax))
+    assert np.isnan(out[n]).all()
+
+
+_c = st.one_of(st.floats(-1e4, 1e4, width=64), st.sampled_from([0.0, -0.0, 1e-13, -5e-13]))
+_vec = arrays(np.float64, 3, elements=_c)
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=_vec, groups=st.lists(_vec, min_size=1, max_size=120), vmax=st.floats(0.01, 3.0),
+       same=st.booleans())
+def test_steer_floats_equal_steer_for_every_rule(x, groups, vmax, same):
+    tgt = x.copy() if same else groups[0]  # the degenerate case: no direction
+    for plan in [(steering.MOVE, tgt), (steering.FOLLOW, tgt, 40.0), (steering.FLOCK, groups),
+                 (steering.CHASE, tgt, groups[-1], 0.3, 1.2), steering.HOVER_PLAN]:
+        got = np.array(steering.steer_floats(plan, x.tolist(), vmax))
+        assert _bits(got) == _bits(steering.steer(plan, x.copy(), vmax))
+    mean = np.array(steering.flock_mean_floats([g.tolist() for g in groups]))
+    assert _bits(mean) == _bits(steering.flock_mean(groups))
