@@ -17,7 +17,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from duavnet.noise import NoiseAhead, PerlinField
-from duavnet.pair_geometry import PairGeometry, PositionRows, ball_rows_from_pairs, sum_xyz
+from duavnet.pair_geometry import (
+    DirectedPairs,
+    PairGeometry,
+    PositionRows,
+    ball_rows_from_pairs,
+    sum_xyz,
+)
 from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
@@ -91,6 +97,7 @@ class Kinematics:
         self._geom: PairGeometry | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
         self._triu_d: tuple[np.ndarray, np.ndarray] | None = None  # (dense matrix, its triu)
+        self._directed: DirectedPairs | None = None
         self._others_mask: dict[int | None, np.ndarray] = {}
         # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
         self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray]] = {}
@@ -172,7 +179,46 @@ class Kinematics:
                 v[idx] -= b[inward] * toward[inward][:, None]
 
     def separation(self) -> np.ndarray:
-        """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``."""
+        """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``.
+
+        Small swarms (:data:`DENSE_LIMIT`) take every directed pair of the dense
+        matrix at once (:meth:`_separation_dense`); the result is
+        :meth:`separation_reference`'s, bit for bit.
+        """
+        if self.m <= DENSE_LIMIT:
+            return self._separation_dense()
+        return self.separation_reference()
+
+    def _separation_dense(self) -> np.ndarray:
+        """:meth:`separation_reference` from the directed pairs of the dense matrix (same floats).
+
+        The pairs within ``eps_max`` are a superset of the hits (``d < eps_i <=
+        eps_max``), so the hits are taken from every directed pair directly,
+        in the order the reference's concatenation has them.
+        """
+        pairs = self._directed
+        if pairs is None:
+            iu, ju = self._triu_indices()
+            pairs = self._directed = DirectedPairs(iu, ju, self.eps)
+        d = self._triu_dists()
+        dd = np.concatenate((d, d))
+        hit = dd < pairs.eps
+        alive = self.alive
+        if not _all(alive):
+            hit &= alive[pairs.rows]
+            hit &= alive[pairs.cols]
+        if not _any(hit):
+            return np.zeros((self.m, 3))
+        ii, jj, dd = pairs.rows[hit], pairs.cols[hit], dd[hit]
+        pos = self.pos
+        unit = (pos[ii] - pos[jj]) / np.maximum(dd, 1e-9)[:, None]
+        mag = pairs.eps[hit] - dd + self.c  # == eps[ii] - dd + c
+        contrib = unit * mag[:, None]
+        return np.bincount(pairs.bins[hit].ravel(), weights=contrib.ravel(),
+                           minlength=3 * self.m).reshape(self.m, 3)
+
+    def separation_reference(self) -> np.ndarray:
+        """:meth:`separation` from :meth:`pairs_within` (the plain path, and large swarms')."""
         i, j, d = self.pairs_within(self._eps_max)
         if len(i) == 0:
             return np.zeros((self.m, 3))
@@ -344,14 +390,8 @@ class Kinematics:
             Arrays ``(i, j, d)``.
         """
         if self.m <= DENSE_LIMIT:
-            dm = self._dense_d()
-            if self._triu is None:
-                self._triu = np.triu_indices(self.m, 1)
-            iu, ju = self._triu
-            td = self._triu_d
-            if td is None or td[0] is not dm:
-                td = self._triu_d = (dm, dm[iu, ju])
-            d = td[1]
+            iu, ju = self._triu_indices()
+            d = self._triu_dists()
             ok = (d < r) if strict else (d <= r)
             if not _any(ok):
                 return iu[:0], ju[:0], d[:0]
@@ -369,6 +409,21 @@ class Kinematics:
         if strict:
             ok &= d < r
         return i[ok], j[ok], d[ok]
+
+    def _triu_indices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``np.triu_indices(m, 1)``, made once."""
+        if self._triu is None:
+            self._triu = np.triu_indices(self.m, 1)
+        return self._triu
+
+    def _triu_dists(self) -> np.ndarray:
+        """The dense distances of the pairs ``i < j``, :meth:`_triu_indices` order (per matrix)."""
+        dm = self._dense_d()
+        td = self._triu_d
+        if td is None or td[0] is not dm:
+            iu, ju = self._triu_indices()
+            td = self._triu_d = (dm, dm[iu, ju])
+        return td[1]
 
     def within(self, i: int, r: float, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Live UAVs other than ``i`` within ``r`` of UAV ``i``, with their distances.

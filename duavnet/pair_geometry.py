@@ -146,3 +146,30 @@ class PositionRows:
         copy = pos.copy()
         copy.flags.writeable = False
         self.rows: list[np.ndarray] = list(copy)
+
+
+class DirectedPairs:
+    """Both orientations of every pair ``i < j`` of ``M`` UAVs, in the order separation sums them.
+
+    One reason: the separation of a small swarm takes its hits from every
+    directed pair at once; the pairs, each one's threshold and its bins in the
+    flattened ``(M, 3)`` forces are the same every step, so they are made once.
+    Entry ``k < P`` is the pair ``(iu[k], ju[k])``, entry ``P + k`` the same pair
+    reversed: the order of ``concatenate([i, j])`` of the pairs ``(i, j)``.
+
+    Args:
+        iu: First ids of the pairs, ``np.triu_indices(M, 1)[0]``.
+        ju: Second ids.
+        eps: Each UAV's threshold, shape ``(M,)`` (u); copied per pair.
+    """
+
+    __slots__ = ("rows", "cols", "eps", "bins")
+
+    def __init__(self, iu: np.ndarray, ju: np.ndarray, eps: np.ndarray) -> None:
+        #: The UAV each directed pair acts on, and the other one.
+        self.rows = np.concatenate((iu, ju))
+        self.cols = np.concatenate((ju, iu))
+        #: ``eps[rows]`` (u).
+        self.eps = eps[self.rows]
+        #: ``3 rows + (0, 1, 2)``: the bins of each pair's force in the flattened forces.
+        self.bins = (self.rows * 3)[:, None] + np.arange(3)

@@ -17,6 +17,7 @@ from test_steering import plans
 import duavnet.protocols.steering as steering
 from duavnet.config import load_config
 from duavnet.formation import angles_of_dots, bearing_dots, facing_any
+from duavnet.kinematics import Kinematics
 from duavnet.muav import (
     BEHAVIOURS,
     ESCAPE_DIRECTIONS,
@@ -180,3 +181,22 @@ def test_steer_floats_equal_steer_for_every_rule(x, groups, vmax, same):
         assert _bits(got) == _bits(steering.steer(plan, x.copy(), vmax))
     mean = np.array(steering.flock_mean_floats([g.tolist() for g in groups]))
     assert _bits(mean) == _bits(steering.flock_mean(groups))
+
+
+# --------------------------------------------------------------------------- kinematics
+@settings(max_examples=150, deadline=None)
+@given(m=st.integers(2, 24), seed=st.integers(0, 2**32 - 1), spread=st.floats(5.0, 300.0),
+       dead=st.lists(st.integers(0, 23), max_size=4), copies=st.integers(0, 2))
+def test_dense_separation_equals_the_pair_reference(m, seed, spread, dead, copies):
+    """Random swarms (coincident UAVs, dead ones, two thresholds): the same forces, bit for bit."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0.0, spread, (m, 3))
+    pos[:copies] = pos[m - 1]  # coincident positions: d = 0
+    eps = np.where(rng.random(m) < 0.3, 60.0, 40.0)
+    kin = Kinematics(pos, eps=eps, vmax=np.full(m, 0.8), wobble_radius=np.zeros(m),
+                     wobble_frequency=np.full(m, 0.005), body_radius=10.0, separation_c=2.5,
+                     horizon=10.0, rng=rng)
+    for i in dead:
+        if i < m:
+            kin.alive[i] = False
+    assert _bits(kin.separation()) == _bits(kin.separation_reference())
