@@ -36,6 +36,8 @@ from duavnet.formation import angles_of_cosines, bearing_dots, sphere_directions
 from duavnet.registry import Registry
 from duavnet.vec3 import norm3
 
+_sqrt = math.sqrt
+
 if TYPE_CHECKING:
     from duavnet.config import Config
     from duavnet.kinematics import Kinematics
@@ -358,14 +360,27 @@ class Resister(MuavBehaviour):
                 for high, dist in ((0, ai), (1, zone[axis] - ai)) if dist < margin]
 
     def yield_force(self, x: np.ndarray, others: np.ndarray) -> np.ndarray:
-        """SPEC-3 separation from the dUAVs closer than ``eps_m`` (u/tick)."""
-        rel = x - others
-        d = np.sqrt((rel * rel).sum(axis=1))
-        hit = d < self.eps
-        if not hit.any():
-            return np.zeros(3)
-        dh = np.maximum(d[hit], 1e-9)
-        return ((rel[hit] / dh[:, None]) * (self.eps - d[hit] + self.c)[:, None]).sum(axis=0)
+        """SPEC-3 separation from the dUAVs closer than ``eps_m`` (u/tick).
+
+        ``sum_j (x - x_j) / max(d_j, 1e-9) * (eps_m - d_j + c)`` over ``d_j <
+        eps_m``, in plain floats: each term as the rows' elementwise operations
+        make it, summed from ``0.0`` in row order as ``sum(axis=0)`` does.
+        """
+        eps, c = self.eps, self.c
+        x0, x1, x2 = x.tolist()
+        s0 = s1 = s2 = 0.0
+        hit = False
+        for o0, o1, o2 in others.tolist():
+            r0, r1, r2 = x0 - o0, x1 - o1, x2 - o2
+            d = _sqrt((r0 * r0 + r1 * r1) + r2 * r2)
+            if d < eps:
+                hit = True
+                dh = max(d, 1e-9)
+                mag = eps - d + c
+                s0 += r0 / dh * mag
+                s1 += r1 / dh * mag
+                s2 += r2 / dh * mag
+        return np.array([s0, s1, s2]) if hit else np.zeros(3)
 
     def force(self, t: float, kin: Kinematics, me: int) -> np.ndarray:
         """Own force (border rule applied) plus the yield when boxed in (u/tick)."""

@@ -28,6 +28,7 @@ from duavnet.muav import (
     near_faces,
 )
 from duavnet.noise import NoiseAhead, PerlinField
+from duavnet.vec3 import cross_dots3
 
 
 def _bits(a: np.ndarray) -> bytes:
@@ -200,3 +201,36 @@ def test_dense_separation_equals_the_pair_reference(m, seed, spread, dead, copie
         if i < m:
             kin.alive[i] = False
     assert _bits(kin.separation()) == _bits(kin.separation_reference())
+
+
+def _yield_force_arrays(beh, x, others):
+    """``Resister.yield_force`` as written with numpy rows (the plain reference path)."""
+    rel = x - others
+    d = np.sqrt((rel * rel).sum(axis=1))
+    hit = d < beh.eps
+    if not hit.any():
+        return np.zeros(3)
+    dh = np.maximum(d[hit], 1e-9)
+    return ((rel[hit] / dh[:, None]) * (beh.eps - d[hit] + beh.c)[:, None]).sum(axis=0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=_point, others=st.lists(st.tuples(st.floats(-80.0, 80.0), st.floats(-80.0, 80.0),
+                                          st.sampled_from([0.0, -0.0, 1e-12, 30.0, -59.9])),
+                                min_size=1, max_size=30),
+       c=st.sampled_from([0.0, 2.5]), same=st.booleans())
+def test_yield_force_floats_equal_the_rows(x, others, c, same):
+    cfg = load_config(overrides=[f"swarm.separation_c={c}"])
+    beh = BEHAVIOURS.get("resister")(cfg, np.random.default_rng(0))
+    pts = x + np.array(others, dtype=float)
+    if same:
+        pts[0] = x  # a dUAV on the mUAV: d = 0
+    assert _bits(beh.yield_force(x, pts)) == _bits(_yield_force_arrays(beh, x, pts))
+
+
+@settings(max_examples=100, deadline=None)
+@given(b=arrays(np.float64, st.tuples(st.integers(1, 30), st.just(3)),
+                elements=st.floats(-1.0, 1.0)))
+def test_bearing_dots_equal_the_plain_cross_dots(b):
+    assert _bits(bearing_dots(b, ESCAPE_DIRECTIONS)) == _bits(
+        cross_dots3(ESCAPE_DIRECTIONS, b).T)
