@@ -268,6 +268,13 @@ def predict(latest: np.ndarray, previous: np.ndarray | None, gap: float,
     """
     if previous is None or gap <= 0:
         return np.asarray(latest, dtype=float)
+    if (type(latest) is _ndarray and type(previous) is _ndarray and latest.dtype is _F64
+            and previous.dtype is _F64 and latest.shape == previous.shape == (3,)):
+        # == the array formula elementwise, in plain floats (the same IEEE operations)
+        l0, l1, l2 = latest.tolist()
+        p0, p1, p2 = previous.tolist()
+        return np.array([l0 + factor * (l0 - p0) / gap, l1 + factor * (l1 - p1) / gap,
+                         l2 + factor * (l2 - p2) / gap])
     return latest + factor * (latest - previous) / gap
 
 

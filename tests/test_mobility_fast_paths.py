@@ -16,7 +16,7 @@ from test_steering import plans
 
 import duavnet.protocols.steering as steering
 from duavnet.config import load_config
-from duavnet.formation import angles_of_dots, bearing_dots, facing_any
+from duavnet.formation import angles_of_dots, bearing_dots, facing_any, predict
 from duavnet.kinematics import Kinematics
 from duavnet.muav import (
     BEHAVIOURS,
@@ -234,3 +234,11 @@ def test_yield_force_floats_equal_the_rows(x, others, c, same):
 def test_bearing_dots_equal_the_plain_cross_dots(b):
     assert _bits(bearing_dots(b, ESCAPE_DIRECTIONS)) == _bits(
         cross_dots3(ESCAPE_DIRECTIONS, b).T)
+
+
+@settings(max_examples=200, deadline=None)
+@given(latest=_vec, previous=_vec, gap=st.sampled_from([1.0, 0.5, 3.0, 1e-3, 7.25]),
+       factor=st.sampled_from([0.0, 1.0, 2.5, 10.0, 3]))
+def test_predict_in_floats_equals_the_array_formula(latest, previous, gap, factor):
+    assert _bits(predict(latest, previous, gap, factor)) == _bits(
+        latest + factor * (latest - previous) / gap)
