@@ -447,6 +447,12 @@ class Kinematics:
                 return idx[live], dists[a:b][live]
         if dense:
             d = self._dense_d()[i]
+            if 0 <= i < self.m:  # == the filters below, as three masks of the row
+                mask = d <= r
+                mask &= self._others(limit)[i]
+                mask &= self.alive
+                idx = np.flatnonzero(mask)
+                return idx, d[idx]
             idx = np.flatnonzero(d <= r)
         else:
             hits = self._kdtree().query_ball_point(self.pos[i], r)

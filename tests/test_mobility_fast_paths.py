@@ -242,3 +242,28 @@ def test_bearing_dots_equal_the_plain_cross_dots(b):
 def test_predict_in_floats_equals_the_array_formula(latest, previous, gap, factor):
     assert _bits(predict(latest, previous, gap, factor)) == _bits(
         latest + factor * (latest - previous) / gap)
+
+
+@settings(max_examples=100, deadline=None)
+@given(m=st.integers(2, 20), seed=st.integers(0, 2**32 - 1), r=st.floats(0.0, 200.0),
+       limit=st.one_of(st.none(), st.integers(0, 20)), dead=st.lists(st.integers(0, 19),
+                                                                      max_size=3))
+def test_lone_dense_within_equals_the_filtered_row(m, seed, r, limit, dead):
+    """A single query of a small swarm: ids and distances of the row, filtered as before."""
+    rng = np.random.default_rng(seed)
+    kin = Kinematics(rng.uniform(0.0, 150.0, (m, 3)), eps=np.full(m, 40.0),
+                     vmax=np.full(m, 0.8), wobble_radius=np.zeros(m),
+                     wobble_frequency=np.full(m, 0.005), body_radius=10.0, separation_c=0.0,
+                     horizon=10.0, rng=rng)
+    for i in dead:
+        if i < m:
+            kin.alive[i] = False
+    for i in range(m):
+        kin.moved()  # a lone query each time (no bulk rows)
+        idx, d = kin.within(i, r, limit)
+        row = kin.geometry().dense()[i]
+        want = np.flatnonzero(row <= r)
+        if limit is not None:
+            want = want[want < limit]
+        want = want[(want != i) & kin.alive[want]]
+        assert idx.tolist() == want.tolist() and _bits(d) == _bits(row[want])
