@@ -41,6 +41,26 @@ _any = np.logical_or.reduce
 _all = np.logical_and.reduce
 
 
+def cap_speed(v: np.ndarray, speed: np.ndarray, vmax: np.ndarray) -> None:
+    """``v[over] *= (vmax[over] / speed[over])[:, None]`` with ``over = speed > vmax``, in place.
+
+    One multiply of every row by its factor, 1.0 where the row is not over its
+    top speed (``x * 1.0`` is ``x`` in IEEE arithmetic, signed zeros and
+    infinities included; a NaN row is never over), instead of four boolean
+    selections. tests/test_mobility_fast_paths.py compares it with the masks.
+
+    Args:
+        v: Velocities, shape ``(M, 3)`` (u/tick); scaled in place.
+        speed: Their norms, shape ``(M,)`` (u/tick).
+        vmax: Top speeds, shape ``(M,)`` (u/tick).
+    """
+    over = speed > vmax
+    if not _any(over):
+        return
+    factor = np.divide(vmax, speed, out=np.ones(len(speed)), where=over)
+    v *= factor[:, None]
+
+
 class Kinematics:
     """State and stepping of every UAV.
 
@@ -136,9 +156,7 @@ class Kinematics:
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
         speed = sum_xyz(v * v)
         np.sqrt(speed, out=speed)
-        over = speed > self.vmax
-        if _any(over):
-            v[over] *= (self.vmax[over] / speed[over])[:, None]
+        cap_speed(v, speed, self.vmax)
         moving = self.alive
         all_alive = bool(_all(moving))
         if not all_alive:

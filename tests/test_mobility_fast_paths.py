@@ -17,7 +17,7 @@ from test_steering import plans
 import duavnet.protocols.steering as steering
 from duavnet.config import load_config
 from duavnet.formation import angles_of_dots, bearing_dots, facing_any, predict
-from duavnet.kinematics import Kinematics
+from duavnet.kinematics import Kinematics, cap_speed
 from duavnet.muav import (
     BEHAVIOURS,
     ESCAPE_DIRECTIONS,
@@ -28,6 +28,7 @@ from duavnet.muav import (
     near_faces,
 )
 from duavnet.noise import NoiseAhead, PerlinField
+from duavnet.pair_geometry import sum_xyz
 from duavnet.vec3 import cross_dots3
 
 
@@ -267,3 +268,19 @@ def test_lone_dense_within_equals_the_filtered_row(m, seed, r, limit, dead):
             want = want[want < limit]
         want = want[(want != i) & kin.alive[want]]
         assert idx.tolist() == want.tolist() and _bits(d) == _bits(row[want])
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=arrays(np.float64, st.tuples(st.integers(1, 25), st.just(3)), elements=st.one_of(
+           st.floats(-3.0, 3.0), st.sampled_from([0.0, -0.0, np.inf, -np.inf]))),
+       vmax=st.floats(0.1, 2.0))
+def test_speed_cap_equals_the_masked_rows(v, vmax):
+    speed = np.sqrt(sum_xyz(v * v))
+    top = np.full(len(v), vmax)
+    want = v.copy()
+    over = speed > top
+    with np.errstate(invalid="ignore"):  # an infinite row: inf * 0 is NaN in both
+        if over.any():
+            want[over] *= (top[over] / speed[over])[:, None]
+        cap_speed(v, speed, top)
+    assert _bits(v) == _bits(want)
