@@ -337,10 +337,13 @@ def bearing_dots(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     Returns:
         Shape ``(K, D)``.
     """
-    # every product b_c d_c in one multiply (K, 3, D), then (b0 d0 + b1 d1) + b2 d2
-    prod = np.asarray(bearings, dtype=float)[:, :, None] * DirectionColumns.of(dirs)
-    t = prod[:, 0] + prod[:, 1]
-    t += prod[:, 2]
+    dx, dy, dz = DirectionColumns.of(dirs)
+    bt = np.asarray(bearings, dtype=float).T
+    t = bt[0][:, None] * dx
+    t2 = bt[1][:, None] * dy
+    t += t2
+    np.multiply(bt[2][:, None], dz, out=t2)
+    t += t2
     return t
 
 

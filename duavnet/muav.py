@@ -189,6 +189,9 @@ class GoalSeeker(Evader):
         return super().own_force(t, kin, me) + self.cfg.muav.goal_weight * pull
 
 
+#: Up to this many sensed dUAVs the resister's yield is computed in plain floats
+#: (about 0.5 us a dUAV; numpy rows cost some ten calls whatever their length).
+YIELD_FLOATS = 24
 #: Candidate flight directions of the ``resister`` (about 10 degrees apart).
 ESCAPE_DIRECTIONS = sphere_directions(400)
 #: Score penalty (rad) of flying straight at a face that the mUAV touches.
@@ -363,8 +366,29 @@ class Resister(MuavBehaviour):
         """SPEC-3 separation from the dUAVs closer than ``eps_m`` (u/tick).
 
         ``sum_j (x - x_j) / max(d_j, 1e-9) * (eps_m - d_j + c)`` over ``d_j <
-        eps_m``, in plain floats: each term as the rows' elementwise operations
-        make it, summed from ``0.0`` in row order as ``sum(axis=0)`` does.
+        eps_m``. A few dUAVs (up to :data:`YIELD_FLOATS`) in plain floats
+        (:meth:`yield_floats`), more as numpy rows (:meth:`yield_rows`, the
+        plain reference path): the same floats.
+        """
+        if len(others) <= YIELD_FLOATS:
+            return self.yield_floats(x, others)
+        return self.yield_rows(x, others)
+
+    def yield_rows(self, x: np.ndarray, others: np.ndarray) -> np.ndarray:
+        """:meth:`yield_force` as numpy rows."""
+        rel = x - others
+        d = np.sqrt((rel * rel).sum(axis=1))
+        hit = d < self.eps
+        if not hit.any():
+            return np.zeros(3)
+        dh = np.maximum(d[hit], 1e-9)
+        return ((rel[hit] / dh[:, None]) * (self.eps - d[hit] + self.c)[:, None]).sum(axis=0)
+
+    def yield_floats(self, x: np.ndarray, others: np.ndarray) -> np.ndarray:
+        """:meth:`yield_rows` in plain floats, bit for bit.
+
+        Each term as the rows' elementwise operations make it, summed from
+        ``0.0`` in row order as ``sum(axis=0)`` does.
         """
         eps, c = self.eps, self.c
         x0, x1, x2 = x.tolist()

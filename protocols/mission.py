@@ -51,7 +51,7 @@ from duavnet.protocols.steering import (
     steer,
     steer_rows,
 )
-from duavnet.vec3 import dot3, norm3
+from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
     from duavnet.messages import Message
@@ -270,28 +270,35 @@ class PaperMission(MissionBehaviour):
         heads for the point at ``detour_radius`` from the mUAV that is
         ``DETOUR_ANGLE`` further round towards ``-e`` (it orbits to the back).
         """
-        e = self.escort_dir
-        goal = m - e * (self.mc.escort_push * self.eps_m)
+        # == the 3-vector array formulas (goal = m - e * (push eps_m); r_hat = (x - m) / |x - m|;
+        # cos_b = dot3(r_hat, -e); tangent = unit(-e - r_hat cos_b); way = r_hat cos(D) +
+        # tangent sin(D); m + way * radius) elementwise in plain floats, bit for bit
+        e0, e1, e2 = self.escort_dir.tolist()  # type: ignore[union-attr]
+        m0, m1, m2 = m.tolist()
+        s = self.mc.escort_push * self.eps_m
+        goal = np.array([m0 - e0 * s, m1 - e1 * s, m2 - e2 * s])
         if not self.mc.escort_detour:
             return goal
-        rel = x - m
-        dist = norm3(rel)
+        x0, x1, x2 = x.tolist()
+        r0, r1, r2 = x0 - m0, x1 - m1, x2 - m2
+        dist = math.sqrt((r0 * r0 + r1 * r1) + r2 * r2)
         radius = self.detour_radius
         if dist < 1e-9 or dist > radius * 1.5:
             return goal
-        r_hat = rel / dist
-        back = -e
-        cos_b = dot3(r_hat, back)
+        h0, h1, h2 = r0 / dist, r1 / dist, r2 / dist
+        b0, b1, b2 = -e0, -e1, -e2
+        cos_b = (h0 * b0 + h1 * b1) + h2 * b2
         if cos_b >= math.cos(DETOUR_ANGLE):
             return goal
-        tangent = back - r_hat * cos_b
-        tn = norm3(tangent)
+        t0, t1, t2 = b0 - h0 * cos_b, b1 - h1 * cos_b, b2 - h2 * cos_b
+        tn = math.sqrt((t0 * t0 + t1 * t1) + t2 * t2)
         if tn < 1e-9:  # exactly in front: go round on any side
-            tangent = reference_perpendicular(r_hat)
+            t0, t1, t2 = reference_perpendicular(np.array([h0, h1, h2])).tolist()
         else:
-            tangent /= tn
-        way = r_hat * math.cos(DETOUR_ANGLE) + tangent * math.sin(DETOUR_ANGLE)
-        return m + way * radius
+            t0, t1, t2 = t0 / tn, t1 / tn, t2 / tn
+        cd, sd = math.cos(DETOUR_ANGLE), math.sin(DETOUR_ANGLE)
+        return np.array([m0 + (h0 * cd + t0 * sd) * radius, m1 + (h1 * cd + t1 * sd) * radius,
+                         m2 + (h2 * cd + t2 * sd) * radius])
 
     def _member_plan(self, now: float) -> Plan:
         if self.has_target(now):

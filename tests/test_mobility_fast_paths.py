@@ -7,6 +7,9 @@ the plain path it replaces, on random inputs (hypothesis) and over whole runs.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -16,7 +19,13 @@ from test_steering import plans
 
 import duavnet.protocols.steering as steering
 from duavnet.config import load_config
-from duavnet.formation import angles_of_dots, bearing_dots, facing_any, predict
+from duavnet.formation import (
+    angles_of_dots,
+    bearing_dots,
+    facing_any,
+    predict,
+    reference_perpendicular,
+)
 from duavnet.kinematics import Kinematics, cap_speed
 from duavnet.muav import (
     BEHAVIOURS,
@@ -29,7 +38,9 @@ from duavnet.muav import (
 )
 from duavnet.noise import NoiseAhead, PerlinField
 from duavnet.pair_geometry import sum_xyz
-from duavnet.vec3 import cross_dots3
+from duavnet.protocols.mission import DETOUR_ANGLE
+from duavnet.simulation import Simulation
+from duavnet.vec3 import cross_dots3, dot3, norm3
 
 
 def _bits(a: np.ndarray) -> bytes:
@@ -204,21 +215,10 @@ def test_dense_separation_equals_the_pair_reference(m, seed, spread, dead, copie
     assert _bits(kin.separation()) == _bits(kin.separation_reference())
 
 
-def _yield_force_arrays(beh, x, others):
-    """``Resister.yield_force`` as written with numpy rows (the plain reference path)."""
-    rel = x - others
-    d = np.sqrt((rel * rel).sum(axis=1))
-    hit = d < beh.eps
-    if not hit.any():
-        return np.zeros(3)
-    dh = np.maximum(d[hit], 1e-9)
-    return ((rel[hit] / dh[:, None]) * (beh.eps - d[hit] + beh.c)[:, None]).sum(axis=0)
-
-
 @settings(max_examples=200, deadline=None)
 @given(x=_point, others=st.lists(st.tuples(st.floats(-80.0, 80.0), st.floats(-80.0, 80.0),
                                           st.sampled_from([0.0, -0.0, 1e-12, 30.0, -59.9])),
-                                min_size=1, max_size=30),
+                                min_size=1, max_size=40),
        c=st.sampled_from([0.0, 2.5]), same=st.booleans())
 def test_yield_force_floats_equal_the_rows(x, others, c, same):
     cfg = load_config(overrides=[f"swarm.separation_c={c}"])
@@ -226,7 +226,8 @@ def test_yield_force_floats_equal_the_rows(x, others, c, same):
     pts = x + np.array(others, dtype=float)
     if same:
         pts[0] = x  # a dUAV on the mUAV: d = 0
-    assert _bits(beh.yield_force(x, pts)) == _bits(_yield_force_arrays(beh, x, pts))
+    assert _bits(beh.yield_force(x, pts)) == _bits(beh.yield_rows(x, pts))
+    assert _bits(beh.yield_floats(x, pts)) == _bits(beh.yield_rows(x, pts))
 
 
 @settings(max_examples=100, deadline=None)
@@ -284,3 +285,52 @@ def test_speed_cap_equals_the_masked_rows(v, vmax):
             want[over] *= (top[over] / speed[over])[:, None]
         cap_speed(v, speed, top)
     assert _bits(v) == _bits(want)
+
+
+# --------------------------------------------------------------------------- mission
+def _escort_goal_arrays(mi, x, m):
+    """``PaperMission.escort_goal`` as written with 3-vector arrays (the reference path)."""
+    e = mi.escort_dir
+    goal = m - e * (mi.mc.escort_push * mi.eps_m)
+    if not mi.mc.escort_detour:
+        return goal
+    rel = x - m
+    dist = norm3(rel)
+    radius = mi.detour_radius
+    if dist < 1e-9 or dist > radius * 1.5:
+        return goal
+    r_hat = rel / dist
+    back = -e
+    cos_b = dot3(r_hat, back)
+    if cos_b >= math.cos(DETOUR_ANGLE):
+        return goal
+    tangent = back - r_hat * cos_b
+    tn = norm3(tangent)
+    if tn < 1e-9:
+        tangent = reference_perpendicular(r_hat)
+    else:
+        tangent /= tn
+    way = r_hat * math.cos(DETOUR_ANGLE) + tangent * math.sin(DETOUR_ANGLE)
+    return m + way * radius
+
+
+@functools.cache
+def _missions():
+    """A node's mission with and without the escort detour."""
+    return tuple(Simulation(load_config(overrides=[f"mission.escort_detour={d}"])).nodes[0].mission
+                 for d in ("true", "false"))
+
+
+@settings(max_examples=300, deadline=None)
+@given(m=_point, off=st.one_of(
+           arrays(np.float64, 3, elements=st.floats(-160.0, 160.0)),
+           st.sampled_from([np.array([0.0, 0.0, 0.0]), np.array([0.0, 50.0, 0.0]),
+                            np.array([0.0, -50.0, 0.0]), np.array([30.0, 0.0, -40.0])])),
+       axis=st.integers(0, 2), sign=st.sampled_from([-1.0, 1.0]), detour=st.booleans())
+def test_escort_goal_in_floats_equals_the_array_formulas(m, off, axis, sign, detour):
+    mi = _missions()[0 if detour else 1]
+    e = np.zeros(3)
+    e[axis] = sign
+    mi.escort_dir = e
+    x = m + off
+    assert _bits(mi.escort_goal(x, m)) == _bits(_escort_goal_arrays(mi, x, m))
