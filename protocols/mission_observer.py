@@ -15,7 +15,7 @@ import numpy as np
 from duavnet.formation import largest_gap
 from duavnet.observers import Observer
 from duavnet.protocols.mission import CHASE, ESCORT, PaperMission
-from duavnet.vec3 import row_norms3
+from duavnet.vec3 import distance3, row_norms3
 
 if TYPE_CHECKING:
     from duavnet.simulation import Simulation
@@ -56,6 +56,43 @@ class MainClusterCache:
         main, size = main_cluster(self.sim.nodes)
         self.value = (main, size, [] if main is None else members(self.sim.nodes, main))
         return self.value
+
+
+def formation_errors(kin: Any, missions: list[PaperMission], now: float) -> list[float]:
+    """Distance (u) of each member with a fresh ROTATION target to that target, in list order.
+
+    ``row_norms3(pos[ids] - targets)`` (:func:`formation_errors_rows`, the
+    plain reference path) as :func:`~duavnet.vec3.distance3` of the rows as
+    floats: the same subtractions and plain-order sums, bit for bit.
+    """
+    rows = None
+    errs = []
+    for mi in missions:
+        if mi.has_target(now):
+            if rows is None:
+                rows = kin.position_lists()
+            errs.append(distance3(rows[mi.node.id], _floats3(mi.target)))
+    return errs
+
+
+def formation_errors_rows(kin: Any, missions: list[PaperMission], now: float) -> list[float]:
+    """:func:`formation_errors` as one numpy pass over the rows."""
+    ids = []
+    targets = []
+    for mi in missions:
+        if mi.has_target(now):
+            ids.append(mi.node.id)
+            targets.append(mi.target)
+    if not ids:
+        return []
+    # == [norm3(pos[i] - target_i) ...] bit for bit
+    return row_norms3(kin.pos[ids] - np.array(targets)).tolist()
+
+
+def _floats3(v: Any) -> list[float]:
+    """A 3-vector's coordinates as floats (IEEE doubles, as numpy would convert them)."""
+    return v.tolist() if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(
+        v, dtype=float).tolist()
 
 
 def main_cluster(nodes: list[Any]) -> tuple[int | None, int]:
@@ -180,16 +217,8 @@ class MissionObserver(Observer):
                 self.gap_escort_start = math.degrees(gap)
         if sim.outside_zone():
             self.captured = self.enclosure_gap() < math.pi
-        ids = []
-        targets = []
-        for mi in missions:
-            if mi.has_target(now):
-                ids.append(mi.node.id)
-                targets.append(mi.target)
-        if ids:
-            d = sim.kin.pos[ids] - np.array(targets)
-            # == [norm3(pos[i] - target_i) ...] bit for bit
-            errs = row_norms3(d).tolist()
+        errs = formation_errors(sim.kin, missions, now)
+        if errs:
             self._err_sum += sum(errs) / len(errs)
             self._err_steps += 1
             self._members_sum += len(errs)

@@ -39,6 +39,7 @@ from duavnet.muav import (
 from duavnet.noise import NoiseAhead, PerlinField
 from duavnet.pair_geometry import sum_xyz
 from duavnet.protocols.mission import DETOUR_ANGLE
+from duavnet.protocols.mission_observer import formation_errors, formation_errors_rows
 from duavnet.simulation import Simulation
 from duavnet.vec3 import cross_dots3, dot3, norm3
 
@@ -334,3 +335,18 @@ def test_escort_goal_in_floats_equals_the_array_formulas(m, off, axis, sign, det
     mi.escort_dir = e
     x = m + off
     assert _bits(mi.escort_goal(x, m)) == _bits(_escort_goal_arrays(mi, x, m))
+
+
+def test_formation_errors_in_floats_equal_the_rows():
+    """Over a whole run, every step: the floats' errors are the numpy pass's, bit for bit."""
+    sim = Simulation(load_config(overrides=["sim.max_time=400"], seed=1))  # escort from 322
+    sim.start()
+    nodes = [node.mission for node in sim.nodes]
+    steps = 0
+    for t in range(1, 400, 7):
+        sim.env.run(until=t + 0.5)
+        got = formation_errors(sim.kin, nodes, sim.env.now)
+        want = formation_errors_rows(sim.kin, nodes, sim.env.now)
+        assert _bits(np.array(got)) == _bits(np.array(want))
+        steps += bool(got)
+    assert steps > 10  # members with targets at most of these steps
