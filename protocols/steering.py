@@ -374,6 +374,35 @@ def _by_rule(ids: Sequence[int], plans: Sequence[Plan], vmax: Sequence[float]) -
     return m_ids, m_targets, m_vmax, hover, by_rule
 
 
+def _steer_small_rules(m_ids: list[int], m_targets: list[np.ndarray], m_vmax: list[float],
+                       by_rule: dict[str, list[tuple[int, Plan, float]]], pos: np.ndarray,
+                       out: np.ndarray) -> bool:
+    """The rules with fewer than :data:`FLOAT_ROWS` plans, in plain floats, into ``out``.
+
+    Every such group of ``by_rule`` is emptied; the MOVE plans (``m_*``) are
+    left to the caller, who drops them when this returns True (they were done).
+    """
+    f_ids: list[int] = []  # the plans computed in floats, and their forces
+    f_rows: list[Floats3] = []
+    xs: list[list[float]] = []
+    moves = 0 < len(m_ids) < FLOAT_ROWS
+    if moves:
+        xs = pos.tolist()
+        f_ids.extend(m_ids)
+        f_rows.extend(move_to_floats(xs[i], _floats3(t), vm)
+                      for i, t, vm in zip(m_ids, m_targets, m_vmax, strict=True))
+    for group in by_rule.values():
+        if 0 < len(group) < FLOAT_ROWS:
+            xs = xs or pos.tolist()
+            f_ids.extend(i for i, _, _ in group)
+            f_rows.extend(steer_floats(plan, xs[i], vm) for i, plan, vm in group)
+            group.clear()
+    if f_ids:  # one array of the rows (fromiter: cheaper than from a list of tuples)
+        out[f_ids] = np.fromiter(chain.from_iterable(f_rows), np.float64,
+                                 3 * len(f_rows)).reshape(-1, 3)
+    return moves
+
+
 def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
                vmax: Sequence[float], out: np.ndarray) -> None:
     """``out[ids[i]] = steer(plans[i], pos[ids[i]], vmax[i])`` for every ``i``, bit for bit.
@@ -392,24 +421,8 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
     """
     m_ids, m_targets, m_vmax, hover, by_rule = _by_rule(ids, plans, vmax)
-    f_ids: list[int] = []  # the plans computed in floats, and their forces
-    f_rows: list[Floats3] = []
-    xs: list[list[float]] = []
-    if 0 < len(m_ids) < FLOAT_ROWS:
-        xs = pos.tolist()
-        f_ids.extend(m_ids)
-        f_rows.extend(move_to_floats(xs[i], _floats3(t), vm)
-                      for i, t, vm in zip(m_ids, m_targets, m_vmax, strict=True))
+    if _steer_small_rules(m_ids, m_targets, m_vmax, by_rule, pos, out):
         m_ids, m_targets, m_vmax = [], [], []
-    for group in by_rule.values():
-        if 0 < len(group) < FLOAT_ROWS:
-            xs = xs or pos.tolist()
-            f_ids.extend(i for i, _, _ in group)
-            f_rows.extend(steer_floats(plan, xs[i], vm) for i, plan, vm in group)
-            group.clear()
-    if f_ids:  # one array of the rows (fromiter: cheaper than from a list of tuples)
-        out[f_ids] = np.fromiter(chain.from_iterable(f_rows), np.float64,
-                                 3 * len(f_rows)).reshape(-1, 3)
     follow = by_rule[FOLLOW]
     if follow:
         f_ids = [i for i, _, _ in follow]
