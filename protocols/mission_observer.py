@@ -58,35 +58,38 @@ class MainClusterCache:
         return self.value
 
 
+#: Up to this many members with a target, :func:`formation_errors` takes plain floats.
+ERRORS_FLOATS = 32
+
+
 def formation_errors(kin: Any, missions: list[PaperMission], now: float) -> list[float]:
     """Distance (u) of each member with a fresh ROTATION target to that target, in list order.
 
     ``row_norms3(pos[ids] - targets)`` (:func:`formation_errors_rows`, the
-    plain reference path) as :func:`~duavnet.vec3.distance3` of the rows as
-    floats: the same subtractions and plain-order sums, bit for bit.
+    plain reference path, for more than :data:`ERRORS_FLOATS` members) as
+    :func:`~duavnet.vec3.distance3` of the rows as floats: the same
+    subtractions and plain-order sums, bit for bit.
     """
-    rows = None
-    errs = []
-    for mi in missions:
-        if mi.has_target(now):
-            if rows is None:
-                rows = kin.position_lists()
-            errs.append(distance3(rows[mi.node.id], _floats3(mi.target)))
-    return errs
+    held = [mi for mi in missions if mi.has_target(now)]
+    if len(held) > ERRORS_FLOATS:
+        return _errors_rows(kin, held)
+    if not held:
+        return []
+    rows = kin.position_lists()
+    return [distance3(rows[mi.node.id], _floats3(mi.target)) for mi in held]
 
 
 def formation_errors_rows(kin: Any, missions: list[PaperMission], now: float) -> list[float]:
     """:func:`formation_errors` as one numpy pass over the rows."""
-    ids = []
-    targets = []
-    for mi in missions:
-        if mi.has_target(now):
-            ids.append(mi.node.id)
-            targets.append(mi.target)
-    if not ids:
+    return _errors_rows(kin, [mi for mi in missions if mi.has_target(now)])
+
+
+def _errors_rows(kin: Any, held: list[PaperMission]) -> list[float]:
+    if not held:
         return []
     # == [norm3(pos[i] - target_i) ...] bit for bit
-    return row_norms3(kin.pos[ids] - np.array(targets)).tolist()
+    return row_norms3(kin.pos[[mi.node.id for mi in held]]
+                      - np.array([mi.target for mi in held])).tolist()
 
 
 def _floats3(v: Any) -> list[float]:
