@@ -305,6 +305,13 @@ def predict(latest: np.ndarray, previous: np.ndarray | None, gap: float,
     """
     if previous is None or gap <= 0:
         return np.asarray(latest, dtype=float)
+    if (type(latest) is _ndarray and type(previous) is _ndarray and latest.dtype is _F64
+            and previous.dtype is _F64 and latest.shape == previous.shape == (3,)):
+        # == the array formula elementwise, in plain floats (the same IEEE operations)
+        l0, l1, l2 = latest.tolist()
+        p0, p1, p2 = previous.tolist()
+        return np.array([l0 + factor * (l0 - p0) / gap, l1 + factor * (l1 - p1) / gap,
+                         l2 + factor * (l2 - p2) / gap])
     return latest + factor * (latest - previous) / gap
 
 
@@ -417,7 +424,18 @@ def angles_of_dots(dots: np.ndarray) -> np.ndarray:
         Shape ``(D,)``: the angle from each candidate to its nearest bearing.
     """
     # == free_angles_reference bit for bit: the same dots, and max is exact in any order
-    cos = np.maximum.reduce(dots, axis=0)
+    return angles_of_cosines(np.maximum.reduce(dots, axis=0))
+
+
+def angles_of_cosines(cos: np.ndarray) -> np.ndarray:
+    """``arccos(clip(cos, -1, 1))`` (rad), in place: :func:`angles_of_dots` of the dots' maximum.
+
+    Args:
+        cos: Each candidate's largest dot with a bearing, shape ``(D,)``; overwritten.
+
+    Returns:
+        ``cos`` itself, holding the angles.
+    """
     np.minimum(cos, 1.0, out=cos)
     np.maximum(cos, -1.0, out=cos)  # == np.clip(cos, -1, 1)
     return np.arccos(cos, out=cos)

@@ -12,12 +12,18 @@ Index convention: dUAVs are ``0..N-1``, the mUAV is ``N``.
 
 from __future__ import annotations
 
-import itertools
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from duavnet.noise import PerlinField
+from duavnet.noise import NoiseAhead, PerlinField
+from duavnet.pair_geometry import (
+    DirectedPairs,
+    PairGeometry,
+    PositionRows,
+    ball_rows_from_pairs,
+    sum_xyz,
+)
 from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
@@ -35,138 +41,24 @@ _any = np.logical_or.reduce
 _all = np.logical_and.reduce
 
 
-def sum_xyz(sq: np.ndarray) -> np.ndarray:
-    """``np.add.reduce(sq, axis=-1)`` of a last axis of length 3, bit for bit, faster.
+def cap_speed(v: np.ndarray, speed: np.ndarray, vmax: np.ndarray) -> None:
+    """``v[over] *= (vmax[over] / speed[over])[:, None]`` with ``over = speed > vmax``, in place.
 
-    numpy adds a 3-term reduction in axis order, ``(x + y) + z``; two adds do the same.
-    """
-    out = sq[..., 0] + sq[..., 1]
-    out += sq[..., 2]
-    return out
-
-
-def ball_rows_from_pairs(pairs: np.ndarray, m: int,
-                         limit: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every UAV's neighbour rows from the unordered pairs of a k-d tree query.
-
-    One reason: ``query_ball_point`` of all ``m`` positions returns a list of
-    Python ints per UAV, 5-6x slower than ``query_pairs`` returning one array;
-    each pair ``(i, j)``, ``i < j``, within the radius stands for ``j`` in row
-    ``i`` and ``i`` in row ``j``. Sorted by row, then id, this is the
-    flattened ``query_ball_point(pos, r, return_sorted=True)`` without each
-    UAV itself (:func:`ball_rows_from_lists`, the plain reference path).
+    One multiply of every row by its factor, 1.0 where the row is not over its
+    top speed (``x * 1.0`` is ``x`` in IEEE arithmetic, signed zeros and
+    infinities included; a NaN row is never over), instead of four boolean
+    selections. tests/test_mobility_fast_paths.py compares it with the masks.
 
     Args:
-        pairs: ``(k, 2)`` int array of the pairs ``i < j`` (``query_pairs`` as ndarray).
-        m: Number of UAVs (rows).
-        limit: Only ids below ``limit`` in the rows (None: all).
-
-    Returns:
-        ``(starts, rows, ids)``: row ``i`` is ``ids[starts[i]:starts[i + 1]]``,
-        ascending; ``rows`` is each entry's row (int64 arrays).
+        v: Velocities, shape ``(M, 3)`` (u/tick); scaled in place.
+        speed: Their norms, shape ``(M,)`` (u/tick).
+        vmax: Top speeds, shape ``(M,)`` (u/tick).
     """
-    a = pairs[:, 0].astype(np.int64)
-    b = pairs[:, 1].astype(np.int64)
-    rows = np.concatenate((a, b))
-    ids = np.concatenate((b, a))
-    if limit is not None:
-        keep = ids < limit
-        rows, ids = rows[keep], ids[keep]
-    order = np.argsort(rows * m + ids)  # the keys are distinct: no tie to break
-    rows, ids = rows[order], ids[order]
-    starts = np.zeros(m + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
-    return starts, rows, ids
-
-
-def ball_rows_from_lists(lists: list[list[int]], m: int,
-                         limit: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`ball_rows_from_pairs` from ``query_ball_point(pos, r, return_sorted=True)``.
-
-    The plain reference path (the tests compare the two bit for bit): row
-    ``i`` is the sorted list ``lists[i]`` without ``i`` and, with ``limit``,
-    without ids ``>= limit``.
-    """
-    counts = np.fromiter(map(len, lists), dtype=np.int64, count=m)
-    flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
-                       count=int(counts.sum()))
-    rows = np.repeat(np.arange(m), counts)
-    keep = flat != rows
-    if limit is not None:
-        keep &= flat < limit
-    flat, rows = flat[keep], rows[keep]
-    starts = np.zeros(m + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
-    return starts, rows, flat
-
-
-class PairGeometry:
-    """Every pairwise difference of the UAVs at one set of positions, squared, and its distances.
-
-    One reason: after every step the kinematics (separation, collisions,
-    neighbour queries) and the network (reach at delivery time) both need the
-    distance between every two UAVs of a small swarm; the differences and
-    their squares are computed once for both (:data:`DENSE_LIMIT`). The two
-    distance matrices are different floats, each the one its user has always
-    computed: :meth:`dense` sums the squares as ``(x + z) + y`` (the order of
-    ``sqrt(einsum("ijk,ijk->ij", diff, diff))`` on numpy's SIMD loops, checked
-    bit for bit by the tests), :meth:`axis_order` as ``(x + y) + z`` (a
-    per-message ``norm``). Entry ``[i, j]`` of the squares is
-    ``(pos[j] - pos[i])**2``, the same floats as ``(pos[i] - pos[j])**2``.
-
-    Args:
-        pos: Positions, shape ``(M, 3)`` (u); not kept.
-    """
-
-    __slots__ = ("sq", "_dense", "_axis")
-
-    def __init__(self, pos: np.ndarray) -> None:
-        sq = pos[None, :, :] - pos[:, None, :]
-        sq *= sq
-        self.sq = sq
-        self._dense: np.ndarray | None = None
-        self._axis: np.ndarray | None = None
-
-    def dense(self) -> np.ndarray:
-        """Distances ``[i, j]`` (u) as the kinematics uses them, shape ``(M, M)``."""
-        d = self._dense
-        if d is None:
-            sq = self.sq
-            d = sq[..., 0] + sq[..., 2]
-            d += sq[..., 1]
-            np.sqrt(d, out=d)
-            self._dense = d
-        return d
-
-    def axis_order(self) -> np.ndarray:
-        """Distances ``[i, j]`` (u) summed in axis order, as one message's check computes them."""
-        d = self._axis
-        if d is None:
-            d = sum_xyz(self.sq)
-            np.sqrt(d, out=d)
-            self._axis = d
-        return d
-
-
-class PositionRows:
-    """Every UAV's position at the current step, each as its own read-only array.
-
-    One reason: every BEACON carries its sender's position at send time, which
-    the receivers' tables keep after later steps have moved the sender; one
-    copy of all positions per step, cut into rows, replaces a copy of one row
-    per BEACON. The rows are read-only, as a payload is (no receiver writes
-    to one).
-
-    Args:
-        pos: Positions, shape ``(M, 3)`` (u); copied.
-    """
-
-    __slots__ = ("rows",)
-
-    def __init__(self, pos: np.ndarray) -> None:
-        copy = pos.copy()
-        copy.flags.writeable = False
-        self.rows: list[np.ndarray] = list(copy)
+    over = speed > vmax
+    if not _any(over):
+        return
+    factor = np.divide(vmax, speed, out=np.ones(len(speed)), where=over)
+    v *= factor[:, None]
 
 
 class Kinematics:
@@ -206,6 +98,7 @@ class Kinematics:
         self.c = float(separation_c)
         self.alive = np.ones(m, dtype=bool)
         self.noise = PerlinField(3 * m, np.repeat(wobble_frequency, 3), horizon + 1.0, rng)
+        self._ahead = NoiseAhead(self.noise, np.repeat(self.radius, 3))
         self.t = 0.0
         self.offset = self._wobble(0.0)
         self.anchor = np.asarray(positions, dtype=float) - self.offset
@@ -224,6 +117,7 @@ class Kinematics:
         self._geom: PairGeometry | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
         self._triu_d: tuple[np.ndarray, np.ndarray] | None = None  # (dense matrix, its triu)
+        self._directed: DirectedPairs | None = None
         self._others_mask: dict[int | None, np.ndarray] = {}
         # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
         self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray]] = {}
@@ -238,7 +132,12 @@ class Kinematics:
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
+        """The wobble offsets at time ``t`` (u), shape ``(M, 3)``: the plain reference path."""
         return self.radius[:, None] * self.noise(t).reshape(self.m, 3)
+
+    def _wobble_step(self, t: float, dt: float) -> np.ndarray:
+        """:meth:`_wobble` at the end ``t`` of a step of length ``dt``, bit for bit (read-only)."""
+        return self._ahead.at(t, dt).reshape(self.m, 3)
 
     def step(self, t_new: float, dt: float, desired: np.ndarray) -> None:
         """Advance every live UAV by one mobility step.
@@ -257,16 +156,14 @@ class Kinematics:
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
         speed = sum_xyz(v * v)
         np.sqrt(speed, out=speed)
-        over = speed > self.vmax
-        if _any(over):
-            v[over] *= (self.vmax[over] / speed[over])[:, None]
+        cap_speed(v, speed, self.vmax)
         moving = self.alive
         all_alive = bool(_all(moving))
         if not all_alive:
             v[~moving] = 0.0
         self.velocity = v
         self.anchor += v * dt
-        self.offset = self._wobble(t_new)
+        self.offset = self._wobble_step(t_new, dt)
         if all_alive:
             np.add(self.anchor, self.offset, out=self.pos)
         else:
@@ -300,7 +197,46 @@ class Kinematics:
                 v[idx] -= b[inward] * toward[inward][:, None]
 
     def separation(self) -> np.ndarray:
-        """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``."""
+        """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``.
+
+        Small swarms (:data:`DENSE_LIMIT`) take every directed pair of the dense
+        matrix at once (:meth:`_separation_dense`); the result is
+        :meth:`separation_reference`'s, bit for bit.
+        """
+        if self.m <= DENSE_LIMIT:
+            return self._separation_dense()
+        return self.separation_reference()
+
+    def _separation_dense(self) -> np.ndarray:
+        """:meth:`separation_reference` from the directed pairs of the dense matrix (same floats).
+
+        The pairs within ``eps_max`` are a superset of the hits (``d < eps_i <=
+        eps_max``), so the hits are taken from every directed pair directly,
+        in the order the reference's concatenation has them.
+        """
+        pairs = self._directed
+        if pairs is None:
+            iu, ju = self._triu_indices()
+            pairs = self._directed = DirectedPairs(iu, ju, self.eps)
+        d = self._triu_dists()
+        dd = np.concatenate((d, d))
+        hit = dd < pairs.eps
+        alive = self.alive
+        if not _all(alive):
+            hit &= alive[pairs.rows]
+            hit &= alive[pairs.cols]
+        if not _any(hit):
+            return np.zeros((self.m, 3))
+        ii, jj, dd = pairs.rows[hit], pairs.cols[hit], dd[hit]
+        pos = self.pos
+        unit = (pos[ii] - pos[jj]) / np.maximum(dd, 1e-9)[:, None]
+        mag = pairs.eps[hit] - dd + self.c  # == eps[ii] - dd + c
+        contrib = unit * mag[:, None]
+        return np.bincount(pairs.bins[hit].ravel(), weights=contrib.ravel(),
+                           minlength=3 * self.m).reshape(self.m, 3)
+
+    def separation_reference(self) -> np.ndarray:
+        """:meth:`separation` from :meth:`pairs_within` (the plain path, and large swarms')."""
         i, j, d = self.pairs_within(self._eps_max)
         if len(i) == 0:
             return np.zeros((self.m, 3))
@@ -472,14 +408,8 @@ class Kinematics:
             Arrays ``(i, j, d)``.
         """
         if self.m <= DENSE_LIMIT:
-            dm = self._dense_d()
-            if self._triu is None:
-                self._triu = np.triu_indices(self.m, 1)
-            iu, ju = self._triu
-            td = self._triu_d
-            if td is None or td[0] is not dm:
-                td = self._triu_d = (dm, dm[iu, ju])
-            d = td[1]
+            iu, ju = self._triu_indices()
+            d = self._triu_dists()
             ok = (d < r) if strict else (d <= r)
             if not _any(ok):
                 return iu[:0], ju[:0], d[:0]
@@ -497,6 +427,21 @@ class Kinematics:
         if strict:
             ok &= d < r
         return i[ok], j[ok], d[ok]
+
+    def _triu_indices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``np.triu_indices(m, 1)``, made once."""
+        if self._triu is None:
+            self._triu = np.triu_indices(self.m, 1)
+        return self._triu
+
+    def _triu_dists(self) -> np.ndarray:
+        """The dense distances of the pairs ``i < j``, :meth:`_triu_indices` order (per matrix)."""
+        dm = self._dense_d()
+        td = self._triu_d
+        if td is None or td[0] is not dm:
+            iu, ju = self._triu_indices()
+            td = self._triu_d = (dm, dm[iu, ju])
+        return td[1]
 
     def within(self, i: int, r: float, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Live UAVs other than ``i`` within ``r`` of UAV ``i``, with their distances.
@@ -520,6 +465,12 @@ class Kinematics:
                 return idx[live], dists[a:b][live]
         if dense:
             d = self._dense_d()[i]
+            if 0 <= i < self.m:  # == the filters below, as three masks of the row
+                mask = d <= r
+                mask &= self._others(limit)[i]
+                mask &= self.alive
+                idx = np.flatnonzero(mask)
+                return idx, d[idx]
             idx = np.flatnonzero(d <= r)
         else:
             hits = self._kdtree().query_ball_point(self.pos[i], r)
