@@ -33,6 +33,8 @@ class AheadRowsDense:
     rebuilt only when its row of the reception code changed. The code
     ``[s, j]`` is 0 (``j`` no candidate of ``s``), 1 (a candidate out of range
     at delivery) or 2 (a receiver). Valid for one set of attached tables.
+    Beside the rows it keeps each sender's candidates (code 1 or 2, in id
+    order: :meth:`candidates`).
 
     Args:
         tables: The network's neighbour tables by id (not copied: read at rebuilds).
@@ -40,33 +42,57 @@ class AheadRowsDense:
         n: Number of dUAVs (senders).
     """
 
-    __slots__ = ("tables", "attach_count", "code", "out")
+    __slots__ = ("tables", "attach_count", "code", "code_bytes", "out", "cands", "others")
 
     def __init__(self, tables: list[NeighborTable | None], attach_count: int, n: int) -> None:
         self.tables = tables
         self.attach_count = attach_count
         self.code: np.ndarray | None = None
+        self.code_bytes = b""
         self.out: Rows = ([None] * n, [0] * n)
+        self.cands: list[list[int]] = [[] for _ in range(n)]
+        #: ``(liveness bytes, mask)``: the candidate mask but for the range,
+        #: ``j != s`` and ``j`` alive, of the liveness it was made for
+        self.others: tuple[bytes, np.ndarray] | None = None
+
+    def live_others(self, others: np.ndarray, alive: np.ndarray, alive_key: bytes) -> np.ndarray:
+        """``others & alive[None, :]`` (``others``: the ``j != s`` mask), made once per liveness."""
+        got = self.others
+        if got is None or got[0] != alive_key:
+            got = self.others = (alive_key, others & alive[None, :])
+        return got[1]
 
     def update(self, code: np.ndarray) -> Rows:
         """The rows for reception code ``code`` (shape ``(n, M)``, uint8)."""
         old = self.code
+        code_bytes = code.tobytes()
         if old is None:
             changed = range(code.shape[0])
         else:
-            changed = np.flatnonzero(_any(code != old, axis=1)).tolist()
-            if not changed:
+            if code_bytes == self.code_bytes:  # the usual step: nobody's reach changed
                 return self.out
+            changed = np.flatnonzero(_any(code != old, axis=1)).tolist()
         self.code = code
+        self.code_bytes = code_bytes
         tabs, oor = list(self.out[0]), list(self.out[1])  # a new pair: the old one may be held
+        cands = list(self.cands)
         tables = self.tables
         for k in changed:
             row = code[k]
-            got = [tables[j] for j in np.flatnonzero(row == 2).tolist()]
+            nz = np.flatnonzero(row)
+            ids = nz.tolist()
+            kinds = row[nz].tolist()
+            got = [tables[j] for j, c in zip(ids, kinds, strict=True) if c == 2]
             tabs[k] = None if None in got else got
-            oor[k] = int(np.count_nonzero(row == 1))
+            oor[k] = kinds.count(1)
+            cands[k] = ids
         self.out = (tabs, oor)
+        self.cands = cands
         return self.out
+
+    def candidates(self, src: int) -> list[int]:
+        """The candidates of ``src`` in the last code (code 1 or 2, ascending ids); not a copy."""
+        return self.cands[src]
 
 
 class AheadRowsCache:

@@ -22,7 +22,10 @@ class NeighborTable:
     A reception can also be stored ahead of its time (:meth:`expect`, the
     network's lazy BEACON delivery): it stays pending, invisible, until a read
     or a later reception at a time strictly after its ``heard_at``, and then
-    counts exactly as if :meth:`heard` had been called at ``heard_at``.
+    counts exactly as if :meth:`heard` had been called at ``heard_at``. It is
+    kept as the pair ``(sender id, beacon)``, the item it becomes in the
+    table, so that the due ones go in by one ``dict.update`` (which stores
+    pairs in order, as a ``heard`` each would).
 
     Args:
         timeout: Age (tick) after which an entry no longer counts.
@@ -35,8 +38,9 @@ class NeighborTable:
         self._entries: dict[int, Beacon] = {}
         # a lower bound of the entries' heard_at: no entry can be stale while it is >= the limit
         self._oldest = math.inf
-        #: receptions stored ahead of their time, in delivery order (heard_at ascending)
-        self._pending: list[Beacon] = []
+        #: receptions stored ahead of their time, in delivery order (heard_at ascending),
+        #: as ``(beacon.id, beacon)``
+        self._pending: list[tuple[int, Beacon]] = []
 
     def heard(self, beacon: Beacon) -> None:
         """Store a received beacon (replaces the sender's previous one)."""
@@ -48,24 +52,25 @@ class NeighborTable:
 
     def expect(self, beacon: Beacon) -> None:
         """Store a reception due at ``beacon.heard_at`` (later than every pending one)."""
-        self._pending.append(beacon)
+        self._pending.append((beacon.id, beacon))
 
     def _settle(self, now: float) -> None:
         """Store, in order, the pending receptions due strictly before ``now``."""
         pending = self._pending
-        k = len(pending)
-        if not pending[-1].heard_at < now:  # not all due: the due ones are a prefix
-            k = 0
-            while pending[k].heard_at < now:
-                k += 1
-            if not k:
-                return
-        entries = self._entries
-        for b in pending[:k]:
-            entries[b.id] = b
-        if pending[0].heard_at < self._oldest:  # the earliest, as heard_at ascends
-            self._oldest = pending[0].heard_at
-        del pending[:k]
+        first = pending[0][1].heard_at
+        if not first < now:
+            return
+        if pending[-1][1].heard_at < now:  # all due (the usual case)
+            self._entries.update(pending)
+            pending.clear()
+        else:  # the due ones are a prefix; the others (a few at most) are found from the end
+            k = len(pending) - 1
+            while not pending[k - 1][1].heard_at < now:
+                k -= 1
+            self._entries.update(pending[:k])
+            del pending[:k]
+        if first < self._oldest:  # the earliest, as heard_at ascends
+            self._oldest = first
 
     def cancel_pending(self, now: float) -> int:
         """Settle what is due before ``now``, drop the rest (the node died); how many dropped."""
@@ -77,7 +82,15 @@ class NeighborTable:
         return n
 
     def current(self, now: float) -> dict[int, Beacon]:
-        """Neighbours heard within the timeout, by id (expired entries are pruned)."""
+        """Neighbours heard within the timeout, by id (expired entries are pruned); a copy."""
+        return dict(self.view(now))
+
+    def view(self, now: float) -> dict[int, Beacon]:
+        """:meth:`current` without the copy: the table's own dict, for a caller that only reads.
+
+        It is the table's state at ``now``: the next reception, read at a later
+        time or :meth:`forget` changes it, so read it at once and never write to it.
+        """
         if self._pending:
             self._settle(now)
         limit = now - self.timeout
@@ -87,14 +100,14 @@ class NeighborTable:
             for k in stale:
                 del entries[k]
             self._oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
-        return dict(self._entries)
+        return self._entries
 
     def in_flight(self, now: float) -> int:
         """How many receptions stored ahead are not yet due at ``now`` (``heard_at >= now``, tick).
 
         A read only: nothing is settled or dropped.
         """
-        return sum(not b.heard_at < now for b in self._pending)
+        return sum(not b.heard_at < now for _, b in self._pending)
 
     def forget(self, node_id: int) -> None:
         """Drop a neighbour at once (e.g. a link known to be broken); pending receptions stay."""
@@ -112,5 +125,6 @@ def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
 
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     """``table.expect(beacon)`` for every table, in one call (no method call per table)."""
+    item = (beacon.id, beacon)  # one pair, shared by every table
     for tab in tables:
-        tab._pending.append(beacon)  # == tab.expect(beacon)
+        tab._pending.append(item)  # == tab.expect(beacon)

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import simpy
 
-from duavnet.ahead import AheadRowsCache, AheadRowsDense, Rows, large_rows
+from duavnet.ahead import AheadRowsCache, AheadRowsDense
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import (
     BROADCAST,
@@ -29,7 +29,8 @@ from duavnet.messages import (
     Beacon,
     Message,
 )
-from duavnet.neighbors import NeighborTable, expect_all, hear_all
+from duavnet.neighbors import NeighborTable, hear_all
+from duavnet.network_ahead import AheadDelivery
 from duavnet.vec3 import distance3
 
 if TYPE_CHECKING:
@@ -79,7 +80,7 @@ class NetworkCounters:
         return out
 
 
-class Network:
+class Network(AheadDelivery):
     """Unicast and broadcast between the dUAVs ``0..n_nodes-1``.
 
     Args:
@@ -198,20 +199,26 @@ class Network:
         c = self.counters
         c.sent[kind] += 1
         c.bytes_sent[kind] += size
+        if (kind == "BEACON" and self._may_receive_ahead(now)
+                and self._receive_ahead(src, data, now)):
+            return  # no Message: the receivers' tables got its Beacon
+        self._broadcast_events(src, kind, data, now, size)
+
+    def _broadcast_events(self, src: int, kind: str, data: dict[str, Any], now: float,
+                          size: int) -> None:
+        """The delivery events of :meth:`broadcast` (sent at ``now``, counted already)."""
         channel = self.channel
         lat = channel.latency
         loss = channel.loss
+        msg = Message(kind, src, BROADCAST, data, now, size)
         if lat.constant and loss.never and self._const_lat is lat:
-            if (kind == "BEACON" and now + self._const_delay < self.lazy_before
-                    and self._unblocked and self._receive_ahead(src, data, now)):
-                return  # no Message: the receivers' tables got its Beacon
-            msg = Message(kind, src, BROADCAST, data, now, size)
-            ids = self.kin.within_ids(src, channel.range.max_range, self.n)
+            ids = self._candidates_ahead(src)
+            if ids is None:
+                ids = self.kin.within_ids(src, channel.range.max_range, self.n)
             if ids:
                 deliver = self._deliver_many
                 self._later(self._const_delay, lambda _e: deliver(msg, None, ids, None))
             return
-        msg = Message(kind, src, BROADCAST, data, now, size)
         idx, dist = self.kin.within(src, channel.range.max_range, limit=self.n)
         if len(idx) == 0:
             return
@@ -228,123 +235,6 @@ class Network:
                 self._later(delay, lambda _e, dst=dst, lk=lk: self._deliver(msg, dst, lk))
 
     # ------------------------------------------------------------------ delivery
-    def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
-        """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
-
-        The BEACON is the one ``src`` sends at ``sent_at`` with payload ``data``.
-
-        Exact when nothing that decides the delivery can change before it is
-        due: the caller checked that the constant-latency delivery falls before
-        :attr:`lazy_before` (no mobility step, so the same positions) and that
-        no fault schedule blocks links; here the range model must be
-        deterministic and every receiver must have a neighbour table. The
-        receivers are then those :meth:`_deliver_many` would reach at delivery
-        time (:meth:`_ahead_rows`, or the same per BEACON in a large swarm),
-        counted the same, and the BEACON is stored ahead in their tables
-        (:meth:`~duavnet.neighbors.NeighborTable.expect`), which show it from
-        its ``heard_at`` on. A receiver that dies meanwhile
-        has it dropped as ``dead`` (:meth:`cancel_receptions`).
-        """
-        rng_model = self.channel.range
-        if not getattr(rng_model, "deterministic", False):
-            return False  # its draws belong to the delivery time
-        rows = self._ahead_rows()
-        if rows is not None:
-            tabs = rows[0][src]
-            if tabs is None:
-                return False
-            oor = rows[1][src]
-        else:  # a large swarm before bulk rows: its receivers as _deliver_many finds them
-            ids = self.kin.within_ids(src, rng_model.max_range, self.n)
-            tables = self._tables
-            tabs = [tables[j] for j in ids]
-            if None in tabs:
-                return False
-            oor = 0
-            if ids:
-                keep = rng_model.received(self.kin.distances_from(src, ids)).tolist()
-                if not all(keep):
-                    oor = len(keep) - sum(keep)
-                    tabs = [t for t, k in zip(tabs, keep, strict=True) if k]
-        c = self.counters
-        if oor:
-            c.dropped[("BEACON", "out_of_range")] += oor
-        if tabs:
-            c.delivered["BEACON"] += len(tabs)
-            d = data  # == Beacon.received(msg, heard_at), without the Message
-            expect_all(tabs, Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"],
-                                    d["accept"], sent_at + self._const_delay, d.get("sight")))
-        return True
-
-    def _ahead_rows(self) -> Rows | None:
-        """Per sender: the tables a BEACON reaches, and how many candidates are out of range.
-
-        Row ``s`` is what a BEACON of ``s`` sent now meets at delivery with the
-        same positions and liveness: the candidates of the send
-        (:meth:`~duavnet.kinematics.Kinematics.within_ids`: live dUAVs other
-        than ``s`` within ``max_range`` by the kinematics' distances) that the
-        delivery-time check of :meth:`_deliver_many` (the reach of
-        :meth:`_distance_rows`) keeps, in id order, as their tables; the others
-        are ``out_of_range`` drops; none is dead (the candidates are live). A
-        row is None if a receiver has no table. None for a random range model,
-        and in a large swarm until the kinematics answers in bulk (then each
-        BEACON is handled on its own). Cached per positions, liveness, range
-        model and attached tables (:class:`~duavnet.ahead.AheadRowsCache`).
-        """
-        kin = self.kin
-        rng_model = self.channel.range
-        large = kin.m > DENSE_LIMIT
-        if large:  # the kinematics' bulk ball rows, once it answers in bulk
-            key = kin._ball_rows(rng_model.max_range, self.n)
-            if key is None:
-                return None
-        else:
-            key = kin._dense
-            if key is None:
-                key = kin._dense_d()
-        alive_key = self.alive.tobytes()
-        cache = self._ahead
-        out = cache.get(key, alive_key, rng_model, self._attach_count)
-        if out is False:
-            if large:
-                got = np.asarray(rng_model.received(key[2]), dtype=bool)
-                out = large_rows(key, self.alive, got, self._tables, self.n)
-            else:
-                out = self._ahead_rows_dense(key)
-            cache.put(key, alive_key, rng_model, self._attach_count, out)
-        return out
-
-    def _ahead_rows_dense(self, dm: np.ndarray) -> Rows | None:
-        """:meth:`_ahead_rows` of a small swarm, from the dense distance matrix ``dm``.
-
-        Each sender's row is rebuilt only if its receivers or out-of-range
-        candidates differ from those of the rows before (:class:`AheadRowsDense`).
-        """
-        kin = self.kin
-        rng_model = self.channel.range
-        rows = self._distance_rows()
-        if rows is None or self._reach_a is None:
-            return None
-        n = self.n
-        cand = dm[:n] <= rng_model.max_range  # == within_ids' mask, rows of the dUAVs
-        cand &= kin._others(n)[:n]
-        cand &= self.alive[None, :]
-        ok = self._reach_a[:n] & cand
-        code = cand.view(np.uint8) + ok.view(np.uint8)  # 0 no candidate, 1 out of range, 2 ok
-        prev = self._ahead_dense
-        if prev is None or prev.attach_count != self._attach_count:
-            prev = self._ahead_dense = AheadRowsDense(self._tables, self._attach_count, n)
-        return prev.update(code)
-
-    def cancel_receptions(self, node_id: int) -> None:
-        """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
-        table = self._tables[node_id]
-        if table is not None:
-            n = table.cancel_pending(self.env._now)
-            if n:
-                self.counters.delivered["BEACON"] -= n
-                self.counters.dropped[("BEACON", "dead")] += n
-
     def _distance_rows(self) -> tuple[np.ndarray, np.ndarray | None] | None:
         """Delivery-time distances between all UAVs, and who reaches whom, or None.
 
@@ -566,3 +456,16 @@ class Network:
             handler = self.handlers[dst]
             if handler is not None:
                 handler(msg)
+
+
+_BROADCAST = Network.broadcast
+
+
+def broadcast_unwrapped(net: Network) -> bool:
+    """Whether ``net.broadcast`` is :meth:`Network.broadcast` itself, wrapped by nobody.
+
+    A node's BEACON may then go by :meth:`Network.broadcast_beacon`; a wrapper
+    (a test's spy, a tool's log, on the instance or the class) sees every
+    BEACON, so with one the node calls ``broadcast``.
+    """
+    return getattr(net.broadcast, "__func__", None) is _BROADCAST

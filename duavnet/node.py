@@ -14,6 +14,7 @@ import numpy as np
 
 from duavnet.messages import Beacon, Message, Sighting
 from duavnet.neighbors import NeighborTable
+from duavnet.network import broadcast_unwrapped
 from duavnet.plugins import MISSIONS, PROTOCOLS
 
 if TYPE_CHECKING:
@@ -29,6 +30,12 @@ class Node:
         node_id: Its id (``0..n_duavs-1``).
     """
 
+    #: Whether a BEACON with the plain fields goes to the network field by field
+    #: (:meth:`~duavnet.network.Network.broadcast_beacon`); False: always as the
+    #: :meth:`beacon_payload` dict through ``broadcast``, the reference path the
+    #: tests compare it with.
+    direct_beacons = True
+
     def __init__(self, sim: Simulation, node_id: int) -> None:
         self.sim = sim
         self.id = node_id
@@ -41,6 +48,7 @@ class Node:
         self.protocol: ClusteringProtocol = PROTOCOLS.get(pc.name)(self)
         self.mission: MissionBehaviour = MISSIONS.get(sim.cfg.mission.name)(self, self.protocol)
         self._proto_kinds = self.protocol.kinds
+        self._plain_fields = _plain_fields(self.protocol)
         self._known: Sighting | None = None  # see sighting()
         self._relay = sim.monitor.sensed  # BEACONs carry the sighting
         self._mission_kinds = self.mission.kinds
@@ -59,8 +67,8 @@ class Node:
         return self.sim.kin.pos[self.id]
 
     def neighbors(self) -> Mapping[int, Beacon]:
-        """Neighbours heard within the timeout."""
-        return self.table.current(self.env.now)
+        """Neighbours heard within the timeout (the table's own map: read it, never write to it)."""
+        return self.table.view(self.env.now)
 
     def send(self, dst: int, kind: str, **data: Any) -> None:
         """Unicast through the channel."""
@@ -111,6 +119,7 @@ class Node:
         self.protocol = protocol
         self.mission.protocol = protocol
         self._proto_kinds = protocol.kinds
+        self._plain_fields = _plain_fields(protocol)
 
     def set_mission(self, mission: MissionBehaviour) -> None:
         """Use ``mission`` from now on; received messages of ``mission.kinds`` go to it."""
@@ -146,7 +155,7 @@ class Node:
         own = self.sim.monitor.direct[self.id]
         if own is not None and own.fresher_than(best):
             best = own
-        for b in self.table.current(self.env.now).values():
+        for b in self.table.view(self.env.now).values():
             s = b.sight
             if s is not None and s.fresher_than(best):
                 best = s
@@ -197,19 +206,41 @@ class Node:
         self.env.call_later(float(self.rng.uniform(0.0, interval)), self._beacon_tick)
 
     def _beacon_once(self) -> bool:
-        """Update the protocol, then beacon; False if the node died in the update."""
+        """Update the protocol, then beacon; False if the node died in the update.
+
+        The BEACON is :meth:`beacon_payload` through ``network.broadcast``, or,
+        when its payload is the plain one and nobody wraps ``broadcast``, the
+        same fields through :meth:`~duavnet.network.Network.broadcast_beacon`
+        (no payload dict when it is received ahead).
+        """
         now = self.env._now  # == env.now, without the property
         protocol = self.protocol
-        protocol.on_update(now, self.table.current(now))
+        protocol.on_update(now, self.table.view(now))  # read only: no copy
         if not self.alive:
             return False
-        fields = protocol.beacon_fields()
-        sim = self.sim
-        fields["pos"] = sim.kin.position_row(self.id)  # == pos[id].copy(), read-only
+        net = self.sim.network
+        if self._plain_fields and self.direct_beacons and broadcast_unwrapped(net):
+            relay = self._relay
+            p = protocol
+            net.broadcast_beacon(self.id, self.sim.kin.position_row(self.id), p.w_k, p.role,
+                                 p.cluster, p.w_b, p.accept,
+                                 self.sighting() if relay else None, relay)
+        else:
+            net.broadcast(self.id, "BEACON", self.beacon_payload())
+        return True
+
+    def beacon_payload(self) -> dict[str, Any]:
+        """The payload of this node's BEACON now (the plain reference path of its fields).
+
+        The protocol's ``beacon_fields()``, then ``pos`` (a read-only copy of
+        the position, shared until the next step), then, when it relays
+        sightings, ``sight`` (:meth:`sighting`).
+        """
+        fields = self.protocol.beacon_fields()
+        fields["pos"] = self.sim.kin.position_row(self.id)  # == pos[id].copy(), read-only
         if self._relay:
             fields["sight"] = self.sighting()
-        sim.network.broadcast(self.id, "BEACON", fields)
-        return True
+        return fields
 
     def _beacon_tick(self, _event: object) -> None:
         """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
@@ -231,3 +262,13 @@ class Node:
         self.sim.network.cancel_receptions(self.id)  # BEACONs stored ahead, not yet due
         self.sim.network.attach(self.id, self.receive)  # BEACONs via receive(), which ignores them
         self.protocol.on_kill()
+
+
+def _plain_fields(protocol: ClusteringProtocol) -> bool:
+    """Whether ``protocol``'s BEACON fields are the base class's (``beacon_fields`` not overridden).
+
+    Its node then hands them to the network one by one
+    (:meth:`~duavnet.network.Network.broadcast_beacon`) instead of as a dict.
+    """
+    return (getattr(protocol, "plain_beacon_fields", False)
+            and "beacon_fields" not in getattr(protocol, "__dict__", {}))

@@ -91,6 +91,14 @@ class ClusteringProtocol(ABC):
 
     name: ClassVar[str] = ""
     kinds: ClassVar[frozenset[str]] = frozenset()
+    #: Whether :meth:`beacon_fields` is this base class's (told for every
+    #: subclass): the node then hands those fields to the network one by one
+    #: (``Network.broadcast_beacon``) instead of as a dict.
+    plain_beacon_fields: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.plain_beacon_fields = cls.beacon_fields is ClusteringProtocol.beacon_fields
 
     def __init__(self, node: NodeAPI) -> None:
         self.node = node

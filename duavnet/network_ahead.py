@@ -1,0 +1,258 @@
+"""BEACONs received ahead: stored in the receivers' tables at send time, with no delivery event.
+
+A BEACON sent under a constant latency, with no loss model, no fault
+schedule and a deterministic range model, whose delivery falls strictly
+before the next mobility step, reaches exactly the receivers its
+delivery-time check would find with the positions and liveness of its send
+time: nothing that decides the delivery changes before it is due. Such a
+BEACON is classified and counted at send time and stored in its receivers'
+neighbour tables as pending (:meth:`~duavnet.neighbors.NeighborTable.expect`),
+shown from its ``heard_at`` on. :class:`AheadDelivery` is that part of the
+network (a mixin of :class:`~duavnet.network.Network`); the rows it reads
+live in :mod:`duavnet.ahead`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from duavnet.ahead import AheadRowsCache, AheadRowsDense, Rows, large_rows
+from duavnet.kinematics import DENSE_LIMIT
+from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon
+from duavnet.neighbors import NeighborTable, expect_all
+
+if TYPE_CHECKING:
+    import simpy
+
+    from duavnet.channels.base import Channel
+    from duavnet.kinematics import Kinematics
+    from duavnet.network import NetworkCounters
+
+#: ``Beacon(*fields)`` without NamedTuple's Python-level ``__new__`` (the same tuple).
+_new_tuple = tuple.__new__
+
+
+class AheadDelivery:
+    """The network's BEACONs received ahead (a mixin of :class:`~duavnet.network.Network`).
+
+    The attributes below are the network's (made by ``Network.__init__``).
+    """
+
+    env: simpy.Environment
+    kin: Kinematics
+    channel: Channel
+    n: int
+    alive: np.ndarray
+    counters: NetworkCounters
+    lazy_before: float
+    _tables: list[NeighborTable | None]
+    _const_delay: float | None
+    _const_lat: Any
+    _unblocked: bool
+    _ahead: AheadRowsCache
+    _ahead_dense: AheadRowsDense | None
+    _attach_count: int
+    _reach_a: np.ndarray | None
+    broadcast: Callable[[int, str, dict[str, Any]], None]
+    _broadcast_events: Callable[[int, str, dict[str, Any], float, int], None]
+    _distance_rows: Callable[[], Any]
+
+    def broadcast_beacon(self, src: int, pos: np.ndarray, w_k: int, role: str, cluster: int,
+                         w_b: int, accept: bool, sight: Any, relay: bool) -> None:
+        """``broadcast(src, "BEACON", payload)`` of a node's BEACON, given field by field.
+
+        The payload is the one :meth:`duavnet.node.Node.beacon_payload` makes
+        (the protocol's ``beacon_fields()``, then ``pos``, then ``sight`` if
+        ``relay``). When it is received ahead it becomes the one
+        :class:`~duavnet.messages.Beacon` every receiver's table keeps, built
+        at once from the fields: no payload dict, no Message. Otherwise the
+        dict is made and :meth:`broadcast` sends it. Counted, dropped and
+        stored as :meth:`broadcast` would (``tests/test_beacon_fast_paths.py``).
+        """
+        now = self.env._now
+        if not (self.alive[src] and self._may_receive_ahead(now)):
+            data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
+                    "pos": pos}
+            if relay:
+                data["sight"] = sight
+            self.broadcast(src, "BEACON", data)
+            return
+        size = MESSAGE_SIZES.get("BEACON", DEFAULT_SIZE)
+        if sight is not None:
+            size += SIGHTING_BYTES
+        c = self.counters
+        c.sent["BEACON"] += 1
+        c.bytes_sent["BEACON"] += size
+        got = self._ahead_receivers(src)
+        if got is None:
+            data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
+                    "pos": pos}
+            if relay:
+                data["sight"] = sight
+            self._broadcast_events(src, "BEACON", data, now, size)
+            return
+        tabs, oor = got
+        if oor:
+            c.dropped[("BEACON", "out_of_range")] += oor
+        if tabs:
+            c.delivered["BEACON"] += len(tabs)
+            expect_all(tabs, _new_tuple(Beacon, (src, pos, w_k, role, cluster, w_b, accept,
+                                                 now + self._const_delay, sight)))
+
+    def _may_receive_ahead(self, now: float) -> bool:
+        """Whether a BEACON sent now may be received ahead (before its receivers are asked).
+
+        A constant latency whose delay is known (:meth:`_constant_delay` was
+        asked for this model), no loss, a delivery strictly before
+        :attr:`lazy_before` (no mobility step, so the same positions), no
+        fault schedule, and a deterministic range model (a random one draws
+        at delivery time).
+        """
+        channel = self.channel
+        lat = channel.latency
+        return (lat.constant and channel.loss.never and self._const_lat is lat
+                and now + self._const_delay < self.lazy_before and self._unblocked
+                and getattr(channel.range, "deterministic", False))
+
+    def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
+        """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
+
+        The BEACON is the one ``src`` sends at ``sent_at`` with payload
+        ``data``, and :meth:`_may_receive_ahead` holds. Every receiver must
+        have a neighbour table. The receivers are then those
+        :meth:`_deliver_many` would reach at delivery time
+        (:meth:`_ahead_receivers`), counted the same, and the BEACON is stored
+        ahead in their tables, which show it from its ``heard_at`` on. A
+        receiver that dies meanwhile has it dropped as ``dead``
+        (:meth:`cancel_receptions`).
+        """
+        got = self._ahead_receivers(src)
+        if got is None:
+            return False
+        tabs, oor = got
+        c = self.counters
+        if oor:
+            c.dropped[("BEACON", "out_of_range")] += oor
+        if tabs:
+            c.delivered["BEACON"] += len(tabs)
+            d = data  # == Beacon.received(msg, heard_at), without the Message
+            expect_all(tabs, Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"],
+                                    d["accept"], sent_at + self._const_delay, d.get("sight")))
+        return True
+
+    def _ahead_receivers(self, src: int) -> tuple[list[NeighborTable], int] | None:
+        """The tables a BEACON of ``src`` sent now reaches, and its candidates out of range.
+
+        Row ``src`` of :meth:`_ahead_rows`, or in a large swarm before bulk
+        rows its receivers as :meth:`_deliver_many` finds them. None if a
+        receiver has no table.
+        """
+        rows = self._ahead_rows()
+        if rows is not None:
+            tabs = rows[0][src]
+            if tabs is None:
+                return None
+            return tabs, rows[1][src]
+        rng_model = self.channel.range
+        ids = self.kin.within_ids(src, rng_model.max_range, self.n)
+        tables = self._tables
+        tabs = [tables[j] for j in ids]
+        if None in tabs:
+            return None
+        oor = 0
+        if ids:
+            keep = rng_model.received(self.kin.distances_from(src, ids)).tolist()
+            if not all(keep):
+                oor = len(keep) - sum(keep)
+                tabs = [t for t, k in zip(tabs, keep, strict=True) if k]
+        return tabs, oor  # type: ignore[return-value]
+
+    def _ahead_rows(self) -> Rows | None:
+        """Per sender: the tables a BEACON reaches, and how many candidates are out of range.
+
+        Row ``s`` is what a BEACON of ``s`` sent now meets at delivery with the
+        same positions and liveness: the candidates of the send
+        (:meth:`~duavnet.kinematics.Kinematics.within_ids`: live dUAVs other
+        than ``s`` within ``max_range`` by the kinematics' distances) that the
+        delivery-time check of :meth:`_deliver_many` (the reach of
+        :meth:`_distance_rows`) keeps, in id order, as their tables; the others
+        are ``out_of_range`` drops; none is dead (the candidates are live). A
+        row is None if a receiver has no table. None for a random range model,
+        and in a large swarm until the kinematics answers in bulk (then each
+        BEACON is handled on its own). Cached per positions, liveness, range
+        model and attached tables (:class:`~duavnet.ahead.AheadRowsCache`).
+        """
+        kin = self.kin
+        rng_model = self.channel.range
+        large = kin.m > DENSE_LIMIT
+        if large:  # the kinematics' bulk ball rows, once it answers in bulk
+            key = kin._ball_rows(rng_model.max_range, self.n)
+            if key is None:
+                return None
+        else:
+            key = kin._dense
+            if key is None:
+                key = kin._dense_d()
+        alive_key = self.alive.tobytes()
+        cache = self._ahead
+        out = cache.get(key, alive_key, rng_model, self._attach_count)
+        if out is False:
+            if large:
+                got = np.asarray(rng_model.received(key[2]), dtype=bool)
+                out = large_rows(key, self.alive, got, self._tables, self.n)
+            else:
+                out = self._ahead_rows_dense(key, alive_key)
+            cache.put(key, alive_key, rng_model, self._attach_count, out)
+        return out
+
+    def _ahead_rows_dense(self, dm: np.ndarray, alive_key: bytes) -> Rows | None:
+        """:meth:`_ahead_rows` of a small swarm, from the dense distance matrix ``dm``.
+
+        ``alive_key`` is the liveness's bytes.
+
+        Each sender's row is rebuilt only if its receivers or out-of-range
+        candidates differ from those of the rows before (:class:`AheadRowsDense`).
+        """
+        kin = self.kin
+        rng_model = self.channel.range
+        rows = self._distance_rows()
+        if rows is None or self._reach_a is None:
+            return None
+        n = self.n
+        prev = self._ahead_dense
+        if prev is None or prev.attach_count != self._attach_count:
+            prev = self._ahead_dense = AheadRowsDense(self._tables, self._attach_count, n)
+        cand = dm[:n] <= rng_model.max_range  # == within_ids' mask, rows of the dUAVs
+        cand &= prev.live_others(kin._others(n)[:n], self.alive, alive_key)
+        ok = self._reach_a[:n] & cand
+        code = cand.view(np.uint8) + ok.view(np.uint8)  # 0 no candidate, 1 out of range, 2 ok
+        return prev.update(code)
+
+    def _candidates_ahead(self, src: int) -> list[int] | None:
+        """``kin.within_ids(src, range.max_range, n)`` from the step's ahead rows, if they are made.
+
+        A small swarm's :meth:`_ahead_rows` keep every sender's candidates (the
+        mask of :meth:`~duavnet.kinematics.Kinematics.within_ids`) for the
+        positions, liveness, range model and tables they belong to; None if the
+        rows stored are not those of now (then ask the kinematics).
+        """
+        dense = self._ahead_dense
+        key = self.kin._dense
+        if dense is None or key is None:
+            return None
+        rows = self._ahead.get(key, self.alive.tobytes(), self.channel.range, self._attach_count)
+        if rows is not dense.out:  # not made now, or not by the dense rows (None, large swarm)
+            return None
+        return dense.candidates(src)
+
+    def cancel_receptions(self, node_id: int) -> None:
+        """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
+        table = self._tables[node_id]
+        if table is not None:
+            n = table.cancel_pending(self.env._now)
+            if n:
+                self.counters.delivered["BEACON"] -= n
+                self.counters.dropped[("BEACON", "dead")] += n
