@@ -115,6 +115,50 @@ def khopca_update_beacons(
     return w
 
 
+def khopca_weight(
+    w: int,
+    neighbors: Mapping[int, Beacon],
+    own_id: int,
+    max_w: int,
+    min_w: int = MIN_WEIGHT,
+) -> int:
+    """:func:`khopca_update_beacons` in plain loops: the protocols' update.
+
+    One reason: a dUAV has a handful of neighbours, and for so few the
+    builtin ``max(map(...), default=...)`` costs more (about 1 us) than a
+    loop; the result is the same, ``max(W)`` being the first greatest weight
+    (``tests/test_beacon_fast_paths.py`` compares the two).
+
+    Args:
+        w: The node's current weight.
+        neighbors: Neighbour id -> its last beacon (``w_k`` its weight).
+        own_id: The node's id (rule 4's criterion).
+        max_w: MAX.
+        min_w: MIN.
+
+    Returns:
+        The new weight.
+    """
+    top = min_w  # max(W) = MIN when there are none
+    beacons = iter(neighbors.values())
+    for first in beacons:  # the first weight, then the greater ones
+        top = first.w_k
+        for b in beacons:
+            if b.w_k > top:
+                top = b.w_k
+    if top > w:
+        w = top - 1
+    if top == min_w and w == min_w:
+        w = max_w
+    if top <= w and w != max_w:
+        w -= 1
+    if top == max_w and w == max_w:
+        for j, b in neighbors.items():
+            if b.w_k == max_w and j < own_id:
+                return w - 1
+    return w
+
+
 class Arq:
     """Hop-by-hop ARQ: stop-and-wait per message, duplicates dropped at the receiver.
 
@@ -285,7 +329,7 @@ class KhopcaProtocol(ClusteringProtocol):
     # ------------------------------------------------------------------ helpers
     def khopca(self, neighbors: Mapping[int, Beacon]) -> int:
         """KHOPCA rules over the current neighbour set (does not store the result)."""
-        return khopca_update_beacons(self.w_k, neighbors, self.node.id, self.max_w)
+        return khopca_weight(self.w_k, neighbors, self.node.id, self.max_w)
 
     def _fingerprint(self) -> tuple[Any, ...]:
         """The public state, to tell a change (``branches`` as a copy: equal dicts, equal maps)."""

@@ -4,6 +4,8 @@
   (``Network.broadcast_beacon``) against its payload dict through
   ``Network.broadcast`` (``Node.direct_beacons = False``): whole runs, records
   and both trace files;
+- KHOPCA's weight in plain loops (``khopca_weight``) against
+  ``khopca_update_beacons`` (the builtin ``max``) and the rules over a weight map;
 - a neighbour table read without a copy (``view``) against ``current``, and
   the incremental ahead rows and candidates (``AheadRowsDense``) against rows
   built afresh from the same reception code.
@@ -22,6 +24,7 @@ from duavnet.config import load_config
 from duavnet.messages import Beacon
 from duavnet.neighbors import NeighborTable
 from duavnet.node import Node
+from duavnet.protocols.khopca import khopca_update, khopca_update_beacons, khopca_weight
 from duavnet.simulation import Simulation, run
 from duavnet.trace import EVENTS_SUFFIX
 
@@ -90,6 +93,21 @@ def test_a_wrapped_broadcast_sees_every_beacon():
     sim.network.broadcast = spy
     sim.run()
     assert seen.count("BEACON") == sim.network.counters.sent["BEACON"] > 0
+
+
+# --------------------------------------------------------------------------- KHOPCA
+WEIGHTS = st.integers(-2, 9)
+
+
+@settings(max_examples=400, deadline=None)
+@given(w=WEIGHTS, own=st.integers(0, 12), max_w=st.integers(1, 8), min_w=st.integers(-1, 1),
+       nbrs=st.dictionaries(st.integers(0, 12), WEIGHTS, max_size=8))
+def test_khopca_weight_equals_the_builtin_max_and_the_weight_map_rules(w, own, max_w, min_w,
+                                                                       nbrs):
+    beacons = {j: Beacon(j, np.zeros(3), v, "DUAV", 0, 1, False, 0.0) for j, v in nbrs.items()}
+    got = khopca_weight(w, beacons, own, max_w, min_w)
+    assert got == khopca_update_beacons(w, beacons, own, max_w, min_w)
+    assert got == khopca_update(w, nbrs, own, max_w, min_w)
 
 
 # --------------------------------------------------------------------------- tables and rows
