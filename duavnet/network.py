@@ -56,6 +56,19 @@ class Blocker:
         return None
 
 
+class Tally(Counter):
+    """A :class:`~collections.Counter` whose item assignment is the dict's own, in C.
+
+    One reason: ``Counter`` defines ``__delitem__`` in Python, which routes every
+    item assignment (each ``c[k] += 1`` of a message counted) through a
+    Python-level slot, about twice the cost of a dict's. Here deleting a key
+    is the dict's (a missing key raises ``KeyError``); everything else is
+    ``Counter``'s.
+    """
+
+    __delitem__ = dict.__delitem__
+
+
 class NetworkCounters:
     """Message counters of one run.
 
@@ -67,10 +80,10 @@ class NetworkCounters:
     """
 
     def __init__(self) -> None:
-        self.sent: Counter[str] = Counter()
-        self.bytes_sent: Counter[str] = Counter()
-        self.delivered: Counter[str] = Counter()
-        self.dropped: Counter[tuple[str, str]] = Counter()
+        self.sent: Counter[str] = Tally()
+        self.bytes_sent: Counter[str] = Tally()
+        self.delivered: Counter[str] = Tally()
+        self.dropped: Counter[tuple[str, str]] = Tally()
 
     def dropped_by_cause(self) -> Counter[str]:
         """Drops summed over kinds."""

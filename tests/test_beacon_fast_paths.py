@@ -150,3 +150,20 @@ def test_incremental_rows_and_candidates_equal_rows_built_afresh(codes, missing)
         assert out == want
         assert [rows.candidates(s) for s in range(n)] == cands
         assert cands == [np.flatnonzero(code[s]).tolist() for s in range(n)]
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["BEACON", "CM", ("CM", "lost")]),
+                          st.integers(-3, 5)), max_size=30))
+def test_tally_counts_as_a_counter(adds):
+    from collections import Counter
+
+    from duavnet.network import Tally
+
+    fast, ref = Tally(), Counter()
+    for key, n in adds:
+        fast[key] += n
+        ref[key] += n
+    assert fast == ref and list(fast.items()) == list(ref.items())
+    assert fast["never"] == 0 and "never" not in fast
+    assert sum(fast.values()) == sum(ref.values())
