@@ -69,25 +69,21 @@ class AheadDelivery:
         ``relay``). When it is received ahead it becomes the one
         :class:`~duavnet.messages.Beacon` every receiver's table keeps, built
         at once from the fields: no payload dict, no Message. Otherwise the
-        dict is made and :meth:`broadcast` sends it. Counted, dropped and
-        stored as :meth:`broadcast` would (``tests/test_beacon_fast_paths.py``).
+        dict is made and sent by delivery events, as :meth:`broadcast` sends
+        it. Counted, dropped and stored as :meth:`broadcast` would
+        (``tests/test_beacon_fast_paths.py``).
         """
-        now = self.env._now
-        if not (self.alive[src] and self._may_receive_ahead(now)):
-            data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
-                    "pos": pos}
-            if relay:
-                data["sight"] = sight
-            self.broadcast(src, "BEACON", data)
+        if not self.alive[src]:
             return
+        now = self.env._now
         size = MESSAGE_SIZES.get("BEACON", DEFAULT_SIZE)
-        if sight is not None:
+        if sight is not None:  # relaying an mUAV sighting
             size += SIGHTING_BYTES
         c = self.counters
         c.sent["BEACON"] += 1
         c.bytes_sent["BEACON"] += size
-        got = self._ahead_receivers(src)
-        if got is None:
+        got = self._ahead_receivers(src) if self._may_receive_ahead(now) else None
+        if got is None:  # by delivery events, as broadcast() sends it
             data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
                     "pos": pos}
             if relay:
@@ -187,6 +183,7 @@ class AheadDelivery:
         """
         kin = self.kin
         rng_model = self.channel.range
+        cache = self._ahead
         large = kin.m > DENSE_LIMIT
         if large:  # the kinematics' bulk ball rows, once it answers in bulk
             key = kin._ball_rows(rng_model.max_range, self.n)
@@ -197,7 +194,6 @@ class AheadDelivery:
             if key is None:
                 key = kin._dense_d()
         alive_key = self.alive.tobytes()
-        cache = self._ahead
         out = cache.get(key, alive_key, rng_model, self._attach_count)
         if out is False:
             if large:
