@@ -137,9 +137,9 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
             p = neighbors.get(self.parent)  # type: ignore[arg-type]
             if p is None:
                 self._lose_parent(now, "parent_lost")
-            elif p.heard_at > self._linked_at + self._grace_parent and not (
+            elif not (  # the match first: it holds in a steady tree, and the time is not read
                 p.role != "UAV" and p.cluster == self.cluster and p.w_b == self.w_b - 1
-            ):
+            ) and p.heard_at > self._linked_at + self._grace_parent:
                 self._lose_parent(now, "parent_mismatch")
         if self.role == "DUAV" and self.child is not None:
             reason = self._child_gone(self.child, neighbors)
@@ -205,9 +205,9 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         b = neighbors.get(c)
         if b is None:
             return "child_lost"
-        if b.heard_at > self._child_t.get(c, -math.inf) + self._grace_child and not (
+        if not (  # the match first, as for the parent in _check_links
             b.role == "DUAV" and b.cluster == self.cluster and b.w_b == self.w_b + 1
-        ):
+        ) and b.heard_at > self._child_t.get(c, -math.inf) + self._grace_child:
             return "child_mismatch"
         return ""
 
