@@ -212,8 +212,7 @@ class Network(AheadDelivery):
         c = self.counters
         c.sent[kind] += 1
         c.bytes_sent[kind] += size
-        if (kind == "BEACON" and self._may_receive_ahead(now)
-                and self._receive_ahead(src, data, now)):
+        if kind == "BEACON" and self._receive_ahead(src, data, now):
             return  # no Message: the receivers' tables got its Beacon
         self._broadcast_events(src, kind, data, now, size)
 

@@ -82,7 +82,7 @@ class AheadDelivery:
         c = self.counters
         c.sent["BEACON"] += 1
         c.bytes_sent["BEACON"] += size
-        got = self._ahead_receivers(src) if self._may_receive_ahead(now) else None
+        got = self._ahead_receivers(src, now)
         if got is None:  # by delivery events, as broadcast() sends it
             data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
                     "pos": pos}
@@ -98,34 +98,18 @@ class AheadDelivery:
             expect_all(tabs, _new_tuple(Beacon, (src, pos, w_k, role, cluster, w_b, accept,
                                                  now + self._const_delay, sight)))
 
-    def _may_receive_ahead(self, now: float) -> bool:
-        """Whether a BEACON sent now may be received ahead (before its receivers are asked).
-
-        A constant latency whose delay is known (:meth:`_constant_delay` was
-        asked for this model), no loss, a delivery strictly before
-        :attr:`lazy_before` (no mobility step, so the same positions), no
-        fault schedule, and a deterministic range model (a random one draws
-        at delivery time).
-        """
-        channel = self.channel
-        lat = channel.latency
-        return (lat.constant and channel.loss.never and self._const_lat is lat
-                and now + self._const_delay < self.lazy_before and self._unblocked
-                and getattr(channel.range, "deterministic", False))
-
     def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
 
         The BEACON is the one ``src`` sends at ``sent_at`` with payload
-        ``data``, and :meth:`_may_receive_ahead` holds. Every receiver must
-        have a neighbour table. The receivers are then those
-        :meth:`_deliver_many` would reach at delivery time
-        (:meth:`_ahead_receivers`), counted the same, and the BEACON is stored
+        ``data``; False unless :meth:`_ahead_receivers` allows it. The
+        receivers are then those :meth:`_deliver_many` would reach at delivery
+        time (:meth:`_ahead_receivers`), counted the same, and the BEACON is stored
         ahead in their tables, which show it from its ``heard_at`` on. A
         receiver that dies meanwhile has it dropped as ``dead``
         (:meth:`cancel_receptions`).
         """
-        got = self._ahead_receivers(src)
+        got = self._ahead_receivers(src, sent_at)
         if got is None:
             return False
         tabs, oor = got
@@ -139,19 +123,34 @@ class AheadDelivery:
                                     d["accept"], sent_at + self._const_delay, d.get("sight")))
         return True
 
-    def _ahead_receivers(self, src: int) -> tuple[list[NeighborTable], int] | None:
-        """The tables a BEACON of ``src`` sent now reaches, and its candidates out of range.
+    def _ahead_receivers(self, src: int, now: float) -> tuple[list[NeighborTable], int] | None:
+        """The tables a BEACON of ``src`` sent at ``now`` reaches ahead, and its out-of-range count.
 
-        Row ``src`` of :meth:`_ahead_rows`, or in a large swarm before bulk
-        rows its receivers as :meth:`_deliver_many` finds them. None if a
-        receiver has no table.
+        None if it cannot be received ahead. It can under a constant latency
+        whose delay is known (:meth:`_constant_delay` was asked for this
+        model), no loss, a delivery strictly before :attr:`lazy_before` (no
+        mobility step, so the same positions), no fault schedule, a
+        deterministic range model (a random one draws at delivery time) and
+        a table for every receiver. The receivers are row ``src`` of
+        :meth:`_ahead_rows`, or in a large swarm before bulk rows
+        :meth:`_ahead_receivers_one`.
         """
+        channel = self.channel
+        lat = channel.latency
+        if not (lat.constant and channel.loss.never and self._const_lat is lat
+                and now + self._const_delay < self.lazy_before and self._unblocked
+                and getattr(channel.range, "deterministic", False)):
+            return None
         rows = self._ahead_rows()
-        if rows is not None:
-            tabs = rows[0][src]
-            if tabs is None:
-                return None
-            return tabs, rows[1][src]
+        if rows is None:
+            return self._ahead_receivers_one(src)
+        tabs = rows[0][src]
+        if tabs is None:
+            return None
+        return tabs, rows[1][src]
+
+    def _ahead_receivers_one(self, src: int) -> tuple[list[NeighborTable], int] | None:
+        """``src``'s receivers as ``_deliver_many`` finds them (no rows yet)."""
         rng_model = self.channel.range
         ids = self.kin.within_ids(src, rng_model.max_range, self.n)
         tables = self._tables
