@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 import duavnet.protocols.mission as mission_mod
 from duavnet.config import load_config
+from duavnet.counters import Tally
 from duavnet.formation import (
     cap_centre,
     cap_target,
@@ -31,7 +32,6 @@ from duavnet.formation import (
     rodrigues_floats,
     transport,
 )
-from duavnet.counters import Tally
 from duavnet.protocols.mission import ESCORT, PaperMission
 from duavnet.simulation import CountingEnvironment, run
 from duavnet.trace import EVENTS_SUFFIX
@@ -136,7 +136,7 @@ def test_call_later_passes_no_argument_to_other_callables():
 
 # --------------------------------------------------------------------------- counters
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(["A", "B", ("C", "lost")]), st.integers(0, 90))))
+@given(st.lists(st.tuples(st.sampled_from(["A", "B", ("C", "lost")]), st.integers(-3, 90))))
 def test_tally_counts_as_a_counter(ops):
     t, c = Tally(), Counter()
     for key, n in ops:
