@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from duavnet.cluster_tally import ClusterTally
 from duavnet.observers import Observer
 
 if TYPE_CHECKING:
@@ -401,6 +402,7 @@ class ClusterObserver(Observer):
         self._versioned = (all(hasattr(p, "state_version") for p in self._protos)
                            if versioned is None else bool(versioned))
         self._states = StateCache(sim.nodes)
+        self._tally: ClusterTally | None = None
         self._fp: tuple[int, int] | None = None
         self._ev_idx = 0
         self.first_ch_event = math.nan
@@ -437,9 +439,14 @@ class ClusterObserver(Observer):
             self._fp = fp
             cache = self._states
             states = cache.read()
-            if self.history and self._same_shapes(states, cache.replaced):
-                return  # == summarize(states): the same as the last one
-            s = summarize(states)
+            if self._tally is None:
+                self._tally = ClusterTally(states)
+            else:
+                moved = [old for old in cache.replaced if not same_shape(old, states[old.id])]
+                if not moved:
+                    return  # == summarize(states): the same as the last one
+                self._tally.update(moved)
+            s = Summary(*self._tally.fields())  # == summarize(states)
         else:
             s = summarize(node_states(self.sim))
         if self.history and self.history[-1].summary == s:
@@ -454,14 +461,6 @@ class ClusterObserver(Observer):
         elif not s.balance_violated and self._viol_start is not None:
             self.episodes.append((self._viol_start, now))
             self._viol_start = None
-
-    @staticmethod
-    def _same_shapes(states: list[NodeState], replaced: list[NodeState]) -> bool:
-        """Whether every replaced state has the shape of its successor (stops at the first not)."""
-        for old in replaced:
-            if not same_shape(old, states[old.id]):
-                return False
-        return True
 
     # ------------------------------------------------------------------ record
     def convergence_time(self, end: float) -> float:
