@@ -21,41 +21,114 @@ if TYPE_CHECKING:
     from duavnet.simulation import Simulation
 
 
-class MainClusterCache:
-    """The main cluster's CH, size and members, found again only when some protocol state changed.
+class MainClusterTally:
+    """The main cluster's CH, size and members, updated from the nodes whose state changed.
 
     One reason: they depend only on the nodes' liveness, roles and cluster
-    ids, which are public protocol state and change at few of the steps,
-    while finding them walks every node twice. The key is the sum of the
-    protocols' ``state_version`` (bumped on every change of the public state,
-    and at death; versions only grow, so an equal sum means no change) and
-    the number of live dUAVs. Without versioned protocols every step finds
-    them anew.
+    ids, which are public protocol state and change at few nodes per step,
+    while :func:`main_cluster` and :func:`members` walk every node. A node is
+    looked at again when its protocol's ``state_version`` moved (bumped on
+    every change of the public state, and at death; versions only grow), every
+    node when the number of live dUAVs changed without it. The tally keeps,
+    per cluster id, the live nodes that believe in it, and the live CHs; the
+    members' list is rebuilt when the main CH or its set changed. Without
+    versioned protocols every step finds them anew (the plain path).
 
     Args:
         sim: The simulation observed.
     """
 
-    __slots__ = ("sim", "protos", "versioned", "key", "value")
+    __slots__ = ("sim", "protos", "versioned", "versions", "n_alive", "seen", "sets", "heads",
+                 "value")
 
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim
         self.protos = [node.protocol for node in sim.nodes]
         self.versioned = all(hasattr(p, "state_version") for p in self.protos)
-        self.key: tuple[int, int] | None = None
+        self.versions: list[int] | None = None
+        self.n_alive = -1
+        #: node -> (alive, role, cluster) as last counted.
+        self.seen: list[tuple[bool, str, int]] = []
+        #: cluster id -> live nodes with that cluster id (no empty sets).
+        self.sets: dict[int, set[int]] = {}
+        self.heads: set[int] = set()
         self.value: tuple[int | None, int, list[PaperMission]] = (None, 0, [])
 
     def get(self) -> tuple[int | None, int, list[PaperMission]]:
         """``(CH id, size, members' missions)`` of :func:`main_cluster` and :func:`members`."""
-        if self.versioned:
-            key = (sum([p.state_version for p in self.protos]),
-                   int(np.count_nonzero(self.sim.kin.alive[: self.sim.n])))
-            if key == self.key:
-                return self.value
-            self.key = key
-        main, size = main_cluster(self.sim.nodes)
-        self.value = (main, size, [] if main is None else members(self.sim.nodes, main))
+        nodes = self.sim.nodes
+        if not self.versioned:
+            main, size = main_cluster(nodes)
+            self.value = (main, size, [] if main is None else members(nodes, main))
+            return self.value
+        versions = [p.state_version for p in self.protos]
+        n_alive = int(np.count_nonzero(self.sim.kin.alive[: self.sim.n]))
+        old = self.versions
+        if old is None:
+            self.seen = [(False, "", -1)] * len(nodes)
+            changed: Any = range(len(nodes))
+        elif n_alive != self.n_alive:
+            changed = range(len(nodes))
+        elif versions == old:
+            return self.value
+        else:
+            changed = [i for i, (a, b) in enumerate(zip(versions, old, strict=True)) if a != b]
+        self.versions = versions
+        self.n_alive = n_alive
+        touched = self._count(changed)
+        self._pick(touched, old is None)
         return self.value
+
+    def _count(self, changed: Any) -> set[int]:
+        """Recount the nodes in ``changed``; the cluster ids and CHs whose sets moved."""
+        nodes, seen, sets, heads = self.sim.nodes, self.seen, self.sets, self.heads
+        touched: set[int] = set()
+        for i in changed:
+            node = nodes[i]
+            p = node.protocol
+            now = (bool(node.alive), p.role, p.cluster)
+            was = seen[i]
+            if now == was:
+                continue
+            seen[i] = now
+            touched.add(i)
+            if was[0]:
+                if was[1] == "CH":
+                    heads.discard(i)
+                if was[2] >= 0:
+                    touched.add(was[2])
+                    ids = sets[was[2]]
+                    ids.discard(i)
+                    if not ids:
+                        del sets[was[2]]
+            if now[0]:
+                if now[1] == "CH":
+                    heads.add(i)
+                if now[2] >= 0:
+                    touched.add(now[2])
+                    sets.setdefault(now[2], set()).add(i)
+        return touched
+
+    def _pick(self, moved: set[int], anew: bool) -> None:
+        """The main CH (as :func:`main_cluster`) and, if it or its set moved, its members."""
+        sets = self.sets
+        best: int | None = None
+        size = 0
+        for ch in sorted(self.heads):
+            ids = sets.get(ch)
+            c = 1 if ids is None else len(ids)
+            if c > size:
+                best, size = ch, c
+        last = self.value[0]
+        if best is None:
+            self.value = (None, 0, [])
+        elif anew or best != last or best in moved:
+            nodes = self.sim.nodes
+            ids = sorted(sets.get(best, ()))
+            self.value = (best, size, [nodes[i].mission for i in ids if i != best
+                                       and isinstance(nodes[i].mission, PaperMission)])
+        else:
+            self.value = (best, size, self.value[2])
 
 
 def main_cluster(nodes: list[Any]) -> tuple[int | None, int]:
@@ -140,7 +213,7 @@ class MissionObserver(Observer):
         self.time_enclosed = 0.0
         self.captured = False
         self._enc_r = sim.cfg.mission.enclosure_radius
-        self._main_cache = MainClusterCache(sim)
+        self._main_cache = MainClusterTally(sim)
 
     def enclosure_gap(self) -> float:
         """Largest angular gap (rad) of the live dUAVs within the enclosure radius of the mUAV."""

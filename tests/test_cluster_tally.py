@@ -2,7 +2,8 @@
 
 ClusterTally (the ClusterObserver's summary updated where states changed) must
 equal summarize() of all states after every change, over hypothesis sequences
-of state changes and at every step of whole runs.
+of state changes and at every step of whole runs; MainClusterTally (the
+MissionObserver's main cluster) must equal main_cluster() and members().
 """
 
 from __future__ import annotations
@@ -112,3 +113,89 @@ def test_tally_equals_summarize_at_every_step_of_a_run(overrides, seed):
     sim.run()
     assert seen["steps"] > 50 and seen["updates"] > 5
 
+
+# ---------------------------------------------------------------------- main cluster
+class _Proto:
+    def __init__(self, role: str, cluster: int) -> None:
+        self.role, self.cluster, self.state_version = role, cluster, 0
+
+
+class _Node:
+    def __init__(self, i: int, sim, mission) -> None:
+        self.id, self._sim, self.mission = i, sim, mission
+        self.protocol = _Proto("UAV", -1)
+
+    @property
+    def alive(self) -> bool:
+        return bool(self._sim.kin.alive[self.id])
+
+
+def _fake_sim(n: int, paper: list[bool]):
+    import numpy as np
+
+    from duavnet.protocols.mission import PaperMission
+
+    sim = type("Sim", (), {})()
+    sim.n = n
+    sim.kin = type("Kin", (), {})()
+    sim.kin.alive = np.ones(n + 1, dtype=bool)
+    sim.nodes = [_Node(i, sim, object.__new__(PaperMission) if paper[i] else object())
+                 for i in range(n)]
+    return sim
+
+
+_CHANGE = st.tuples(st.integers(0, 29), st.sampled_from(["UAV", "DUAV", "CH"]),
+                    st.integers(-1, 12), st.sampled_from(["dead", "same", "same"]),
+                    st.booleans())
+
+
+@settings(max_examples=300, deadline=None)
+@given(n=st.integers(1, 30), paper=st.lists(st.booleans(), min_size=30, max_size=30),
+       steps=st.lists(st.lists(_CHANGE, max_size=5), min_size=1, max_size=15))
+def test_main_cluster_tally_equals_main_cluster_and_members(n, paper, steps):
+    """Changes of role, cluster id and deaths, with the version bumped (or, for a death,
+    sometimes not: the live count tells it); after each step the tally's value equals
+    main_cluster() and members() of all nodes."""
+    from duavnet.protocols.mission_observer import MainClusterTally, main_cluster, members
+
+    sim = _fake_sim(n, paper)
+    tally = MainClusterTally(sim)
+    for step in steps:
+        for i, role, cluster, life, bump in step:
+            node = sim.nodes[i % n]
+            p = node.protocol
+            dies = life == "dead" and node.alive
+            sim.kin.alive[node.id] &= life != "dead"
+            p.role, p.cluster = role, cluster
+            if bump or not dies:
+                p.state_version += 1
+        main, size = main_cluster(sim.nodes)
+        want = (main, size, [] if main is None else members(sim.nodes, main))
+        got = tally.get()
+        assert got[:2] == want[:2] and [id(m) for m in got[2]] == [id(m) for m in want[2]]
+
+
+@pytest.mark.parametrize(("overrides", "seed"), RUNS)
+def test_main_cluster_tally_equals_the_plain_walk_at_every_step(overrides, seed):
+    from duavnet.config import load_config
+    from duavnet.protocols.mission_observer import MainClusterTally, main_cluster, members
+    from duavnet.simulation import Simulation
+
+    sim = Simulation(load_config(overrides=overrides, seed=seed))
+    seen = {"steps": 0}
+
+    class Check(Observer):
+        def __init__(self, sim):
+            super().__init__(sim)
+            self.tally = MainClusterTally(sim)
+
+        def observe(self, now):
+            main, size = main_cluster(self.sim.nodes)
+            got = self.tally.get()
+            assert got[:2] == (main, size)
+            assert got[2] == ([] if main is None else members(self.sim.nodes, main))
+            seen["steps"] += 1
+
+    sim.observers.append(Check(sim))
+    sim.run()
+    assert seen["steps"] > 50

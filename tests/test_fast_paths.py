@@ -195,7 +195,7 @@ def test_observers_without_their_caches_give_the_same_record(monkeypatch, overri
     """The plain paths: ClusterObserver summarising at every state change (no shape
     skip) and MissionObserver finding the main cluster at every step."""
     import duavnet.clusters as clusters
-    from duavnet.protocols.mission_observer import MainClusterCache
+    from duavnet.protocols.mission_observer import MainClusterTally
 
     fast = _record(overrides, seed)
     calls = {"shape": 0}
@@ -206,13 +206,13 @@ def test_observers_without_their_caches_give_the_same_record(monkeypatch, overri
         return False
 
     monkeypatch.setattr(clusters, "same_shape", never_same)
-    init = MainClusterCache.__init__
+    init = MainClusterTally.__init__
 
     def unversioned(self, sim):
         init(self, sim)
         self.versioned = False
 
-    monkeypatch.setattr(MainClusterCache, "__init__", unversioned)
+    monkeypatch.setattr(MainClusterTally, "__init__", unversioned)
     slow = _record(overrides, seed)
     assert calls["shape"] > 0  # the fast path would have skipped some summaries
     assert slow.keys() == fast.keys()
