@@ -295,39 +295,60 @@ class StateCache:
     One reason: between two mobility steps few of the N protocols change, and
     reading a state (:func:`state_of`) builds a tuple and copies a dict. A
     node's state is read again when its protocol's ``state_version`` (bumped on
-    every change of the public state) or its liveness differs from the last
-    read; the list is then what :func:`node_states` returns. After each
-    :meth:`read`, :attr:`replaced` holds the states it replaced (id order).
+    every change of the public state, and at death) or its liveness differs
+    from the last read; the list is then what :func:`node_states` returns.
+    After each :meth:`read`, :attr:`replaced` holds the states it replaced (id
+    order).
 
     Args:
         nodes: The simulation's nodes, by id.
     """
 
-    __slots__ = ("nodes", "keys", "states", "replaced")
+    __slots__ = ("nodes", "protos", "keys", "versions", "n_alive", "states", "replaced")
 
     def __init__(self, nodes: Sequence[Any]) -> None:
         self.nodes = nodes
+        self.protos = [node.protocol for node in nodes]
         self.keys: list[tuple[int, bool] | None] = [None] * len(nodes)
+        self.versions: list[int] = []
+        self.n_alive: int | None = None
         self.states: list[NodeState] = []
         self.replaced: list[NodeState] = []
 
-    def read(self) -> list[NodeState]:
-        """Every node's :class:`NodeState` now, indexed by id (do not modify the list)."""
-        keys = self.keys
+    def read(self, n_alive: int | None = None) -> list[NodeState]:
+        """Every node's :class:`NodeState` now, indexed by id (do not modify the list).
+
+        Args:
+            n_alive: The number of live nodes now, if the caller knows it: while
+                it stays the same, only the nodes whose ``state_version`` moved
+                are looked at (versions only grow; a death bumps it). None:
+                every node's version and liveness is compared.
+        """
         states = self.states
         replaced: list[NodeState] = []
         self.replaced = replaced
+        versions = [p.state_version for p in self.protos]
         if not states:
             states.extend(node_states_of(self.nodes))
-            self.keys = [(node.protocol.state_version, node.alive) for node in self.nodes]
+            self.keys = [(v, node.alive) for v, node in zip(versions, self.nodes, strict=True)]
+            self.versions, self.n_alive = versions, n_alive
             return states
-        for i, node in enumerate(self.nodes):
-            p = node.protocol
-            key = (p.state_version, node.alive)
+        if n_alive is None or n_alive != self.n_alive:
+            look: Any = range(len(versions))
+        elif versions == self.versions:
+            return states
+        else:
+            look = [i for i, (a, b) in enumerate(zip(versions, self.versions, strict=True))
+                    if a != b]
+        self.versions, self.n_alive = versions, n_alive
+        keys, nodes = self.keys, self.nodes
+        for i in look:
+            node = nodes[i]
+            key = (versions[i], node.alive)
             if key != keys[i]:
                 keys[i] = key
                 replaced.append(states[i])
-                states[i] = state_of(node.id, node.alive, p)
+                states[i] = state_of(node.id, node.alive, node.protocol)
         return states
 
 
@@ -403,7 +424,6 @@ class ClusterObserver(Observer):
                            if versioned is None else bool(versioned))
         self._states = StateCache(sim.nodes)
         self._tally: ClusterTally | None = None
-        self._fp: tuple[int, int] | None = None
         self._ev_idx = 0
         self.first_ch_event = math.nan
         self.first_ch_seen = math.nan
@@ -432,16 +452,13 @@ class ClusterObserver(Observer):
         """Record the cluster summary if some protocol state changed since the last step."""
         self._scan_events()
         if self._versioned:
-            fp = (sum([p.state_version for p in self._protos]),
-                  int(np.count_nonzero(self.sim.kin.alive[: self.sim.n])))
-            if fp == self._fp:
-                return
-            self._fp = fp
             cache = self._states
-            states = cache.read()
+            states = cache.read(int(np.count_nonzero(self.sim.kin.alive[: self.sim.n])))
             if self._tally is None:
                 self._tally = ClusterTally(states)
             else:
+                if not cache.replaced:
+                    return  # no node's version or liveness moved: the same summary
                 moved = [old for old in cache.replaced if not same_shape(old, states[old.id])]
                 if not moved:
                     return  # == summarize(states): the same as the last one

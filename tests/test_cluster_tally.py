@@ -199,3 +199,38 @@ def test_main_cluster_tally_equals_the_plain_walk_at_every_step(overrides, seed)
     sim.observers.append(Check(sim))
     sim.run()
     assert seen["steps"] > 50
+
+
+@pytest.mark.parametrize(("overrides", "seed"), RUNS)
+def test_state_cache_told_the_live_count_equals_a_full_read_at_every_step(overrides, seed):
+    """StateCache.read(n_alive) looks only at nodes whose state_version moved while the
+    live count stays; at every step it must equal node_states() and report as replaced
+    exactly the states that differ from the last step's."""
+    import numpy as np
+
+    from duavnet.config import load_config
+    from duavnet.simulation import Simulation
+
+    sim = Simulation(load_config(overrides=overrides, seed=seed))
+    seen = {"steps": 0, "replaced": 0}
+
+    class Check(Observer):
+        def __init__(self, sim):
+            super().__init__(sim)
+            self.cache = StateCache(sim.nodes)
+            self.last: list[NodeState] | None = None
+
+        def observe(self, now):
+            got = self.cache.read(int(np.count_nonzero(self.sim.kin.alive[: self.sim.n])))
+            full = node_states(self.sim)
+            assert got == full
+            if self.last is not None:
+                assert [s for s in self.cache.replaced if s != full[s.id]] == \
+                    [s for s, t in zip(self.last, full, strict=True) if s != t]
+                seen["replaced"] += len(self.cache.replaced)
+            self.last = full
+            seen["steps"] += 1
+
+    sim.observers.append(Check(sim))
+    sim.run()
+    assert seen["steps"] > 50 and seen["replaced"] > 0
