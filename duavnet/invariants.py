@@ -148,8 +148,9 @@ class InvariantMonitor(Observer):
         kids = self._kids_of(proto) if alive else ()
         old_kids = self._kids.get(i, ())
         self._kids[i] = kids
+        branches = proto.branches
         fp = (alive, proto.role, proto.parent, kids, proto.w_b, proto.cluster,
-              tuple(sorted(proto.branches.items())))
+              tuple(sorted(branches.items())) if branches else ())
         if self._struct.get(i) != fp:
             self._struct[i] = fp
             self._changed_at = now
@@ -162,9 +163,10 @@ class InvariantMonitor(Observer):
             return
         bad: set[tuple[int, str]] = set()
         self._check_node(i, proto, kids, now, bad)
-        for key in [k for k in self._active if k[0] == i and k[1] != "detached"]:
-            if key not in bad:
-                self._active.discard(key)
+        if self._active:  # episodes of i that no longer hold end
+            for key in [k for k in self._active if k[0] == i and k[1] != "detached"]:
+                if key not in bad:
+                    self._active.discard(key)
 
     def _check_node(self, i: int, p: Any, kids: tuple[int, ...], now: float,
                     bad: set[tuple[int, str]]) -> None:
@@ -189,13 +191,13 @@ class InvariantMonitor(Observer):
                              f"{list(kids)}, cluster {p.cluster}", bad)
             if role == "DUAV" and p.parent is None:
                 self._report(now, i, "role", "dUAV without parent", bad)
-        if role != "DUAV" or self._linked(i, p.parent):
+        linked_up = self._linked(i, p.parent)
+        if role != "DUAV" or linked_up:
             self._detached.pop(i, None)
-            if ("detached" in {k[1] for k in self._active if k[0] == i}):
-                self._active.discard((i, "detached"))
+            self._active.discard((i, "detached"))
         # tree links touching i: depth and cluster
         protos = self.protos
-        if self._linked(i, p.parent):
+        if linked_up:
             q = protos[p.parent]
             if p.w_b != q.w_b + 1 or p.cluster != q.cluster:
                 self._report(now, i, "depth", f"w_b {p.w_b} / cluster {p.cluster} under "
@@ -209,12 +211,14 @@ class InvariantMonitor(Observer):
         # walk up the links: no cycle; the top is a CH or a detached dUAV
         seen = {i}
         x = i
-        while self._linked(x, protos[x].parent):
+        up = linked_up  # == self._linked(x, protos[x].parent) for x = i
+        while up:
             x = protos[x].parent
             if x in seen:
                 self._report(now, i, "cycle", f"tree links from {i} loop through {x}", bad)
                 return
             seen.add(x)
+            up = self._linked(x, protos[x].parent)
         top = protos[x]
         if top.role == "UAV" and x != i:
             self._report(now, i, "root", f"chain from {i} ends at UAV {x}", bad)
