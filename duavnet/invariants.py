@@ -123,10 +123,12 @@ class InvariantMonitor(Observer):
         return tuple(p.children)
 
     def _linked(self, c: int, p: int | None) -> bool:
+        """Whether ``c -> p`` is a tree link (pure reads: the order of the tests is free)."""
         if p is None or not 0 <= p < len(self.protos):
             return False
-        return (self.nodes[c].alive and self.nodes[p].alive and self.protos[c].parent == p
-                and c in self._kids_of(self.protos[p]))
+        protos, nodes = self.protos, self.nodes
+        return (protos[c].parent == p and nodes[c].alive and nodes[p].alive
+                and c in protos[p].children)
 
     def _report(self, now: float, node: int, inv: str, detail: str, bad: set[tuple[int, str]]
                 ) -> None:

@@ -234,3 +234,45 @@ def test_state_cache_told_the_live_count_equals_a_full_read_at_every_step(overri
     sim.observers.append(Check(sim))
     sim.run()
     assert seen["steps"] > 50 and seen["replaced"] > 0
+
+
+@pytest.mark.parametrize(("overrides", "seed"), RUNS[1:3])
+def test_records_with_the_plain_observers_equal_the_incremental_ones(monkeypatch, overrides,
+                                                                    seed):
+    """The whole record with ClusterObserver(versioned=False) (summarize() of every state at
+    every step) and the MissionObserver's main cluster walked at every step."""
+    from conftest import run_record
+
+    import duavnet.clusters as clusters
+    from duavnet.protocols import mission_observer
+    from duavnet.protocols.mission_observer import MainClusterTally
+
+    fast = run_record(overrides, seed)[1]
+    init = clusters.ClusterObserver.__init__
+    monkeypatch.setattr(clusters.ClusterObserver, "__init__",
+                        lambda self, sim, versioned=None: init(self, sim, versioned=False))
+    tinit = MainClusterTally.__init__
+
+    def unversioned(self, sim):
+        tinit(self, sim)
+        self.versioned = False
+
+    monkeypatch.setattr(MainClusterTally, "__init__", unversioned)
+    calls = {"summarize": 0, "walk": 0}
+    summarize_, walk = clusters.summarize, mission_observer.main_cluster
+
+    def counted_summarize(*args):
+        calls["summarize"] += 1
+        return summarize_(*args)
+
+    def counted_walk(*args):
+        calls["walk"] += 1
+        return walk(*args)
+
+    monkeypatch.setattr(clusters, "summarize", counted_summarize)
+    monkeypatch.setattr(mission_observer, "main_cluster", counted_walk)
+    slow = run_record(overrides, seed)[1]
+    assert calls["summarize"] > 50 and calls["walk"] > 50  # the plain paths ran
+    assert slow.keys() == fast.keys()
+    assert [k for k in fast if not (fast[k] == slow[k] or (fast[k] != fast[k]
+                                                          and slow[k] != slow[k]))] == []
