@@ -39,6 +39,9 @@ DENSE_BULK_AFTER = 2
 _XYZ = np.arange(3)
 _any = np.logical_or.reduce
 _all = np.logical_and.reduce
+#: Relative margin above the largest threshold beyond which :meth:`Kinematics._clear_of`
+#: trusts the dense distances (their sum order differs from the exact test's by ulps).
+_CLEAR_MARGIN = 1e-9
 
 
 def cap_speed(v: np.ndarray, speed: np.ndarray, vmax: np.ndarray) -> None:
@@ -92,6 +95,10 @@ class Kinematics:
         self.m = m
         self.eps = np.asarray(eps, dtype=float)
         self._eps_max = float(self.eps.max())
+        # _clear_of's bound, or None: no shortcut for NaN, inf or tiny thresholds
+        self._clear_above: float | None = (
+            self._eps_max * (1.0 + _CLEAR_MARGIN)
+            if 1e-100 <= self._eps_max < float("inf") else None)
         self.vmax = np.asarray(vmax, dtype=float)
         self.radius = np.asarray(wobble_radius, dtype=float)
         self.body_radius = float(body_radius)
@@ -179,22 +186,54 @@ class Kinematics:
         (the paper: a UAV "can only move in a given direction if there is no
         other UAV"). The intruders are taken in index order; the velocity only
         loses components, so the speed cap still holds.
+
+        Small swarms skip an intruder whose row of the dense matrix (the
+        positions :meth:`separation` just used) is beyond every threshold by a
+        margin (:meth:`_clear_of`); the rest is :meth:`_steer_clear_reference`'s
+        work, bit for bit (tests/test_kinematics_fast_paths.py).
         """
         n, intruders = self.steer_from  # type: ignore[misc]
+        dense = self.m <= DENSE_LIMIT
         for m in intruders:
-            if not self.alive[m]:
-                continue
-            rel = self.pos[m] - self.pos[:n]
-            d = np.sqrt(sum_xyz(rel * rel))
-            near = (d < self.eps[:n]) & self.alive[:n]
-            if not near.any():
-                continue
-            b = rel[near] / np.maximum(d[near], 1e-9)[:, None]
-            toward = sum_xyz(v[:n][near] * b)
-            inward = toward > 0.0
-            if inward.any():
-                idx = np.flatnonzero(near)[inward]
-                v[idx] -= b[inward] * toward[inward][:, None]
+            if self.alive[m] and not (dense and self._clear_of(m, n)):
+                self._steer_clear_one(v, n, m)
+
+    def _steer_clear_reference(self, v: np.ndarray) -> None:
+        """:meth:`_steer_clear` without the dense matrix's shortcut (the plain path)."""
+        n, intruders = self.steer_from  # type: ignore[misc]
+        for m in intruders:
+            if self.alive[m]:
+                self._steer_clear_one(v, n, m)
+
+    def _clear_of(self, m: int, n: int) -> bool:
+        """True if no dUAV ``< n`` can be nearer to UAV ``m`` than its threshold.
+
+        One reason: most steps no dUAV is near an intruder, and one minimum of
+        the dense row replaces the ten numpy calls of the exact test. The dense
+        distances sum the squares as ``(x + z) + y``, the exact test as
+        ``(x + y) + z``: both within a few ulps of the true distance (the terms
+        are not negative), far inside the relative margin :data:`_CLEAR_MARGIN`
+        above the largest threshold. Tiny thresholds (subnormal squares) and
+        NaN never take the shortcut.
+        """
+        limit = self._clear_above
+        if limit is None or n == 0:
+            return False
+        return bool(self._dense_d()[m, :n].min() > limit)
+
+    def _steer_clear_one(self, v: np.ndarray, n: int, m: int) -> None:
+        """Remove from the velocity of each dUAV near intruder ``m`` its component toward it."""
+        rel = self.pos[m] - self.pos[:n]
+        d = np.sqrt(sum_xyz(rel * rel))
+        near = (d < self.eps[:n]) & self.alive[:n]
+        if not near.any():
+            return
+        b = rel[near] / np.maximum(d[near], 1e-9)[:, None]
+        toward = sum_xyz(v[:n][near] * b)
+        inward = toward > 0.0
+        if inward.any():
+            idx = np.flatnonzero(near)[inward]
+            v[idx] -= b[inward] * toward[inward][:, None]
 
     def separation(self) -> np.ndarray:
         """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``.
