@@ -264,14 +264,19 @@ class Kinematics:
         if not _all(alive):
             hit &= alive[pairs.rows]
             hit &= alive[pairs.cols]
-        if not _any(hit):
+        k = np.flatnonzero(hit)  # one search for the hits instead of one per boolean index
+        if not len(k):
             return np.zeros((self.m, 3))
-        ii, jj, dd = pairs.rows[hit], pairs.cols[hit], dd[hit]
-        pos = self.pos
-        unit = (pos[ii] - pos[jj]) / np.maximum(dd, 1e-9)[:, None]
-        mag = pairs.eps[hit] - dd + self.c  # == eps[ii] - dd + c
-        contrib = unit * mag[:, None]
-        return np.bincount(pairs.bins[hit].ravel(), weights=contrib.ravel(),
+        dd = dd.take(k)
+        ends = self.pos.take(pairs.ends.take(k, axis=1), axis=0)  # pos[ii], pos[jj]
+        unit = ends[0]
+        unit -= ends[1]  # == pos[ii] - pos[jj]
+        unit /= np.maximum(dd, 1e-9)[:, None]
+        mag = pairs.eps.take(k)
+        mag -= dd
+        mag += self.c  # == eps[ii] - dd + c
+        unit *= mag[:, None]
+        return np.bincount(pairs.bins.take(k, axis=0).ravel(), weights=unit.ravel(),
                            minlength=3 * self.m).reshape(self.m, 3)
 
     def separation_reference(self) -> np.ndarray:

@@ -163,12 +163,14 @@ class DirectedPairs:
         eps: Each UAV's threshold, shape ``(M,)`` (u); copied per pair.
     """
 
-    __slots__ = ("rows", "cols", "eps", "bins")
+    __slots__ = ("rows", "cols", "ends", "eps", "bins")
 
     def __init__(self, iu: np.ndarray, ju: np.ndarray, eps: np.ndarray) -> None:
         #: The UAV each directed pair acts on, and the other one.
         self.rows = np.concatenate((iu, ju))
         self.cols = np.concatenate((ju, iu))
+        #: ``rows`` over ``cols``, shape ``(2, 2 P)``: both ends of chosen pairs in one ``take``.
+        self.ends = np.stack((self.rows, self.cols))
         #: ``eps[rows]`` (u).
         self.eps = eps[self.rows]
         #: ``3 rows + (0, 1, 2)``: the bins of each pair's force in the flattened forces.

@@ -102,3 +102,37 @@ def test_whole_runs_equal_the_reference(monkeypatch):
     for overrides, seed in (([], 5), (["sim.max_time=300", "muav.count=3"], 2)):
         assert (_records(overrides, seed, False, monkeypatch)
                 == _records(overrides, seed, True, monkeypatch))
+
+
+@settings(max_examples=300, deadline=None)
+@given(m=st.integers(2, 24), seed=st.integers(0, 2**32 - 1), spread=st.floats(1.0, 300.0),
+       dead=st.lists(st.integers(0, 23), max_size=5), copies=st.integers(0, 3),
+       edge=st.lists(st.tuples(st.integers(0, 23), st.integers(0, 23),
+                               st.sampled_from(_EDGE), st.integers(0, 2)), max_size=4),
+       odd=st.sampled_from(["none", "nan", "inf", "negzero"]), c=st.sampled_from([0.0, 2.5]))
+def test_dense_separation_equals_the_reference(m, seed, spread, dead, copies, edge, odd, c):
+    """Hits on a threshold, coincident, dead and non-finite UAVs: the same forces, bit for bit."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0.0, spread, (m, 3))
+    pos[:copies] = pos[m - 1]  # coincident positions: d = 0
+    for i, j, off, axis in edge:  # UAV j at an exact offset from UAV i
+        if i < m and j < m and i != j:
+            pos[j] = pos[i]
+            pos[j, axis] += off
+    if odd == "nan":
+        pos[rng.integers(0, m), rng.integers(0, 3)] = np.nan
+    elif odd == "inf":
+        pos[rng.integers(0, m), rng.integers(0, 3)] = np.inf
+    elif odd == "negzero":
+        pos[pos == 0.0] = -0.0
+    eps = np.where(rng.random(m) < 0.3, 60.0, 40.0)
+    kin = Kinematics(pos, eps=eps, vmax=np.full(m, 0.8), wobble_radius=np.zeros(m),
+                     wobble_frequency=np.full(m, 0.005), body_radius=10.0, separation_c=c,
+                     horizon=10.0, rng=np.random.default_rng(seed))
+    kin.pos[:] = pos  # exactly these positions (no wobble round trip)
+    kin.moved()
+    for i in dead:
+        if i < m:
+            kin.alive[i] = False
+    with np.errstate(invalid="ignore"):
+        assert _bits(kin._separation_dense()) == _bits(kin.separation_reference())
