@@ -20,7 +20,7 @@ ones) and ``x`` itself (if it is or was a CH) are recomputed.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -30,6 +30,28 @@ if TYPE_CHECKING:
 #: their bit mask, shortest and longest true branch (None without a linked root).
 Entry = tuple[int, int, int | None, int | None]
 
+
+
+def linked_heights(kids: Mapping[int, Collection[int]],
+                   roots: Collection[int]) -> tuple[list[int], dict[int, int]]:
+    """The nodes linked below ``roots`` in breadth-first order, and their true heights.
+
+    A node's true height is 1 + the highest linked child (1 without one). The
+    linked subtree is a tree (a node has one parent link), so its nodes in
+    breadth-first order, reversed, come after all their children.
+    """
+    order = list(roots)
+    k = 0
+    while k < len(order):
+        below = kids.get(order[k])
+        if below is not None:
+            order.extend(below)
+        k += 1
+    height: dict[int, int] = {}
+    for u in reversed(order):
+        below = kids.get(u)
+        height[u] = 1 if below is None else 1 + max([height[c] for c in below])
+    return order, height
 
 class ClusterTally:
     """Tree links and each alive CH's cluster, updated where states changed.
@@ -157,19 +179,8 @@ class ClusterTally:
         if not (s.alive and s.role == "CH"):
             self.heads.pop(h, None)
             return
-        kids = self.kids
-        roots = kids.get(h, ())
-        order = list(roots)
-        k = 0
-        while k < len(order):
-            below = kids.get(order[k])
-            if below is not None:
-                order.extend(below)
-            k += 1
-        height: dict[int, int] = {}
-        for u in reversed(order):
-            below = kids.get(u)
-            height[u] = 1 if below is None else 1 + max([height[c] for c in below])
+        roots = self.kids.get(h, ())
+        order, height = linked_heights(self.kids, roots)
         lo = hi = None
         if roots:
             lengths = [height[r] for r in roots]

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from duavnet.cluster_tally import ClusterTally
+from duavnet.cluster_tally import ClusterTally, linked_heights
 from duavnet.observers import Observer
 
 if TYPE_CHECKING:
@@ -203,19 +203,9 @@ def _true_branches(st: Structure) -> None:
     all their children.
     """
     kids = st.kids
-    height: dict[int, int] = {}
     for h in st.members:
         roots = kids.get(h, ())
-        order = list(roots)
-        k = 0
-        while k < len(order):
-            below = kids.get(order[k])
-            if below is not None:
-                order.extend(below)
-            k += 1
-        for u in reversed(order):
-            below = kids.get(u)
-            height[u] = 1 if below is None else 1 + max([height[c] for c in below])
+        _, height = linked_heights(kids, roots)
         st.true_branches[h] = {r: height[r] for r in roots}
 
 
