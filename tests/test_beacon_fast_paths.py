@@ -14,10 +14,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from run_helpers import differing_keys, traced_run
 
 from duavnet.ahead import AheadRowsDense
 from duavnet.config import load_config
@@ -25,8 +25,7 @@ from duavnet.messages import Beacon
 from duavnet.neighbors import NeighborTable
 from duavnet.node import Node
 from duavnet.protocols.khopca import khopca_update, khopca_update_beacons, khopca_weight
-from duavnet.simulation import Simulation, run
-from duavnet.trace import EVENTS_SUFFIX
+from duavnet.simulation import Simulation
 
 #: (overrides, seed): the paths a BEACON can take (received ahead, by a delivery
 #: event, relaying a sighting, under loss, a fault schedule, a large swarm's rows)
@@ -41,19 +40,9 @@ RUNS = [
 ]
 
 
-def _traced(tmp_path, name, overrides, seed):
-    path = tmp_path / f"{name}.parquet"
-    rec = run(load_config(overrides=[*overrides, "sim.trace_every=3"], seed=seed), trace=path)
-    rec.pop("wall_time_s")
-    tables = []
-    for p in (path, path.with_name(path.name[:-len(".parquet")] + EVENTS_SUFFIX)):
-        t = pq.read_table(p)
-        tables.append({c: t.column(c).to_pylist() for c in t.column_names})
-    return rec, tables
 
 
-def _same(a, b):
-    return [k for k in a if not (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))]
+
 
 
 @pytest.mark.parametrize(("overrides", "seed"), RUNS)
@@ -69,14 +58,15 @@ def test_beacons_field_by_field_give_the_records_and_traces_of_the_payload_dict(
         real(self, *args)
 
     monkeypatch.setattr(Network, "broadcast_beacon", counting)
-    fast, fast_tables = _traced(tmp_path, "fast", overrides, seed)
+    fast, fast_tables = traced_run(tmp_path, "fast", overrides, seed)
     assert direct["n"] > 0  # the fast path ran
     monkeypatch.setattr(Node, "direct_beacons", False)
     direct["n"] = 0
-    slow, slow_tables = _traced(tmp_path, "slow", overrides, seed)
+    slow, slow_tables = traced_run(tmp_path, "slow", overrides, seed)
     assert direct["n"] == 0  # the reference path: every BEACON through broadcast()
     assert slow.keys() == fast.keys()
-    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+    diff = differing_keys(fast, slow)
+    assert diff == [], {k: (fast[k], slow[k]) for k in diff}
     assert fast_tables == slow_tables
 
 

@@ -13,6 +13,7 @@ from conftest import run_record
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from run_helpers import differing_keys
 
 from duavnet.pair_geometry import PairGeometry
 
@@ -35,10 +36,6 @@ def test_pair_geometry_equals_the_formulas_it_replaced(pos):
 
 def _record(overrides: list[str], seed: int) -> dict:
     return run_record(overrides, seed)[1]
-
-
-def _same(a: dict, b: dict) -> list[str]:
-    return [k for k in a if not (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))]
 
 
 CASES = [
@@ -72,7 +69,8 @@ def test_runs_with_every_ahead_row_rebuilt_equal_the_incremental_rows(monkeypatc
     monkeypatch.setattr(AheadRowsDense, "update", rebuild_all)
     slow = _record(overrides, seed)
     assert slow.keys() == fast.keys()
-    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+    diff = differing_keys(fast, slow)
+    assert diff == [], {k: (fast[k], slow[k]) for k in diff}
     # BEACONs are received ahead (and the rows used) only with no loss and no fault schedule
     assert (kept["n"] > 0) == (not any(o.startswith(("channel.loss", "faults"))
                                        for o in overrides))
@@ -216,7 +214,8 @@ def test_observers_without_their_caches_give_the_same_record(monkeypatch, overri
     slow = _record(overrides, seed)
     assert calls["shape"] > 0  # the fast path would have skipped some summaries
     assert slow.keys() == fast.keys()
-    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+    diff = differing_keys(fast, slow)
+    assert diff == [], {k: (fast[k], slow[k]) for k in diff}
 
 
 def test_position_rows_are_the_copies_each_beacon_made():
@@ -366,7 +365,8 @@ def test_large_swarm_run_with_ball_point_rows_equals_the_pair_rows(monkeypatch):
     monkeypatch.setattr(kin, "ball_rows_from_pairs", from_lists)
     slow = _record(overrides, 0)
     assert calls["n"] > 0
-    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+    diff = differing_keys(fast, slow)
+    assert diff == [], {k: (fast[k], slow[k]) for k in diff}
 
 
 @settings(max_examples=100, deadline=None)

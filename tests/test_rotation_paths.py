@@ -15,13 +15,12 @@ import math
 from collections import Counter
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from run_helpers import differing_keys, traced_run
 
 import duavnet.protocols.mission as mission_mod
-from duavnet.config import load_config
 from duavnet.counters import Tally
 from duavnet.formation import (
     cap_centre,
@@ -33,8 +32,7 @@ from duavnet.formation import (
     transport,
 )
 from duavnet.protocols.mission import ESCORT, PaperMission
-from duavnet.simulation import CountingEnvironment, run
-from duavnet.trace import EVENTS_SUFFIX
+from duavnet.simulation import CountingEnvironment
 
 COORD = st.floats(min_value=-5e3, max_value=5e3, allow_nan=False, width=64)
 VEC = st.tuples(COORD, COORD, COORD)
@@ -196,16 +194,6 @@ CASES = [
 ]
 
 
-def _traced(tmp_path, name, overrides, seed, preset):
-    path = tmp_path / f"{name}.parquet"
-    rec = run(load_config(overrides=[*overrides, "sim.trace_every=5"], seed=seed, preset=preset),
-              trace=path)
-    rec.pop("wall_time_s")
-    tables = []
-    for p in (path, path.with_name(path.name[:-len(".parquet")] + EVENTS_SUFFIX)):
-        t = pq.read_table(p)
-        tables.append({c: t.column(c).to_pylist() for c in t.column_names})
-    return rec, tables
 
 
 @pytest.mark.parametrize(("overrides", "seed", "preset"), CASES)
@@ -224,17 +212,16 @@ def test_runs_on_the_reference_paths_equal_the_fast_paths(monkeypatch, tmp_path,
 
     monkeypatch.setattr(CountingEnvironment, "use_lane", lane)
     monkeypatch.setattr(mission_mod, "member_target", target)
-    fast, fast_tables = _traced(tmp_path, "fast", overrides, seed, preset)
+    fast, fast_tables = traced_run(tmp_path, "fast", overrides, seed, preset, trace_every=5)
     assert fast["sent_ROTATION"] > 0 and calls["member_target"] == 0
     latency_constant = "channel.latency_model=distance" not in overrides
     assert (calls["lane"] > 0) == latency_constant
     # the reference paths: the CH's frame in arrays, member_target, every event in the heap
     monkeypatch.setattr(PaperMission, "send_rotation", _reference_send_rotation)
     monkeypatch.setattr(CountingEnvironment, "use_lane", lambda self, delay: None)
-    slow, slow_tables = _traced(tmp_path, "slow", overrides, seed, preset)
+    slow, slow_tables = traced_run(tmp_path, "slow", overrides, seed, preset, trace_every=5)
     assert calls["member_target"] > 0
     assert slow.keys() == fast.keys()
-    differ = [k for k in fast if not (slow[k] == fast[k] or (slow[k] != slow[k]
-                                                            and fast[k] != fast[k]))]
+    differ = differing_keys(fast, slow)
     assert differ == [], {k: (fast[k], slow[k]) for k in differ}
     assert fast_tables == slow_tables

@@ -12,14 +12,13 @@ import math
 from collections import Counter
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from run_helpers import differing_keys, traced_run
 
 import duavnet.protocols.mission as mission_mod
-from duavnet.config import load_config
 from duavnet.protocols.mission import PaperMission
 from duavnet.protocols.steering import (
     CHASE,
@@ -39,8 +38,6 @@ from duavnet.protocols.steering import (
     steer,
     steer_rows,
 )
-from duavnet.simulation import run
-from duavnet.trace import EVENTS_SUFFIX
 
 coord = st.floats(-1e4, 1e4, allow_nan=False, width=64)
 vec = arrays(np.float64, 3, elements=coord)
@@ -173,20 +170,9 @@ RUNS = [
 ]
 
 
-def _traced(tmp_path, name, overrides, seed, preset):
-    path = tmp_path / f"{name}.parquet"
-    rec = run(load_config(overrides=[*overrides, "sim.trace_every=3"], seed=seed, preset=preset),
-              trace=path)
-    rec.pop("wall_time_s")
-    tables = []
-    for p in (path, path.with_name(path.name[:-len(".parquet")] + EVENTS_SUFFIX)):
-        t = pq.read_table(p)
-        tables.append({c: t.column(c).to_pylist() for c in t.column_names})
-    return rec, tables
 
 
-def _same(a, b):
-    return [k for k in a if not (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))]
+
 
 
 @pytest.mark.parametrize(("overrides", "seed", "preset", "kinds"), RUNS)
@@ -200,14 +186,15 @@ def test_batched_forces_give_the_records_and_traces_of_the_per_duav_path(
         real(ids, plan_list, pos, vmax, out)
 
     monkeypatch.setattr(mission_mod, "steer_rows", counting)
-    fast, fast_tables = _traced(tmp_path, "fast", overrides, seed, preset)
+    fast, fast_tables = traced_run(tmp_path, "fast", overrides, seed, preset)
     assert kinds <= set(used), used  # the rules this configuration exercises
     monkeypatch.setattr(PaperMission, "batched", False)
     used.clear()
-    slow, slow_tables = _traced(tmp_path, "slow", overrides, seed, preset)
+    slow, slow_tables = traced_run(tmp_path, "slow", overrides, seed, preset)
     assert not used  # the reference path: every node's force() in turn
     assert slow.keys() == fast.keys()
-    assert _same(fast, slow) == [], {k: (fast[k], slow[k]) for k in _same(fast, slow)}
+    diff = differing_keys(fast, slow)
+    assert diff == [], {k: (fast[k], slow[k]) for k in diff}
     assert fast_tables == slow_tables
     assert not math.isnan(fast["min_distance_muav"])
 
