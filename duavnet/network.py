@@ -327,16 +327,8 @@ class Network(AheadDelivery):
             handler(msg)
 
     def _arrive(self, msg: Message) -> None:
-        """A unicast the loss draw kept comes up: ``_deliver(msg, msg.dst, False)``."""
-        dst = msg.dst
-        cause = self._cause(msg, dst, False)
-        if cause is not None:
-            self.counters.dropped[(msg.kind, cause)] += 1
-            return
-        self.counters.delivered[msg.kind] += 1
-        handler = self.handlers[dst]
-        if handler is not None:
-            handler(msg)
+        """A unicast the loss draw kept comes up."""
+        self._deliver(msg, msg.dst, False)
 
     def _arrive_lost(self, msg: Message) -> None:
         """A unicast the loss draw lost comes up: ``_deliver(msg, msg.dst, True)``."""

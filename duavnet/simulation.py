@@ -158,6 +158,10 @@ class CountingEnvironment(simpy.Environment):
         if t is _Call:
             event.fn(event)
             return
+        self._fire(event)
+
+    def _fire(self, event: simpy.Event) -> None:
+        """Run a SimPy event's callbacks; raise its failure if nobody defused it."""
         callbacks, event.callbacks = event.callbacks, None
         try:
             for callback in callbacks:
@@ -187,7 +191,7 @@ class CountingEnvironment(simpy.Environment):
                 return until.value
             until.callbacks.append(StopSimulation.callback)
         queue, lane = self._queue, self._lane
-        pop, lane_pop = heappop, lane.popleft
+        pop, lane_pop, fire = heappop, lane.popleft, self._fire
         count = 0
         try:
             while True:
@@ -208,18 +212,7 @@ class CountingEnvironment(simpy.Environment):
                 if t is _Call:
                     event.fn(event)
                     continue
-                callbacks, event.callbacks = event.callbacks, None
-                try:
-                    for callback in callbacks:
-                        callback(event)
-                except StopSimulation:
-                    event.callbacks = callbacks[callbacks.index(callback) + 1:]
-                    self.schedule(event, EventPriority(-1))  # resume first
-                    raise
-                if not event._ok and not hasattr(event, "_defused"):
-                    exc = type(event._value)(*event._value.args)
-                    exc.__cause__ = event._value
-                    raise exc
+                fire(event)
         except StopSimulation as stop:
             return stop.args[0]
         finally:
