@@ -6,6 +6,7 @@ is a flat record (see :mod:`duavnet.record`) and, optionally, a trace.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 import types
@@ -54,6 +55,33 @@ def _wrap(fn: Callable[[Any], None]) -> Any:
     """What goes into the queue for ``fn``: itself if it is a plain function or method."""
     t = type(fn)
     return fn if t is _FUNC or t is _METH else _Call(fn)
+
+
+#: The youngest generation's collection threshold while :meth:`CountingEnvironment.run` runs.
+RUN_GC_THRESHOLD = 50_000
+
+
+def _fewer_collections() -> tuple[int, ...]:
+    """Raise the youngest generation's collection threshold; return the thresholds to restore.
+
+    Until the caller restores them, the collector runs every
+    ``RUN_GC_THRESHOLD`` net allocations of containers instead of CPython's 700.
+
+    Reason: a large swarm keeps tens of thousands of young containers alive
+    for a step or so (position lists, tables, messages in flight); with the
+    default threshold the collector traverses them about a hundred times per
+    tick and promotes them into collections of the whole world: about a third
+    of the CPU of a 10 000-dUAV tick, and they find no garbage (a started run
+    makes no reference cycles). The collector decides nothing a run computes
+    (no ``__del__`` or weak reference takes part), so the results are the
+    same; memory grows by at most the threshold's worth of young garbage. A
+    higher threshold in place (or 0, no automatic collection) stays;
+    ``RUN_GC_THRESHOLD = 0`` keeps CPython's (the reference path of the tests).
+    """
+    saved = gc.get_threshold()
+    if 0 < saved[0] < RUN_GC_THRESHOLD:
+        gc.set_threshold(RUN_GC_THRESHOLD, *saved[1:])
+    return saved
 
 
 class CountingEnvironment(simpy.Environment):
@@ -193,6 +221,7 @@ class CountingEnvironment(simpy.Environment):
         queue, lane = self._queue, self._lane
         pop, lane_pop, fire = heappop, lane.popleft, self._fire
         count = 0
+        gc_saved = _fewer_collections()
         try:
             while True:
                 if lane:  # the smaller first entry: the order of one heap
@@ -217,6 +246,7 @@ class CountingEnvironment(simpy.Environment):
             return stop.args[0]
         finally:
             self.events_processed += count
+            gc.set_threshold(*gc_saved)
         if until is not None:
             raise RuntimeError(
                 f'No scheduled events left but "until" event was not triggered: {until}')

@@ -3,6 +3,7 @@
 - the members' targets from the CH's cap centre (``formation.cap_target``) against
   ``formation.member_target``; the CH's axis in floats against ``PaperMission.axis``;
 - the event loop's FIFO lane for the network's constant latency against one heap;
+- the event loop's collection threshold (``RUN_GC_THRESHOLD``) against CPython's;
 - ``counters.Tally`` against ``collections.Counter``;
 - whole runs with every fast path switched back to its reference (the CH's
   frame in arrays as before, targets by ``member_target``, no lane) against the
@@ -11,6 +12,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 from collections import Counter
 
@@ -21,6 +23,7 @@ from hypothesis import strategies as st
 from run_helpers import differing_keys, traced_run
 
 import duavnet.protocols.mission as mission_mod
+import duavnet.simulation as simulation_mod
 from duavnet.counters import Tally
 from duavnet.formation import (
     cap_centre,
@@ -126,6 +129,32 @@ def test_step_and_peek_see_the_lane():
     assert got == ["heap", "lane"] and env.now == 0.05 and env.peek() == math.inf
 
 
+def test_run_collects_less_often_and_restores_the_thresholds():
+    saved = gc.get_threshold()
+    env = CountingEnvironment()
+    seen = []
+    env.call_later(1.0, lambda _a: seen.append(gc.get_threshold()))
+    env.run()
+    assert seen == [(simulation_mod.RUN_GC_THRESHOLD, *saved[1:])]
+    assert gc.get_threshold() == saved
+
+    def fail(_a):
+        raise KeyError("x")
+
+    env.call_later(1.0, fail)
+    with pytest.raises(KeyError):
+        env.run()
+    assert gc.get_threshold() == saved
+    higher = (simulation_mod.RUN_GC_THRESHOLD * 2, *saved[1:])
+    try:  # a higher threshold in place stays
+        gc.set_threshold(*higher)
+        env.call_later(1.0, lambda _a: seen.append(gc.get_threshold()))
+        env.run()
+        assert seen[-1] == higher and gc.get_threshold() == higher
+    finally:
+        gc.set_threshold(*saved)
+
+
 def test_call_later_passes_no_argument_to_other_callables():
     env = CountingEnvironment()
     with pytest.raises(TypeError):
@@ -216,7 +245,9 @@ def test_runs_on_the_reference_paths_equal_the_fast_paths(monkeypatch, tmp_path,
     assert fast["sent_ROTATION"] > 0 and calls["member_target"] == 0
     latency_constant = "channel.latency_model=distance" not in overrides
     assert (calls["lane"] > 0) == latency_constant
-    # the reference paths: the CH's frame in arrays, member_target, every event in the heap
+    # the reference paths: the CH's frame in arrays, member_target, every event in the heap,
+    # CPython's collection thresholds
+    monkeypatch.setattr(simulation_mod, "RUN_GC_THRESHOLD", 0)
     monkeypatch.setattr(PaperMission, "send_rotation", _reference_send_rotation)
     monkeypatch.setattr(CountingEnvironment, "use_lane", lambda self, delay: None)
     slow, slow_tables = traced_run(tmp_path, "slow", overrides, seed, preset, trace_every=5)
