@@ -102,6 +102,8 @@ class CountingEnvironment(simpy.Environment):
         self.shared: dict[Any, Any] = {}
         self._lane: deque[tuple[Any, ...]] = deque()
         self._lane_delay = math.nan  # no lane until use_lane()
+        self._lane2: deque[tuple[Any, ...]] = deque()
+        self._lane2_delay = math.nan  # no second lane until use_second_lane()
 
     def use_lane(self, delay: float) -> None:
         """Queue the callbacks of :meth:`call_later` with exactly ``delay`` in a FIFO lane.
@@ -118,6 +120,17 @@ class CountingEnvironment(simpy.Environment):
         if self._lane_delay != self._lane_delay:  # NaN: not set yet
             self._lane_delay = float(delay)
 
+    def use_second_lane(self, delay: float) -> None:
+        """A second FIFO lane, as :meth:`use_lane`'s, for the callbacks with exactly ``delay``.
+
+        For a periodic loop of every node (the beacon interval): with a large
+        swarm its thousands of pending wake-ups would fill the heap, whose
+        every push and pop then costs more. Set once; a delay equal to the
+        first lane's is ignored.
+        """
+        if self._lane2_delay != self._lane2_delay and delay != self._lane_delay:
+            self._lane2_delay = float(delay)
+
     @property
     def lane_delay(self) -> float:
         """The delay of the FIFO lane (:meth:`use_lane`), NaN while there is none."""
@@ -132,10 +145,17 @@ class CountingEnvironment(simpy.Environment):
         """
         self._lane.append((self._now + self._lane_delay, NORMAL, next(self._eid), fn, arg))
 
+    def _next_lane(self) -> deque[tuple[Any, ...]] | None:
+        """The lane whose first entry is the smaller of the two lanes' first entries, or None."""
+        lane, lane2 = self._lane, self._lane2
+        if lane:
+            return lane2 if lane2 and lane2[0] < lane[0] else lane
+        return lane2 if lane2 else None
+
     def peek(self) -> float:
-        """The time of the next event (the heap's or the lane's), or infinity."""
-        queue, lane = self._queue, self._lane
-        if lane and (not queue or lane[0] < queue[0]):
+        """The time of the next event (the heap's or a lane's), or infinity."""
+        queue, lane = self._queue, self._next_lane()
+        if lane is not None and (not queue or lane[0] < queue[0]):
             return lane[0][0]
         return queue[0][0] if queue else simpy.core.Infinity
 
@@ -162,6 +182,8 @@ class CountingEnvironment(simpy.Environment):
             fn = _Call(fn)
         if delay == self._lane_delay:
             self._lane.append((self._now + delay, NORMAL, next(self._eid), fn, arg))
+        elif delay == self._lane2_delay:
+            self._lane2.append((self._now + delay, NORMAL, next(self._eid), fn, arg))
         else:
             heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), fn, arg))
 
@@ -172,8 +194,8 @@ class CountingEnvironment(simpy.Environment):
     def step(self) -> None:
         """Process the next event and count it."""
         self.events_processed += 1
-        queue, lane = self._queue, self._lane
-        if lane and (not queue or lane[0] < queue[0]):
+        queue, lane = self._queue, self._next_lane()
+        if lane is not None and (not queue or lane[0] < queue[0]):
             self._now, _, _, event, arg = lane.popleft()
         elif queue:
             self._now, _, _, event, arg = heappop(queue)
@@ -218,21 +240,21 @@ class CountingEnvironment(simpy.Environment):
             elif until.callbacks is None:
                 return until.value
             until.callbacks.append(StopSimulation.callback)
-        queue, lane = self._queue, self._lane
-        pop, lane_pop, fire = heappop, lane.popleft, self._fire
+        queue, lane, lane2 = self._queue, self._lane, self._lane2
+        pop, fire = heappop, self._fire
         count = 0
         gc_saved = _fewer_collections()
         try:
             while True:
-                if lane:  # the smaller first entry: the order of one heap
-                    if queue and queue[0] < lane[0]:
-                        self._now, _, _, event, arg = pop(queue)
-                    else:
-                        self._now, _, _, event, arg = lane_pop()
+                # the smallest first entry of heap and lanes: the order of one heap
+                if lane or lane2:
+                    first = lane2 if not lane or (lane2 and lane2[0] < lane[0]) else lane
+                    entry = pop(queue) if queue and queue[0] < first[0] else first.popleft()
                 elif queue:
-                    self._now, _, _, event, arg = pop(queue)
+                    entry = pop(queue)
                 else:
                     break
+                self._now, _, _, event, arg = entry
                 count += 1
                 t = type(event)
                 if t is _FUNC or t is _METH:
@@ -416,6 +438,9 @@ class Simulation:
             self.tracer.sample(0.0)
         if self.fault_schedule is not None:
             self.fault_schedule.start()
+        use_second_lane = getattr(env, "use_second_lane", None)
+        if use_second_lane is not None:  # every node's beacon wake-ups: a FIFO, not the heap
+            use_second_lane(self.cfg.protocol.beacon_interval)
         env.process(self.monitor.process())
         if self.intruders is not None:
             self.intruders.start()

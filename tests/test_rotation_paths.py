@@ -2,7 +2,8 @@
 
 - the members' targets from the CH's cap centre (``formation.cap_target``) against
   ``formation.member_target``; the CH's axis in floats against ``PaperMission.axis``;
-- the event loop's FIFO lane for the network's constant latency against one heap;
+- the event loop's FIFO lanes (the network's constant latency, the beacon interval) against
+  one heap;
 - the event loop's collection threshold (``RUN_GC_THRESHOLD``) against CPython's;
 - ``counters.Tally`` against ``collections.Counter``;
 - whole runs with every fast path switched back to its reference (the CH's
@@ -77,6 +78,8 @@ def _order(program, lane: bool) -> list:
     if lane:
         env.use_lane(0.05)
         env.use_lane(0.5)  # a second delay is ignored: those go to the heap
+        env.use_second_lane(1.0)
+        env.use_second_lane(0.5)  # set once
     log = []
 
     def chain(i, steps):
@@ -120,13 +123,18 @@ def test_step_and_peek_see_the_lane():
     def put(x):
         got.append(x)
 
+    env.use_second_lane(0.05)  # the first lane's delay: ignored
+    env.use_second_lane(0.03)
     env.call_later(0.05, put, "lane")
+    env.call_later(0.03, put, "lane2")
     env.call_later(0.02, put, "heap")
-    assert env.peek() == 0.02
+    assert env.peek() == 0.02 and len(env._lane2) == 1
+    env.step()
+    assert env.peek() == 0.03
     env.step()
     assert env.peek() == 0.05
     env.step()
-    assert got == ["heap", "lane"] and env.now == 0.05 and env.peek() == math.inf
+    assert got == ["heap", "lane2", "lane"] and env.now == 0.05 and env.peek() == math.inf
 
 
 def test_run_collects_less_often_and_restores_the_thresholds():
@@ -240,16 +248,24 @@ def test_runs_on_the_reference_paths_equal_the_fast_paths(monkeypatch, tmp_path,
         return real_target(*args)
 
     monkeypatch.setattr(CountingEnvironment, "use_lane", lane)
+    real_lane2 = CountingEnvironment.use_second_lane
+
+    def lane2(self, delay):
+        calls["lane2"] += 1
+        real_lane2(self, delay)
+
+    monkeypatch.setattr(CountingEnvironment, "use_second_lane", lane2)
     monkeypatch.setattr(mission_mod, "member_target", target)
     fast, fast_tables = traced_run(tmp_path, "fast", overrides, seed, preset, trace_every=5)
     assert fast["sent_ROTATION"] > 0 and calls["member_target"] == 0
     latency_constant = "channel.latency_model=distance" not in overrides
-    assert (calls["lane"] > 0) == latency_constant
+    assert (calls["lane"] > 0) == latency_constant and calls["lane2"] == 1
     # the reference paths: the CH's frame in arrays, member_target, every event in the heap,
     # CPython's collection thresholds
     monkeypatch.setattr(simulation_mod, "RUN_GC_THRESHOLD", 0)
     monkeypatch.setattr(PaperMission, "send_rotation", _reference_send_rotation)
     monkeypatch.setattr(CountingEnvironment, "use_lane", lambda self, delay: None)
+    monkeypatch.setattr(CountingEnvironment, "use_second_lane", lambda self, delay: None)
     slow, slow_tables = traced_run(tmp_path, "slow", overrides, seed, preset, trace_every=5)
     assert calls["member_target"] > 0
     assert slow.keys() == fast.keys()
