@@ -6,6 +6,7 @@ is a flat record (see :mod:`duavnet.record`) and, optionally, a trace.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 import types
@@ -56,6 +57,33 @@ def _wrap(fn: Callable[[Any], None]) -> Any:
     return fn if t is _FUNC or t is _METH else _Call(fn)
 
 
+#: The youngest generation's collection threshold while :meth:`CountingEnvironment.run` runs.
+RUN_GC_THRESHOLD = 50_000
+
+
+def _fewer_collections() -> tuple[int, ...]:
+    """Raise the youngest generation's collection threshold; return the thresholds to restore.
+
+    Until the caller restores them, the collector runs every
+    ``RUN_GC_THRESHOLD`` net allocations of containers instead of CPython's 700.
+
+    Reason: a large swarm keeps tens of thousands of young containers alive
+    for a step or so (position lists, tables, messages in flight); with the
+    default threshold the collector traverses them about a hundred times per
+    tick and promotes them into collections of the whole world: about a third
+    of the CPU of a 10 000-dUAV tick, and they find no garbage (a started run
+    makes no reference cycles). The collector decides nothing a run computes
+    (no ``__del__`` or weak reference takes part), so the results are the
+    same; memory grows by at most the threshold's worth of young garbage. A
+    higher threshold in place (or 0, no automatic collection) stays;
+    ``RUN_GC_THRESHOLD = 0`` keeps CPython's (the reference path of the tests).
+    """
+    saved = gc.get_threshold()
+    if 0 < saved[0] < RUN_GC_THRESHOLD:
+        gc.set_threshold(RUN_GC_THRESHOLD, *saved[1:])
+    return saved
+
+
 class CountingEnvironment(simpy.Environment):
     """A SimPy environment that counts processed events.
 
@@ -74,6 +102,8 @@ class CountingEnvironment(simpy.Environment):
         self.shared: dict[Any, Any] = {}
         self._lane: deque[tuple[Any, ...]] = deque()
         self._lane_delay = math.nan  # no lane until use_lane()
+        self._lane2: deque[tuple[Any, ...]] = deque()
+        self._lane2_delay = math.nan  # no second lane until use_second_lane()
 
     def use_lane(self, delay: float) -> None:
         """Queue the callbacks of :meth:`call_later` with exactly ``delay`` in a FIFO lane.
@@ -90,6 +120,17 @@ class CountingEnvironment(simpy.Environment):
         if self._lane_delay != self._lane_delay:  # NaN: not set yet
             self._lane_delay = float(delay)
 
+    def use_second_lane(self, delay: float) -> None:
+        """A second FIFO lane, as :meth:`use_lane`'s, for the callbacks with exactly ``delay``.
+
+        For a periodic loop of every node (the beacon interval): with a large
+        swarm its thousands of pending wake-ups would fill the heap, whose
+        every push and pop then costs more. Set once; a delay equal to the
+        first lane's is ignored.
+        """
+        if self._lane2_delay != self._lane2_delay and delay != self._lane_delay:
+            self._lane2_delay = float(delay)
+
     @property
     def lane_delay(self) -> float:
         """The delay of the FIFO lane (:meth:`use_lane`), NaN while there is none."""
@@ -104,10 +145,17 @@ class CountingEnvironment(simpy.Environment):
         """
         self._lane.append((self._now + self._lane_delay, NORMAL, next(self._eid), fn, arg))
 
+    def _next_lane(self) -> deque[tuple[Any, ...]] | None:
+        """The lane whose first entry is the smaller of the two lanes' first entries, or None."""
+        lane, lane2 = self._lane, self._lane2
+        if lane:
+            return lane2 if lane2 and lane2[0] < lane[0] else lane
+        return lane2 if lane2 else None
+
     def peek(self) -> float:
-        """The time of the next event (the heap's or the lane's), or infinity."""
-        queue, lane = self._queue, self._lane
-        if lane and (not queue or lane[0] < queue[0]):
+        """The time of the next event (the heap's or a lane's), or infinity."""
+        queue, lane = self._queue, self._next_lane()
+        if lane is not None and (not queue or lane[0] < queue[0]):
             return lane[0][0]
         return queue[0][0] if queue else simpy.core.Infinity
 
@@ -134,6 +182,8 @@ class CountingEnvironment(simpy.Environment):
             fn = _Call(fn)
         if delay == self._lane_delay:
             self._lane.append((self._now + delay, NORMAL, next(self._eid), fn, arg))
+        elif delay == self._lane2_delay:
+            self._lane2.append((self._now + delay, NORMAL, next(self._eid), fn, arg))
         else:
             heappush(self._queue, (self._now + delay, NORMAL, next(self._eid), fn, arg))
 
@@ -144,8 +194,8 @@ class CountingEnvironment(simpy.Environment):
     def step(self) -> None:
         """Process the next event and count it."""
         self.events_processed += 1
-        queue, lane = self._queue, self._lane
-        if lane and (not queue or lane[0] < queue[0]):
+        queue, lane = self._queue, self._next_lane()
+        if lane is not None and (not queue or lane[0] < queue[0]):
             self._now, _, _, event, arg = lane.popleft()
         elif queue:
             self._now, _, _, event, arg = heappop(queue)
@@ -190,20 +240,21 @@ class CountingEnvironment(simpy.Environment):
             elif until.callbacks is None:
                 return until.value
             until.callbacks.append(StopSimulation.callback)
-        queue, lane = self._queue, self._lane
-        pop, lane_pop, fire = heappop, lane.popleft, self._fire
+        queue, lane, lane2 = self._queue, self._lane, self._lane2
+        pop, fire = heappop, self._fire
         count = 0
+        gc_saved = _fewer_collections()
         try:
             while True:
-                if lane:  # the smaller first entry: the order of one heap
-                    if queue and queue[0] < lane[0]:
-                        self._now, _, _, event, arg = pop(queue)
-                    else:
-                        self._now, _, _, event, arg = lane_pop()
+                # the smallest first entry of heap and lanes: the order of one heap
+                if lane or lane2:
+                    first = lane2 if not lane or (lane2 and lane2[0] < lane[0]) else lane
+                    entry = pop(queue) if queue and queue[0] < first[0] else first.popleft()
                 elif queue:
-                    self._now, _, _, event, arg = pop(queue)
+                    entry = pop(queue)
                 else:
                     break
+                self._now, _, _, event, arg = entry
                 count += 1
                 t = type(event)
                 if t is _FUNC or t is _METH:
@@ -217,6 +268,7 @@ class CountingEnvironment(simpy.Environment):
             return stop.args[0]
         finally:
             self.events_processed += count
+            gc.set_threshold(*gc_saved)
         if until is not None:
             raise RuntimeError(
                 f'No scheduled events left but "until" event was not triggered: {until}')
@@ -386,6 +438,9 @@ class Simulation:
             self.tracer.sample(0.0)
         if self.fault_schedule is not None:
             self.fault_schedule.start()
+        use_second_lane = getattr(env, "use_second_lane", None)
+        if use_second_lane is not None:  # every node's beacon wake-ups: a FIFO, not the heap
+            use_second_lane(self.cfg.protocol.beacon_interval)
         env.process(self.monitor.process())
         if self.intruders is not None:
             self.intruders.start()
