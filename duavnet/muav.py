@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from duavnet.direction_scan import escape_choice
 from duavnet.formation import angles_of_cosines, bearing_dots, sphere_directions
 from duavnet.registry import Registry
 from duavnet.vec3 import norm3
@@ -317,6 +318,46 @@ class Resister(MuavBehaviour):
     def escape(self, x: np.ndarray, others: np.ndarray,
                anchor: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """The own force and whether the mUAV is boxed in, given the sensed dUAVs.
+
+        :meth:`escape_full` (the plain reference path), with its direction chosen
+        by :func:`~duavnet.direction_scan.escape_choice`: the exact floats of the
+        few directions that can win, the full scan where it cannot decide.
+
+        Args:
+            x: The mUAV's position (u).
+            others: Positions of the sensed dUAVs, shape ``(K, 3)``, ``K >= 1`` (u).
+            anchor: The mUAV's anchor, whose distance to the faces counts (u);
+                None: ``x``.
+
+        Returns:
+            ``(force, boxed)`` as :meth:`escape_full`.
+        """
+        rel = others - x
+        d = np.sqrt((rel * rel).sum(axis=1))
+        bear = rel / np.maximum(d, 1e-9)[:, None]
+        a = x if anchor is None else anchor
+        faces = [face_dots(axis, high) for axis, high in self._near_faces(a.tolist())]
+        close = d < self.avoid
+        walls = None
+        if not close.any():
+            close = None
+        elif self.faces_close:
+            keys = near_face_keys(x.tolist(), a.tolist(), self._zone_l, self.border)
+            if keys:
+                walls = closed_by_walls(keys)
+        got = escape_choice(bear, close, ESCAPE_DIRECTIONS, faces, walls)
+        if got is None:
+            return self.escape_full(x, others, anchor)
+        best, positive = got
+        if best < 0:
+            return np.zeros(3), True
+        if not positive:
+            return np.zeros(3), False
+        return ESCAPE_DIRECTIONS[best] * self.vmax, False
+
+    def escape_full(self, x: np.ndarray, others: np.ndarray,
+                    anchor: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """:meth:`escape` by scoring every candidate direction.
 
         Args:
             x: The mUAV's position (u).

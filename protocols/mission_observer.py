@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from duavnet.direction_scan import largest_gap_scan
 from duavnet.formation import largest_gap
 from duavnet.observers import Observer
 from duavnet.protocols.mission import CHASE, ESCORT, PaperMission
@@ -256,14 +257,29 @@ class MissionObserver(Observer):
         self._main_cache = MainClusterTally(sim)
 
     def enclosure_gap(self) -> float:
-        """Largest angular gap (rad) of the live dUAVs within the enclosure radius of the mUAV."""
+        """Largest angular gap (rad) of the live dUAVs within the enclosure radius of the mUAV.
+
+        :func:`~duavnet.formation.largest_gap` of their bearings, by its exact
+        shortcut :func:`~duavnet.direction_scan.largest_gap_scan`
+        (:meth:`enclosure_gap_full` is the plain reference path).
+        """
+        bear = self._enclosure_bearings()
+        return 2.0 * math.pi if bear is None else largest_gap_scan(bear)
+
+    def enclosure_gap_full(self) -> float:
+        """:meth:`enclosure_gap` by scoring every candidate direction."""
+        bear = self._enclosure_bearings()
+        return 2.0 * math.pi if bear is None else largest_gap(bear)
+
+    def _enclosure_bearings(self) -> np.ndarray | None:
+        """Unit bearings from the mUAV to the live dUAVs within the radius; None: fewer than 2."""
         sim = self.sim
         kin = sim.kin
         idx, d = kin.within(sim.n, self._enc_r, limit=sim.n)
         if len(idx) < 2:
-            return 2.0 * math.pi
+            return None
         rel = kin.pos[idx] - kin.pos[sim.n]
-        return largest_gap(rel / np.maximum(d, 1e-9)[:, None])
+        return rel / np.maximum(d, 1e-9)[:, None]
 
     def main_cluster(self) -> tuple[int | None, int]:
         """Id and size of the live cluster with most members (CH included)."""
