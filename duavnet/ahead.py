@@ -12,6 +12,7 @@ attached tables do.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -104,7 +105,7 @@ class AheadRowsCache:
     rows (both are dropped at every step), the liveness by its bytes.
     """
 
-    __slots__ = ("key", "alive", "model", "attach", "rows")
+    __slots__ = ("key", "alive", "model", "attach", "rows", "version", "radius")
 
     def __init__(self) -> None:
         self.key: Any = None
@@ -112,6 +113,9 @@ class AheadRowsCache:
         self.model: Any = None
         self.attach = -1
         self.rows: Rows | None = None
+        #: the kinematics' positions version and the model's range the key was made for
+        self.version = -1
+        self.radius = math.nan
 
     def get(self, key: Any, alive: bytes, model: Any, attach: int) -> Rows | None | bool:
         """The rows stored for these arguments, or False if they are not the stored ones."""
@@ -120,9 +124,26 @@ class AheadRowsCache:
             return self.rows
         return False
 
-    def put(self, key: Any, alive: bytes, model: Any, attach: int, rows: Rows | None) -> None:
-        """Store ``rows`` for these arguments."""
+    def put(self, key: Any, alive: bytes, model: Any, attach: int, rows: Rows | None,
+            version: int = -1) -> None:
+        """Store ``rows`` for these arguments (``version``: the positions' version of ``key``)."""
         self.key, self.alive, self.model, self.attach, self.rows = key, alive, model, attach, rows
+        self.version = version
+        self.radius = model.max_range
+
+    def now(self, version: int, alive: bytes, model: Any, attach: int) -> Rows | None | bool:
+        """:meth:`get` without the key: the rows stored for the positions of ``version``.
+
+        The key (the kinematics' distance matrix or bulk ball rows, which it
+        drops at every :meth:`~duavnet.kinematics.Kinematics.moved`) is the
+        same object as long as the positions' version and the range are, so
+        this is ``get(key, alive, model, attach)`` without asking the
+        kinematics for the key; False if they are not the stored ones.
+        """
+        if version == self.version and alive == self.alive and model is self.model \
+                and attach == self.attach and model.max_range == self.radius:
+            return self.rows
+        return False
 
 
 def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray,

@@ -136,6 +136,9 @@ class Kinematics:
                                                             list[list[int]]]] = {}
         self._pos_rows: PositionRows | None = None
         self._pos_lists: list[list[float]] | None = None
+        #: Bumped by :meth:`moved` (every step): the positions' version, which
+        #: caches built from them compare instead of the positions.
+        self.version = 0
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -330,6 +333,7 @@ class Kinematics:
         self._id_rows = {}
         self._pos_rows = None
         self._pos_lists = None
+        self.version += 1
 
     def position_lists(self) -> list[list[float]]:
         """Every UAV's current position as Python floats (u), ``pos.tolist()`` once per step.

@@ -137,11 +137,15 @@ class AheadDelivery:
         """
         channel = self.channel
         lat = channel.latency
+        rng_model = channel.range
         if not (lat.constant and channel.loss.never and self._const_lat is lat
                 and now + self._const_delay < self.lazy_before and self._unblocked
-                and getattr(channel.range, "deterministic", False)):
+                and getattr(rng_model, "deterministic", False)):
             return None
-        rows = self._ahead_rows()
+        rows = self._ahead.now(self.kin.version, self.alive.tobytes(), rng_model,
+                               self._attach_count)  # the rows of this step, once made
+        if rows is False:
+            rows = self._ahead_rows()
         if rows is None:
             return self._ahead_receivers_one(src)
         tabs = rows[0][src]
@@ -200,7 +204,7 @@ class AheadDelivery:
                 out = large_rows(key, self.alive, got, self._tables, self.n)
             else:
                 out = self._ahead_rows_dense(key, alive_key)
-            cache.put(key, alive_key, rng_model, self._attach_count, out)
+            cache.put(key, alive_key, rng_model, self._attach_count, out, kin.version)
         return out
 
     def _ahead_rows_dense(self, dm: np.ndarray, alive_key: bytes) -> Rows | None:
