@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.ahead import AheadRowsCache, AheadRowsDense, Rows, large_rows
+from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, Rows
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon
 from duavnet.neighbors import NeighborTable, expect_all
@@ -54,6 +54,8 @@ class AheadDelivery:
     _unblocked: bool
     _ahead: AheadRowsCache
     _ahead_dense: AheadRowsDense | None
+    #: a large swarm's rows kept across steps (made at the first bulk rows)
+    _ahead_large: AheadRowsLarge | None = None
     _attach_count: int
     _reach_a: np.ndarray | None
     broadcast: Callable[[int, str, dict[str, Any]], None]
@@ -201,7 +203,10 @@ class AheadDelivery:
         if out is False:
             if large:
                 got = np.asarray(rng_model.received(key[2]), dtype=bool)
-                out = large_rows(key, self.alive, got, self._tables, self.n)
+                big = self._ahead_large
+                if big is None or big.attach_count != self._attach_count:
+                    big = self._ahead_large = AheadRowsLarge(self._tables, self._attach_count)
+                out = big.rows(key, self.alive, got, self.n)  # == large_rows(...)
             else:
                 out = self._ahead_rows_dense(key, alive_key)
             cache.put(key, alive_key, rng_model, self._attach_count, out, kin.version)
