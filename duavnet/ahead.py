@@ -189,22 +189,20 @@ def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray
 
 
 class AheadRowsLarge:
-    """:func:`large_rows` kept across steps: tables regathered only when the receivers change.
+    """:func:`large_rows` with the tables as an object array made once per attach count.
 
-    One reason: the bulk ball rows are made afresh at every step, but who
-    reaches whom rarely changes from one step to the next; the receivers'
-    tables (one object gather and a slice per sender) are taken over from the
-    rows before when every sender's receivers are the same ids (the same row
-    starts and ids). The out-of-range counts are computed each time. Valid for
-    one set of attached tables (``tests/test_beacon_layers.py`` compares it
-    with :func:`large_rows`).
+    One reason: the bulk ball rows are made afresh at every step (who reaches
+    whom changes somewhere in a large swarm at nearly every step), but the
+    tables do not; :func:`large_rows` turns the table list into an object
+    array and a "no table" mask at every step, this does it once
+    (``tests/test_beacon_layers.py`` compares the two).
 
     Args:
         tables: The attached neighbour tables by id (read here, not kept).
         attach_count: The network's attach count they belong to.
     """
 
-    __slots__ = ("attach_count", "objects", "missing", "ok_ids", "ok_starts", "tabs")
+    __slots__ = ("attach_count", "objects", "missing")
 
     def __init__(self, tables: list[NeighborTable | None], attach_count: int) -> None:
         self.attach_count = attach_count
@@ -212,9 +210,6 @@ class AheadRowsLarge:
         missing = np.fromiter((t is None for t in tables), dtype=bool, count=len(tables))
         #: which ids have no table, or None if every id has one
         self.missing: np.ndarray | None = missing if missing.any() else None
-        self.ok_ids: np.ndarray | None = None
-        self.ok_starts: list[int] = []
-        self.tabs: list[list[NeighborTable] | None] = []
 
     def rows(self, ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray,
              received: np.ndarray, n: int) -> Rows:
@@ -230,9 +225,6 @@ class AheadRowsLarge:
         np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
         st = ok_starts[:n + 1].tolist()
         ok_ids = ids[ok_mask]
-        old = self.ok_ids
-        if old is not None and st == self.ok_starts and np.array_equal(ok_ids, old):
-            return self.tabs, oor  # the same receivers as the rows before
         flat = self.objects[ok_ids].tolist()
         tabs: list[list[NeighborTable] | None] = [
             flat[a:b] for a, b in zip(st[:-1], st[1:], strict=True)]
@@ -240,5 +232,4 @@ class AheadRowsLarge:
         if missing is not None:  # a row with a receiver that has no table is None
             bad = np.bincount(row_of[ok_mask][missing[ok_ids]], minlength=n)[:n].tolist()
             tabs = [None if b else row for b, row in zip(bad, tabs, strict=True)]
-        self.ok_ids, self.ok_starts, self.tabs = ok_ids, st, tabs
         return tabs, oor

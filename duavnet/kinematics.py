@@ -129,6 +129,7 @@ class Kinematics:
         # (radius, limit) -> (row starts, ids, distances, positions they hold for as bytes)
         self._ball: dict[tuple[float, int | None], tuple[list[int], np.ndarray, np.ndarray]] = {}
         self._ball_calls: dict[tuple[float, int | None], int] = {}
+        self._ball_last: set[tuple[float, int | None]] = set()  # made in bulk the step before
         self._dense_cache: dict[tuple[float, int | None], tuple[list[int], np.ndarray,
                                                                 np.ndarray, np.ndarray]] = {}
         # (radius, limit) -> (dense matrix, alive bytes, id list of every row)
@@ -136,9 +137,7 @@ class Kinematics:
                                                             list[list[int]]]] = {}
         self._pos_rows: PositionRows | None = None
         self._pos_lists: list[list[float]] | None = None
-        #: Bumped by :meth:`moved` (every step): the positions' version, which
-        #: caches built from them compare instead of the positions.
-        self.version = 0
+        self.version = 0  #: the positions' version, bumped by moved() (caches compare it)
 
     # ------------------------------------------------------------------ stepping
     def _wobble(self, t: float) -> np.ndarray:
@@ -327,6 +326,7 @@ class Kinematics:
         self._tree = None
         self._dense = None
         self._geom = None
+        self._ball_last = set(self._ball)
         self._ball = {}
         self._ball_calls = {}
         self._dense_cache = {}
@@ -390,6 +390,7 @@ class Kinematics:
         exactly as :meth:`within` computes them; it is what a single query
         gives as long as the positions are unchanged: the rows live until the
         next :meth:`step`; code that moves UAVs by hand must call :meth:`moved`.
+        A radius made in bulk in the step before is made in bulk at its first call.
 
         The rows are made from the tree's pairs (:func:`ball_rows_from_pairs`):
         the same ids as a ``query_ball_point`` of every position, without its
@@ -400,18 +401,16 @@ class Kinematics:
         """
         key = (r, limit)
         ent = self._ball.get(key)
-        if ent is not None:
-            # Valid until the next step() or moved(), which drop them. Comparing
-            # the positions instead would cost O(N) per call, O(N^2) per tick.
+        if ent is not None:  # valid until step()/moved(); no O(N) compare of the positions
             return ent
-        pos = self.pos
         calls = self._ball_calls.get(key, 0) + 1
         self._ball_calls[key] = calls
-        if calls < BULK_AFTER:
+        if calls < BULK_AFTER and key not in self._ball_last:  # asked in bulk before: at once
             return None
         m = self.m
         pairs = self._kdtree().query_pairs(r, output_type="ndarray")
         starts, rows, flat = ball_rows_from_pairs(pairs, m, limit)
+        pos = self.pos
         diff = pos[flat] - pos[rows]
         dist = np.sqrt(np.add.reduce(diff * diff, axis=1))
         ent = (starts.tolist(), flat, dist)

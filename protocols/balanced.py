@@ -372,7 +372,7 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
             self._pending = None
         left = self._left
         best: tuple[float, int] | None = None
-        x = self.node.position
+        x = None  # the own position, read at the first candidate (none: not read at all)
         for j, b in neighbors.items():
             if not b.accept or b.role == "UAV" or b.cluster < 0:
                 continue
@@ -382,6 +382,8 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
             if (left is not None and b.cluster == left[0] and b.w_b > left[1]
                     and b.heard_at <= left[2] + self._exclude_window):
                 continue
+            if x is None:
+                x = self.node.position
             d = norm3(b.pos - x)
             if best is None or (d, j) < best:
                 best = (d, j)

@@ -3,8 +3,8 @@
 - ``NeighborTable.view`` settles the usual case (every pending reception due)
   itself: the same table as ``_settle`` then the expiry, on random
   interleavings of receptions and reads;
-- ``AheadRowsLarge`` (a large swarm's ahead rows kept across steps) against
-  ``large_rows`` built afresh, over sequences of ball rows that repeat or change;
+- ``AheadRowsLarge`` (a large swarm's ahead rows from a table array made once)
+  against ``large_rows``, over sequences of steps (ball rows, liveness, verdicts);
 - ``AheadRowsCache.now`` (the rows of this step without asking the kinematics
   for the key) against ``get`` with the key, on whole large-swarm runs.
 """
@@ -66,7 +66,7 @@ def _ball(m: int, draw) -> tuple[list[int], np.ndarray, np.ndarray]:
 
 @settings(max_examples=150, deadline=None)
 @given(data=st.data(), m=st.integers(1, 12), missing=st.booleans())
-def test_large_rows_kept_across_steps_equal_rows_built_afresh(data, m, missing):
+def test_large_rows_from_one_table_array_equal_rows_built_afresh(data, m, missing):
     """A sequence of steps, each new ball rows or the same ones again (who reaches whom
     unchanged), with liveness and the range model's verdicts drawn per step."""
     n = data.draw(st.integers(1, m))
