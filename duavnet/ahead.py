@@ -12,6 +12,7 @@ attached tables do.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -104,7 +105,7 @@ class AheadRowsCache:
     rows (both are dropped at every step), the liveness by its bytes.
     """
 
-    __slots__ = ("key", "alive", "model", "attach", "rows")
+    __slots__ = ("key", "alive", "model", "attach", "rows", "version", "radius")
 
     def __init__(self) -> None:
         self.key: Any = None
@@ -112,6 +113,9 @@ class AheadRowsCache:
         self.model: Any = None
         self.attach = -1
         self.rows: Rows | None = None
+        #: the kinematics' positions version and the model's range the key was made for
+        self.version = -1
+        self.radius = math.nan
 
     def get(self, key: Any, alive: bytes, model: Any, attach: int) -> Rows | None | bool:
         """The rows stored for these arguments, or False if they are not the stored ones."""
@@ -120,9 +124,26 @@ class AheadRowsCache:
             return self.rows
         return False
 
-    def put(self, key: Any, alive: bytes, model: Any, attach: int, rows: Rows | None) -> None:
-        """Store ``rows`` for these arguments."""
+    def put(self, key: Any, alive: bytes, model: Any, attach: int, rows: Rows | None,
+            version: int = -1) -> None:
+        """Store ``rows`` for these arguments (``version``: the positions' version of ``key``)."""
         self.key, self.alive, self.model, self.attach, self.rows = key, alive, model, attach, rows
+        self.version = version
+        self.radius = model.max_range
+
+    def now(self, version: int, alive: bytes, model: Any, attach: int) -> Rows | None | bool:
+        """:meth:`get` without the key: the rows stored for the positions of ``version``.
+
+        The key (the kinematics' distance matrix or bulk ball rows, which it
+        drops at every :meth:`~duavnet.kinematics.Kinematics.moved`) is the
+        same object as long as the positions' version and the range are, so
+        this is ``get(key, alive, model, attach)`` without asking the
+        kinematics for the key; False if they are not the stored ones.
+        """
+        if version == self.version and alive == self.alive and model is self.model \
+                and attach == self.attach and model.max_range == self.radius:
+            return self.rows
+        return False
 
 
 def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray,
@@ -165,3 +186,50 @@ def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray
         bad = np.bincount(row_of[ok_mask][missing[ok_ids]], minlength=n)[:n].tolist()
         tabs = [None if b else row for b, row in zip(bad, tabs, strict=True)]
     return tabs, oor
+
+
+class AheadRowsLarge:
+    """:func:`large_rows` with the tables as an object array made once per attach count.
+
+    One reason: the bulk ball rows are made afresh at every step (who reaches
+    whom changes somewhere in a large swarm at nearly every step), but the
+    tables do not; :func:`large_rows` turns the table list into an object
+    array and a "no table" mask at every step, this does it once
+    (``tests/test_beacon_layers.py`` compares the two).
+
+    Args:
+        tables: The attached neighbour tables by id (read here, not kept).
+        attach_count: The network's attach count they belong to.
+    """
+
+    __slots__ = ("attach_count", "objects", "missing")
+
+    def __init__(self, tables: list[NeighborTable | None], attach_count: int) -> None:
+        self.attach_count = attach_count
+        self.objects = np.fromiter(tables, dtype=object, count=len(tables))
+        missing = np.fromiter((t is None for t in tables), dtype=bool, count=len(tables))
+        #: which ids have no table, or None if every id has one
+        self.missing: np.ndarray | None = missing if missing.any() else None
+
+    def rows(self, ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray,
+             received: np.ndarray, n: int) -> Rows:
+        """``large_rows(ball, alive, received, tables, n)`` of the tables given at creation."""
+        starts, ids, _ = ball
+        live = alive[ids]
+        oor_mask = live & ~received
+        ok_mask = live & received
+        counts = np.diff(np.asarray(starts, dtype=np.int64))
+        row_of = np.repeat(np.arange(len(counts)), counts)
+        oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
+        ok_starts = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
+        st = ok_starts[:n + 1].tolist()
+        ok_ids = ids[ok_mask]
+        flat = self.objects[ok_ids].tolist()
+        tabs: list[list[NeighborTable] | None] = [
+            flat[a:b] for a, b in zip(st[:-1], st[1:], strict=True)]
+        missing = self.missing
+        if missing is not None:  # a row with a receiver that has no table is None
+            bad = np.bincount(row_of[ok_mask][missing[ok_ids]], minlength=n)[:n].tolist()
+            tabs = [None if b else row for b, row in zip(bad, tabs, strict=True)]
+        return tabs, oor
