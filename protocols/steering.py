@@ -403,6 +403,38 @@ def _steer_small_rules(m_ids: list[int], m_targets: list[np.ndarray], m_vmax: li
     return moves
 
 
+def steer_all_floats(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
+                     vmax: Sequence[float], out: np.ndarray) -> None:
+    """:func:`steer_rows` of fewer than :data:`FLOAT_ROWS` plans: each one in plain floats.
+
+    Then every rule has fewer than :data:`FLOAT_ROWS` plans, so
+    :func:`steer_rows` would compute each plan by :func:`steer_floats` too
+    (its HOVER rows are ``0.0``, :func:`steer_floats`' zeros); this is that
+    work in one loop over the plans, without sorting them by rule, the MOVE
+    rule (:func:`move_to_floats`) written out, and one write of the rows.
+    """
+    xs = pos.tolist()
+    flat: list[float] = []
+    add = flat.extend
+    for i, plan, vm in zip(ids, plans, vmax, strict=True):
+        if plan[0] == MOVE:
+            # == move_to_floats(xs[i], _floats3(plan[1]), vm)
+            x0, x1, x2 = xs[i]
+            t = plan[1]
+            t0, t1, t2 = t.tolist() if type(t) is _ndarray and t.dtype is _F64 else _floats3(t)
+            d0, d1, d2 = t0 - x0, t1 - x1, t2 - x2
+            n = _sqrt((d0 * d0 + d1 * d1) + d2 * d2)
+            if n < 1e-12:
+                add(_ZERO3)
+            else:
+                s = min(vm, n)
+                add((d0 / n * s, d1 / n * s, d2 / n * s))
+        else:
+            add(steer_floats(plan, xs[i], vm))
+    if flat:
+        out[ids] = np.array(flat).reshape(-1, 3)
+
+
 def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
                vmax: Sequence[float], out: np.ndarray) -> None:
     """``out[ids[i]] = steer(plans[i], pos[ids[i]], vmax[i])`` for every ``i``, bit for bit.
@@ -411,7 +443,8 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
     FLOCK plans first become MOVE rows (their points and means), then every
     MOVE row is one :func:`move_to_rows`, every CHASE row one
     :func:`chase_force_rows`. A rule with fewer than :data:`FLOAT_ROWS` plans
-    is computed in plain floats, one plan at a time (:func:`steer_floats`).
+    is computed in plain floats, one plan at a time (:func:`steer_floats`;
+    fewer plans than that in all: :func:`steer_all_floats`).
 
     Args:
         ids: Distinct kinematics indices of the dUAVs.
@@ -420,6 +453,9 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         vmax: Their top speeds (u/tick).
         out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
     """
+    if len(plans) < FLOAT_ROWS:
+        steer_all_floats(ids, plans, pos, vmax, out)
+        return
     m_ids, m_targets, m_vmax, hover, by_rule = _by_rule(ids, plans, vmax)
     if _steer_small_rules(m_ids, m_targets, m_vmax, by_rule, pos, out):
         m_ids, m_targets, m_vmax = [], [], []
