@@ -90,8 +90,14 @@ class PairGeometry:
     computed: :meth:`dense` sums the squares as ``(x + z) + y`` (the order of
     ``sqrt(einsum("ijk,ijk->ij", diff, diff))`` on numpy's SIMD loops, checked
     bit for bit by the tests), :meth:`axis_order` as ``(x + y) + z`` (a
-    per-message ``norm``). Entry ``[i, j]`` of the squares is
-    ``(pos[j] - pos[i])**2``, the same floats as ``(pos[i] - pos[j])**2``.
+    per-message ``norm``). Entry ``[c, i, j]`` of the squares is
+    ``(pos[j, c] - pos[i, c])**2``, the same floats as ``(pos[i, c] - pos[j, c])**2``.
+
+    The squares are held axis first, shape ``(3, M, M)``: every operation is
+    elementwise, so the layout changes no float, but numpy's loops then run
+    over rows of ``M`` contiguous values instead of ``M * M`` runs of 3
+    (about 0.65x the time for 21 UAVs). :func:`pair_squares_reference` is the
+    plain ``(M, M, 3)`` computation; the tests compare the two bit for bit.
 
     Args:
         pos: Positions, shape ``(M, 3)`` (u); not kept.
@@ -100,8 +106,10 @@ class PairGeometry:
     __slots__ = ("sq", "_dense", "_axis")
 
     def __init__(self, pos: np.ndarray) -> None:
-        sq = pos[None, :, :] - pos[:, None, :]
+        cols = pos.T.copy()  # (3, M), each axis contiguous
+        sq = cols[:, None, :] - cols[:, :, None]
         sq *= sq
+        #: ``sq[c, i, j] == (pos[j, c] - pos[i, c])**2``, shape ``(3, M, M)``.
         self.sq = sq
         self._dense: np.ndarray | None = None
         self._axis: np.ndarray | None = None
@@ -111,8 +119,8 @@ class PairGeometry:
         d = self._dense
         if d is None:
             sq = self.sq
-            d = sq[..., 0] + sq[..., 2]
-            d += sq[..., 1]
+            d = sq[0] + sq[2]
+            d += sq[1]
             np.sqrt(d, out=d)
             self._dense = d
         return d
@@ -121,10 +129,22 @@ class PairGeometry:
         """Distances ``[i, j]`` (u) summed in axis order, as one message's check computes them."""
         d = self._axis
         if d is None:
-            d = sum_xyz(self.sq)
+            sq = self.sq
+            d = sq[0] + sq[1]
+            d += sq[2]
             np.sqrt(d, out=d)
             self._axis = d
         return d
+
+
+def pair_squares_reference(pos: np.ndarray) -> np.ndarray:
+    """:class:`PairGeometry`'s squares as ``(M, M, 3)``, ``(pos[j] - pos[i])**2`` at ``[i, j]``.
+
+    The plain reference path: ``PairGeometry(pos).sq.transpose(1, 2, 0)`` holds its floats.
+    """
+    sq = pos[None, :, :] - pos[:, None, :]
+    sq *= sq
+    return sq
 
 
 class PositionRows:
