@@ -314,6 +314,15 @@ def follow_points_rows(x: np.ndarray, parent: np.ndarray,
     return away, none
 
 
+def _stack3(vectors: Sequence[np.ndarray]) -> np.ndarray:
+    """``np.array(vectors)`` of a non-empty sequence of 3-vectors, shape ``(K, 3)``: the same copy.
+
+    One reason: ``np.array`` inspects every element for its shape; one
+    ``concatenate`` of the vectors end to end is about 0.8x its time for 800.
+    """
+    return np.concatenate(vectors).reshape(-1, 3)
+
+
 def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     """:func:`flock_mean` of every group of positions, bit for bit.
 
@@ -330,7 +339,7 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     counts = [len(g) for g in groups]
     k_max = max(counts)
     laid = np.full((len(groups), k_max, 3), -0.0)
-    flat = np.array([p for g in groups for p in g])
+    flat = _stack3([p for g in groups for p in g])
     rows = np.repeat(np.arange(len(groups)), counts)
     starts = np.repeat(np.cumsum(counts) - counts, counts)
     laid[rows, np.arange(len(flat)) - starts] = flat
@@ -382,24 +391,26 @@ def _steer_small_rules(m_ids: list[int], m_targets: list[np.ndarray], m_vmax: li
     Every such group of ``by_rule`` is emptied; the MOVE plans (``m_*``) are
     left to the caller, who drops them when this returns True (they were done).
     """
-    f_ids: list[int] = []  # the plans computed in floats, and their forces
-    f_rows: list[Floats3] = []
-    xs: list[list[float]] = []
     moves = 0 < len(m_ids) < FLOAT_ROWS
+    groups = [g for g in by_rule.values() if 0 < len(g) < FLOAT_ROWS]
+    # the plans computed in floats, and only their rows of the positions (a large
+    # swarm's pos.tolist() would cost more than the plans)
+    f_ids: list[int] = list(m_ids) if moves else []
+    for group in groups:
+        f_ids.extend(i for i, _, _ in group)
+    if not f_ids:
+        return moves
+    xs = iter(pos.take(f_ids, axis=0).tolist())  # row k: pos[f_ids[k]]
+    f_rows: list[Floats3] = []
     if moves:
-        xs = pos.tolist()
-        f_ids.extend(m_ids)
-        f_rows.extend(move_to_floats(xs[i], _floats3(t), vm)
-                      for i, t, vm in zip(m_ids, m_targets, m_vmax, strict=True))
-    for group in by_rule.values():
-        if 0 < len(group) < FLOAT_ROWS:
-            xs = xs or pos.tolist()
-            f_ids.extend(i for i, _, _ in group)
-            f_rows.extend(steer_floats(plan, xs[i], vm) for i, plan, vm in group)
-            group.clear()
-    if f_ids:  # one array of the rows (fromiter: cheaper than from a list of tuples)
-        out[f_ids] = np.fromiter(chain.from_iterable(f_rows), np.float64,
-                                 3 * len(f_rows)).reshape(-1, 3)
+        f_rows.extend(move_to_floats(next(xs), _floats3(t), vm)
+                      for t, vm in zip(m_targets, m_vmax, strict=True))
+    for group in groups:
+        f_rows.extend(steer_floats(plan, next(xs), vm) for _, plan, vm in group)
+        group.clear()
+    # one array of the rows (fromiter: cheaper than from a list of tuples)
+    out[f_ids] = np.fromiter(chain.from_iterable(f_rows), np.float64,
+                             3 * len(f_rows)).reshape(-1, 3)
     return moves
 
 
@@ -477,12 +488,12 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         m_targets.extend(flock_means_rows([p[1] for _, p, _ in flock]))
         m_vmax.extend(vm for _, _, vm in flock)
     if m_ids:
-        out[m_ids] = move_to_rows(pos[m_ids], np.array(m_targets), np.array(m_vmax, dtype=float))
+        out[m_ids] = move_to_rows(pos[m_ids], _stack3(m_targets), np.array(m_vmax, dtype=float))
     chase = by_rule[CHASE]
     if chase:
         c_ids = [i for i, _, _ in chase]
         cols = list(zip(*(p[1:] for _, p, _ in chase), strict=True))
-        out[c_ids] = chase_force_rows(pos[c_ids], np.array(cols[0]), np.array(cols[1]),
+        out[c_ids] = chase_force_rows(pos[c_ids], _stack3(cols[0]), _stack3(cols[1]),
                                       np.array(cols[2], dtype=float),
                                       np.array(cols[3], dtype=float))
     if hover:
