@@ -443,6 +443,21 @@ def steer_all_floats(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         else:
             add(steer_floats(plan, xs[i], vm))
     if flat:
+        write_rows(out, ids, flat)
+
+
+def write_rows(out: np.ndarray, ids: Sequence[int], flat: list[float]) -> None:
+    """``out[ids] = np.array(flat).reshape(-1, 3)``: the same floats in the same rows.
+
+    One reason: a step's ids are mostly every dUAV in order, ``a, a + 1, ...``,
+    whose rows of a C-contiguous ``out`` are one run of floats: assigning the
+    list there is a third of the time of an array and a fancy index.
+    """
+    a, n = ids[0], len(ids)
+    if (type(ids) is list and out.flags.c_contiguous and out.shape[1:] == (3,)
+            and 0 <= a and a + n <= len(out) and ids == list(range(a, a + n))):
+        out.reshape(-1)[3 * a:3 * (a + n)] = flat  # a view: out is C-contiguous
+    else:
         out[ids] = np.array(flat).reshape(-1, 3)
 
 

@@ -88,3 +88,22 @@ def _same_but_nan_sign(got: np.ndarray, want: np.ndarray) -> None:
     nan = np.isnan(want)
     assert np.array_equal(np.isnan(got), nan)
     assert _bits(np.where(nan, 0.0, got)) == _bits(np.where(nan, 0.0, want))
+
+
+@settings(max_examples=200, deadline=None)
+@given(m=st.integers(1, 30), data=st.data())
+def test_write_rows_equals_the_fancy_index(m, data):
+    """Runs of ids in order (the fast case), any other distinct ids, and non-contiguous out."""
+    n = data.draw(st.integers(1, m))
+    if data.draw(st.booleans()):
+        a = data.draw(st.integers(0, m - n))
+        ids = list(range(a, a + n))
+    else:
+        ids = data.draw(st.permutations(range(m)))[:n]
+    flat = data.draw(st.lists(_coord, min_size=3 * n, max_size=3 * n))
+    strided = data.draw(st.booleans())
+    got = np.full((m, 6), np.nan)[:, ::2] if strided else np.full((m, 3), np.nan)
+    want = np.full((m, 3), np.nan)
+    steering.write_rows(got, ids, flat)
+    want[ids] = np.array(flat).reshape(-1, 3)
+    assert _bits(got) == _bits(want)
