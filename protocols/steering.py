@@ -314,6 +314,15 @@ def follow_points_rows(x: np.ndarray, parent: np.ndarray,
     return away, none
 
 
+def _stack3(vectors: Sequence[np.ndarray]) -> np.ndarray:
+    """``np.array(vectors)`` of a non-empty sequence of 3-vectors, shape ``(K, 3)``: the same copy.
+
+    One reason: ``np.array`` inspects every element for its shape; one
+    ``concatenate`` of the vectors end to end is about 0.8x its time for 800.
+    """
+    return np.concatenate(vectors).reshape(-1, 3)
+
+
 def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     """:func:`flock_mean` of every group of positions, bit for bit.
 
@@ -330,7 +339,7 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     counts = [len(g) for g in groups]
     k_max = max(counts)
     laid = np.full((len(groups), k_max, 3), -0.0)
-    flat = np.array([p for g in groups for p in g])
+    flat = _stack3([p for g in groups for p in g])
     rows = np.repeat(np.arange(len(groups)), counts)
     starts = np.repeat(np.cumsum(counts) - counts, counts)
     laid[rows, np.arange(len(flat)) - starts] = flat
@@ -382,25 +391,74 @@ def _steer_small_rules(m_ids: list[int], m_targets: list[np.ndarray], m_vmax: li
     Every such group of ``by_rule`` is emptied; the MOVE plans (``m_*``) are
     left to the caller, who drops them when this returns True (they were done).
     """
-    f_ids: list[int] = []  # the plans computed in floats, and their forces
-    f_rows: list[Floats3] = []
-    xs: list[list[float]] = []
     moves = 0 < len(m_ids) < FLOAT_ROWS
+    groups = [g for g in by_rule.values() if 0 < len(g) < FLOAT_ROWS]
+    # the plans computed in floats, and only their rows of the positions (a large
+    # swarm's pos.tolist() would cost more than the plans)
+    f_ids: list[int] = list(m_ids) if moves else []
+    for group in groups:
+        f_ids.extend(i for i, _, _ in group)
+    if not f_ids:
+        return moves
+    xs = iter(pos.take(f_ids, axis=0).tolist())  # row k: pos[f_ids[k]]
+    f_rows: list[Floats3] = []
     if moves:
-        xs = pos.tolist()
-        f_ids.extend(m_ids)
-        f_rows.extend(move_to_floats(xs[i], _floats3(t), vm)
-                      for i, t, vm in zip(m_ids, m_targets, m_vmax, strict=True))
-    for group in by_rule.values():
-        if 0 < len(group) < FLOAT_ROWS:
-            xs = xs or pos.tolist()
-            f_ids.extend(i for i, _, _ in group)
-            f_rows.extend(steer_floats(plan, xs[i], vm) for i, plan, vm in group)
-            group.clear()
-    if f_ids:  # one array of the rows (fromiter: cheaper than from a list of tuples)
-        out[f_ids] = np.fromiter(chain.from_iterable(f_rows), np.float64,
-                                 3 * len(f_rows)).reshape(-1, 3)
+        f_rows.extend(move_to_floats(next(xs), _floats3(t), vm)
+                      for t, vm in zip(m_targets, m_vmax, strict=True))
+    for group in groups:
+        f_rows.extend(steer_floats(plan, next(xs), vm) for _, plan, vm in group)
+        group.clear()
+    # one array of the rows (fromiter: cheaper than from a list of tuples)
+    out[f_ids] = np.fromiter(chain.from_iterable(f_rows), np.float64,
+                             3 * len(f_rows)).reshape(-1, 3)
     return moves
+
+
+def steer_all_floats(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
+                     vmax: Sequence[float], out: np.ndarray) -> None:
+    """:func:`steer_rows` of fewer than :data:`FLOAT_ROWS` plans: each one in plain floats.
+
+    Then every rule has fewer than :data:`FLOAT_ROWS` plans, so
+    :func:`steer_rows` would compute each plan by :func:`steer_floats` too
+    (its HOVER rows are ``0.0``, :func:`steer_floats`' zeros); this is that
+    work in one loop over the plans, without sorting them by rule, the MOVE
+    rule (:func:`move_to_floats`) written out, and one write of the rows.
+    """
+    xs = pos.tolist()
+    flat: list[float] = []
+    add = flat.extend
+    for i, plan, vm in zip(ids, plans, vmax, strict=True):
+        if plan[0] == MOVE:
+            # == move_to_floats(xs[i], _floats3(plan[1]), vm)
+            x0, x1, x2 = xs[i]
+            t = plan[1]
+            t0, t1, t2 = t.tolist() if type(t) is _ndarray and t.dtype is _F64 else _floats3(t)
+            d0, d1, d2 = t0 - x0, t1 - x1, t2 - x2
+            n = _sqrt((d0 * d0 + d1 * d1) + d2 * d2)
+            if n < 1e-12:
+                add(_ZERO3)
+            else:
+                s = min(vm, n)
+                add((d0 / n * s, d1 / n * s, d2 / n * s))
+        else:
+            add(steer_floats(plan, xs[i], vm))
+    if flat:
+        write_rows(out, ids, flat)
+
+
+def write_rows(out: np.ndarray, ids: Sequence[int], flat: list[float]) -> None:
+    """``out[ids] = np.array(flat).reshape(-1, 3)``: the same floats in the same rows.
+
+    One reason: a step's ids are mostly every dUAV in order, ``a, a + 1, ...``,
+    whose rows of a C-contiguous ``out`` are one run of floats: assigning the
+    list there is a third of the time of an array and a fancy index.
+    """
+    a, n = ids[0], len(ids)
+    if (type(ids) is list and out.flags.c_contiguous and out.shape[1:] == (3,)
+            and 0 <= a and a + n <= len(out) and ids == list(range(a, a + n))):
+        out.reshape(-1)[3 * a:3 * (a + n)] = flat  # a view: out is C-contiguous
+    else:
+        out[ids] = np.array(flat).reshape(-1, 3)
 
 
 def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
@@ -411,7 +469,8 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
     FLOCK plans first become MOVE rows (their points and means), then every
     MOVE row is one :func:`move_to_rows`, every CHASE row one
     :func:`chase_force_rows`. A rule with fewer than :data:`FLOAT_ROWS` plans
-    is computed in plain floats, one plan at a time (:func:`steer_floats`).
+    is computed in plain floats, one plan at a time (:func:`steer_floats`;
+    fewer plans than that in all: :func:`steer_all_floats`).
 
     Args:
         ids: Distinct kinematics indices of the dUAVs.
@@ -420,6 +479,9 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         vmax: Their top speeds (u/tick).
         out: Forces, shape ``(M, 3)``; the rows ``ids`` are written (u/tick).
     """
+    if len(plans) < FLOAT_ROWS:
+        steer_all_floats(ids, plans, pos, vmax, out)
+        return
     m_ids, m_targets, m_vmax, hover, by_rule = _by_rule(ids, plans, vmax)
     if _steer_small_rules(m_ids, m_targets, m_vmax, by_rule, pos, out):
         m_ids, m_targets, m_vmax = [], [], []
@@ -441,12 +503,12 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
         m_targets.extend(flock_means_rows([p[1] for _, p, _ in flock]))
         m_vmax.extend(vm for _, _, vm in flock)
     if m_ids:
-        out[m_ids] = move_to_rows(pos[m_ids], np.array(m_targets), np.array(m_vmax, dtype=float))
+        out[m_ids] = move_to_rows(pos[m_ids], _stack3(m_targets), np.array(m_vmax, dtype=float))
     chase = by_rule[CHASE]
     if chase:
         c_ids = [i for i, _, _ in chase]
         cols = list(zip(*(p[1:] for _, p, _ in chase), strict=True))
-        out[c_ids] = chase_force_rows(pos[c_ids], np.array(cols[0]), np.array(cols[1]),
+        out[c_ids] = chase_force_rows(pos[c_ids], _stack3(cols[0]), _stack3(cols[1]),
                                       np.array(cols[2], dtype=float),
                                       np.array(cols[3], dtype=float))
     if hover:
