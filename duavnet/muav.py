@@ -38,6 +38,8 @@ from duavnet.registry import Registry
 from duavnet.vec3 import norm3
 
 _sqrt = math.sqrt
+_add_reduce = np.add.reduce
+_or_reduce = np.logical_or.reduce
 
 if TYPE_CHECKING:
     from duavnet.config import Config
@@ -332,17 +334,19 @@ class Resister(MuavBehaviour):
         Returns:
             ``(force, boxed)`` as :meth:`escape_full`.
         """
+        # The bearings of escape_full; the ufuncs its methods call (``.sum`` is
+        # ``np.add.reduce``, ``.any`` ``np.logical_or.reduce``), without their wrappers
         rel = others - x
-        d = np.sqrt((rel * rel).sum(axis=1))
+        d = np.sqrt(_add_reduce(rel * rel, axis=1))
         bear = rel / np.maximum(d, 1e-9)[:, None]
-        a = x if anchor is None else anchor
-        faces = [face_dots(axis, high) for axis, high in self._near_faces(a.tolist())]
+        a_l = x.tolist() if anchor is None else anchor.tolist()
+        faces = [face_dots(axis, high) for axis, high in self._near_faces(a_l)]
         close = d < self.avoid
         walls = None
-        if not close.any():
+        if not _or_reduce(close):
             close = None
         elif self.faces_close:
-            keys = near_face_keys(x.tolist(), a.tolist(), self._zone_l, self.border)
+            keys = near_face_keys(x.tolist(), a_l, self._zone_l, self.border)
             if keys:
                 walls = closed_by_walls(keys)
         got = escape_choice(bear, close, ESCAPE_DIRECTIONS, faces, walls)
@@ -463,6 +467,6 @@ class Resister(MuavBehaviour):
         f, boxed = self.escape(x, others, anchor)
         if boxed:
             return self.yield_force(x, others)
-        if f.any():
+        if _or_reduce(f):  # == f.any()
             f = border_rule(f, x, kin.anchor[me], self.zone, self.border)
         return f
