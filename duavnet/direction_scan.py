@@ -71,8 +71,8 @@ class ExactRows:
 
 
 def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,
-                  faces: list[np.ndarray], walls: np.ndarray | None
-                  ) -> tuple[int, bool] | None:
+                  faces: list[np.ndarray], walls: np.ndarray | None,
+                  close_list: list[bool] | None = None) -> tuple[int, bool] | None:
     """The escape's best open direction, as the full scan chooses it, or None: undecided.
 
     The full scan (:meth:`~duavnet.muav.Resister.escape_full`) scores direction
@@ -88,6 +88,7 @@ def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,
         dirs: The candidate grid, shape ``(D, 3)``.
         faces: The rows of dots of the near faces (exact constants, shape ``(D,)``).
         walls: Directions closed by the faces (bool, shape ``(D,)``), or None.
+        close_list: ``close.tolist()`` if the caller has it; None: made here.
 
     Returns:
         ``(-1, False)`` when every direction is blocked, ``(best, positive)``
@@ -101,7 +102,7 @@ def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,
         for row in faces:
             np.maximum(key, row, out=key)
     else:
-        closes = close.tolist()
+        closes = close.tolist() if close_list is None else close_list
         every = all(closes)
         cmc = np.maximum.reduce(table if every else table[close], axis=0)
         shut = cmc if walls is None else np.where(walls, np.inf, cmc)

@@ -334,22 +334,22 @@ class Resister(MuavBehaviour):
         Returns:
             ``(force, boxed)`` as :meth:`escape_full`.
         """
-        # The bearings of escape_full; the ufuncs its methods call (``.sum`` is
-        # ``np.add.reduce``, ``.any`` ``np.logical_or.reduce``), without their wrappers
+        # The bearings of escape_full (``.sum`` is ``np.add.reduce``, without its wrapper)
         rel = others - x
         d = np.sqrt(_add_reduce(rel * rel, axis=1))
         bear = rel / np.maximum(d, 1e-9)[:, None]
         a_l = x.tolist() if anchor is None else anchor.tolist()
         faces = [face_dots(axis, high) for axis, high in self._near_faces(a_l)]
         close = d < self.avoid
+        closes = close.tolist()  # == close.any() below, and escape_choice's list
         walls = None
-        if not _or_reduce(close):
-            close = None
+        if True not in closes:
+            close = closes = None
         elif self.faces_close:
             keys = near_face_keys(x.tolist(), a_l, self._zone_l, self.border)
             if keys:
                 walls = closed_by_walls(keys)
-        got = escape_choice(bear, close, ESCAPE_DIRECTIONS, faces, walls)
+        got = escape_choice(bear, close, ESCAPE_DIRECTIONS, faces, walls, closes)
         if got is None:
             return self.escape_full(x, others, anchor)
         best, positive = got
@@ -401,7 +401,21 @@ class Resister(MuavBehaviour):
         return ESCAPE_DIRECTIONS[best] * self.vmax, False
 
     def _near_faces(self, a: list[float]) -> list[tuple[int, int]]:
-        """The faces ``(axis, high)`` nearer to ``a`` than ``margin``, ``-x, +x, -y, ...``."""
+        """The faces ``(axis, high)`` nearer to ``a`` than ``margin``, ``-x, +x, -y, ...``.
+
+        :meth:`_near_faces_full` (the plain reference path), with its six
+        comparisons first: mostly none holds, and the list is empty.
+        """
+        zone = self._zone_l
+        margin = self.margin
+        a0, a1, a2 = a
+        if not (a0 < margin or zone[0] - a0 < margin or a1 < margin
+                or zone[1] - a1 < margin or a2 < margin or zone[2] - a2 < margin):
+            return []
+        return self._near_faces_full(a)
+
+    def _near_faces_full(self, a: list[float]) -> list[tuple[int, int]]:
+        """:meth:`_near_faces` as one list of every axis and face."""
         zone = self._zone_l
         margin = self.margin
         return [(axis, high) for axis, ai in enumerate(a)
