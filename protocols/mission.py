@@ -53,19 +53,33 @@ from duavnet.protocols.steering import (
     steer,
     steer_rows,
 )
-from duavnet.vec3 import norm3
+from duavnet.vec3 import distance3, norm3
 
 if TYPE_CHECKING:
     from duavnet.messages import Message
     from duavnet.protocols.base import ClusteringProtocol, NodeAPI
 
 _sqrt = math.sqrt
+_ndarray = np.ndarray
+_F64 = np.dtype(np.float64)
 
 CHASE = "chase"
 ESCORT = "escort"
 CLUSTER = "cluster"
 #: Angle (rad) by which a detouring escort CH aims further round the mUAV.
 DETOUR_ANGLE = math.pi / 4
+
+
+def _distance(m: np.ndarray, x: np.ndarray) -> float:
+    """``norm3(m - x)`` bit for bit: of two float64 3-vectors in floats, without the array.
+
+    :func:`~duavnet.vec3.distance3` makes numpy's elementwise subtractions and
+    norm3's sum in Python floats (the same IEEE doubles); anything else takes
+    the array path.
+    """
+    if type(m) is _ndarray and type(x) is _ndarray and m.dtype is _F64 and x.dtype is _F64:
+        return distance3(m.tolist(), x.tolist())
+    return norm3(m - x)
 
 
 @MISSIONS.register("paper")
@@ -184,10 +198,13 @@ class PaperMission(MissionBehaviour):
         formation target, the CH's decisions and events) happens here; the
         plan's arithmetic has no side effect.
         """
-        role = self._sync_role()
+        role = self.protocol.role
+        if role != self._role:  # == role = self._sync_role(), without the call when unchanged
+            self._sync_role()
         if role == "CH":
             return self._ch_plan(now)
-        self._forget_ch_state(now)
+        if self._k is not None or self.escort_dir is not None:  # _forget_ch_state's own test
+            self._forget_ch_state(now)
         if role == "DUAV":
             return self._member_plan(now)
         self.phase = CLUSTER
@@ -208,10 +225,15 @@ class PaperMission(MissionBehaviour):
         if not cls.batched or cls.force is not PaperMission.force:
             super().forces(missions, now, out)
             return
-        plans = [m.plan(now) for m in missions]  # type: ignore[attr-defined]
-        steer_rows([m.node.id for m in missions], plans,
-                   missions[0].node.sim.kin.pos,  # type: ignore[attr-defined]
-                   [m.vmax for m in missions], out)  # type: ignore[attr-defined]
+        ids: list[int] = []
+        plans: list[Plan] = []
+        vmax: list[float] = []
+        for m in missions:  # one pass; the plans in list order
+            plans.append(m.plan(now))  # type: ignore[attr-defined]
+            ids.append(m.node.id)
+            vmax.append(m.vmax)  # type: ignore[attr-defined]
+        steer_rows(ids, plans, missions[0].node.sim.kin.pos,  # type: ignore[attr-defined]
+                   vmax, out)
 
     def _sync_role(self) -> str:
         """The current role; a changed role starts from scratch.
@@ -252,7 +274,7 @@ class PaperMission(MissionBehaviour):
         m, prev, gap = est
         if self.phase == CLUSTER:
             self.phase = CHASE
-        d = norm3(m - x)
+        d = _distance(m, x)
         r_f = self.radius()
         if math.isnan(r_f):
             self._set_phase(CHASE, now, m)  # no branches: chase alone
