@@ -18,10 +18,13 @@ import numpy as np
 
 from duavnet.noise import NoiseAhead, PerlinField
 from duavnet.pair_geometry import (
+    NO_CONTACTS,
     DirectedPairs,
     PairGeometry,
     PositionRows,
     ball_rows_from_pairs,
+    new_contacts,
+    none_closer,
     sum_xyz,
 )
 from duavnet.vec3 import norm3
@@ -117,7 +120,7 @@ class Kinematics:
         #: dUAVs' velocity loses its component toward an intruder nearer than their
         #: threshold (:meth:`_steer_clear`). None: separation alone.
         self.steer_from: tuple[int, list[int]] | None = None
-        self._contacts: np.ndarray = np.empty(0, dtype=np.int64)
+        self._contacts: np.ndarray = NO_CONTACTS
         self.collisions = 0
         self._tree: cKDTree | None = None
         self._dense: np.ndarray | None = None
@@ -305,15 +308,13 @@ class Kinematics:
                            minlength=3 * m).reshape(m, 3)
 
     def _count_collisions(self) -> None:
-        i, j, _ = self.pairs_within(2.0 * self.body_radius, strict=True)
-        if len(i) == 0:
-            self._contacts = np.empty(0, dtype=np.int64)
-            return
-        keys = np.sort(i.astype(np.int64) * self.m + j)
-        if len(keys) and len(self._contacts):
-            self.collisions += int(len(np.setdiff1d(keys, self._contacts, assume_unique=True)))
+        r = 2.0 * self.body_radius
+        if self.m <= DENSE_LIMIT and none_closer(self._triu_dists(), r):
+            keys = NO_CONTACTS  # == the empty pairs_within(r, strict=True) below
         else:
-            self.collisions += int(len(keys))
+            i, j, _ = self.pairs_within(r, strict=True)
+            keys = np.sort(i.astype(np.int64) * self.m + j) if len(i) else NO_CONTACTS
+        self.collisions += new_contacts(keys, self._contacts)
         self._contacts = keys
 
     # ------------------------------------------------------------------ queries

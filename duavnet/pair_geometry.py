@@ -24,6 +24,28 @@ def sum_xyz(sq: np.ndarray) -> np.ndarray:
     return out
 
 
+def none_closer(d: np.ndarray, r: float) -> bool:
+    """``not (d < r).any()``, exactly, in one reduction: no distance below ``r``.
+
+    ``fmin`` skips NaN (a NaN distance is below nothing, as in ``d < r``), and
+    the ``inf`` start makes an empty ``d`` (below nothing) ``inf < r``: False
+    for every ``r``, as for every finite distance not below ``r``.
+    """
+    return not np.fmin.reduce(d, initial=np.inf) < r
+
+
+#: :attr:`~duavnet.kinematics.Kinematics._contacts` without a contact (read-only, shared).
+NO_CONTACTS = np.empty(0, dtype=np.int64)
+NO_CONTACTS.flags.writeable = False
+
+
+def new_contacts(keys: np.ndarray, contacts: np.ndarray) -> int:
+    """How many of this step's sorted contact keys were not contacts at the last step."""
+    if len(keys) and len(contacts):
+        return int(len(np.setdiff1d(keys, contacts, assume_unique=True)))
+    return int(len(keys))
+
+
 def ball_rows_from_pairs(pairs: np.ndarray, m: int,
                          limit: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every UAV's neighbour rows from the unordered pairs of a k-d tree query.

@@ -1,4 +1,4 @@
-"""A dUAV's step plan (``PaperMission.plan``, issue 17, session 12) equals its plain form, bit for bit.
+"""A dUAV's step plan (``PaperMission.plan``, issue 17, session 12) equals its plain form.
 
 ``plan`` tests the role and the CH state itself before calling ``_sync_role``
 and ``_forget_ch_state`` (the calls are skipped when they would do nothing),
