@@ -225,15 +225,10 @@ class PaperMission(MissionBehaviour):
         if not cls.batched or cls.force is not PaperMission.force:
             super().forces(missions, now, out)
             return
-        ids: list[int] = []
-        plans: list[Plan] = []
-        vmax: list[float] = []
-        for m in missions:  # one pass; the plans in list order
-            plans.append(m.plan(now))  # type: ignore[attr-defined]
-            ids.append(m.node.id)
-            vmax.append(m.vmax)  # type: ignore[attr-defined]
-        steer_rows(ids, plans, missions[0].node.sim.kin.pos,  # type: ignore[attr-defined]
-                   vmax, out)
+        plans = [m.plan(now) for m in missions]  # type: ignore[attr-defined]
+        steer_rows([m.node.id for m in missions], plans,
+                   missions[0].node.sim.kin.pos,  # type: ignore[attr-defined]
+                   [m.vmax for m in missions], out)  # type: ignore[attr-defined]
 
     def _sync_role(self) -> str:
         """The current role; a changed role starts from scratch.
