@@ -166,36 +166,17 @@ def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray
     Returns:
         The rows.
     """
-    starts, ids, _ = ball
-    live = alive[ids]
-    oor_mask = live & ~received
-    ok_mask = live & received
-    counts = np.diff(np.asarray(starts, dtype=np.int64))
-    row_of = np.repeat(np.arange(len(counts)), counts)
-    oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
-    ok_starts = np.zeros(len(counts) + 1, dtype=np.int64)
-    np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
-    st = ok_starts[:n + 1].tolist()
-    ok_ids = ids[ok_mask]
-    # the receivers' tables by one gather of an object array, not a lookup per receiver
-    flat = np.fromiter(tables, dtype=object, count=len(tables))[ok_ids].tolist()
-    tabs: list[list[NeighborTable] | None] = [
-        flat[a:b] for a, b in zip(st[:-1], st[1:], strict=True)]
-    missing = np.fromiter((t is None for t in tables), dtype=bool, count=len(tables))
-    if missing.any():  # a row with a receiver that has no table is None
-        bad = np.bincount(row_of[ok_mask][missing[ok_ids]], minlength=n)[:n].tolist()
-        tabs = [None if b else row for b, row in zip(bad, tabs, strict=True)]
-    return tabs, oor
+    return AheadRowsLarge(tables, -1).rows(ball, alive, received, n)
 
 
 class AheadRowsLarge:
-    """:func:`large_rows` with the tables as an object array made once per attach count.
+    """A large swarm's ahead rows, with the tables as an object array made once per attach count.
 
     One reason: the bulk ball rows are made afresh at every step (who reaches
     whom changes somewhere in a large swarm at nearly every step), but the
-    tables do not; :func:`large_rows` turns the table list into an object
-    array and a "no table" mask at every step, this does it once
-    (``tests/test_beacon_layers.py`` compares the two).
+    tables do not; the network keeps one of these per attach count, where
+    :func:`large_rows` makes the object array and the "no table" mask afresh
+    (``tests/test_beacon_layers.py`` compares the two over sequences of steps).
 
     Args:
         tables: The attached neighbour tables by id (read here, not kept).
@@ -213,7 +194,7 @@ class AheadRowsLarge:
 
     def rows(self, ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray,
              received: np.ndarray, n: int) -> Rows:
-        """``large_rows(ball, alive, received, tables, n)`` of the tables given at creation."""
+        """The rows (see :func:`large_rows`) of the tables given at creation."""
         starts, ids, _ = ball
         live = alive[ids]
         oor_mask = live & ~received

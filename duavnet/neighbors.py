@@ -91,16 +91,8 @@ class NeighborTable:
         It is the table's state at ``now``: the next reception, read at a later
         time or :meth:`forget` changes it, so read it at once and never write to it.
         """
-        pending = self._pending
-        if pending:
-            if pending[-1][1].heard_at < now:  # == _settle(now) when all are due (the usual case)
-                first = pending[0][1].heard_at
-                self._entries.update(pending)
-                pending.clear()
-                if first < self._oldest:
-                    self._oldest = first
-            else:
-                self._settle(now)
+        if self._pending:
+            self._settle(now)
         limit = now - self.timeout
         if not self._oldest >= limit:
             entries = self._entries

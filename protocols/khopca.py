@@ -291,8 +291,7 @@ class KhopcaProtocol(ClusteringProtocol):
     def on_update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
         """Periodic update, then bump the version if the public state changed."""
         self._update(now, neighbors)
-        if not self._same_as(self._fp):  # == self._sync(), without its call when unchanged
-            self._sync()
+        self._sync()
 
     def on_message(self, msg: Message) -> None:
         """ARQ bookkeeping, the subclass handler, then the version bump."""

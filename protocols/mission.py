@@ -198,13 +198,10 @@ class PaperMission(MissionBehaviour):
         formation target, the CH's decisions and events) happens here; the
         plan's arithmetic has no side effect.
         """
-        role = self.protocol.role
-        if role != self._role:  # == role = self._sync_role(), without the call when unchanged
-            self._sync_role()
+        role = self._sync_role()
         if role == "CH":
             return self._ch_plan(now)
-        if self._k is not None or self.escort_dir is not None:  # _forget_ch_state's own test
-            self._forget_ch_state(now)
+        self._forget_ch_state(now)
         if role == "DUAV":
             return self._member_plan(now)
         self.phase = CLUSTER

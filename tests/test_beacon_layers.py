@@ -1,8 +1,7 @@
 """Layers taken off the BEACON loop (issue 17, session 12), each against its plain path.
 
-- ``NeighborTable.view`` settles the usual case (every pending reception due)
-  itself: the same table as ``_settle`` then the expiry, on random
-  interleavings of receptions and reads;
+- ``NeighborTable.view``: the same table as ``_settle`` then the expiry, on
+  random interleavings of receptions and reads;
 - ``AheadRowsLarge`` (a large swarm's ahead rows from a table array made once)
   against ``large_rows``, over sequences of steps (ball rows, liveness, verdicts);
 - ``AheadRowsCache.now`` (the rows of this step without asking the kinematics

@@ -1,10 +1,8 @@
-"""A dUAV's step plan (``PaperMission.plan``, issue 17, session 12) equals its plain form.
+"""A CH's distance to the intruder in its step plan (issue 17, session 12) equals its plain form.
 
-``plan`` tests the role and the CH state itself before calling ``_sync_role``
-and ``_forget_ch_state`` (the calls are skipped when they would do nothing),
-and a CH's distance to the intruder is ``mission._distance`` (floats instead of
-the array ``m - x``). The plain form calls both helpers every step and takes
-``norm3(m - x)``; whole runs with it must give the same records and traces.
+``PaperMission.plan`` takes a CH's distance to the intruder as
+``mission._distance`` (floats instead of the array ``m - x``). The plain form
+is ``norm3(m - x)``; whole runs with it must give the same records and traces.
 """
 
 from __future__ import annotations
@@ -17,7 +15,6 @@ from hypothesis.extra.numpy import arrays
 from run_helpers import differing_keys, traced_run
 
 import duavnet.protocols.mission as mission_mod
-from duavnet.protocols.mission import CLUSTER, PaperMission
 from duavnet.vec3 import norm3
 
 _vec = arrays(np.float64, 3, elements=st.floats(allow_nan=True, allow_infinity=True))
@@ -48,19 +45,6 @@ def test_distance_of_other_inputs_takes_the_array_path(m):
     assert _bits(mission_mod._distance(m, x)) == _bits(norm3(m - x))
 
 
-def _plain_plan(self: PaperMission, now: float):
-    """``PaperMission.plan`` as first written: both helpers called every step."""
-    role = self._sync_role()
-    if role == "CH":
-        return self._ch_plan(now)
-    self._forget_ch_state(now)
-    if role == "DUAV":
-        return self._member_plan(now)
-    self.phase = CLUSTER
-    self.target = None
-    return self._flock_plan()
-
-
 RUNS = [
     (["sim.max_time=400"], 1, None),  # escort from t = 322
     (["sim.max_time=250", "protocol.name=khopca"], 2, None),  # role changes
@@ -69,10 +53,9 @@ RUNS = [
 
 
 @pytest.mark.parametrize(("overrides", "seed", "preset"), RUNS)
-def test_plan_gives_the_records_and_traces_of_the_plain_plan(
+def test_plan_gives_the_records_and_traces_of_the_plain_distance(
         monkeypatch, tmp_path, overrides, seed, preset):
     fast, fast_tables = traced_run(tmp_path, "fast", overrides, seed, preset)
-    monkeypatch.setattr(PaperMission, "plan", _plain_plan)
     monkeypatch.setattr(mission_mod, "_distance", lambda m, x: norm3(m - x))
     plain, plain_tables = traced_run(tmp_path, "plain", overrides, seed, preset)
     assert plain.keys() == fast.keys()
