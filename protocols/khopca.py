@@ -337,10 +337,13 @@ class KhopcaProtocol(ClusteringProtocol):
                 self.w_k, dict(self.branches))
 
     def _same_as(self, fp: tuple[Any, ...]) -> bool:
-        """``self._fingerprint() == fp``, field by field, without building the tuple."""
-        return (self.w_k == fp[6] and self.role == fp[0] and self.parent == fp[1]
-                and self.child == fp[2] and self.w_b == fp[3] and self.cluster == fp[4]
-                and self.accept == fp[5] and self.branches == fp[7])
+        """``self._fingerprint() == fp``, with ``branches`` itself instead of its copy.
+
+        One tuple compared in C costs less than the fields compared one by one in
+        Python; the result is the same (plain ints, strings, None and a dict of ints).
+        """
+        return (self.role, self.parent, self.child, self.w_b, self.cluster, self.accept,
+                self.w_k, self.branches) == fp
 
     def _sync(self) -> None:
         if not self._same_as(self._fp):
@@ -409,7 +412,7 @@ class PlainKhopca(KhopcaProtocol):
         return super()._fingerprint() + (dict(self._kids),)
 
     def _same_as(self, fp: tuple[Any, ...]) -> bool:
-        return super()._same_as(fp) and self._kids == fp[8]
+        return self._kids == fp[8] and super()._same_as(fp[:8])
 
     def _height(self) -> int:
         return 1 + max(self._kids.values(), default=0)
