@@ -94,12 +94,15 @@ class NeighborTable:
         if self._pending:
             self._settle(now)
         limit = now - self.timeout
-        if not self._oldest >= limit:
+        if not self._oldest >= limit:  # maybe stale: the bound first, the search if need be
             entries = self._entries
-            stale = [k for k, b in entries.items() if b.heard_at < limit]
-            for k in stale:
-                del entries[k]
-            self._oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
+            oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
+            if not oldest >= limit:  # (most often nothing is: the bound was only old)
+                stale = [k for k, b in entries.items() if b.heard_at < limit]
+                for k in stale:
+                    del entries[k]
+                oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
+            self._oldest = oldest
         return self._entries
 
     def in_flight(self, now: float) -> int:
