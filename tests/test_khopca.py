@@ -147,3 +147,36 @@ def test_khopca_fixed_point_is_max_minus_hop_distance(n, size, seed, max_w):
         assert s.parent == best and w[best] == s.w_k + 1
         assert s.w_b == mx - s.w_k == dist[s.id]
     assert not run.invariants(chains=False)
+
+
+# ---------------------------------------------------------------- the change test
+_STATES = st.fixed_dictionaries({
+    "role": st.sampled_from(["UAV", "DUAV", "CH"]),
+    "parent": st.none() | st.integers(0, 3),
+    "child": st.none() | st.integers(0, 3),
+    "w_b": st.integers(0, 3),
+    "cluster": st.integers(-1, 3),
+    "accept": st.booleans(),
+    "w_k": st.integers(MIN_WEIGHT, MAX),
+    "branches": st.dictionaries(st.integers(0, 3), st.integers(1, 3), max_size=3),
+})
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(plain=st.booleans(), before=_STATES, after=_STATES,
+       kids=st.dictionaries(st.integers(0, 3), st.integers(1, 3), max_size=2),
+       kids_after=st.dictionaries(st.integers(0, 3), st.integers(1, 3), max_size=2))
+def test_same_as_is_the_fingerprint_compared(plain, before, after, kids, kids_after):
+    """``_same_as(fp)`` (one tuple compared in C) == the fields compared one by one."""
+    cfg = static_config(5, protocol={"khopca_max": MAX})
+    p = (PlainKhopca if plain else Balanced)(FakeNode(2, cfg))
+    for state, k in ((before, kids), (after, kids_after)):
+        for name, v in state.items():
+            setattr(p, name, dict(v) if name == "branches" else v)
+        if plain:
+            p._kids = dict(k)
+        if state is before:
+            fp = p._fingerprint()
+            assert p._same_as(fp)
+    by_field = all(a == b for a, b in zip(p._fingerprint(), fp, strict=True))
+    assert p._same_as(fp) == by_field
