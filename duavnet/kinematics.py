@@ -28,6 +28,7 @@ from duavnet.pair_geometry import (
     sum_xyz,
 )
 from duavnet.vec3 import norm3
+from duavnet.velocity import cap_speed, cap_speed_floats, steer_clear_floats
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
@@ -45,26 +46,6 @@ _all = np.logical_and.reduce
 #: Relative margin above the largest threshold beyond which :meth:`Kinematics._clear_of`
 #: trusts the dense distances (their sum order differs from the exact test's by ulps).
 _CLEAR_MARGIN = 1e-9
-
-
-def cap_speed(v: np.ndarray, speed: np.ndarray, vmax: np.ndarray) -> None:
-    """``v[over] *= (vmax[over] / speed[over])[:, None]`` with ``over = speed > vmax``, in place.
-
-    One multiply of every row by its factor, 1.0 where the row is not over its
-    top speed (``x * 1.0`` is ``x`` in IEEE arithmetic, signed zeros and
-    infinities included; a NaN row is never over), instead of four boolean
-    selections. tests/test_mobility_fast_paths.py compares it with the masks.
-
-    Args:
-        v: Velocities, shape ``(M, 3)`` (u/tick); scaled in place.
-        speed: Their norms, shape ``(M,)`` (u/tick).
-        vmax: Top speeds, shape ``(M,)`` (u/tick).
-    """
-    over = speed > vmax
-    if not _any(over):
-        return
-    factor = np.divide(vmax, speed, out=np.ones(len(speed)), where=over)
-    v *= factor[:, None]
 
 
 class Kinematics:
@@ -168,7 +149,7 @@ class Kinematics:
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
         speed = sum_xyz(v * v)
         np.sqrt(speed, out=speed)
-        cap_speed(v, speed, self.vmax)
+        (cap_speed_floats if self.m <= DENSE_LIMIT else cap_speed)(v, speed, self.vmax)
         moving = self.alive
         all_alive = bool(_all(moving))
         if not all_alive:
@@ -194,14 +175,19 @@ class Kinematics:
 
         Small swarms skip an intruder whose row of the dense matrix (the
         positions :meth:`separation` just used) is beyond every threshold by a
-        margin (:meth:`_clear_of`); the rest is :meth:`_steer_clear_reference`'s
-        work, bit for bit (tests/test_kinematics_fast_paths.py).
+        margin (:meth:`_clear_of`) and correct the near dUAVs of the rest in
+        plain floats from the axis-order distances of the pair geometry
+        (:func:`~duavnet.velocity.steer_clear_floats`): :meth:`_steer_clear_reference`'s
+        floats, bit for bit (tests/test_kinematics_fast_paths.py).
         """
         n, intruders = self.steer_from  # type: ignore[misc]
-        dense = self.m <= DENSE_LIMIT
+        if self.m > DENSE_LIMIT:
+            self._steer_clear_reference(v)
+            return
         for m in intruders:
-            if self.alive[m] and not (dense and self._clear_of(m, n)):
-                self._steer_clear_one(v, n, m)
+            if self.alive[m] and not self._clear_of(m, n):
+                steer_clear_floats(v, self.pos, self.geometry().axis_order()[m, :n], self.eps,
+                                   self.alive, m)
 
     def _steer_clear_reference(self, v: np.ndarray) -> None:
         """:meth:`_steer_clear` without the dense matrix's shortcut (the plain path)."""
