@@ -22,13 +22,14 @@ from duavnet.pair_geometry import (
     DirectedPairs,
     PairGeometry,
     PositionRows,
+    TreePairs,
     ball_rows_from_pairs,
     new_contacts,
     none_closer,
     sum_xyz,
 )
 from duavnet.vec3 import norm3
-from duavnet.velocity import cap_speed, cap_speed_floats, steer_clear_floats
+from duavnet.velocity import cap_speed, cap_speed_floats, steer_clear_floats, steer_clear_rows
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
@@ -104,6 +105,7 @@ class Kinematics:
         self._contacts: np.ndarray = NO_CONTACTS
         self.collisions = 0
         self._tree: cKDTree | None = None
+        self._pairs: TreePairs | None = None
         self._dense: np.ndarray | None = None
         self._geom: PairGeometry | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
@@ -194,7 +196,7 @@ class Kinematics:
         n, intruders = self.steer_from  # type: ignore[misc]
         for m in intruders:
             if self.alive[m]:
-                self._steer_clear_one(v, n, m)
+                steer_clear_rows(v, self.pos, self.eps, self.alive, n, m)
 
     def _clear_of(self, m: int, n: int) -> bool:
         """True if no dUAV ``< n`` can be nearer to UAV ``m`` than its threshold.
@@ -211,20 +213,6 @@ class Kinematics:
         if limit is None or n == 0:
             return False
         return bool(self._dense_d()[m, :n].min() > limit)
-
-    def _steer_clear_one(self, v: np.ndarray, n: int, m: int) -> None:
-        """Remove from the velocity of each dUAV near intruder ``m`` its component toward it."""
-        rel = self.pos[m] - self.pos[:n]
-        d = np.sqrt(sum_xyz(rel * rel))
-        near = (d < self.eps[:n]) & self.alive[:n]
-        if not near.any():
-            return
-        b = rel[near] / np.maximum(d[near], 1e-9)[:, None]
-        toward = sum_xyz(v[:n][near] * b)
-        inward = toward > 0.0
-        if inward.any():
-            idx = np.flatnonzero(near)[inward]
-            v[idx] -= b[inward] * toward[inward][:, None]
 
     def separation(self) -> np.ndarray:
         """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``.
@@ -298,10 +286,24 @@ class Kinematics:
         if self.m <= DENSE_LIMIT and none_closer(self._triu_dists(), r):
             keys = NO_CONTACTS  # == the empty pairs_within(r, strict=True) below
         else:
-            i, j, _ = self.pairs_within(r, strict=True)
+            i, j = self._collision_pairs(r)
             keys = np.sort(i.astype(np.int64) * self.m + j) if len(i) else NO_CONTACTS
         self.collisions += new_contacts(keys, self._contacts)
         self._contacts = keys
+
+    def _collision_pairs(self, r: float) -> tuple[np.ndarray, ...]:
+        """``pairs_within(r, strict=True)`` (as a set: the keys are sorted after).
+
+        A large swarm takes them from the query of the next step's separation
+        (:meth:`TreePairs.closer`) when that is exact.
+        """
+        if self.m > DENSE_LIMIT:
+            got = self._tree_pairs().closer(r, self._eps_max)
+            if got is not None:
+                i, j = got
+                ok = self.alive[i] & self.alive[j]
+                return i[ok], j[ok]
+        return self.pairs_within(r, strict=True)[:2]
 
     # ------------------------------------------------------------------ queries
     def moved(self) -> None:
@@ -311,6 +313,7 @@ class Kinematics:
         directly call it so that later queries see the new positions.
         """
         self._tree = None
+        self._pairs = None
         self._dense = None
         self._geom = None
         self._ball_last = set(self._ball)
@@ -359,6 +362,13 @@ class Kinematics:
         if g is None:
             g = self._geom = PairGeometry(self.pos)
         return g
+
+    def _tree_pairs(self) -> TreePairs:
+        """The k-d tree's pairs of the current positions (until the next :meth:`moved`)."""
+        pairs = self._pairs
+        if pairs is None:
+            pairs = self._pairs = TreePairs(self._kdtree(), self.pos)
+        return pairs
 
     def _kdtree(self) -> cKDTree:
         if self._tree is None:
@@ -451,12 +461,9 @@ class Kinematics:
             if not _all(alive):
                 ok &= alive[iu] & alive[ju]
             return iu[ok], ju[ok], d[ok]
-        pairs = self._kdtree().query_pairs(r, output_type="ndarray")
-        if len(pairs) == 0:
-            e = np.empty(0, dtype=np.int64)
-            return e, e, np.empty(0)
-        i, j = pairs[:, 0], pairs[:, 1]
-        d = np.linalg.norm(self.pos[i] - self.pos[j], axis=1)
+        i, j, d = self._tree_pairs().within(r)
+        if len(i) == 0:
+            return i, j, d
         ok = self.alive[i] & self.alive[j]
         if strict:
             ok &= d < r

@@ -10,8 +10,12 @@ positions.
 from __future__ import annotations
 
 import itertools
+import math
+from typing import Any
 
 import numpy as np
+
+_any = np.logical_or.reduce
 
 
 def sum_xyz(sq: np.ndarray) -> np.ndarray:
@@ -217,3 +221,70 @@ class DirectedPairs:
         self.eps = eps[self.rows]
         #: ``3 rows + (0, 1, 2)``: the bins of each pair's force in the flattened forces.
         self.bins = (self.rows * 3)[:, None] + np.arange(3)
+
+
+#: :meth:`TreePairs.closer` trusts a wider query's pairs unless a pair's squared
+#: distance lies within this fraction of the squared extent of the positions
+#: (plus ``r**2``) below ``r**2``: a million times more than the tree's rounding.
+TREE_MARGIN = 1e-9
+
+
+class TreePairs:
+    """The k-d tree's pairs within each radius asked and their distances, at one set of positions.
+
+    One reason: each step of a large swarm queries the tree at two radii, the
+    largest threshold (the separation of the step after: its pairs in the
+    tree's order, which its sums follow) and two body radii (the collisions,
+    sorted keys: no order); about 1 ms each at 1000 UAVs. :meth:`closer` takes
+    the collisions from the wider query when that is exact, so the step after
+    finds its separation's query made.
+
+    Args:
+        tree: A ``cKDTree`` of ``pos``.
+        pos: The positions, shape ``(M, 3)`` (u); not copied (valid until they move).
+    """
+
+    __slots__ = ("_tree", "_pos", "_within")
+
+    def __init__(self, tree: Any, pos: np.ndarray) -> None:
+        self._tree = tree
+        self._pos = pos
+        self._within: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def within(self, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``query_pairs(r)`` as ``(i, j, d)``, ``d`` the norms of ``pos[i] - pos[j]`` (kept)."""
+        got = self._within.get(r)
+        if got is None:
+            pairs = self._tree.query_pairs(r, output_type="ndarray")
+            if len(pairs) == 0:
+                e = np.empty(0, dtype=np.int64)
+                got = (e, e, np.empty(0))
+            else:
+                i, j = pairs[:, 0], pairs[:, 1]
+                pos = self._pos
+                got = (i, j, np.linalg.norm(pos[i] - pos[j], axis=1))
+            self._within[r] = got
+        return got
+
+    def closer(self, r: float, wide: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The pairs of ``within(r)`` with ``d < r``, from ``within(wide)``; None: not sure.
+
+        Exact (as sets; order differs) when no pair's ``d**2`` lies in ``[r**2 -
+        tau, r**2)``, ``tau = TREE_MARGIN * (r**2 + E)``, ``E`` the squared
+        diagonal of the positions' box, and ``r**2 + 2 tau <= wide**2``. The
+        tree decides membership from squared distances whose absolute rounding
+        (the pair's own, and the box distances it updates as it descends) stays
+        a few hundred ulps of ``E``: a pair with ``d**2 < r**2 - tau`` is in both
+        queries, and one with ``d >= r`` fails ``d < r`` in both.
+        """
+        pos = self._pos
+        span = pos.max(axis=0) - pos.min(axis=0)
+        tau = TREE_MARGIN * (r * r + float(span @ span))
+        if not (r > 0.0 and r * r + 2.0 * tau <= wide * wide < np.inf):  # NaN: not sure
+            return None
+        i, j, d = self.within(wide)
+        inner = math.sqrt(max(r * r - tau, 0.0))
+        if _any((d >= inner) & (d < r)):
+            return None
+        keep = d < r
+        return i[keep], j[keep]

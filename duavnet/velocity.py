@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from duavnet.pair_geometry import sum_xyz
+
 _any = np.logical_or.reduce
 
 
@@ -54,9 +56,29 @@ def cap_speed_floats(v: np.ndarray, speed: np.ndarray, vmax: np.ndarray) -> None
         v *= np.array(factor)[:, None]
 
 
+def steer_clear_rows(v: np.ndarray, pos: np.ndarray, eps: np.ndarray, alive: np.ndarray,
+                     n: int, m: int) -> None:
+    """Remove from the velocity of each dUAV ``< n`` near intruder ``m`` its component toward it.
+
+    The plain path (and large swarms'): a live dUAV nearer than its
+    threshold does not head toward the intruder; ``v`` is changed in place.
+    """
+    rel = pos[m] - pos[:n]
+    d = np.sqrt(sum_xyz(rel * rel))
+    near = (d < eps[:n]) & alive[:n]
+    if not near.any():
+        return
+    b = rel[near] / np.maximum(d[near], 1e-9)[:, None]
+    toward = sum_xyz(v[:n][near] * b)
+    inward = toward > 0.0
+    if inward.any():
+        idx = np.flatnonzero(near)[inward]
+        v[idx] -= b[inward] * toward[inward][:, None]
+
+
 def steer_clear_floats(v: np.ndarray, pos: np.ndarray, d: np.ndarray, eps: np.ndarray,
                        alive: np.ndarray, m: int) -> None:
-    """:meth:`~duavnet.kinematics.Kinematics._steer_clear_one` of the dUAVs ``< len(d)``.
+    """:func:`steer_clear_rows` of the dUAVs ``< len(d)``, the same floats.
 
     ``d`` holds their distances from intruder ``m`` summed in axis order,
     ``PairGeometry.axis_order()[m, :n]``: the floats of the reference's

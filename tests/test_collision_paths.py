@@ -15,6 +15,7 @@ from hypothesis.extra.numpy import arrays
 
 import duavnet.kinematics as kinematics_mod
 from duavnet.kinematics import Kinematics
+from duavnet.pair_geometry import TreePairs
 
 _dist = st.floats(allow_nan=True, allow_infinity=True)
 
@@ -63,3 +64,47 @@ class _PlainCount:
 
     def __exit__(self, *exc):
         kinematics_mod.none_closer = self._real
+
+
+# --------------------------------------------------------------------------- large swarms
+_NEAR_R = [20.0, np.nextafter(20.0, 0.0), np.nextafter(20.0, 99.0), 20.0 - 1e-7, 19.0, 0.0]
+
+
+@settings(max_examples=80, deadline=None)
+@given(m=st.integers(2, 300), seed=st.integers(0, 10_000), spread=st.floats(30.0, 2000.0),
+       r=st.sampled_from([20.0, 5.0, 0.25]), wide=st.sampled_from([60.0, 20.0, 25.0, np.inf]),
+       edge=st.lists(st.tuples(st.integers(0, 299), st.integers(0, 299),
+                               st.sampled_from(_NEAR_R), st.integers(0, 2)), max_size=5))
+def test_tree_pairs_closer_equals_the_query_at_r(m, seed, spread, r, wide, edge):
+    """Pairs on, just inside and outside r: the wider query's pairs closer than r, or None."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0.0, spread, (m, 3))
+    for a, b, off, axis in edge:  # UAV b at an exact offset from UAV a
+        if a < m and b < m and a != b:
+            pos[b] = pos[a]
+            pos[b, axis] += off * r / 20.0
+    pairs = TreePairs(cKDTree(pos), pos)
+    got = pairs.closer(r, wide)
+    i, j, d = TreePairs(cKDTree(pos), pos).within(r)
+    want = sorted(zip(i[d < r].tolist(), j[d < r].tolist(), strict=True))
+    if got is not None:
+        assert sorted(zip(got[0].tolist(), got[1].tolist(), strict=True)) == want
+
+
+def test_large_swarm_collisions_equal_the_query_at_two_body_radii(monkeypatch):
+    """A 150-dUAV mission with and without the shortcut: the same record."""
+    from duavnet.config import load_config
+    from duavnet.simulation import Simulation
+
+    def record(shortcut: bool) -> tuple:
+        with monkeypatch.context() as mp:
+            if not shortcut:
+                mp.setattr(TreePairs, "closer", lambda self, r, wide: None)
+            sim = Simulation(load_config(overrides=["swarm.n_duavs=150", "sim.max_time=60"],
+                                         seed=3))
+            sim.run()
+            return (sim.kin.collisions, sim.kin.pos.tobytes(), repr(sim.events))
+
+    assert record(True) == record(False)

@@ -27,7 +27,6 @@ from duavnet.formation import (
     reference_perpendicular,
 )
 from duavnet.kinematics import Kinematics, cap_speed
-from duavnet.velocity import cap_speed_floats
 from duavnet.muav import (
     BEHAVIOURS,
     ESCAPE_DIRECTIONS,
@@ -43,6 +42,7 @@ from duavnet.protocols.mission import DETOUR_ANGLE
 from duavnet.protocols.mission_observer import formation_errors, formation_errors_rows
 from duavnet.simulation import Simulation
 from duavnet.vec3 import cross_dots3, dot3, norm3
+from duavnet.velocity import cap_speed_floats
 
 
 def _bits(a: np.ndarray) -> bytes:
