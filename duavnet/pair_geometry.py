@@ -277,8 +277,7 @@ class TreePairs:
         a few hundred ulps of ``E``: a pair with ``d**2 < r**2 - tau`` is in both
         queries, and one with ``d >= r`` fails ``d < r`` in both.
         """
-        pos = self._pos
-        span = pos.max(axis=0) - pos.min(axis=0)
+        span = self._tree.maxes - self._tree.mins  # the box of the positions, the tree's root
         tau = TREE_MARGIN * (r * r + float(span @ span))
         if not (r > 0.0 and r * r + 2.0 * tau <= wide * wide < np.inf):  # NaN: not sure
             return None
