@@ -29,7 +29,7 @@ from duavnet.pair_geometry import (
     sum_xyz,
 )
 from duavnet.vec3 import norm3
-from duavnet.velocity import cap_speed, cap_speed_floats, steer_clear_floats, steer_clear_rows
+from duavnet.velocity import cap_speed, steer_clear_rows
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
@@ -151,7 +151,7 @@ class Kinematics:
         # == np.linalg.norm(v, axis=1) (its real 2-norm path), without the call overhead
         speed = sum_xyz(v * v)
         np.sqrt(speed, out=speed)
-        (cap_speed_floats if self.m <= DENSE_LIMIT else cap_speed)(v, speed, self.vmax)
+        cap_speed(v, speed, self.vmax)
         moving = self.alive
         all_alive = bool(_all(moving))
         if not all_alive:
@@ -177,19 +177,14 @@ class Kinematics:
 
         Small swarms skip an intruder whose row of the dense matrix (the
         positions :meth:`separation` just used) is beyond every threshold by a
-        margin (:meth:`_clear_of`) and correct the near dUAVs of the rest in
-        plain floats from the axis-order distances of the pair geometry
-        (:func:`~duavnet.velocity.steer_clear_floats`): :meth:`_steer_clear_reference`'s
-        floats, bit for bit (tests/test_kinematics_fast_paths.py).
+        margin (:meth:`_clear_of`); the rest is :meth:`_steer_clear_reference`'s
+        work, bit for bit (tests/test_kinematics_fast_paths.py).
         """
         n, intruders = self.steer_from  # type: ignore[misc]
-        if self.m > DENSE_LIMIT:
-            self._steer_clear_reference(v)
-            return
+        dense = self.m <= DENSE_LIMIT
         for m in intruders:
-            if self.alive[m] and not self._clear_of(m, n):
-                steer_clear_floats(v, self.pos, self.geometry().axis_order()[m, :n], self.eps,
-                                   self.alive, m)
+            if self.alive[m] and not (dense and self._clear_of(m, n)):
+                steer_clear_rows(v, self.pos, self.eps, self.alive, n, m)
 
     def _steer_clear_reference(self, v: np.ndarray) -> None:
         """:meth:`_steer_clear` without the dense matrix's shortcut (the plain path)."""
@@ -243,7 +238,7 @@ class Kinematics:
         if not _all(alive):
             hit &= alive[pairs.rows]
             hit &= alive[pairs.cols]
-        k = np.flatnonzero(hit)  # one search for the hits instead of one per boolean index
+        k = hit.nonzero()[0]  # one search for the hits instead of one per boolean index
         if not len(k):
             return np.zeros((self.m, 3))
         dd = dd.take(k)
@@ -510,8 +505,8 @@ class Kinematics:
                 mask = d <= r
                 mask &= self._others(limit)[i]
                 mask &= self.alive
-                idx = np.flatnonzero(mask)
-                return idx, d[idx]
+                idx = mask.nonzero()[0]  # == np.flatnonzero of the 1-D mask
+                return idx, d.take(idx)
             idx = np.flatnonzero(d <= r)
         else:
             hits = self._kdtree().query_ball_point(self.pos[i], r)
@@ -547,7 +542,7 @@ class Kinematics:
                 row = dm[i] <= r
                 row &= self._others(limit)[i]
                 row &= self.alive
-                return np.flatnonzero(row).tolist()
+                return row.nonzero()[0].tolist()
             m = self.m
             mask = dm <= r
             mask &= self._others(limit)

@@ -477,7 +477,7 @@ class Resister(MuavBehaviour):
                 return np.zeros(3)
             f = d / n * min(self.vmax, n) * self.cfg.muav.goal_weight
             return border_rule(f, x, kin.anchor[me], self.zone, self.border)
-        others = kin.pos[idx]
+        others = kin.pos.take(idx, axis=0)  # == pos[idx]
         f, boxed = self.escape(x, others, anchor)
         if boxed:
             return self.yield_force(x, others)

@@ -42,7 +42,6 @@ from duavnet.protocols.mission import DETOUR_ANGLE
 from duavnet.protocols.mission_observer import formation_errors, formation_errors_rows
 from duavnet.simulation import Simulation
 from duavnet.vec3 import cross_dots3, dot3, norm3
-from duavnet.velocity import cap_speed_floats
 
 
 def _bits(a: np.ndarray) -> bytes:
@@ -287,22 +286,6 @@ def test_speed_cap_equals_the_masked_rows(v, vmax):
             want[over] *= (top[over] / speed[over])[:, None]
         cap_speed(v, speed, top)
     assert _bits(v) == _bits(want)
-
-
-@settings(max_examples=200, deadline=None)
-@given(v=arrays(np.float64, st.tuples(st.integers(1, 25), st.just(3)), elements=st.one_of(
-           st.floats(-3.0, 3.0), st.sampled_from([0.0, -0.0, np.inf, -np.inf, np.nan]))),
-       vmax=st.lists(st.one_of(st.floats(0.1, 2.0), st.sampled_from(
-           [0.0, -0.0, -1.0, np.nan, np.inf])), min_size=25, max_size=25))
-def test_speed_cap_in_floats_equals_the_array_cap(v, vmax):
-    """cap_speed_floats: cap_speed's floats, odd top speeds (zero, negative, NaN) included."""
-    speed = np.sqrt(sum_xyz(v * v))
-    top = np.array(vmax[:len(v)])
-    got, want = v.copy(), v.copy()
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cap_speed(want, speed, top)
-        cap_speed_floats(got, speed, top)
-    assert _bits(got) == _bits(want)
 
 
 # --------------------------------------------------------------------------- mission
