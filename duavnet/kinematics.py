@@ -109,6 +109,7 @@ class Kinematics:
         self._dense: np.ndarray | None = None
         self._geom: PairGeometry | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
+        self._triu_flat = NO_CONTACTS  # _triu_indices() sets it
         self._triu_d: tuple[np.ndarray, np.ndarray] | None = None  # (dense matrix, its triu)
         self._directed: DirectedPairs | None = None
         self._others_mask: dict[int | None, np.ndarray] = {}
@@ -232,8 +233,7 @@ class Kinematics:
             iu, ju = self._triu_indices()
             pairs = self._directed = DirectedPairs(iu, ju, self.eps)
         d = self._triu_dists()
-        dd = np.concatenate((d, d))
-        hit = dd < pairs.eps
+        hit = (d < pairs.eps.reshape(2, -1)).ravel()  # == concatenate((d, d)) < pairs.eps
         alive = self.alive
         if not _all(alive):
             hit &= alive[pairs.rows]
@@ -241,7 +241,7 @@ class Kinematics:
         k = hit.nonzero()[0]  # one search for the hits instead of one per boolean index
         if not len(k):
             return np.zeros((self.m, 3))
-        dd = dd.take(k)
+        dd = d.take(k, mode="wrap")  # == concatenate((d, d))[k]: entry P + k is entry k
         ends = self.pos.take(pairs.ends.take(k, axis=1), axis=0)  # pos[ii], pos[jj]
         unit = ends[0]
         unit -= ends[1]  # == pos[ii] - pos[jj]
@@ -467,7 +467,8 @@ class Kinematics:
     def _triu_indices(self) -> tuple[np.ndarray, np.ndarray]:
         """``np.triu_indices(m, 1)``, made once."""
         if self._triu is None:
-            self._triu = np.triu_indices(self.m, 1)
+            self._triu = iu, ju = np.triu_indices(self.m, 1)
+            self._triu_flat = iu * self.m + ju  # their flat indices in an (m, m) matrix
         return self._triu
 
     def _triu_dists(self) -> np.ndarray:
@@ -475,9 +476,10 @@ class Kinematics:
         dm = self._dense_d()
         td = self._triu_d
         if td is None or td[0] is not dm:
-            iu, ju = self._triu_indices()
-            td = self._triu_d = (dm, dm[iu, ju])
+            self._triu_indices()
+            td = self._triu_d = (dm, dm.take(self._triu_flat))  # == dm[iu, ju]
         return td[1]
+
 
     def within(self, i: int, r: float, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Live UAVs other than ``i`` within ``r`` of UAV ``i``, with their distances.
