@@ -230,8 +230,10 @@ def steer_floats(plan: Plan, x: Sequence[float], vmax: float) -> Floats3:
     if kind == FOLLOW:
         point = follow_point_floats(x, _floats3(plan[1]), plan[2])
         return _ZERO3 if point is None else move_to_floats(x, point, vmax)
-    if kind == FLOCK:
-        return move_to_floats(x, flock_mean_floats([_floats3(p) for p in plan[1]]), vmax)
+    if kind == FLOCK:  # == [_floats3(p) for p in plan[1]], the usual rows without its call
+        rows = [p.tolist() if type(p) is _ndarray and p.dtype is _F64 else _floats3(p)
+                for p in plan[1]]
+        return move_to_floats(x, flock_mean_floats(rows), vmax)
     if kind == CHASE:
         return chase_force_floats(x, _floats3(plan[1]), _floats3(plan[2]), plan[3], plan[4])
     if kind == HOVER:
