@@ -319,6 +319,8 @@ def follow_points_rows(x: np.ndarray, parent: np.ndarray,
 def _stack3(vectors: Sequence[np.ndarray]) -> np.ndarray:
     """``np.array(vectors)`` of a non-empty sequence of 3-vectors, shape ``(K, 3)``: the same copy.
 
+    A flat block of ``3 k`` floats among them stands for its ``k`` rows.
+
     One reason: ``np.array`` inspects every element for its shape; one
     ``concatenate`` of the vectors end to end is about 0.8x its time for 800.
     """
@@ -502,7 +504,8 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
     flock = by_rule[FLOCK]
     if flock:
         m_ids.extend(i for i, _, _ in flock)
-        m_targets.extend(flock_means_rows([p[1] for _, p, _ in flock]))
+        # the means as one block of 3 K floats: _stack3 lays vectors end to end
+        m_targets.append(flock_means_rows([p[1] for _, p, _ in flock]).reshape(-1))
         m_vmax.extend(vm for _, _, vm in flock)
     if m_ids:
         out[m_ids] = move_to_rows(pos[m_ids], _stack3(m_targets), np.array(m_vmax, dtype=float))
