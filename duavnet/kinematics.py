@@ -76,8 +76,7 @@ class Kinematics:
         horizon: float,
         rng: np.random.Generator,
     ) -> None:
-        m = positions.shape[0]
-        self.m = m
+        self.m = m = positions.shape[0]
         self.eps = np.asarray(eps, dtype=float)
         self._eps_max = float(self.eps.max())
         # _clear_of's bound, or None: no shortcut for NaN, inf or tiny thresholds
