@@ -22,12 +22,14 @@ from duavnet.pair_geometry import (
     DirectedPairs,
     PairGeometry,
     PositionRows,
+    TreePairs,
     ball_rows_from_pairs,
     new_contacts,
     none_closer,
     sum_xyz,
 )
 from duavnet.vec3 import norm3
+from duavnet.velocity import cap_speed, steer_clear_rows
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
@@ -45,26 +47,6 @@ _all = np.logical_and.reduce
 #: Relative margin above the largest threshold beyond which :meth:`Kinematics._clear_of`
 #: trusts the dense distances (their sum order differs from the exact test's by ulps).
 _CLEAR_MARGIN = 1e-9
-
-
-def cap_speed(v: np.ndarray, speed: np.ndarray, vmax: np.ndarray) -> None:
-    """``v[over] *= (vmax[over] / speed[over])[:, None]`` with ``over = speed > vmax``, in place.
-
-    One multiply of every row by its factor, 1.0 where the row is not over its
-    top speed (``x * 1.0`` is ``x`` in IEEE arithmetic, signed zeros and
-    infinities included; a NaN row is never over), instead of four boolean
-    selections. tests/test_mobility_fast_paths.py compares it with the masks.
-
-    Args:
-        v: Velocities, shape ``(M, 3)`` (u/tick); scaled in place.
-        speed: Their norms, shape ``(M,)`` (u/tick).
-        vmax: Top speeds, shape ``(M,)`` (u/tick).
-    """
-    over = speed > vmax
-    if not _any(over):
-        return
-    factor = np.divide(vmax, speed, out=np.ones(len(speed)), where=over)
-    v *= factor[:, None]
 
 
 class Kinematics:
@@ -94,8 +76,7 @@ class Kinematics:
         horizon: float,
         rng: np.random.Generator,
     ) -> None:
-        m = positions.shape[0]
-        self.m = m
+        self.m = m = positions.shape[0]
         self.eps = np.asarray(eps, dtype=float)
         self._eps_max = float(self.eps.max())
         # _clear_of's bound, or None: no shortcut for NaN, inf or tiny thresholds
@@ -123,9 +104,11 @@ class Kinematics:
         self._contacts: np.ndarray = NO_CONTACTS
         self.collisions = 0
         self._tree: cKDTree | None = None
+        self._pairs: TreePairs | None = None
         self._dense: np.ndarray | None = None
         self._geom: PairGeometry | None = None
         self._triu: tuple[np.ndarray, np.ndarray] | None = None
+        self._triu_flat = NO_CONTACTS  # _triu_indices() sets it
         self._triu_d: tuple[np.ndarray, np.ndarray] | None = None  # (dense matrix, its triu)
         self._directed: DirectedPairs | None = None
         self._others_mask: dict[int | None, np.ndarray] = {}
@@ -201,14 +184,14 @@ class Kinematics:
         dense = self.m <= DENSE_LIMIT
         for m in intruders:
             if self.alive[m] and not (dense and self._clear_of(m, n)):
-                self._steer_clear_one(v, n, m)
+                steer_clear_rows(v, self.pos, self.eps, self.alive, n, m)
 
     def _steer_clear_reference(self, v: np.ndarray) -> None:
         """:meth:`_steer_clear` without the dense matrix's shortcut (the plain path)."""
         n, intruders = self.steer_from  # type: ignore[misc]
         for m in intruders:
             if self.alive[m]:
-                self._steer_clear_one(v, n, m)
+                steer_clear_rows(v, self.pos, self.eps, self.alive, n, m)
 
     def _clear_of(self, m: int, n: int) -> bool:
         """True if no dUAV ``< n`` can be nearer to UAV ``m`` than its threshold.
@@ -225,20 +208,6 @@ class Kinematics:
         if limit is None or n == 0:
             return False
         return bool(self._dense_d()[m, :n].min() > limit)
-
-    def _steer_clear_one(self, v: np.ndarray, n: int, m: int) -> None:
-        """Remove from the velocity of each dUAV near intruder ``m`` its component toward it."""
-        rel = self.pos[m] - self.pos[:n]
-        d = np.sqrt(sum_xyz(rel * rel))
-        near = (d < self.eps[:n]) & self.alive[:n]
-        if not near.any():
-            return
-        b = rel[near] / np.maximum(d[near], 1e-9)[:, None]
-        toward = sum_xyz(v[:n][near] * b)
-        inward = toward > 0.0
-        if inward.any():
-            idx = np.flatnonzero(near)[inward]
-            v[idx] -= b[inward] * toward[inward][:, None]
 
     def separation(self) -> np.ndarray:
         """Separation forces: ``(x_i - x_j)/d * (eps_i - d + c)`` for every ``d < eps_i``.
@@ -263,16 +232,15 @@ class Kinematics:
             iu, ju = self._triu_indices()
             pairs = self._directed = DirectedPairs(iu, ju, self.eps)
         d = self._triu_dists()
-        dd = np.concatenate((d, d))
-        hit = dd < pairs.eps
+        hit = (d < pairs.eps.reshape(2, -1)).ravel()  # == concatenate((d, d)) < pairs.eps
         alive = self.alive
         if not _all(alive):
             hit &= alive[pairs.rows]
             hit &= alive[pairs.cols]
-        k = np.flatnonzero(hit)  # one search for the hits instead of one per boolean index
+        k = hit.nonzero()[0]  # one search for the hits instead of one per boolean index
         if not len(k):
             return np.zeros((self.m, 3))
-        dd = dd.take(k)
+        dd = d.take(k, mode="wrap")  # == concatenate((d, d))[k]: entry P + k is entry k
         ends = self.pos.take(pairs.ends.take(k, axis=1), axis=0)  # pos[ii], pos[jj]
         unit = ends[0]
         unit -= ends[1]  # == pos[ii] - pos[jj]
@@ -312,10 +280,24 @@ class Kinematics:
         if self.m <= DENSE_LIMIT and none_closer(self._triu_dists(), r):
             keys = NO_CONTACTS  # == the empty pairs_within(r, strict=True) below
         else:
-            i, j, _ = self.pairs_within(r, strict=True)
+            i, j = self._collision_pairs(r)
             keys = np.sort(i.astype(np.int64) * self.m + j) if len(i) else NO_CONTACTS
         self.collisions += new_contacts(keys, self._contacts)
         self._contacts = keys
+
+    def _collision_pairs(self, r: float) -> tuple[np.ndarray, ...]:
+        """``pairs_within(r, strict=True)`` (as a set: the keys are sorted after).
+
+        A large swarm takes them from the query of the next step's separation
+        (:meth:`TreePairs.closer`) when that is exact.
+        """
+        if self.m > DENSE_LIMIT:
+            got = self._tree_pairs().closer(r, self._eps_max)
+            if got is not None:
+                i, j = got
+                ok = self.alive[i] & self.alive[j]
+                return i[ok], j[ok]
+        return self.pairs_within(r, strict=True)[:2]
 
     # ------------------------------------------------------------------ queries
     def moved(self) -> None:
@@ -325,6 +307,7 @@ class Kinematics:
         directly call it so that later queries see the new positions.
         """
         self._tree = None
+        self._pairs = None
         self._dense = None
         self._geom = None
         self._ball_last = set(self._ball)
@@ -373,6 +356,13 @@ class Kinematics:
         if g is None:
             g = self._geom = PairGeometry(self.pos)
         return g
+
+    def _tree_pairs(self) -> TreePairs:
+        """The k-d tree's pairs of the current positions (until the next :meth:`moved`)."""
+        pairs = self._pairs
+        if pairs is None:
+            pairs = self._pairs = TreePairs(self._kdtree(), self.pos)
+        return pairs
 
     def _kdtree(self) -> cKDTree:
         if self._tree is None:
@@ -465,12 +455,9 @@ class Kinematics:
             if not _all(alive):
                 ok &= alive[iu] & alive[ju]
             return iu[ok], ju[ok], d[ok]
-        pairs = self._kdtree().query_pairs(r, output_type="ndarray")
-        if len(pairs) == 0:
-            e = np.empty(0, dtype=np.int64)
-            return e, e, np.empty(0)
-        i, j = pairs[:, 0], pairs[:, 1]
-        d = np.linalg.norm(self.pos[i] - self.pos[j], axis=1)
+        i, j, d = self._tree_pairs().within(r)
+        if len(i) == 0:
+            return i, j, d
         ok = self.alive[i] & self.alive[j]
         if strict:
             ok &= d < r
@@ -479,7 +466,8 @@ class Kinematics:
     def _triu_indices(self) -> tuple[np.ndarray, np.ndarray]:
         """``np.triu_indices(m, 1)``, made once."""
         if self._triu is None:
-            self._triu = np.triu_indices(self.m, 1)
+            self._triu = iu, ju = np.triu_indices(self.m, 1)
+            self._triu_flat = iu * self.m + ju  # their flat indices in an (m, m) matrix
         return self._triu
 
     def _triu_dists(self) -> np.ndarray:
@@ -487,9 +475,10 @@ class Kinematics:
         dm = self._dense_d()
         td = self._triu_d
         if td is None or td[0] is not dm:
-            iu, ju = self._triu_indices()
-            td = self._triu_d = (dm, dm[iu, ju])
+            self._triu_indices()
+            td = self._triu_d = (dm, dm.take(self._triu_flat))  # == dm[iu, ju]
         return td[1]
+
 
     def within(self, i: int, r: float, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Live UAVs other than ``i`` within ``r`` of UAV ``i``, with their distances.
@@ -517,8 +506,8 @@ class Kinematics:
                 mask = d <= r
                 mask &= self._others(limit)[i]
                 mask &= self.alive
-                idx = np.flatnonzero(mask)
-                return idx, d[idx]
+                idx = mask.nonzero()[0]  # == np.flatnonzero of the 1-D mask
+                return idx, d.take(idx)
             idx = np.flatnonzero(d <= r)
         else:
             hits = self._kdtree().query_ball_point(self.pos[i], r)
@@ -554,7 +543,7 @@ class Kinematics:
                 row = dm[i] <= r
                 row &= self._others(limit)[i]
                 row &= self.alive
-                return np.flatnonzero(row).tolist()
+                return row.nonzero()[0].tolist()
             m = self.m
             mask = dm <= r
             mask &= self._others(limit)

@@ -230,8 +230,10 @@ def steer_floats(plan: Plan, x: Sequence[float], vmax: float) -> Floats3:
     if kind == FOLLOW:
         point = follow_point_floats(x, _floats3(plan[1]), plan[2])
         return _ZERO3 if point is None else move_to_floats(x, point, vmax)
-    if kind == FLOCK:
-        return move_to_floats(x, flock_mean_floats([_floats3(p) for p in plan[1]]), vmax)
+    if kind == FLOCK:  # == [_floats3(p) for p in plan[1]], the usual rows without its call
+        rows = [p.tolist() if type(p) is _ndarray and p.dtype is _F64 else _floats3(p)
+                for p in plan[1]]
+        return move_to_floats(x, flock_mean_floats(rows), vmax)
     if kind == CHASE:
         return chase_force_floats(x, _floats3(plan[1]), _floats3(plan[2]), plan[3], plan[4])
     if kind == HOVER:
@@ -316,6 +318,8 @@ def follow_points_rows(x: np.ndarray, parent: np.ndarray,
 
 def _stack3(vectors: Sequence[np.ndarray]) -> np.ndarray:
     """``np.array(vectors)`` of a non-empty sequence of 3-vectors, shape ``(K, 3)``: the same copy.
+
+    A flat block of ``3 k`` floats among them stands for its ``k`` rows.
 
     One reason: ``np.array`` inspects every element for its shape; one
     ``concatenate`` of the vectors end to end is about 0.8x its time for 800.
@@ -500,7 +504,8 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
     flock = by_rule[FLOCK]
     if flock:
         m_ids.extend(i for i, _, _ in flock)
-        m_targets.extend(flock_means_rows([p[1] for _, p, _ in flock]))
+        # the means as one block of 3 K floats: _stack3 lays vectors end to end
+        m_targets.append(flock_means_rows([p[1] for _, p, _ in flock]).reshape(-1))
         m_vmax.extend(vm for _, _, vm in flock)
     if m_ids:
         out[m_ids] = move_to_rows(pos[m_ids], _stack3(m_targets), np.array(m_vmax, dtype=float))
