@@ -45,6 +45,16 @@ def size_of(kind: str) -> int:
     return MESSAGE_SIZES.get(kind, DEFAULT_SIZE)
 
 
+def beacon_data(w_k: int, role: str, cluster: int, w_b: int, accept: bool, pos: np.ndarray,
+                sight: Any, relay: bool) -> dict[str, Any]:
+    """The payload dict of a node's BEACON (``Node.beacon_payload``), by field."""
+    data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
+            "pos": pos}
+    if relay:
+        data["sight"] = sight
+    return data
+
+
 @dataclass(slots=True)
 class Message:
     """One transmission.

@@ -28,6 +28,7 @@ from duavnet.messages import (
     SIGHTING_BYTES,
     Beacon,
     Message,
+    beacon_data,
 )
 from duavnet.neighbors import NeighborTable, hear_all
 from duavnet.network_ahead import AheadDelivery
@@ -95,8 +96,7 @@ class Network(AheadDelivery):
         # per-position cache of the delivery-time distances (small swarms only)
         self._dist_key: np.ndarray | None = None  # the kinematics' dense matrix they belong to
         self._dist: np.ndarray | None = None
-        self._reach: list[list[bool]] | None = None
-        self._dist_range: Any = None  # the range model _reach belongs to
+        self._dist_range: Any = None  # the range model _reach_a belongs to
         #: BEACONs due strictly before this time may be received ahead, with no
         #: delivery event (:meth:`_receive_ahead`); the simulation sets it to its
         #: next mobility step. -inf: never.
@@ -197,9 +197,7 @@ class Network(AheadDelivery):
         loss = channel.loss
         msg = Message(kind, src, BROADCAST, data, now, size)
         if lat.constant and loss.never and self._const_lat is lat:
-            ids = self._candidates_ahead(src)
-            if ids is None:
-                ids = self.kin.within_ids(src, channel.range.max_range, self.n)
+            ids = self._candidates(src)
             if ids:
                 deliver = self._deliver_many
                 self._later(self._const_delay, lambda _e: deliver(msg, None, ids, None))
@@ -218,6 +216,54 @@ class Network(AheadDelivery):
             delays = lat.delay(dist)
             for dst, lk, delay in zip(idx.tolist(), lost.tolist(), delays.tolist(), strict=True):
                 self._later(delay, lambda _e, dst=dst, lk=lk: self._deliver(msg, dst, lk))
+
+    def _candidates(self, src: int) -> list[int]:
+        """The candidate receivers of a broadcast of ``src`` now (live dUAVs within range)."""
+        ids = self._candidates_ahead(src)
+        if ids is None:
+            ids = self.kin.within_ids(src, self.channel.range.max_range, self.n)
+        return ids
+
+    def _beacon_events(self, beacon: Beacon, relay: bool, now: float, size: int) -> None:
+        """:meth:`_broadcast_events` of a BEACON under a constant, known latency and no loss.
+
+        The BEACON is given as the :class:`~duavnet.messages.Beacon` its
+        receivers' tables keep (``heard_at`` its delivery time, ``now`` plus
+        the latency, the float the delivery event's time is): the one event
+        carries it to :meth:`_deliver_beacon`, with no payload dict and no
+        Message unless a receiver has no table. ``relay``: the payload has a
+        ``sight`` field.
+        """
+        ids = self._candidates(beacon.id)
+        if ids:
+            self._later(self._const_delay, self._deliver_beacon, (beacon, ids, relay, now, size))
+
+    def _deliver_beacon(self, arg: tuple[Beacon, list[int], bool, float, int]) -> None:
+        """:meth:`_deliver_many` of the BEACON of :meth:`_beacon_events` to its candidates.
+
+        The receivers are classified and counted as :meth:`_deliver_many`
+        does (:meth:`_receivers`); when each has a table they all store the
+        one Beacon, else (and under a fault schedule) the Message is made and
+        delivered as :meth:`_deliver_many` delivers it.
+        """
+        beacon, ids, relay, sent_at, size = arg
+        if self._unblocked:
+            ok = self._receivers("BEACON", beacon.id, None, ids, None)
+            if not ok:
+                return
+            tables = self._tables
+            todo = [tables[j] for j in ok]
+            if None not in todo:  # == _hand_out(msg, ok), without the Message
+                self.counters.delivered["BEACON"] += len(ok)
+                hear_all(todo, beacon)
+                return
+        b = beacon
+        msg = Message("BEACON", b.id, BROADCAST, beacon_data(b.w_k, b.role, b.cluster, b.w_b,
+                      b.accept, b.pos, b.sight, relay), sent_at, size)
+        if self._unblocked:
+            self._hand_out(msg, ok)
+        else:
+            self._deliver_many(msg, None, ids, None)
 
     # ------------------------------------------------------------------ delivery
     def _distance_rows(self) -> tuple[np.ndarray, np.ndarray | None] | None:
@@ -241,7 +287,6 @@ class Network(AheadDelivery):
             rng_model = self.channel.range
             self._reach_a = (np.asarray(rng_model.received(dist), dtype=bool)
                              if getattr(rng_model, "deterministic", False) else None)
-            self._reach = None  # _reach_a as lists, made by _deliver_many when needed
             self._dist_key = key
             self._dist_range = rng_model
         return self._dist, self._reach_a
@@ -334,15 +379,12 @@ class Network(AheadDelivery):
         """A unicast the loss draw lost comes up: ``_deliver(msg, msg.dst, True)``."""
         self._deliver(msg, msg.dst, True)
 
-    def _reach_lists(self) -> list[list[bool]] | None:
-        """:meth:`_distance_rows`' reach matrix as lists (made once per positions), or None."""
+    def _reach_row(self, src: int) -> list[bool] | None:
+        """Row ``src`` of :meth:`_distance_rows`' reach matrix as a list, or None."""
         rows = self._distance_rows()
         if rows is None or self._reach_a is None:
             return None
-        reach = self._reach
-        if reach is None:  # listed once per positions, when a delivery needs it
-            reach = self._reach = self._reach_a.tolist()
-        return reach
+        return self._reach_a[src].tolist()
 
     def _deliver_many(self, msg: Message, idx: np.ndarray | None, ids: list[int],
                       lost: np.ndarray | None) -> None:
@@ -350,39 +392,51 @@ class Network(AheadDelivery):
 
         No blocker: the outcome of every receiver is known before any handler
         runs, so they are classified first, counting the drops in receiver
-        order, then the handlers of the receivers that get the message run.
+        order (:meth:`_receivers`), then the handlers of the receivers that
+        get the message run.
         """
-        src = msg.src
-        reach = self._reach_lists()
-        if reach is not None and self._unblocked:  # small swarm: liveness and reach by id
-            alive_l = self.alive.tolist()
-            row = reach[src]
-            if lost is None:
-                ok = [j for j in ids if alive_l[j] and row[j]]
-                if len(ok) < len(ids):
-                    ok = self._classify(msg.kind, ids, alive_l, row, None, True)
-            else:
-                ok = self._classify(msg.kind, ids, alive_l, row, lost.tolist(), True)
-        else:
+        if not self._unblocked:
             if idx is None:
                 idx = np.array(ids, dtype=np.int64)
-            in_range = self._in_range(src, idx, ids, reach)
-            if not self._unblocked:
-                if lost is None:
-                    lost = np.zeros(len(idx), dtype=bool)
-                self._deliver_many_blocked(msg, idx, lost, self.alive[idx], in_range)
-                return
-            # liveness and reach of the receivers only, by position in ids
-            ok = self._classify(msg.kind, ids, self.alive[idx].tolist(), in_range.tolist(),
-                                None if lost is None else lost.tolist(), False)
+            in_range = self._in_range(msg.src, idx, ids, self._reach_row(msg.src))
+            if lost is None:
+                lost = np.zeros(len(idx), dtype=bool)
+            self._deliver_many_blocked(msg, idx, lost, self.alive[idx], in_range)
+            return
+        ok = self._receivers(msg.kind, msg.src, idx, ids, lost)
         if ok:
             self._hand_out(msg, ok)
 
+    def _receivers(self, kind: str, src: int, idx: np.ndarray | None, ids: list[int],
+                   lost: np.ndarray | None) -> list[int]:
+        """The candidates ``ids`` of a broadcast of ``src`` that get it now; the others counted.
+
+        No fault schedule. ``idx`` is ``ids`` as an array, if made; ``lost``
+        the loss draws by position in ``ids``, or None.
+        """
+        row = self._reach_row(src)
+        if row is not None:  # small swarm: liveness and reach by id
+            alive_l = self.alive.tolist()
+            if lost is None:
+                ok = [j for j in ids if alive_l[j] and row[j]]
+                if len(ok) < len(ids):
+                    ok = self._classify(kind, ids, alive_l, row, None, True)
+                return ok
+            return self._classify(kind, ids, alive_l, row, lost.tolist(), True)
+        if idx is None:
+            idx = np.array(ids, dtype=np.int64)
+        in_range = self._in_range(src, idx, ids, None)
+        # liveness and reach of the receivers only, by position in ids
+        return self._classify(kind, ids, self.alive[idx].tolist(), in_range.tolist(),
+                              None if lost is None else lost.tolist(), False)
+
     def _in_range(self, src: int, idx: np.ndarray, ids: list[int],
-                  reach: list[list[bool]] | None) -> np.ndarray:
-        """Whether each candidate ``idx`` (``ids`` as a list) is in range of ``src`` now."""
-        if reach is not None:
-            row = reach[src]
+                  row: list[bool] | None) -> np.ndarray:
+        """Whether each candidate ``idx`` (``ids`` as a list) is in range of ``src`` now.
+
+        ``row``: :meth:`_reach_row` of ``src``.
+        """
+        if row is not None:
             return np.array([row[j] for j in ids], dtype=bool)
         rows = self._distance_rows()
         d = self.kin.distances_from(src, idx) if rows is None else rows[0][src].take(idx)

@@ -21,7 +21,7 @@ import numpy as np
 
 from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, Rows
 from duavnet.kinematics import DENSE_LIMIT
-from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon
+from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon, beacon_data
 from duavnet.neighbors import NeighborTable, expect_all
 
 if TYPE_CHECKING:
@@ -60,6 +60,7 @@ class AheadDelivery:
     _reach_a: np.ndarray | None
     broadcast: Callable[[int, str, dict[str, Any]], None]
     _broadcast_events: Callable[[int, str, dict[str, Any], float, int], None]
+    _beacon_events: Callable[[Beacon, bool, float, int], None]
     _distance_rows: Callable[[], Any]
 
     def broadcast_beacon(self, src: int, pos: np.ndarray, w_k: int, role: str, cluster: int,
@@ -86,11 +87,15 @@ class AheadDelivery:
         c.bytes_sent["BEACON"] += size
         got = self._ahead_receivers(src, now)
         if got is None:  # by delivery events, as broadcast() sends it
-            data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
-                    "pos": pos}
-            if relay:
-                data["sight"] = sight
-            self._broadcast_events(src, "BEACON", data, now, size)
+            lat = self.channel.latency
+            if lat.constant and self.channel.loss.never and self._const_lat is lat:
+                self._beacon_events(_new_tuple(Beacon, (src, pos, w_k, role, cluster, w_b, accept,
+                                                        now + self._const_delay, sight)),
+                                    relay, now, size)
+            else:
+                self._broadcast_events(src, "BEACON", beacon_data(w_k, role, cluster, w_b,
+                                                                  accept, pos, sight, relay),
+                                       now, size)
             return
         tabs, oor = got
         if oor:
