@@ -170,9 +170,9 @@ class Network(AheadDelivery):
             d = np.array([self.kin.distance(src, dst)])
             delay = self._constant_delay(d) if lat.constant else float(lat.delay(d)[0])
         if delay == self._lane_delay:  # == self._later(delay, ...), without its checks
-            self.env.call_in_lane(self._arrive_lost if lost else self._arrive, msg)
+            self.env.call_in_lane(self._arrive_lost if lost else self._deliver, msg)
         else:
-            self._later(delay, self._arrive_lost if lost else self._arrive, msg)
+            self._later(delay, self._arrive_lost if lost else self._deliver, msg)
 
     def broadcast(self, src: int, kind: str, data: dict[str, Any]) -> None:
         """Send ``kind`` from ``src`` to every node within range."""
@@ -361,7 +361,14 @@ class Network(AheadDelivery):
         pos = self.kin.position_lists()  # == norm3(pos[dst] - pos[src]), without arrays
         return distance3(pos[dst], pos[src]) <= thr
 
-    def _deliver(self, msg: Message, dst: int, lost: bool) -> None:
+    def _deliver(self, msg: Message, dst: int = -1, lost: bool = False) -> None:
+        """``msg`` comes up at ``dst`` (-1: ``msg.dst``, a unicast the loss draw kept).
+
+        Counted and handed to ``dst``'s handler, or counted as dropped
+        (:meth:`_cause`); ``lost``: the loss draw lost it.
+        """
+        if dst < 0:
+            dst = msg.dst
         cause = self._cause(msg, dst, lost)
         if cause is not None:
             self.counters.dropped[(msg.kind, cause)] += 1
@@ -370,10 +377,6 @@ class Network(AheadDelivery):
         handler = self.handlers[dst]
         if handler is not None:
             handler(msg)
-
-    def _arrive(self, msg: Message) -> None:
-        """A unicast the loss draw kept comes up."""
-        self._deliver(msg, msg.dst, False)
 
     def _arrive_lost(self, msg: Message) -> None:
         """A unicast the loss draw lost comes up: ``_deliver(msg, msg.dst, True)``."""
