@@ -426,24 +426,38 @@ class Network(AheadDelivery):
                     ok = self._classify(kind, ids, alive_l, row, None, True)
                 return ok
             return self._classify(kind, ids, alive_l, row, lost.tolist(), True)
-        if idx is None:
-            idx = np.array(ids, dtype=np.int64)
         in_range = self._in_range(src, idx, ids, None)
+        alive_b = self.alive.tobytes()  # liveness by id (1 alive, 0 dead)
         # liveness and reach of the receivers only, by position in ids
-        return self._classify(kind, ids, self.alive[idx].tolist(), in_range.tolist(),
+        return self._classify(kind, ids, [alive_b[j] for j in ids], in_range,
                               None if lost is None else lost.tolist(), False)
 
-    def _in_range(self, src: int, idx: np.ndarray, ids: list[int],
-                  row: list[bool] | None) -> np.ndarray:
-        """Whether each candidate ``idx`` (``ids`` as a list) is in range of ``src`` now.
+    def _in_range(self, src: int, idx: np.ndarray | None, ids: list[int],
+                  row: list[bool] | None) -> list[bool]:
+        """Whether each candidate ``ids`` (``idx`` as an array, if made) is in range of ``src`` now.
 
-        ``row``: :meth:`_reach_row` of ``src``.
+        ``row``: :meth:`_reach_row` of ``src``. A large swarm under a range
+        threshold checks each candidate in floats, as a unicast's
+        :meth:`_cause` does (``_within_threshold(None, src, j, thr)``: the
+        float :meth:`~duavnet.kinematics.Kinematics.distances_from` computes);
+        a random range model draws for all of them at once.
         """
         if row is not None:
-            return np.array([row[j] for j in ids], dtype=bool)
+            return [row[j] for j in ids]
         rows = self._distance_rows()
+        range_model = self.channel.range
+        if rows is None:
+            if range_model is not self._thr_model:
+                self._set_threshold(range_model)
+            thr = self._thr
+            if thr is not None:
+                pos = self.kin.position_lists()
+                p = pos[src]
+                return [distance3(pos[j], p) <= thr for j in ids]
+        if idx is None:
+            idx = np.array(ids, dtype=np.int64)
         d = self.kin.distances_from(src, idx) if rows is None else rows[0][src].take(idx)
-        return self.channel.range.received(d)
+        return range_model.received(d).tolist()
 
     def _classify(self, kind: str, ids: list[int], alive: list[bool], in_range: list[bool],
                   lost: list[bool] | None, by_id: bool) -> list[int]:
@@ -497,7 +511,7 @@ class Network(AheadDelivery):
                 handler(msg)
 
     def _deliver_many_blocked(self, msg: Message, idx: np.ndarray, lost: np.ndarray,
-                              alive: np.ndarray, in_range: np.ndarray) -> None:
+                              alive: np.ndarray, in_range: list[bool]) -> None:
         """Per-receiver delivery that asks the fault schedule about every link."""
         pos = self.kin.pos
         now = self.env.now

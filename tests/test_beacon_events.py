@@ -106,3 +106,28 @@ def test_beacon_events_equal_the_payload_dicts_delivery(pos, tables_of, actions,
                       dict(c.delivered), dict(c.dropped)))
     assert sides[0][0] == sides[1][0]
     assert sides[0][1:] == sides[1][1:]
+
+
+#: coordinates, with some a range (100 u) or an ulp off it apart
+COORD = st.one_of(st.floats(0.0, 150.0), st.sampled_from(
+    [0.0, 100.0, 100.00000000000001, 99.99999999999999, 57.735026918962575, 0.1]))
+
+
+@settings(max_examples=100, deadline=None)
+@given(pos=st.lists(st.tuples(*[COORD] * 3), min_size=8, max_size=8), far=st.floats(1.0, 1e4),
+       model=st.sampled_from(["unit_disk", "log_distance"]))
+def test_a_large_swarms_range_check_in_floats_equals_the_arrays(pos, far, model):
+    """``_in_range`` of a large swarm under a threshold: the floats of ``distances_from``."""
+    from duavnet.kinematics import DENSE_LIMIT
+
+    extra = [(1e3 + far * k, 0.0, 0.0) for k in range(DENSE_LIMIT)]  # a large swarm
+    m = len(pos) + len(extra)
+    kin = Kinematics(np.array(pos + extra, dtype=float), np.full(m, 1e-6), np.full(m, 1.0),
+                     np.zeros(m), np.full(m, 0.005), 0.0, 0.0, 100.0, np.random.default_rng(0))
+    cfg = ChannelConfig(range=100.0, range_model=model, shadowing_db=0.0)
+    net = Network(simpy.Environment(), kin, make_channel(cfg, np.random.default_rng(1)), m)
+    assert net.channel.range.threshold is not None
+    for src in range(len(pos)):
+        ids = [j for j in range(m) if j != src]
+        want = net.channel.range.received(kin.distances_from(src, ids)).tolist()
+        assert net._in_range(src, None, ids, None) == want
