@@ -7,7 +7,7 @@ destination, sequence number) plus the payload fields at 4 bytes per number
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -102,8 +102,14 @@ class Sighting(NamedTuple):
                                               or self.prev_t > other.prev_t)
 
 
-class Beacon(NamedTuple):
+@dataclass(slots=True)
+class Beacon:
     """What a neighbour table stores about a neighbour (the BEACON payload).
+
+    A read-only record (nothing writes to one once made). A slotted class, not
+    a named tuple: its fields are read several hundred times a tick (by the
+    protocols' updates and the tables), and a slot is read faster than a
+    named tuple's field; it was a named tuple before, and keeps ``_replace``.
 
     Attributes:
         id: Sender id.
@@ -134,3 +140,7 @@ class Beacon(NamedTuple):
         d = msg.data
         return cls(msg.src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"], d["accept"],
                    heard_at, d.get("sight"))
+
+    def _replace(self, **changes: Any) -> Beacon:
+        """A copy with ``changes`` (as a named tuple's ``_replace``)."""
+        return replace(self, **changes)

@@ -31,10 +31,6 @@ if TYPE_CHECKING:
     from duavnet.kinematics import Kinematics
     from duavnet.network import NetworkCounters
 
-#: ``Beacon(*fields)`` without NamedTuple's Python-level ``__new__`` (the same tuple).
-_new_tuple = tuple.__new__
-
-
 class AheadDelivery:
     """The network's BEACONs received ahead (a mixin of :class:`~duavnet.network.Network`).
 
@@ -89,9 +85,8 @@ class AheadDelivery:
         if got is None:  # by delivery events, as broadcast() sends it
             lat = self.channel.latency
             if lat.constant and self.channel.loss.never and self._const_lat is lat:
-                self._beacon_events(_new_tuple(Beacon, (src, pos, w_k, role, cluster, w_b, accept,
-                                                        now + self._const_delay, sight)),
-                                    relay, now, size)
+                self._beacon_events(Beacon(src, pos, w_k, role, cluster, w_b, accept,
+                                           now + self._const_delay, sight), relay, now, size)
             else:
                 self._broadcast_events(src, "BEACON", beacon_data(w_k, role, cluster, w_b,
                                                                   accept, pos, sight, relay),
@@ -102,8 +97,8 @@ class AheadDelivery:
             c.dropped[("BEACON", "out_of_range")] += oor
         if tabs:
             c.delivered["BEACON"] += len(tabs)
-            expect_all(tabs, _new_tuple(Beacon, (src, pos, w_k, role, cluster, w_b, accept,
-                                                 now + self._const_delay, sight)))
+            expect_all(tabs, Beacon(src, pos, w_k, role, cluster, w_b, accept,
+                                    now + self._const_delay, sight))
 
     def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.

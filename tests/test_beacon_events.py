@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from duavnet.channels import make_channel
 from duavnet.config import ChannelConfig
 from duavnet.kinematics import Kinematics
-from duavnet.messages import beacon_data
+from duavnet.messages import Beacon, beacon_data
 from duavnet.neighbors import NeighborTable
 from duavnet.network import Blocker, Network
 
@@ -52,6 +52,8 @@ def _plain(x):  # noqa: ANN001, ANN202
     """``x`` with every array as a list (to compare with ``==``)."""
     if isinstance(x, np.ndarray):
         return x.tolist()
+    if isinstance(x, Beacon):
+        return ("Beacon", *(_plain(getattr(x, f)) for f in Beacon.__slots__))
     if isinstance(x, dict):
         return {k: _plain(v) for k, v in x.items()}
     if isinstance(x, tuple | list):
