@@ -21,7 +21,7 @@ import numpy as np
 
 from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, Rows
 from duavnet.kinematics import DENSE_LIMIT
-from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon
+from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon, beacon_data
 from duavnet.neighbors import NeighborTable, expect_all
 
 if TYPE_CHECKING:
@@ -30,10 +30,6 @@ if TYPE_CHECKING:
     from duavnet.channels.base import Channel
     from duavnet.kinematics import Kinematics
     from duavnet.network import NetworkCounters
-
-#: ``Beacon(*fields)`` without NamedTuple's Python-level ``__new__`` (the same tuple).
-_new_tuple = tuple.__new__
-
 
 class AheadDelivery:
     """The network's BEACONs received ahead (a mixin of :class:`~duavnet.network.Network`).
@@ -60,6 +56,7 @@ class AheadDelivery:
     _reach_a: np.ndarray | None
     broadcast: Callable[[int, str, dict[str, Any]], None]
     _broadcast_events: Callable[[int, str, dict[str, Any], float, int], None]
+    _beacon_events: Callable[[Beacon, bool, float, int], None]
     _distance_rows: Callable[[], Any]
 
     def broadcast_beacon(self, src: int, pos: np.ndarray, w_k: int, role: str, cluster: int,
@@ -86,19 +83,22 @@ class AheadDelivery:
         c.bytes_sent["BEACON"] += size
         got = self._ahead_receivers(src, now)
         if got is None:  # by delivery events, as broadcast() sends it
-            data = {"w_k": w_k, "role": role, "cluster": cluster, "w_b": w_b, "accept": accept,
-                    "pos": pos}
-            if relay:
-                data["sight"] = sight
-            self._broadcast_events(src, "BEACON", data, now, size)
+            lat = self.channel.latency
+            if lat.constant and self.channel.loss.never and self._const_lat is lat:
+                self._beacon_events(Beacon(src, pos, w_k, role, cluster, w_b, accept,
+                                           now + self._const_delay, sight), relay, now, size)
+            else:
+                self._broadcast_events(src, "BEACON", beacon_data(w_k, role, cluster, w_b,
+                                                                  accept, pos, sight, relay),
+                                       now, size)
             return
         tabs, oor = got
         if oor:
             c.dropped[("BEACON", "out_of_range")] += oor
         if tabs:
             c.delivered["BEACON"] += len(tabs)
-            expect_all(tabs, _new_tuple(Beacon, (src, pos, w_k, role, cluster, w_b, accept,
-                                                 now + self._const_delay, sight)))
+            expect_all(tabs, Beacon(src, pos, w_k, role, cluster, w_b, accept,
+                                    now + self._const_delay, sight))
 
     def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
