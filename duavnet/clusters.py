@@ -414,10 +414,7 @@ class ClusterObserver(Observer):
                            if versioned is None else bool(versioned))
         self._states = StateCache(sim.nodes)
         self._tally: ClusterTally | None = None
-        self._ev_idx = 0
-        self.first_ch_event = math.nan
         self.first_ch_seen = math.nan
-        self.rebalance_events = 0
         #: The summaries observed, one :class:`Segment` per change, in time order.
         self.history: list[Segment] = []
         self.ever_mask = 0
@@ -425,22 +422,18 @@ class ClusterObserver(Observer):
         self._viol_start: float | None = None
         self.episodes: list[tuple[float, float]] = []
 
-    def _scan_events(self) -> None:
-        events = self.sim.events
-        if self._ev_idx == len(events):
-            return
-        for k in range(self._ev_idx, len(events)):
-            t, kind, _, _ = events[k]
-            if kind == "ch_elected":
-                if math.isnan(self.first_ch_event):
-                    self.first_ch_event = t
-            elif kind == "rebalance":
-                self.rebalance_events += 1
-        self._ev_idx = len(events)
+    @property
+    def first_ch_event(self) -> float:
+        """Time of the first ``ch_elected`` event (NaN without one)."""
+        return self.sim.event_tally.first.get("ch_elected", math.nan)
+
+    @property
+    def rebalance_events(self) -> int:
+        """Number of ``rebalance`` events so far."""
+        return self.sim.event_tally.counts.get("rebalance", 0)
 
     def observe(self, now: float) -> None:
         """Record the cluster summary if some protocol state changed since the last step."""
-        self._scan_events()
         if self._versioned:
             cache = self._states
             states = cache.read(int(np.count_nonzero(self.sim.kin.alive[: self.sim.n])))
@@ -504,7 +497,6 @@ class ClusterObserver(Observer):
 
     def record(self) -> dict[str, Any]:
         """The cluster fields of the run record (see the class docstring)."""
-        self._scan_events()
         end = float(self.sim.env.now)
         nan = math.nan
         last = self.history[-1].summary if self.history else None

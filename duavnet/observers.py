@@ -9,7 +9,7 @@ have a stable schema.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -30,6 +30,10 @@ class Observer:
     Args:
         sim: The simulation observed.
     """
+
+    #: True: it reads the event log ``sim.events``, which a run then keeps even
+    #: without a trace (:class:`~duavnet.simulation.Simulation`, ``keep_events``).
+    reads_events: ClassVar[bool] = False
 
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim

@@ -275,18 +275,50 @@ class CountingEnvironment(simpy.Environment):
         return None
 
 
+class EventTally:
+    """Per event kind, how many the run recorded and the time of the first.
+
+    One reason: the cluster observer needs only these of the event log, so a
+    run that keeps no log (:class:`Simulation` with ``keep_events=False``)
+    still has them; they are what a scan of the kept log would count.
+    """
+
+    __slots__ = ("counts", "first")
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+        self.first: dict[str, float] = {}
+
+    def add(self, t: float, kind: str) -> None:
+        """Count one event of ``kind`` at time ``t`` (times never decrease)."""
+        c = self.counts.get(kind)
+        if c is None:
+            self.first[kind] = t
+            self.counts[kind] = 1
+        else:
+            self.counts[kind] = c + 1
+
+
 class Simulation:
     """The world of one run.
 
     Args:
         cfg: Validated configuration.
         trace: Record a trace (positions and roles every ``sim.trace_every`` steps).
+        keep_events: Keep the protocol and fault event log (:attr:`events`).
+            False keeps only its :attr:`event_tally` (a large swarm's log grows
+            by hundreds of entries a tick), unless a trace is recorded (its
+            events file) or an observer has ``reads_events``; the record is
+            the same either way.
 
     Attributes:
         n: Number of dUAVs; the mUAV has kinematics index ``n``.
+        events: The event log, ``(time, kind, node, detail)`` in time order;
+            None when it is not kept.
+        event_tally: The number of events of each kind and the first one's time.
     """
 
-    def __init__(self, cfg: Config, trace: bool = False) -> None:
+    def __init__(self, cfg: Config, trace: bool = False, keep_events: bool = True) -> None:
         self.cfg = cfg
         self.random = RunRandom(cfg.sim.seed)
         self.env = CountingEnvironment()
@@ -297,7 +329,8 @@ class Simulation:
         sw, mu = cfg.swarm, cfg.muav
         k = mu.count  # intruders: kinematics indices n .. n + k - 1 (duavnet.intruders)
         self.kin = self._build_kinematics(n, k)
-        self.events: list[tuple[float, str, int, dict[str, Any]]] = []
+        self.events: list[tuple[float, str, int, dict[str, Any]]] | None = []
+        self.event_tally = EventTally()
         self.fault_schedule = None
         if cfg.faults:
             from duavnet.faults import FaultSchedule
@@ -324,6 +357,9 @@ class Simulation:
             from duavnet.intruders import IntrudersObserver
 
             self.observers.append(IntrudersObserver(self))
+        if not (keep_events or trace or any(getattr(o, "reads_events", False)
+                                            for o in self.observers)):
+            self.events = None
         self.tracer = None
         if trace:
             from duavnet.trace import TraceRecorder
@@ -369,8 +405,11 @@ class Simulation:
             self.record_event("killed", {"node": node_id})
 
     def record_event(self, kind: str, detail: dict[str, Any]) -> None:
-        """Append a protocol or fault event (time, kind, node, detail)."""
-        self.events.append((self.env.now, kind, int(detail.get("node", -1)), detail))
+        """Append a protocol or fault event (time, kind, node, detail) and count it."""
+        t = self.env.now
+        if self.events is not None:
+            self.events.append((t, kind, int(detail.get("node", -1)), detail))
+        self.event_tally.add(t, kind)
 
     def outside_zone(self) -> bool:
         """Whether the mUAV is outside the flight zone (several: every one, or escorted)."""
@@ -489,7 +528,8 @@ def run(cfg: Config, trace: str | Path | None = None,
 
     bar = run_progress(cfg, progress)  # drawn before the world is built
     try:
-        sim = Simulation(cfg, trace=trace is not None)
+        # nothing reads the event log of a run without a trace but the observers that say so
+        sim = Simulation(cfg, trace=trace is not None, keep_events=False)
         if bar is not None:
             bar.attach(sim)
         record = sim.run()

@@ -16,6 +16,7 @@ from duavnet.clusters import (
     structure,
     summarize,
 )
+from duavnet.simulation import EventTally
 
 MAX = 20
 
@@ -125,7 +126,7 @@ def _summary(n_clusters, main, alive, cluster=None, violated=False):
 
 
 def _observer(history, window=10.0):
-    sim = SimpleNamespace(nodes=[], events=[], cfg=SimpleNamespace(
+    sim = SimpleNamespace(nodes=[], event_tally=EventTally(), cfg=SimpleNamespace(
         sim=SimpleNamespace(stable_window=window)), kin=None, n=0,
         env=SimpleNamespace(now=100.0))
     obs = ClusterObserver(sim)
@@ -159,7 +160,7 @@ def test_convergence_needs_every_future_member_and_a_stable_window():
 def test_observer_records_violation_episodes(monkeypatch):
     import duavnet.clusters as cl
 
-    sim = SimpleNamespace(nodes=[], events=[], n=0, env=SimpleNamespace(now=50.0),
+    sim = SimpleNamespace(nodes=[], event_tally=EventTally(), n=0, env=SimpleNamespace(now=50.0),
                           cfg=SimpleNamespace(sim=SimpleNamespace(stable_window=10.0)))
     obs = ClusterObserver(sim, versioned=False)
     monkeypatch.setattr(cl, "node_states", lambda _sim: [])
