@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from itertools import chain
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -327,6 +328,30 @@ def _stack3(vectors: Sequence[np.ndarray]) -> np.ndarray:
     return np.concatenate(vectors).reshape(-1, 3)
 
 
+_F64 = np.dtype(float)
+
+
+def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
+    """:func:`_stack3` of 3-vectors as a read-only array: the same floats, byte for byte.
+
+    One reason: a late flock step of a large swarm stacks some N x degree
+    neighbour positions, and ``concatenate`` spends about 300 ns on each small
+    array; joining their bytes costs about 120 ns. That is exact only for
+    C-contiguous float64 vectors (the BEACON positions are rows of one
+    float64 copy per step): any other dtype, a non-contiguous view or a
+    non-array (no simple buffer) takes :func:`_stack3`.
+    """
+    try:
+        if set(map(_DTYPE, vectors)) == {_F64}:
+            return np.frombuffer(b"".join(vectors), dtype=float).reshape(-1, 3)
+    except (AttributeError, BufferError, TypeError, ValueError):
+        pass
+    return _stack3(vectors)
+
+
+_DTYPE = attrgetter("dtype")
+
+
 def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     """:func:`flock_mean` of every group of positions, bit for bit.
 
@@ -343,7 +368,7 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     counts = [len(g) for g in groups]
     k_max = max(counts)
     laid = np.full((len(groups), k_max, 3), -0.0)
-    flat = _stack3([p for g in groups for p in g])
+    flat = _stack3_read_only([p for g in groups for p in g])
     rows = np.repeat(np.arange(len(groups)), counts)
     starts = np.repeat(np.cumsum(counts) - counts, counts)
     laid[rows, np.arange(len(flat)) - starts] = flat

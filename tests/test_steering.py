@@ -237,3 +237,40 @@ def test_transport_in_floats_equals_the_array_formula_bit_for_bit(v0, k_old, cas
         k_new = data.draw(unit_vec)
     got = transport(v, k_old, k_new)
     assert _bits(got) == _bits(_transport_numpy(v, k_old, k_new))
+
+
+def _vector(kind: str, data: st.DataObject) -> object:
+    """One 3-vector of the kind a stacked sequence may hold."""
+    floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+    xs = data.draw(st.lists(floats, min_size=3, max_size=3))
+    if kind == "row":  # a row of one read-only copy, as a BEACON position
+        block = np.array([xs, xs[::-1]])
+        block.flags.writeable = False
+        return list(block)[data.draw(st.integers(0, 1))]
+    if kind == "fresh":
+        return np.array(xs)
+    if kind == "strided":  # a non-contiguous float64 view
+        return np.array(xs * 2)[::2][:3]
+    if kind == "int":  # int64 has float64's size: joining its bytes would be wrong
+        return np.array([int(v) if math.isfinite(v) and abs(v) < 1e9 else 0 for v in xs])
+    if kind == "float32":
+        with np.errstate(over="ignore"):
+            return np.array(xs, dtype=np.float32)
+    return xs  # a plain list
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_stack3_read_only_equals_stack3(data: st.DataObject) -> None:
+    """The byte join gives _stack3's floats, bit for bit, and falls back for any other vector."""
+    from duavnet.protocols.steering import _stack3, _stack3_read_only
+
+    kinds = data.draw(st.lists(st.sampled_from(
+        ["row", "row", "row", "fresh", "strided", "int", "float32", "list"]),
+        min_size=1, max_size=12))
+    vectors = [_vector(k, data) for k in kinds]
+    want = _stack3(vectors)
+    got = _stack3_read_only(vectors)
+    assert got.shape == want.shape
+    assert got.dtype == want.dtype
+    assert got.tobytes() == want.tobytes()
