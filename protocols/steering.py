@@ -368,7 +368,7 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     counts = [len(g) for g in groups]
     k_max = max(counts)
     laid = np.full((len(groups), k_max, 3), -0.0)
-    flat = _stack3_read_only([p for g in groups for p in g])
+    flat = _stack3_read_only(list(chain.from_iterable(groups)))
     rows = np.repeat(np.arange(len(groups)), counts)
     starts = np.repeat(np.cumsum(counts) - counts, counts)
     laid[rows, np.arange(len(flat)) - starts] = flat
