@@ -222,8 +222,9 @@ EXTRA_COMMANDS: list[Callable[[Any], None]] = []
 
 
 def _study_commands(sub: Any) -> None:
+    # the parsers only: the study package is imported when its command runs
     from duavnet.report.command import add_commands as add_report_command
-    from duavnet.study import add_commands
+    from duavnet.study_args import add_commands
 
     add_commands(sub)
     add_report_command(sub)

@@ -88,7 +88,7 @@ def test_on_duavnet_every_source_file_is_a_module_and_known_edges_are_listed():
              for p in (ROOT / d).rglob("*.py") if "__pycache__" not in p.parts}
     assert {p.resolve() for p in mods.values()} == files
     es = {(e.src, e.dst, e.kind) for e in edges(mods)}
-    assert ("duavnet.cli", "duavnet.study", "lazy") in es
+    assert ("duavnet.cli", "duavnet.study_args", "lazy") in es
     assert ("duavnet.study.runner", "duavnet.study.storage", "top") in es
 
 

@@ -5,14 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from duavnet.study.parse import _n
-from duavnet.study.storage import read_manifest
-
 
 def cmd_report(args: Any) -> int:
     """``duavnet report``."""
     from duavnet.report.provenance import check_default_out
     from duavnet.report.write import write_report
+    from duavnet.study.parse import _n
+    from duavnet.study.storage import read_manifest
 
     manifest = read_manifest(args.results)
     out = Path(args.out) if args.out else Path("reports") / manifest["study"]["name"]

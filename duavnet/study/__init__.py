@@ -13,7 +13,7 @@ configuration hash and the run index, so results do not depend on the number of
 workers, on the scheduler or on the order in which runs finish.
 """
 
-from duavnet.study.commands import add_commands, cmd_study
+from duavnet.study.commands import cmd_study
 from duavnet.study.constants import (
     CHECK_KEYS,
     EXPECTATIONS,
@@ -55,7 +55,6 @@ __all__ = [
     "StudyOutcome",
     "Sweep",
     "Interrupted",
-    "add_commands",
     "check_out",
     "check_workers",
     "execute_run",
