@@ -479,7 +479,6 @@ class Kinematics:
             td = self._triu_d = (dm, dm.take(self._triu_flat))  # == dm[iu, ju]
         return td[1]
 
-
     def within(self, i: int, r: float, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Live UAVs other than ``i`` within ``r`` of UAV ``i``, with their distances.
 

@@ -39,6 +39,7 @@ stay, the worker processes stop, the exit status is 130 or 143, and --resume
 continues it.
 """
 
+
 def add_commands(sub: Any) -> None:
     """Add ``study`` to the ``duavnet`` subcommand parsers."""
     import argparse

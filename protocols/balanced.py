@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 from duavnet.messages import Beacon, Message
 from duavnet.protocols import PROTOCOLS
 from duavnet.protocols.balanced_state import BalancedStateHooks
-from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol, khopca_weight
+from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol
 from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
@@ -113,7 +113,7 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
     # ================================================================ update
     def _update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
         self._check_links(now, neighbors)
-        w = khopca_weight(self.w_k, neighbors, self.node.id, self.max_w)  # == self.khopca(...)
+        w = self.khopca(neighbors)
         if self.role == "DUAV" and w >= self.max_w:
             w = self.max_w - 1  # a member never reaches MAX (SPEC 6 hazard)
         self.w_k = w

@@ -41,6 +41,7 @@ from duavnet.vec3 import norm3, row_norms3
 _sqrt = math.sqrt
 _ndarray = np.ndarray
 _F64 = np.dtype(np.float64)
+_DTYPE = attrgetter("dtype")
 
 HOVER = "hover"
 MOVE = "move"
@@ -328,9 +329,6 @@ def _stack3(vectors: Sequence[np.ndarray]) -> np.ndarray:
     return np.concatenate(vectors).reshape(-1, 3)
 
 
-_F64 = np.dtype(float)
-
-
 def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
     """:func:`_stack3` of 3-vectors as a read-only array: the same floats, byte for byte.
 
@@ -348,8 +346,6 @@ def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
         pass
     return _stack3(vectors)
 
-
-_DTYPE = attrgetter("dtype")
 
 
 def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
