@@ -186,7 +186,12 @@ class Arq:
         self.on_give_up = on_give_up
         self.seq = 0
         self.pending: dict[int, tuple[int, str, dict[str, Any], float]] = {}
+        #: sender -> {seq: time its first copy was accepted}, forgotten after :attr:`memory`
         self._seen: dict[int, dict[int, float]] = {}
+        #: How long a first copy is remembered (tick): every copy is sent within
+        #: ``budget`` of the first, so a later one needs a latency spread over ``budget + 1``.
+        self.memory = 2 * budget + 1.0
+        self._sweep_at = self.memory  # the next forgetting of every sender's old entries
 
     @property
     def enabled(self) -> bool:
@@ -243,16 +248,30 @@ class Arq:
             return True
         node = self.node
         node.send(msg.src, ARQ_ACK, seq=seq)
+        now = node.now
+        if now >= self._sweep_at:
+            self._forget(now)
         seen = self._seen.setdefault(msg.src, {})
         if seq in seen:
             return False
-        now = node.now
         seen[seq] = now
-        if len(seen) > 64:
-            horizon = now - 2 * self.budget - 1.0
-            for s in [s for s, t in seen.items() if t < horizon]:
-                del seen[s]
         return True
+
+    def _forget(self, now: float) -> None:
+        """Forget first copies accepted over :attr:`memory` ago, and senders left with none.
+
+        Swept once per ``budget``: the filter then holds a node's last ``memory +
+        budget`` ticks of messages, whatever the number of senders it ever heard.
+        """
+        horizon = now - self.memory
+        seen = self._seen
+        for src in list(seen):
+            entries = seen[src]
+            for s in [s for s, t in entries.items() if t < horizon]:
+                del entries[s]
+            if not entries:
+                del seen[src]
+        self._sweep_at = now + max(self.budget, 1.0)
 
 
 class KhopcaProtocol(ClusteringProtocol):
