@@ -237,13 +237,20 @@ def cap_target(centre: tuple[float, float, float], k: tuple[float, float, float]
     Returns:
         The target position (u).
     """
+    return np.array(cap_target_floats(centre, k, v_i, r_f, alpha))
+
+
+def cap_target_floats(centre: tuple[float, float, float], k: tuple[float, float, float],
+                      v_i: tuple[float, float, float], r_f: float,
+                      alpha: float) -> tuple[float, float, float]:
+    """:func:`cap_target` as a tuple of three floats (no array made), the same floats."""
     k0, k1, k2 = k
     v0, v1, v2 = v_i
     ca = r_f * math.cos(alpha)
     sa = r_f * math.sin(alpha)
-    return np.array([centre[0] - k0 * ca + v0 * sa,
-                     centre[1] - k1 * ca + v1 * sa,
-                     centre[2] - k2 * ca + v2 * sa])
+    return (centre[0] - k0 * ca + v0 * sa,
+            centre[1] - k1 * ca + v1 * sa,
+            centre[2] - k2 * ca + v2 * sa)
 
 
 def formation_targets(ch: np.ndarray, k: np.ndarray, v: np.ndarray, r_f: float,

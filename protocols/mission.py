@@ -32,7 +32,7 @@ import numpy as np
 from duavnet.formation import (
     TINY,
     cap_centre,
-    cap_target,
+    cap_target_floats,
     formation_radius,
     member_target,
     nearest_face_normal,
@@ -120,7 +120,8 @@ class PaperMission(MissionBehaviour):
         self._v: np.ndarray | None = None
         self._slots: dict[int, int] = {}
         # member state
-        self.target: np.ndarray | None = None
+        #: The formation target as three floats, or None (:attr:`target` as an array).
+        self._tgt: tuple[float, float, float] | None = None
         self._rot_time = -math.inf
         self._rot_parent: int | None = None
         self._rot: dict[str, Any] | None = None
@@ -136,6 +137,20 @@ class PaperMission(MissionBehaviour):
             self.kinds = PaperMission.kinds | KINDS
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def target(self) -> np.ndarray | None:
+        """A member's current formation target (u), or None: a new array of its floats.
+
+        One reason for the floats: the target is made by every ROTATION and read
+        as floats by the steering and the observer (no array is needed there).
+        """
+        t = self._tgt
+        return None if t is None else np.array(t)
+
+    @target.setter
+    def target(self, value: Any) -> None:
+        self._tgt = None if value is None else tuple(np.asarray(value, dtype=float).tolist())
+
     def max_branch(self) -> int:
         """Length of the CH's longest recorded branch (0 without branches)."""
         lengths = self.protocol.branches
@@ -148,7 +163,7 @@ class PaperMission(MissionBehaviour):
     def has_target(self, now: float) -> bool:
         """Whether a member holds a ROTATION target fresher than the timeout."""
         return (
-            self.target is not None
+            self._tgt is not None
             and self.protocol.role == "DUAV"
             and self.protocol.parent == self._rot_parent
             and now - self._rot_time <= self.mc.formation_timeout
@@ -205,7 +220,7 @@ class PaperMission(MissionBehaviour):
         if role == "DUAV":
             return self._member_plan(now)
         self.phase = CLUSTER
-        self.target = None
+        self._tgt = None
         return self._flock_plan()
 
     @classmethod
@@ -237,7 +252,7 @@ class PaperMission(MissionBehaviour):
         if role != self._role:
             self._role = role
             self.phase = CLUSTER
-            self.target = None
+            self._tgt = None
             self._rot_time = -math.inf
         return role
 
@@ -252,7 +267,7 @@ class PaperMission(MissionBehaviour):
     def _ch_plan(self, now: float) -> Plan:
         node = self.node
         x = node.position
-        self.target = None
+        self._tgt = None
         if not self.protocol.branches and not self.mc.clusterless_chase:
             # clusterless (SPEC 13): no part in chase or escort, keep looking for a cluster
             if self.phase != CLUSTER:
@@ -321,8 +336,8 @@ class PaperMission(MissionBehaviour):
 
     def _member_plan(self, now: float) -> Plan:
         if self.has_target(now):
-            return (MOVE, self.target)
-        self.target = None
+            return (MOVE, self._tgt)
+        self._tgt = None
         nbrs = self.node.neighbors()
         parent = self.protocol.parent
         if parent is not None and parent in nbrs:
@@ -529,10 +544,11 @@ class PaperMission(MissionBehaviour):
         self.phase = d["phase"]
         centre = d.get("centre")
         if centre is None:  # a ROTATION made by hand (tests): the frame alone
-            self.target = member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
-                                        d["frac"] * proto.w_b)
+            self._tgt = tuple(member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
+                                            d["frac"] * proto.w_b).tolist())
         else:  # == member_target(...) of the same frame, bit for bit
-            self.target = cap_target(centre, d["k"], d["v"], d["r_f"], d["frac"] * proto.w_b)
+            self._tgt = cap_target_floats(centre, d["k"], d["v"], d["r_f"],
+                                          d["frac"] * proto.w_b)
         child = proto.child
         if child is not None:
             self.node.forward(child, msg)

@@ -150,7 +150,7 @@ def formation_errors(kin: Any, missions: list[PaperMission], now: float) -> list
     if not held:
         return []
     rows = kin.position_lists()
-    return [distance3(rows[mi.node.id], _floats3(mi.target)) for mi in held]
+    return [distance3(rows[mi.node.id], mi._tgt) for mi in held]  # _tgt: the target's floats
 
 
 def formation_errors_rows(kin: Any, missions: list[PaperMission], now: float) -> list[float]:
@@ -163,13 +163,7 @@ def _errors_rows(kin: Any, held: list[PaperMission]) -> list[float]:
         return []
     # == [norm3(pos[i] - target_i) ...] bit for bit
     return row_norms3(kin.pos[[mi.node.id for mi in held]]
-                      - np.array([mi.target for mi in held])).tolist()
-
-
-def _floats3(v: Any) -> list[float]:
-    """A 3-vector's coordinates as floats (IEEE doubles, as numpy would convert them)."""
-    return v.tolist() if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(
-        v, dtype=float).tolist()
+                      - np.array([mi._tgt for mi in held])).tolist()
 
 
 def main_cluster(nodes: list[Any]) -> tuple[int | None, int]:

@@ -93,6 +93,8 @@ def _floats3(v: np.ndarray) -> list[float]:
     """The three coordinates of a 3-vector as Python floats (IEEE doubles, as in the array)."""
     if type(v) is _ndarray and v.dtype is _F64:
         return v.tolist()
+    if type(v) is tuple and len(v) == 3 and float is type(v[0]) is type(v[1]) is type(v[2]):
+        return v  # a tuple of three floats (PaperMission's targets): the same floats
     return np.asarray(v, dtype=float).tolist()
 
 
