@@ -137,6 +137,17 @@ def reference_perpendicular(k: np.ndarray) -> np.ndarray:
 def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray:
     """Parallel-transport the perpendicular ``v`` from axis ``k_old`` to ``k_new``.
 
+    :func:`transport_floats` as an array (see there).
+    """
+    return np.array(transport_floats(v, k_old, k_new))
+
+
+def transport_floats(v: np.ndarray | tuple[float, float, float],
+                     k_old: np.ndarray | tuple[float, float, float],
+                     k_new: np.ndarray | tuple[float, float, float]
+                     ) -> tuple[float, float, float]:
+    """Parallel-transport the perpendicular ``v`` from axis ``k_old`` to ``k_new``.
+
     Applies the minimal rotation taking ``k_old`` to ``k_new`` (axis
     ``k_old x k_new``) to ``v``, then re-orthonormalises against ``k_new``.
     The result is continuous in ``k_new`` and equals ``v`` when the axis does
@@ -149,7 +160,7 @@ def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray
         k_new: New unit axis.
 
     Returns:
-        A unit vector perpendicular to ``k_new``.
+        A unit vector perpendicular to ``k_new``, as three floats.
     """
     # == axis = k_old x k_new; s = |axis|; c = k_old . k_new; v = rodrigues(v, axis / s,
     # atan2(s, c)) if s > TINY; w = v - k_new (k_new . v); unit(w), in plain floats: the
@@ -167,8 +178,8 @@ def transport(v: np.ndarray, k_old: np.ndarray, k_new: np.ndarray) -> np.ndarray
     w0, w1, w2 = v0 - b0 * kv, v1 - b1 * kv, v2 - b2 * kv
     nw = _sqrt((w0 * w0 + w1 * w1) + w2 * w2)
     if nw < 1e-6:
-        return reference_perpendicular(np.asarray(k_new, dtype=float))
-    return np.array([w0 / nw, w1 / nw, w2 / nw])
+        return tuple(reference_perpendicular(np.asarray(k_new, dtype=float)).tolist())
+    return (w0 / nw, w1 / nw, w2 / nw)
 
 
 def branch_directions(v: np.ndarray, k: np.ndarray, n_branches: int) -> np.ndarray:
@@ -314,12 +325,31 @@ def predict(latest: np.ndarray, previous: np.ndarray | None, gap: float,
         return np.asarray(latest, dtype=float)
     if (type(latest) is _ndarray and type(previous) is _ndarray and latest.dtype is _F64
             and previous.dtype is _F64 and latest.shape == previous.shape == (3,)):
-        # == the array formula elementwise, in plain floats (the same IEEE operations)
-        l0, l1, l2 = latest.tolist()
-        p0, p1, p2 = previous.tolist()
-        return np.array([l0 + factor * (l0 - p0) / gap, l1 + factor * (l1 - p1) / gap,
-                         l2 + factor * (l2 - p2) / gap])
+        return np.array(_predict3(latest, previous, gap, factor))
     return latest + factor * (latest - previous) / gap
+
+
+def predict_plan(latest: np.ndarray, previous: np.ndarray | None, gap: float,
+                 factor: float) -> np.ndarray | tuple[float, float, float]:
+    """:func:`predict`, as three floats where it computes them in floats (for a steering plan).
+
+    The same floats; a plan's point may be an array or a tuple of three floats
+    (:mod:`duavnet.protocols.steering`).
+    """
+    if (previous is not None and gap > 0 and type(latest) is _ndarray
+            and type(previous) is _ndarray and latest.dtype is _F64
+            and previous.dtype is _F64 and latest.shape == previous.shape == (3,)):
+        return _predict3(latest, previous, gap, factor)
+    return predict(latest, previous, gap, factor)
+
+
+def _predict3(latest: np.ndarray, previous: np.ndarray, gap: float,
+              factor: float) -> tuple[float, float, float]:
+    # == the array formula elementwise, in plain floats (the same IEEE operations)
+    l0, l1, l2 = latest.tolist()
+    p0, p1, p2 = previous.tolist()
+    return (l0 + factor * (l0 - p0) / gap, l1 + factor * (l1 - p1) / gap,
+            l2 + factor * (l2 - p2) / gap)
 
 
 def sphere_directions(n: int) -> np.ndarray:

@@ -36,10 +36,10 @@ from duavnet.formation import (
     formation_radius,
     member_target,
     nearest_face_normal,
-    predict,
+    predict_plan,
     reference_perpendicular,
     rodrigues_floats,
-    transport,
+    transport_floats,
 )
 from duavnet.protocols import MISSIONS
 from duavnet.protocols.base import MissionBehaviour
@@ -117,7 +117,7 @@ class PaperMission(MissionBehaviour):
         self.chase_to_escort = 0
         self.escort_to_chase = 0
         self._k: tuple[float, float, float] | None = None  # the last ROTATION's axis
-        self._v: np.ndarray | None = None
+        self._v: tuple[float, float, float] | None = None  # the last ROTATION's v
         self._slots: dict[int, int] = {}
         # member state
         #: The formation target as three floats, or None (:attr:`target` as an array).
@@ -291,7 +291,9 @@ class PaperMission(MissionBehaviour):
             self._set_phase(CHASE, now, m)
         if self.phase == ESCORT and self.escort_dir is not None:
             return (MOVE, self.escort_goal(x, m))
-        predicted = predict(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction else m
+        # == predict(...), as floats where it computes them so (the same floats)
+        predicted = (predict_plan(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction
+                     else m)
         return (CHASE_PLAN, m, predicted, self.mc.w0, self.mc.w1)
 
     def escort_goal(self, x: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -496,9 +498,9 @@ class PaperMission(MissionBehaviour):
         else:
             k = self._axis_floats(x, m)  # == axis(x, m)
         if self._v is None or self._k is None:
-            v = reference_perpendicular(np.array(k))
+            v = tuple(reference_perpendicular(np.array(k)).tolist())
         else:
-            v = transport(self._v, self._k, k)
+            v = transport_floats(self._v, self._k, k)  # == transport(...) as floats
         self._k, self._v = k, v
         max_len = self.max_branch()
         r_f = formation_radius(self.eps_d, max_len)
@@ -510,7 +512,7 @@ class PaperMission(MissionBehaviour):
         else:
             pole = tuple(x)
         beta = self.mc.beta_escort if self.phase == ESCORT else self.mc.beta
-        self._send_frame(now, k, tuple(v.tolist()), float(r_f), pole, beta / max_len)
+        self._send_frame(now, k, v, float(r_f), pole, beta / max_len)
 
     def _send_frame(self, now: float, k: tuple[float, float, float],
                     v: tuple[float, float, float], r_f: float,

@@ -94,7 +94,7 @@ def _floats3(v: np.ndarray) -> list[float]:
     if type(v) is _ndarray and v.dtype is _F64:
         return v.tolist()
     if type(v) is tuple and len(v) == 3 and float is type(v[0]) is type(v[1]) is type(v[2]):
-        return v  # a tuple of three floats (PaperMission's targets): the same floats
+        return v  # a tuple of three floats (a mission's target or prediction): the same floats
     return np.asarray(v, dtype=float).tolist()
 
 
