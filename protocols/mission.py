@@ -290,7 +290,7 @@ class PaperMission(MissionBehaviour):
         elif self.phase == ESCORT and d > 2.0 * r_f:
             self._set_phase(CHASE, now, m)
         if self.phase == ESCORT and self.escort_dir is not None:
-            return (MOVE, self.escort_goal(x, m))
+            return (MOVE, self._escort_goal_floats(x, m))  # == escort_goal(x, m), as floats
         # == predict(...), as floats where it computes them so (the same floats)
         predicted = (predict_plan(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction
                      else m)
@@ -306,13 +306,17 @@ class PaperMission(MissionBehaviour):
         heads for the point at ``detour_radius`` from the mUAV that is
         ``DETOUR_ANGLE`` further round towards ``-e`` (it orbits to the back).
         """
+        return np.array(self._escort_goal_floats(x, m))
+
+    def _escort_goal_floats(self, x: np.ndarray, m: np.ndarray) -> tuple[float, float, float]:
+        """:meth:`escort_goal` as three floats (a plan's target: no array), the same floats."""
         # == the 3-vector array formulas (goal = m - e * (push eps_m); r_hat = (x - m) / |x - m|;
         # cos_b = dot3(r_hat, -e); tangent = unit(-e - r_hat cos_b); way = r_hat cos(D) +
         # tangent sin(D); m + way * radius) elementwise in plain floats, bit for bit
         e0, e1, e2 = self.escort_dir.tolist()  # type: ignore[union-attr]
         m0, m1, m2 = m.tolist()
         s = self.mc.escort_push * self.eps_m
-        goal = np.array([m0 - e0 * s, m1 - e1 * s, m2 - e2 * s])
+        goal = (m0 - e0 * s, m1 - e1 * s, m2 - e2 * s)
         if not self.mc.escort_detour:
             return goal
         x0, x1, x2 = x.tolist()
@@ -333,8 +337,8 @@ class PaperMission(MissionBehaviour):
         else:
             t0, t1, t2 = t0 / tn, t1 / tn, t2 / tn
         cd, sd = math.cos(DETOUR_ANGLE), math.sin(DETOUR_ANGLE)
-        return np.array([m0 + (h0 * cd + t0 * sd) * radius, m1 + (h1 * cd + t1 * sd) * radius,
-                         m2 + (h2 * cd + t2 * sd) * radius])
+        return (m0 + (h0 * cd + t0 * sd) * radius, m1 + (h1 * cd + t1 * sd) * radius,
+                m2 + (h2 * cd + t2 * sd) * radius)
 
     def _member_plan(self, now: float) -> Plan:
         if self.has_target(now):
