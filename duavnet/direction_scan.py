@@ -215,3 +215,25 @@ def largest_gap_scan(bearings: np.ndarray, dirs: np.ndarray = GAP_DIRECTIONS) ->
         if half is not None:
             return 2.0 * half
     return largest_gap(bearings, dirs)
+
+
+def closed_all_round(bear: np.ndarray, dirs: np.ndarray = GAP_DIRECTIONS) -> bool | None:
+    """``largest_gap(bear, dirs) < pi`` from the approximate table alone, or None: undecided.
+
+    The gap is below pi exactly when every direction's largest dot ``c_e`` with
+    a bearing has ``arccos(clip(c_e)) < pi / 2`` (the gap is twice the largest
+    such angle, and doubling is exact). The smallest approximate ``c_e`` is
+    within a few ulps of the smallest exact one (see the module docstring):
+    above :data:`MARGIN` every exact ``c_e`` is positive by far more than
+    arccos's rounding (its angle is below pi / 2 by about ``MARGIN``): closed;
+    below ``-MARGIN`` some angle is above pi / 2: open. Otherwise (and for a NaN
+    bearing) None: compute the gap. Needs ``K >= 2`` bearings, as
+    :func:`largest_gap_scan`'s shortcut.
+    """
+    cmax = np.maximum.reduce(bear @ DirectionColumns.of(dirs), axis=0)
+    low = cmax.item(int(cmax.argmin()))  # argmin finds a NaN first
+    if low > MARGIN:
+        return True
+    if low < -MARGIN:
+        return False
+    return None

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.direction_scan import largest_gap_scan
+from duavnet.direction_scan import closed_all_round, largest_gap_scan
 from duavnet.formation import largest_gap
 from duavnet.observers import Observer
 from duavnet.protocols.mission import CHASE, ESCORT, PaperMission
@@ -260,6 +260,18 @@ class MissionObserver(Observer):
         bear = self._enclosure_bearings()
         return 2.0 * math.pi if bear is None else largest_gap_scan(bear)
 
+    def enclosed(self) -> bool:
+        """``enclosure_gap() < pi``: no half-space around the mUAV free of dUAVs.
+
+        Decided by :func:`~duavnet.direction_scan.closed_all_round` where its
+        bounds can, else by the gap itself (the same truth value).
+        """
+        bear = self._enclosure_bearings()
+        if bear is None:
+            return False  # the gap is 2 pi
+        got = closed_all_round(bear)
+        return largest_gap_scan(bear) < math.pi if got is None else got
+
     def enclosure_gap_full(self) -> float:
         """:meth:`enclosure_gap` by scoring every candidate direction."""
         bear = self._enclosure_bearings()
@@ -294,15 +306,18 @@ class MissionObserver(Observer):
             self.time_chase += dt
         elif mission.phase == ESCORT:
             self.time_escort += dt
-            gap = self.enclosure_gap()
-            if gap < math.pi:
-                self.time_enclosed += dt
             if math.isnan(self.escort_start):
+                gap = self.enclosure_gap()
+                enclosed = gap < math.pi
                 self.escort_start = now
                 sim.escort_start = now
                 self.gap_escort_start = math.degrees(gap)
+            else:
+                enclosed = self.enclosed()  # == enclosure_gap() < pi
+            if enclosed:
+                self.time_enclosed += dt
         if sim.outside_zone():
-            self.captured = self.enclosure_gap() < math.pi
+            self.captured = self.enclosed()
         errs = formation_errors(sim.kin, missions, now)
         if errs:
             self._err_sum += sum(errs) / len(errs)

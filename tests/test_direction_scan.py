@@ -19,7 +19,12 @@ from hypothesis import strategies as st
 
 from duavnet import direction_scan
 from duavnet.config import load_config
-from duavnet.direction_scan import escape_choice, largest_free_angle, largest_gap_scan
+from duavnet.direction_scan import (
+    closed_all_round,
+    escape_choice,
+    largest_free_angle,
+    largest_gap_scan,
+)
 from duavnet.formation import (
     GAP_DIRECTIONS,
     angles_of_cosines,
@@ -191,6 +196,29 @@ def test_largest_free_angle_equals_the_full_scan(bear):
     assert _bits(np.array(largest_gap_scan(bear))) == _bits(np.array(largest_gap(bear)))
 
 
+@settings(max_examples=400, deadline=None)
+@given(bear=bearing_sets() | mirrored_rings(), gap_grid=st.booleans())
+def test_closed_all_round_equals_the_gap_below_pi(bear, gap_grid):
+    dirs = GAP_DIRECTIONS if gap_grid else ESCAPE_DIRECTIONS
+    if len(bear) < 2:
+        bear = np.vstack([bear, -bear])
+    got = closed_all_round(bear, dirs)
+    if got is not None:
+        assert got == (largest_gap(bear, dirs) < math.pi)
+
+
+def test_closed_all_round_cases():
+    ring = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0],
+                     [0, 0, -1.0]])
+    assert closed_all_round(ring) is True and largest_gap(ring) < math.pi
+    half = ring[[0, 2, 3, 4, 5]]  # -x free: a half-space, the gap exactly pi at most
+    assert closed_all_round(half) is None or closed_all_round(half) == (
+        largest_gap(half) < math.pi)
+    side = np.array([[1.0, 0, 0], [0.9, 0.1, 0]])
+    assert closed_all_round(side) is False and largest_gap(side) > math.pi
+    assert closed_all_round(np.array([[np.nan, 0, 0], [1.0, 0, 0]])) is None
+
+
 def test_largest_gap_scan_small_and_odd_sets():
     for bear in (np.empty((0, 3)), np.array([[1.0, 0.0, 0.0]]), np.zeros((3, 3)),
                  np.array([[np.nan, 1.0, 0.0], [0.0, 1.0, 0.0]])):
@@ -243,6 +271,8 @@ def _records(overrides: list[str], seed: int, full: bool, monkeypatch) -> dict:
         if full:
             mp.setattr(Resister, "escape", Resister.escape_full)
             mp.setattr(MissionObserver, "enclosure_gap", MissionObserver.enclosure_gap_full)
+            mp.setattr(MissionObserver, "enclosed",
+                       lambda self: self.enclosure_gap_full() < math.pi)
         rec = Simulation(load_config(overrides=overrides, seed=seed)).run()
     rec.pop("wall_time_s")
     return rec
