@@ -213,10 +213,13 @@ class PaperMission(MissionBehaviour):
         formation target, the CH's decisions and events) happens here; the
         plan's arithmetic has no side effect.
         """
-        role = self._sync_role()
+        role = self.protocol.role
+        if role != self._role:  # == self._sync_role(), which acts on a change only
+            self._sync_role()
         if role == "CH":
             return self._ch_plan(now)
-        self._forget_ch_state(now)
+        if self._k is not None or self.escort_dir is not None:  # == _forget_ch_state's test
+            self._forget_ch_state(now)
         if role == "DUAV":
             return self._member_plan(now)
         self.phase = CLUSTER
