@@ -426,6 +426,7 @@ class PaperMission(MissionBehaviour):
 
         cls = type(self)
         if (cls._rotation_tick is not PaperMission._rotation_tick
+                or cls._rotation_step is not PaperMission._rotation_step
                 or cls.send_rotation is not PaperMission.send_rotation
                 or cls.process is not PaperMission.process):
             return False
@@ -584,7 +585,9 @@ class _RotationClock:
         awake = []
         for mi in self.members:
             if mi.node.alive:
-                mi._rotation_step(now)
+                proto = mi.protocol  # == mi._rotation_step(now) (not overridden: _can_share_clock)
+                if proto.role == "CH" and proto.branches:
+                    mi.send_rotation(now)
                 awake.append(mi)
         self.members = awake
         if awake:
