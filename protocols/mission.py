@@ -221,6 +221,8 @@ class PaperMission(MissionBehaviour):
         if self._k is not None or self.escort_dir is not None:  # == _forget_ch_state's test
             self._forget_ch_state(now)
         if role == "DUAV":
+            if self.has_target(now):  # a member on its formation target
+                return (MOVE, self._tgt)
             return self._member_plan(now)
         self.phase = CLUSTER
         self._tgt = None
@@ -344,8 +346,7 @@ class PaperMission(MissionBehaviour):
                 m2 + (h2 * cd + t2 * sd) * radius)
 
     def _member_plan(self, now: float) -> Plan:
-        if self.has_target(now):
-            return (MOVE, self._tgt)
+        """A member's plan without a fresh formation target: follow its parent, or flock."""
         self._tgt = None
         nbrs = self.node.neighbors()
         parent = self.protocol.parent
