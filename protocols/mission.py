@@ -32,14 +32,14 @@ import numpy as np
 from duavnet.formation import (
     TINY,
     cap_centre,
-    cap_target,
+    cap_target_floats,
     formation_radius,
     member_target,
     nearest_face_normal,
-    predict,
+    predict_plan,
     reference_perpendicular,
     rodrigues_floats,
-    transport,
+    transport_floats,
 )
 from duavnet.protocols import MISSIONS
 from duavnet.protocols.base import MissionBehaviour
@@ -117,10 +117,11 @@ class PaperMission(MissionBehaviour):
         self.chase_to_escort = 0
         self.escort_to_chase = 0
         self._k: tuple[float, float, float] | None = None  # the last ROTATION's axis
-        self._v: np.ndarray | None = None
+        self._v: tuple[float, float, float] | None = None  # the last ROTATION's v
         self._slots: dict[int, int] = {}
         # member state
-        self.target: np.ndarray | None = None
+        #: The formation target as three floats, or None (:attr:`target` as an array).
+        self._tgt: tuple[float, float, float] | None = None
         self._rot_time = -math.inf
         self._rot_parent: int | None = None
         self._rot: dict[str, Any] | None = None
@@ -136,6 +137,20 @@ class PaperMission(MissionBehaviour):
             self.kinds = PaperMission.kinds | KINDS
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def target(self) -> np.ndarray | None:
+        """A member's current formation target (u), or None: a new array of its floats.
+
+        One reason for the floats: the target is made by every ROTATION and read
+        as floats by the steering and the observer (no array is needed there).
+        """
+        t = self._tgt
+        return None if t is None else np.array(t)
+
+    @target.setter
+    def target(self, value: Any) -> None:
+        self._tgt = None if value is None else tuple(np.asarray(value, dtype=float).tolist())
+
     def max_branch(self) -> int:
         """Length of the CH's longest recorded branch (0 without branches)."""
         lengths = self.protocol.branches
@@ -148,7 +163,7 @@ class PaperMission(MissionBehaviour):
     def has_target(self, now: float) -> bool:
         """Whether a member holds a ROTATION target fresher than the timeout."""
         return (
-            self.target is not None
+            self._tgt is not None
             and self.protocol.role == "DUAV"
             and self.protocol.parent == self._rot_parent
             and now - self._rot_time <= self.mc.formation_timeout
@@ -198,14 +213,19 @@ class PaperMission(MissionBehaviour):
         formation target, the CH's decisions and events) happens here; the
         plan's arithmetic has no side effect.
         """
-        role = self._sync_role()
+        role = self.protocol.role
+        if role != self._role:  # == self._sync_role(), which acts on a change only
+            self._sync_role()
         if role == "CH":
             return self._ch_plan(now)
-        self._forget_ch_state(now)
+        if self._k is not None or self.escort_dir is not None:  # == _forget_ch_state's test
+            self._forget_ch_state(now)
         if role == "DUAV":
+            if self.has_target(now):  # a member on its formation target
+                return (MOVE, self._tgt)
             return self._member_plan(now)
         self.phase = CLUSTER
-        self.target = None
+        self._tgt = None
         return self._flock_plan()
 
     @classmethod
@@ -237,7 +257,7 @@ class PaperMission(MissionBehaviour):
         if role != self._role:
             self._role = role
             self.phase = CLUSTER
-            self.target = None
+            self._tgt = None
             self._rot_time = -math.inf
         return role
 
@@ -252,7 +272,7 @@ class PaperMission(MissionBehaviour):
     def _ch_plan(self, now: float) -> Plan:
         node = self.node
         x = node.position
-        self.target = None
+        self._tgt = None
         if not self.protocol.branches and not self.mc.clusterless_chase:
             # clusterless (SPEC 13): no part in chase or escort, keep looking for a cluster
             if self.phase != CLUSTER:
@@ -275,8 +295,10 @@ class PaperMission(MissionBehaviour):
         elif self.phase == ESCORT and d > 2.0 * r_f:
             self._set_phase(CHASE, now, m)
         if self.phase == ESCORT and self.escort_dir is not None:
-            return (MOVE, self.escort_goal(x, m))
-        predicted = predict(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction else m
+            return (MOVE, self._escort_goal_floats(x, m))  # == escort_goal(x, m), as floats
+        # == predict(...), as floats where it computes them so (the same floats)
+        predicted = (predict_plan(m, prev, gap, self.mc.prediction_factor) if self.mc.prediction
+                     else m)
         return (CHASE_PLAN, m, predicted, self.mc.w0, self.mc.w1)
 
     def escort_goal(self, x: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -289,13 +311,17 @@ class PaperMission(MissionBehaviour):
         heads for the point at ``detour_radius`` from the mUAV that is
         ``DETOUR_ANGLE`` further round towards ``-e`` (it orbits to the back).
         """
+        return np.array(self._escort_goal_floats(x, m))
+
+    def _escort_goal_floats(self, x: np.ndarray, m: np.ndarray) -> tuple[float, float, float]:
+        """:meth:`escort_goal` as three floats (a plan's target: no array), the same floats."""
         # == the 3-vector array formulas (goal = m - e * (push eps_m); r_hat = (x - m) / |x - m|;
         # cos_b = dot3(r_hat, -e); tangent = unit(-e - r_hat cos_b); way = r_hat cos(D) +
         # tangent sin(D); m + way * radius) elementwise in plain floats, bit for bit
         e0, e1, e2 = self.escort_dir.tolist()  # type: ignore[union-attr]
         m0, m1, m2 = m.tolist()
         s = self.mc.escort_push * self.eps_m
-        goal = np.array([m0 - e0 * s, m1 - e1 * s, m2 - e2 * s])
+        goal = (m0 - e0 * s, m1 - e1 * s, m2 - e2 * s)
         if not self.mc.escort_detour:
             return goal
         x0, x1, x2 = x.tolist()
@@ -316,13 +342,12 @@ class PaperMission(MissionBehaviour):
         else:
             t0, t1, t2 = t0 / tn, t1 / tn, t2 / tn
         cd, sd = math.cos(DETOUR_ANGLE), math.sin(DETOUR_ANGLE)
-        return np.array([m0 + (h0 * cd + t0 * sd) * radius, m1 + (h1 * cd + t1 * sd) * radius,
-                         m2 + (h2 * cd + t2 * sd) * radius])
+        return (m0 + (h0 * cd + t0 * sd) * radius, m1 + (h1 * cd + t1 * sd) * radius,
+                m2 + (h2 * cd + t2 * sd) * radius)
 
     def _member_plan(self, now: float) -> Plan:
-        if self.has_target(now):
-            return (MOVE, self.target)
-        self.target = None
+        """A member's plan without a fresh formation target: follow its parent, or flock."""
+        self._tgt = None
         nbrs = self.node.neighbors()
         parent = self.protocol.parent
         if parent is not None and parent in nbrs:
@@ -402,6 +427,7 @@ class PaperMission(MissionBehaviour):
 
         cls = type(self)
         if (cls._rotation_tick is not PaperMission._rotation_tick
+                or cls._rotation_step is not PaperMission._rotation_step
                 or cls.send_rotation is not PaperMission.send_rotation
                 or cls.process is not PaperMission.process):
             return False
@@ -481,9 +507,9 @@ class PaperMission(MissionBehaviour):
         else:
             k = self._axis_floats(x, m)  # == axis(x, m)
         if self._v is None or self._k is None:
-            v = reference_perpendicular(np.array(k))
+            v = tuple(reference_perpendicular(np.array(k)).tolist())
         else:
-            v = transport(self._v, self._k, k)
+            v = transport_floats(self._v, self._k, k)  # == transport(...) as floats
         self._k, self._v = k, v
         max_len = self.max_branch()
         r_f = formation_radius(self.eps_d, max_len)
@@ -495,7 +521,7 @@ class PaperMission(MissionBehaviour):
         else:
             pole = tuple(x)
         beta = self.mc.beta_escort if self.phase == ESCORT else self.mc.beta
-        self._send_frame(now, k, tuple(v.tolist()), float(r_f), pole, beta / max_len)
+        self._send_frame(now, k, v, float(r_f), pole, beta / max_len)
 
     def _send_frame(self, now: float, k: tuple[float, float, float],
                     v: tuple[float, float, float], r_f: float,
@@ -529,10 +555,11 @@ class PaperMission(MissionBehaviour):
         self.phase = d["phase"]
         centre = d.get("centre")
         if centre is None:  # a ROTATION made by hand (tests): the frame alone
-            self.target = member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
-                                        d["frac"] * proto.w_b)
+            self._tgt = tuple(member_target(d["ch_pos"], d["k"], d["v"], d["r_f"],
+                                            d["frac"] * proto.w_b).tolist())
         else:  # == member_target(...) of the same frame, bit for bit
-            self.target = cap_target(centre, d["k"], d["v"], d["r_f"], d["frac"] * proto.w_b)
+            self._tgt = cap_target_floats(centre, d["k"], d["v"], d["r_f"],
+                                          d["frac"] * proto.w_b)
         child = proto.child
         if child is not None:
             self.node.forward(child, msg)
@@ -559,7 +586,9 @@ class _RotationClock:
         awake = []
         for mi in self.members:
             if mi.node.alive:
-                mi._rotation_step(now)
+                proto = mi.protocol  # == mi._rotation_step(now) (not overridden: _can_share_clock)
+                if proto.role == "CH" and proto.branches:
+                    mi.send_rotation(now)
                 awake.append(mi)
         self.members = awake
         if awake:

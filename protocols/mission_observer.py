@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.direction_scan import largest_gap_scan
+from duavnet.direction_scan import closed_all_round, largest_gap_scan
 from duavnet.formation import largest_gap
 from duavnet.observers import Observer
 from duavnet.protocols.mission import CHASE, ESCORT, PaperMission
@@ -150,7 +150,7 @@ def formation_errors(kin: Any, missions: list[PaperMission], now: float) -> list
     if not held:
         return []
     rows = kin.position_lists()
-    return [distance3(rows[mi.node.id], _floats3(mi.target)) for mi in held]
+    return [distance3(rows[mi.node.id], mi._tgt) for mi in held]  # _tgt: the target's floats
 
 
 def formation_errors_rows(kin: Any, missions: list[PaperMission], now: float) -> list[float]:
@@ -163,13 +163,7 @@ def _errors_rows(kin: Any, held: list[PaperMission]) -> list[float]:
         return []
     # == [norm3(pos[i] - target_i) ...] bit for bit
     return row_norms3(kin.pos[[mi.node.id for mi in held]]
-                      - np.array([mi.target for mi in held])).tolist()
-
-
-def _floats3(v: Any) -> list[float]:
-    """A 3-vector's coordinates as floats (IEEE doubles, as numpy would convert them)."""
-    return v.tolist() if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(
-        v, dtype=float).tolist()
+                      - np.array([mi._tgt for mi in held])).tolist()
 
 
 def main_cluster(nodes: list[Any]) -> tuple[int | None, int]:
@@ -266,6 +260,18 @@ class MissionObserver(Observer):
         bear = self._enclosure_bearings()
         return 2.0 * math.pi if bear is None else largest_gap_scan(bear)
 
+    def enclosed(self) -> bool:
+        """``enclosure_gap() < pi``: no half-space around the mUAV free of dUAVs.
+
+        Decided by :func:`~duavnet.direction_scan.closed_all_round` where its
+        bounds can, else by the gap itself (the same truth value).
+        """
+        bear = self._enclosure_bearings()
+        if bear is None:
+            return False  # the gap is 2 pi
+        got = closed_all_round(bear)
+        return largest_gap_scan(bear) < math.pi if got is None else got
+
     def enclosure_gap_full(self) -> float:
         """:meth:`enclosure_gap` by scoring every candidate direction."""
         bear = self._enclosure_bearings()
@@ -300,15 +306,18 @@ class MissionObserver(Observer):
             self.time_chase += dt
         elif mission.phase == ESCORT:
             self.time_escort += dt
-            gap = self.enclosure_gap()
-            if gap < math.pi:
-                self.time_enclosed += dt
             if math.isnan(self.escort_start):
+                gap = self.enclosure_gap()
+                enclosed = gap < math.pi
                 self.escort_start = now
                 sim.escort_start = now
                 self.gap_escort_start = math.degrees(gap)
+            else:
+                enclosed = self.enclosed()  # == enclosure_gap() < pi
+            if enclosed:
+                self.time_enclosed += dt
         if sim.outside_zone():
-            self.captured = self.enclosure_gap() < math.pi
+            self.captured = self.enclosed()
         errs = formation_errors(sim.kin, missions, now)
         if errs:
             self._err_sum += sum(errs) / len(errs)
