@@ -347,13 +347,16 @@ def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
     return _stack3(vectors)
 
 
-
 def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     """:func:`flock_mean` of every group of positions, bit for bit.
 
-    The groups are laid out as ``(G, K_max, 3)`` with ``-0.0`` after each
-    group's rows: adding ``-0.0`` leaves every float as it is (IEEE), so the
-    sum along the second axis, row after row, is each group's own sum.
+    The groups are laid out as ``(K_max, G, 3)``: row ``k`` of group ``g`` at
+    ``[k, g]``, ``-0.0`` after each group's rows (adding ``-0.0`` leaves every
+    float as it is, IEEE). ``add.reduce`` along the first axis adds the layers
+    one after the other, elementwise over the contiguous ``G x 3`` floats, so
+    each group's sum is its rows' sum row after row, as :func:`flock_mean`'s.
+    Group first, ``(G, K_max, 3)``, gives the same floats but numpy then loops
+    over 3 floats at a time (about 20x slower at 900 groups of ~30).
 
     Args:
         groups: ``G`` non-empty sequences of positions (u).
@@ -361,15 +364,15 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     Returns:
         Shape ``(G, 3)``: the mean of each group (u).
     """
-    counts = [len(g) for g in groups]
-    k_max = max(counts)
-    laid = np.full((len(groups), k_max, 3), -0.0)
+    n_groups = len(groups)
+    counts = np.array([len(g) for g in groups])
     flat = _stack3_read_only(list(chain.from_iterable(groups)))
-    rows = np.repeat(np.arange(len(groups)), counts)
-    starts = np.repeat(np.cumsum(counts) - counts, counts)
-    laid[rows, np.arange(len(flat)) - starts] = flat
-    mean = np.add.reduce(laid, axis=1)
-    mean /= np.array(counts, dtype=float)[:, None]
+    group = np.repeat(np.arange(n_groups), counts)
+    place = np.arange(len(flat)) - np.repeat(np.cumsum(counts) - counts, counts)  # k in group
+    laid = np.full((int(counts.max()), n_groups, 3), -0.0)
+    laid.reshape(-1, 3)[place * n_groups + group] = flat
+    mean = np.add.reduce(laid, axis=0)
+    mean /= counts.astype(float)[:, None]
     return mean
 
 

@@ -110,6 +110,36 @@ def test_flock_means_rows_is_the_mean_of_each_group(groups):
         assert _bits(got[i]) == _bits(np.mean(np.array(g), axis=0))  # numpy's own mean
 
 
+#: finite floats of mixed magnitudes and both zeros: sums whose order shows in the last bits
+_mixed = st.one_of(st.floats(-1e300, 1e300, allow_nan=False, allow_infinity=False, width=64),
+                   st.sampled_from([0.0, -0.0, 1e16, -1e16, 1.0, -1.0, 5e-324]))
+
+
+@st.composite
+def _wide_groups(draw):
+    """Many groups (one row to a few hundred) cut from one drawn block of rows."""
+    sizes = draw(st.lists(st.one_of(st.integers(1, 4), st.integers(1, 300)),
+                          min_size=1, max_size=30))
+    block = draw(arrays(np.float64, (sum(sizes), 3), elements=_mixed))
+    block.flags.writeable = False  # rows of one read-only copy, as BEACON positions
+    rows = list(block)
+    cut = np.cumsum([0, *sizes]).tolist()
+    return [rows[a:b] for a, b in zip(cut, cut[1:])]
+
+
+@settings(max_examples=150, deadline=None)
+@given(_wide_groups())
+def test_flock_means_rows_sums_each_group_row_after_row(groups):
+    """The layered sum (layers of G x 3 floats) is each group's sequential sum, for any sizes."""
+    got = flock_means_rows(groups)
+    for i, g in enumerate(groups):
+        want = np.zeros(3)  # numpy's add.reduce starts from +0.0
+        for row in g:  # the plain sequential sum, one row after the other
+            want = want + row
+        want /= len(g)
+        assert _bits(got[i]) == _bits(flock_mean(g)) == _bits(want)
+
+
 @st.composite
 def plans(draw):
     """A swarm of positions and one plan of every kind at random, as a step would make them."""
