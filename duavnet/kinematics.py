@@ -26,6 +26,7 @@ from duavnet.pair_geometry import (
     ball_rows_from_pairs,
     new_contacts,
     none_closer,
+    pair_distances,
     sum_xyz,
 )
 from duavnet.vec3 import norm3
@@ -401,10 +402,7 @@ class Kinematics:
         m = self.m
         pairs = self._kdtree().query_pairs(r, output_type="ndarray")
         starts, rows, flat = ball_rows_from_pairs(pairs, m, limit)
-        pos = self.pos
-        diff = pos[flat] - pos[rows]
-        dist = np.sqrt(np.add.reduce(diff * diff, axis=1))
-        ent = (starts.tolist(), flat, dist)
+        ent = (starts.tolist(), flat, pair_distances(self.pos, rows, flat))
         self._ball[key] = ent
         return ent
 

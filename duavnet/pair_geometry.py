@@ -77,11 +77,43 @@ def ball_rows_from_pairs(pairs: np.ndarray, m: int,
     if limit is not None:
         keep = ids < limit
         rows, ids = rows[keep], ids[keep]
-    order = np.argsort(rows * m + ids)  # the keys are distinct: no tie to break
-    rows, ids = rows[order], ids[order]
+    # the keys are distinct (no tie to break): sorting them is sorting by row, then id,
+    # and divmod gives each key's row and id back exactly (about 4x an argsort and two takes)
+    key = rows * m + ids
+    key.sort()
+    rows, ids = np.divmod(key, m)
     starts = np.zeros(m + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=m), out=starts[1:])
     return starts, rows, ids
+
+
+def pair_distances(pos: np.ndarray, rows: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """``|pos[ids[k]] - pos[rows[k]]|`` of every entry, as :meth:`Kinematics.within` computes it.
+
+    ``within`` takes ``d = pos[j] - pos[i]`` and ``sqrt(add.reduce(d * d,
+    axis=1))``, which adds the three squares in axis order. Here each
+    coordinate is one column (numpy then loops over long contiguous arrays,
+    not rows of 3): the same subtractions, products and ``(x + y) + z`` sums,
+    elementwise, so the same floats (about 7x faster for 25 000 entries).
+
+    Args:
+        pos: Positions, shape ``(M, 3)`` (u).
+        rows: Each entry's own UAV ``i``.
+        ids: Each entry's other UAV ``j``.
+
+    Returns:
+        The distances (u).
+    """
+    x, y, z = pos.T.copy()
+    dx = x[ids] - x[rows]
+    dy = y[ids] - y[rows]
+    dz = z[ids] - z[rows]
+    dx *= dx
+    dy *= dy
+    dz *= dz
+    dx += dy
+    dx += dz
+    return np.sqrt(dx, out=dx)
 
 
 def ball_rows_from_lists(lists: list[list[int]], m: int,
