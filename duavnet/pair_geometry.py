@@ -293,8 +293,8 @@ class TreePairs:
                 got = (e, e, np.empty(0))
             else:
                 i, j = pairs[:, 0], pairs[:, 1]
-                pos = self._pos
-                got = (i, j, np.linalg.norm(pos[i] - pos[j], axis=1))
+                # == np.linalg.norm(pos[i] - pos[j], axis=1): sqrt(add.reduce(d * d, axis=1))
+                got = (i, j, pair_distances(self._pos, j, i))
             self._within[r] = got
         return got
 

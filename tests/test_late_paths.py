@@ -33,3 +33,6 @@ def test_pair_distances_equal_the_rows_form(case):
         got = pair_distances(pos, rows, ids)
     assert got.dtype == want.dtype and got.shape == want.shape
     assert got.tobytes() == want.tobytes()
+    with np.errstate(all="ignore"):  # TreePairs.within's norms: pos[i] - pos[j] of pairs (i, j)
+        norms = np.linalg.norm(pos[rows] - pos[ids], axis=1)
+        assert pair_distances(pos, ids, rows).tobytes() == norms.tobytes()
