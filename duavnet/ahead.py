@@ -197,20 +197,33 @@ class AheadRowsLarge:
         """The rows (see :func:`large_rows`) of the tables given at creation."""
         starts, ids, _ = ball
         live = alive[ids]
-        oor_mask = live & ~received
-        ok_mask = live & received
-        counts = np.diff(np.asarray(starts, dtype=np.int64))
-        row_of = np.repeat(np.arange(len(counts)), counts)
-        oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
-        ok_starts = np.zeros(len(counts) + 1, dtype=np.int64)
-        np.cumsum(np.bincount(row_of[ok_mask], minlength=len(counts)), out=ok_starts[1:])
-        st = ok_starts[:n + 1].tolist()
-        ok_ids = ids[ok_mask]
+        if live.all() and received.all():  # (the usual case) every candidate receives
+            # the masked rows below are then the ball rows, and no count is out of range
+            ok_mask = None
+            oor = [0] * n
+            st = starts[:n + 1]
+            ok_ids = ids
+        else:
+            oor_mask = live & ~received
+            ok_mask = live & received
+            row_of = _row_of(starts)
+            oor = np.bincount(row_of[oor_mask], minlength=n)[:n].tolist()
+            ok_starts = np.zeros(len(starts), dtype=np.int64)
+            np.cumsum(np.bincount(row_of[ok_mask], minlength=len(starts) - 1), out=ok_starts[1:])
+            st = ok_starts[:n + 1].tolist()
+            ok_ids = ids[ok_mask]
         flat = self.objects[ok_ids].tolist()
         tabs: list[list[NeighborTable] | None] = [
             flat[a:b] for a, b in zip(st[:-1], st[1:], strict=True)]
         missing = self.missing
         if missing is not None:  # a row with a receiver that has no table is None
-            bad = np.bincount(row_of[ok_mask][missing[ok_ids]], minlength=n)[:n].tolist()
+            row_ok = _row_of(starts) if ok_mask is None else _row_of(starts)[ok_mask]
+            bad = np.bincount(row_ok[missing[ok_ids]], minlength=n)[:n].tolist()
             tabs = [None if b else row for b, row in zip(bad, tabs, strict=True)]
         return tabs, oor
+
+
+def _row_of(starts: list[int]) -> np.ndarray:
+    """Each entry's row, from the rows' starts."""
+    counts = np.diff(np.asarray(starts, dtype=np.int64))
+    return np.repeat(np.arange(len(counts)), counts)

@@ -124,7 +124,7 @@ def _wide_groups(draw):
     block.flags.writeable = False  # rows of one read-only copy, as BEACON positions
     rows = list(block)
     cut = np.cumsum([0, *sizes]).tolist()
-    return [rows[a:b] for a, b in zip(cut, cut[1:])]
+    return [rows[a:b] for a, b in zip(cut[:-1], cut[1:], strict=True)]
 
 
 @settings(max_examples=150, deadline=None)
