@@ -199,7 +199,7 @@ class AheadRowsLarge:
         live = alive[ids]
         if live.all() and received.all():  # (the usual case) every candidate receives
             # the masked rows below are then the ball rows, and no count is out of range
-            ok_mask = None
+            row_of = None
             oor = [0] * n
             st = starts[:n + 1]
             ok_ids = ids
@@ -217,7 +217,7 @@ class AheadRowsLarge:
             flat[a:b] for a, b in zip(st[:-1], st[1:], strict=True)]
         missing = self.missing
         if missing is not None:  # a row with a receiver that has no table is None
-            row_ok = _row_of(starts) if ok_mask is None else _row_of(starts)[ok_mask]
+            row_ok = _row_of(starts) if row_of is None else row_of[ok_mask]
             bad = np.bincount(row_ok[missing[ok_ids]], minlength=n)[:n].tolist()
             tabs = [None if b else row for b, row in zip(bad, tabs, strict=True)]
         return tabs, oor

@@ -321,12 +321,8 @@ def predict(latest: np.ndarray, previous: np.ndarray | None, gap: float,
     Returns:
         The predicted position (u).
     """
-    if previous is None or gap <= 0:
-        return np.asarray(latest, dtype=float)
-    if (type(latest) is _ndarray and type(previous) is _ndarray and latest.dtype is _F64
-            and previous.dtype is _F64 and latest.shape == previous.shape == (3,)):
-        return np.array(_predict3(latest, previous, gap, factor))
-    return latest + factor * (latest - previous) / gap
+    got = predict_plan(latest, previous, gap, factor)
+    return np.array(got) if type(got) is tuple else got
 
 
 def predict_plan(latest: np.ndarray, previous: np.ndarray | None, gap: float,
@@ -336,11 +332,12 @@ def predict_plan(latest: np.ndarray, previous: np.ndarray | None, gap: float,
     The same floats; a plan's point may be an array or a tuple of three floats
     (:mod:`duavnet.protocols.steering`).
     """
-    if (previous is not None and gap > 0 and type(latest) is _ndarray
-            and type(previous) is _ndarray and latest.dtype is _F64
+    if previous is None or gap <= 0:
+        return np.asarray(latest, dtype=float)
+    if (type(latest) is _ndarray and type(previous) is _ndarray and latest.dtype is _F64
             and previous.dtype is _F64 and latest.shape == previous.shape == (3,)):
         return _predict3(latest, previous, gap, factor)
-    return predict(latest, previous, gap, factor)
+    return latest + factor * (latest - previous) / gap
 
 
 def _predict3(latest: np.ndarray, previous: np.ndarray, gap: float,
