@@ -33,6 +33,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from benchmarks.versions import interpreters, ratio_line
+
 #: What the measured interpreter runs: a warm-up world, then the measured one.
 _PROGRAM = """
 import json, sys
@@ -91,18 +93,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f"--set {item!r}: expected KEY=VALUE", file=sys.stderr)
             return 2
         overrides.append([key, json.loads(value)])
-    pythons = {"this": sys.executable}
-    if args.python:
-        pythons = {"baseline": args.python, **pythons}
+    pythons = interpreters(args.python)
     rows = {name: count(py, args.seed, args.ticks, overrides) for name, py in pythons.items()}
     print(f"seed {args.seed}, sim.max_time {args.ticks:g}, overrides {overrides or 'none'}")
     print(f"{'version':<9} {'instructions':>15} {'events':>9} {'end (tick)':>10}")
     for name, r in rows.items():
         print(f"{name:<9} {r['instructions']:>15,} {r['events']:>9} {r['end_time']:>10g}")
-    if "baseline" in rows:
-        b, t = rows["baseline"], rows["this"]
-        same = "same events" if b["events"] == t["events"] else "EVENTS DIFFER"
-        print(f"ratio this/baseline: {t['instructions'] / b['instructions']:.3f} ({same})")
+    ratio = ratio_line(rows, "instructions")
+    if ratio:
+        print(ratio)
     return 0
 
 

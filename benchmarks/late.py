@@ -60,13 +60,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.worker:
         print(json.dumps(window(**json.loads(args.worker))))
         return 0
+    # imported here, not at the top: a worker runs this file as a script, with no
+    # ``benchmarks`` package on its path (it must import its own interpreter's duavnet)
+    from benchmarks.versions import interpreters, ratio_line
+
     if not args.start < args.end:
         print(f"--start {args.start:g} must be before --end {args.end:g}", file=sys.stderr)
         return 2
     spec = json.dumps({"n": args.n, "seed": args.seed, "start": args.start, "end": args.end})
-    pythons = {"this": sys.executable}
-    if args.python:
-        pythons = {"baseline": args.python, **pythons}
+    pythons = interpreters(args.python)
     script = str(Path(__file__).resolve())
     # run as a script, a worker has benchmarks/ on sys.path, not this tree: it imports its
     # own interpreter's duavnet (as benchmarks/cost.py's workers do)
@@ -84,10 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     for name, r in rows.items():
         print(f"{name:<9} {r['cpu_ms_per_tick']:>9.2f} ms CPU/tick  events {r['events']}  "
               f"(duavnet from {r['duavnet']})")
-    if "baseline" in rows:
-        b, t = rows["baseline"], rows["this"]
-        same = "same events" if b["events"] == t["events"] else "EVENTS DIFFER"
-        print(f"ratio this/baseline: {t['cpu_ms_per_tick'] / b['cpu_ms_per_tick']:.3f} ({same})")
+    ratio = ratio_line(rows, "cpu_ms_per_tick")
+    if ratio:
+        print(ratio)
     return 0
 
 
