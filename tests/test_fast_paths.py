@@ -14,10 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from run_helpers import differing_keys
+from vec_strategies import COORD
 
 from duavnet.pair_geometry import PairGeometry
-
-COORD = st.floats(min_value=-5e3, max_value=5e3, allow_nan=False, width=64)
 
 
 @settings(max_examples=200, deadline=None)

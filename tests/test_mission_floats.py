@@ -17,6 +17,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from run_helpers import differing_keys, traced_run
+from vec_strategies import VEC, unit
 
 import duavnet.protocols.mission as mission_mod
 from duavnet import formation
@@ -33,8 +34,6 @@ from duavnet.formation import (
 from duavnet.protocols import steering
 from duavnet.protocols.mission import PaperMission
 
-COORD = st.floats(min_value=-5e3, max_value=5e3, allow_nan=False, width=64)
-VEC = st.tuples(COORD, COORD, COORD)
 # signed zeros, infinities and NaN too: the float paths must give the arrays' floats
 ANY = st.floats(allow_nan=True, allow_infinity=True, width=64)
 ANY_VEC = st.tuples(ANY, ANY, ANY)
@@ -44,15 +43,10 @@ def _bits(v) -> bytes:
     return np.asarray(v, dtype=float).tobytes()
 
 
-def _unit(v):
-    n = math.sqrt(sum(x * x for x in v))
-    return tuple(x / n for x in v) if n > 1e-9 else (0.0, 0.0, 1.0)
-
-
 @settings(max_examples=300, deadline=None)
 @given(ch=VEC, k=VEC, v=VEC, r_f=st.floats(0.0, 1e4), alpha=st.floats(0.0, math.pi))
 def test_cap_target_floats_equal_member_target(ch, k, v, r_f, alpha):
-    k, v = _unit(k), _unit(v)
+    k, v = unit(k), unit(v)
     got = cap_target_floats(cap_centre(ch, k, r_f), k, v, float(r_f), alpha)
     assert type(got) is tuple and all(type(c) is float for c in got)
     want = member_target(np.array(ch), np.array(k), np.array(v), r_f, alpha)
@@ -63,7 +57,7 @@ def test_cap_target_floats_equal_member_target(ch, k, v, r_f, alpha):
 @settings(max_examples=400, deadline=None)
 @given(v=VEC, k_old=VEC, k_new=VEC, arrays=st.booleans())
 def test_transport_floats_equal_transport(v, k_old, k_new, arrays):
-    k_old, k_new = _unit(k_old), _unit(k_new)
+    k_old, k_new = unit(k_old), unit(k_new)
     args = (np.array(v), np.array(k_old), np.array(k_new)) if arrays else (v, k_old, k_new)
     got = transport_floats(*args)
     assert type(got) is tuple and _bits(got) == transport(*args).tobytes()

@@ -22,6 +22,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from run_helpers import differing_keys, traced_run
+from vec_strategies import VEC, unit
 
 import duavnet.protocols.mission as mission_mod
 import duavnet.simulation as simulation_mod
@@ -38,19 +39,11 @@ from duavnet.formation import (
 from duavnet.protocols.mission import ESCORT, PaperMission
 from duavnet.simulation import CountingEnvironment
 
-COORD = st.floats(min_value=-5e3, max_value=5e3, allow_nan=False, width=64)
-VEC = st.tuples(COORD, COORD, COORD)
-
-
-def _unit(v):
-    n = math.sqrt(sum(x * x for x in v))
-    return tuple(x / n for x in v) if n > 1e-9 else (0.0, 0.0, 1.0)
-
 
 @settings(max_examples=300, deadline=None)
 @given(ch=VEC, k=VEC, v=VEC, r_f=st.floats(0.0, 1e4), alpha=st.floats(0.0, math.pi))
 def test_cap_target_equals_member_target(ch, k, v, r_f, alpha):
-    k, v = _unit(k), _unit(v)
+    k, v = unit(k), unit(v)
     want = member_target(np.array(ch), np.array(k), np.array(v), r_f, alpha)
     got = cap_target(cap_centre(ch, k, r_f), k, v, float(r_f), alpha)
     assert got.tobytes() == want.tobytes()
@@ -62,7 +55,7 @@ def test_axis_floats_equal_the_array_axis(x, m, same, kept):
     if same:
         m = x  # the degenerate case: the last axis is kept
     mission = PaperMission.__new__(PaperMission)
-    mission._k = None if kept is None else _unit(kept)
+    mission._k = None if kept is None else unit(kept)
     want = PaperMission.axis(mission, np.array(x), np.array(m))
     got = PaperMission._axis_floats(mission, list(x), list(m))
     assert np.array(got).tobytes() == want.tobytes()
