@@ -369,6 +369,32 @@ class Network(AheadDelivery):
         """
         if dst < 0:
             dst = msg.dst
+        # == _cause(...) is None where it is sure without the call: a kept, unblocked
+        # unicast to a live dUAV well inside a deterministic threshold of the cached
+        # delivery-time distances (the first branch that _cause's dense case takes)
+        dm = self.kin._dense
+        if (not lost and self._unblocked and dm is not None and dm is self._dist_key
+                and self._dist_range is self._thr_model is self.channel.range
+                and self._thr is not None and self.alive[dst]
+                and self._dist.item(msg.src, dst) <= self._thr_lo):
+            self.counters.delivered[msg.kind] += 1
+            handler = self.handlers[dst]
+            if handler is not None:
+                handler(msg)
+            return
+        cause = self._cause(msg, dst, lost)
+        if cause is not None:
+            self.counters.dropped[(msg.kind, cause)] += 1
+            return
+        self.counters.delivered[msg.kind] += 1
+        handler = self.handlers[dst]
+        if handler is not None:
+            handler(msg)
+
+    def _deliver_plain(self, msg: Message, dst: int = -1, lost: bool = False) -> None:
+        """:meth:`_deliver` always through :meth:`_cause` (the plain reference path)."""
+        if dst < 0:
+            dst = msg.dst
         cause = self._cause(msg, dst, lost)
         if cause is not None:
             self.counters.dropped[(msg.kind, cause)] += 1

@@ -75,6 +75,15 @@ class Node:
         if self.alive:
             self.sim.network.unicast(self.id, dst, kind, data)
 
+    def send_data(self, dst: int, kind: str, data: dict[str, Any]) -> None:
+        """:meth:`send` with the payload given as a dict (it is sent as it is, not copied).
+
+        One reason: a sender of many fields per message (the CH's ROTATIONs)
+        builds its payload once, without packing and unpacking keywords.
+        """
+        if self.alive:
+            self.sim.network.unicast(self.id, dst, kind, data)
+
     def forward(self, dst: int, msg: Message) -> None:
         """Unicast a received message's kind and payload on to ``dst``.
 
@@ -203,6 +212,8 @@ class Node:
     def _beacon_start(self, _event: object) -> None:
         interval = self.cfg.protocol.beacon_interval
         self._interval = interval
+        #: The environment's lane of this delay takes the next wake-ups (call_in_second_lane).
+        self._beacon_in_lane = getattr(self.env, "second_lane_delay", None) == interval
         self.env.call_later(float(self.rng.uniform(0.0, interval)), self._beacon_tick)
 
     def _beacon_once(self) -> bool:
@@ -245,7 +256,10 @@ class Node:
     def _beacon_tick(self, _event: object) -> None:
         """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
         if self.alive and self._beacon_once():
-            self.env.call_later(self._interval, self._beacon_tick)
+            if self._beacon_in_lane:  # == call_later(self._interval, ...), without its checks
+                self.env.call_in_second_lane(self._beacon_tick, None)
+            else:
+                self.env.call_later(self._interval, self._beacon_tick)
 
     def beacon_process(self):  # noqa: ANN201 - SimPy generator
         """Update the protocol and beacon, every beacon interval (SimPy process)."""

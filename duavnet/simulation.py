@@ -115,9 +115,10 @@ class CountingEnvironment(simpy.Environment):
         lane's first entry, the same order as one heap. The lane's delay is
         set once (the network's constant latency): a later, different delay
         is ignored (its callbacks go to the heap), as the lane would no longer
-        be sorted.
+        be sorted; so is a delay equal to the second lane's (its callbacks go
+        to that lane), so that the two lanes never share a delay.
         """
-        if self._lane_delay != self._lane_delay:  # NaN: not set yet
+        if self._lane_delay != self._lane_delay and delay != self._lane2_delay:  # NaN: not set
             self._lane_delay = float(delay)
 
     def use_second_lane(self, delay: float) -> None:
@@ -144,6 +145,21 @@ class CountingEnvironment(simpy.Environment):
         make, without its checks.
         """
         self._lane.append((self._now + self._lane_delay, NORMAL, next(self._eid), fn, arg))
+
+    @property
+    def second_lane_delay(self) -> float:
+        """The delay of the second FIFO lane (:meth:`use_second_lane`), NaN while there is none."""
+        return self._lane2_delay
+
+    def call_in_second_lane(self, fn: Callable[[Any], None], arg: Any) -> None:
+        """``call_later(second_lane_delay, fn, arg)`` for a plain function or method, unchecked.
+
+        One reason: every node's beacon loop schedules its next wake-up once a
+        beacon interval with this delay; a caller that checked once that its
+        delay is :attr:`second_lane_delay` gets the entry :meth:`call_later`
+        would make (the lanes never share a delay: :meth:`use_lane`).
+        """
+        self._lane2.append((self._now + self._lane2_delay, NORMAL, next(self._eid), fn, arg))
 
     def _next_lane(self) -> deque[tuple[Any, ...]] | None:
         """The lane whose first entry is the smaller of the two lanes' first entries, or None."""

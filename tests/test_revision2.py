@@ -194,7 +194,7 @@ def test_enclosing_escort_targets_surround_the_muav():
     ch.force(1.0)
     assert ch.phase == ESCORT and ch.escort_dir == pytest.approx([0.0, 1.0, 0.0])
     sent = []
-    sim.nodes[0].send = lambda dst, kind, **d: sent.append(d)
+    sim.nodes[0].send_data = lambda dst, kind, d: sent.append(d)
     ch.send_rotation(1.0)
     (d,) = sent
     mc, e = sim.cfg.mission, np.array([0.0, 1.0, 0.0])
