@@ -7,6 +7,7 @@ destination, sequence number) plus the payload fields at 4 bytes per number
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
@@ -122,6 +123,9 @@ class Beacon:
         heard_at: Reception time (tick).
         sight: The freshest mUAV sighting the sender knew (``monitor.source =
             "sensed"``), or None.
+        raw: ``pos.tobytes()`` (its 24 bytes, as the large swarm's BEACONs carry
+            them for the flock step's stacking,
+            :class:`~duavnet.protocols.steering.BeaconPositions`), or None.
     """
 
     id: int
@@ -133,6 +137,7 @@ class Beacon:
     accept: bool
     heard_at: float
     sight: Sighting | None = None
+    raw: bytes | None = None
 
     @classmethod
     def received(cls, msg: Message, heard_at: float) -> Beacon:
@@ -142,5 +147,45 @@ class Beacon:
                    heard_at, d.get("sight"))
 
     def _replace(self, **changes: Any) -> Beacon:
-        """A copy with ``changes`` (as a named tuple's ``_replace``)."""
+        """A copy with ``changes`` (as a named tuple's ``_replace``); a new ``pos`` drops ``raw``.
+
+        (``raw`` is ``pos``'s bytes: kept with another ``pos``, they would disagree.)
+        """
+        if "pos" in changes and "raw" not in changes:
+            changes["raw"] = None
         return replace(self, **changes)
+
+
+class BeaconPositions(Sequence):
+    """The positions of some BEACONs, ``[b.pos for b in beacons]`` as a sequence of 3-vectors.
+
+    A FLOCK plan's positions (:mod:`duavnet.protocols.steering`; the paper
+    mission hands its neighbours' beacons over as they are). Every path reads
+    it as the list of positions; ``steering.flock_means_rows`` also stacks them
+    from the beacons' ``raw`` (``pos.tobytes()``, carried by a large swarm's
+    BEACONs).
+
+    One reason: a late flock step of a large swarm stacks some N x degree
+    neighbour positions, and joining 24-byte ``bytes`` costs about 16 ns each,
+    against about 245 ns from the arrays (a dtype check and a buffer export
+    per array); no list of positions is made per node either.
+
+    Args:
+        beacons: The beacons (objects with ``pos`` and ``raw``); not copied.
+    """
+
+    __slots__ = ("beacons",)
+
+    def __init__(self, beacons: list[Any]) -> None:
+        self.beacons = beacons
+
+    def __len__(self) -> int:
+        return len(self.beacons)
+
+    def __getitem__(self, k: Any) -> Any:
+        if isinstance(k, slice):
+            return [b.pos for b in self.beacons[k]]
+        return self.beacons[k].pos
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return iter([b.pos for b in self.beacons])

@@ -8,12 +8,24 @@ is as lossy as every other message.
 from __future__ import annotations
 
 import math
-from operator import attrgetter
 
 from duavnet.messages import Beacon
 
-#: A beacon's reception time, read in C by ``min(map(...))`` (no generator per entry).
-_HEARD_AT = attrgetter("heard_at")
+
+def oldest_heard(entries: dict[int, Beacon]) -> float:
+    """``min(b.heard_at for b in entries.values())``, or ``inf`` if there is none (tick).
+
+    One reason: a table looks for its oldest reception about once a tick in a
+    late large swarm, and a plain loop reading the slot costs a third of
+    ``min(map(attrgetter("heard_at"), ...), default=inf)`` (the same float:
+    the first smallest; reception times are never NaN).
+    """
+    oldest = math.inf
+    for b in entries.values():
+        t = b.heard_at
+        if t < oldest:
+            oldest = t
+    return oldest
 
 
 class NeighborTable:
@@ -96,12 +108,12 @@ class NeighborTable:
         limit = now - self.timeout
         if not self._oldest >= limit:  # maybe stale: the bound first, the search if need be
             entries = self._entries
-            oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
+            oldest = oldest_heard(entries)
             if not oldest >= limit:  # (most often nothing is: the bound was only old)
                 stale = [k for k, b in entries.items() if b.heard_at < limit]
                 for k in stale:
                     del entries[k]
-                oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
+                oldest = oldest_heard(entries)
             self._oldest = oldest
         return self._entries
 

@@ -70,7 +70,9 @@ class AheadDelivery:
         at once from the fields: no payload dict, no Message. Otherwise the
         dict is made and sent by delivery events, as :meth:`broadcast` sends
         it. Counted, dropped and stored as :meth:`broadcast` would
-        (``tests/test_beacon_fast_paths.py``).
+        (``tests/test_beacon_fast_paths.py``). In a large swarm the Beacon
+        also carries ``pos``'s bytes (``raw``) when ``pos`` is the kinematics'
+        row of this step, for the flock step's stacking.
         """
         if not self.alive[src]:
             return
@@ -82,11 +84,15 @@ class AheadDelivery:
         c.sent["BEACON"] += 1
         c.bytes_sent["BEACON"] += size
         got = self._ahead_receivers(src, now)
+        kin = self.kin  # a large swarm's Beacon carries its position's bytes (Beacon.raw)
+        rows = kin._pos_rows if kin.m > DENSE_LIMIT else None
+        raw = rows.raw(src) if rows is not None and rows.rows[src] is pos else None
         if got is None:  # by delivery events, as broadcast() sends it
             lat = self.channel.latency
             if lat.constant and self.channel.loss.never and self._const_lat is lat:
                 self._beacon_events(Beacon(src, pos, w_k, role, cluster, w_b, accept,
-                                           now + self._const_delay, sight), relay, now, size)
+                                           now + self._const_delay, sight, raw), relay, now,
+                                    size)
             else:
                 self._broadcast_events(src, "BEACON", beacon_data(w_k, role, cluster, w_b,
                                                                   accept, pos, sight, relay),
@@ -98,7 +104,7 @@ class AheadDelivery:
         if tabs:
             c.delivered["BEACON"] += len(tabs)
             expect_all(tabs, Beacon(src, pos, w_k, role, cluster, w_b, accept,
-                                    now + self._const_delay, sight))
+                                    now + self._const_delay, sight, raw))
 
     def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.

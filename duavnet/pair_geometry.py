@@ -218,12 +218,34 @@ class PositionRows:
         pos: Positions, shape ``(M, 3)`` (u); copied.
     """
 
-    __slots__ = ("rows",)
+    __slots__ = ("rows", "_copy", "_raw")
 
     def __init__(self, pos: np.ndarray) -> None:
         copy = pos.copy()
         copy.flags.writeable = False
         self.rows: list[np.ndarray] = list(copy)
+        self._copy = copy
+        self._raw: list[bytes] | list[None] | None = None
+
+    def raw(self, i: int) -> bytes | None:
+        """``rows[i].tobytes()``: row ``i``'s 24 bytes, all rows cut from one ``tobytes`` per step.
+
+        None unless the positions are float64 3-vectors (what the bytes stand for).
+
+        One reason: a large swarm's flock step joins the bytes of some N x
+        degree BEACON positions (:class:`~duavnet.protocols.steering.BeaconPositions`);
+        a 24-byte ``bytes`` joins at about 16 ns, an array row at about 245 ns.
+        """
+        raw = self._raw
+        if raw is None:
+            copy = self._copy
+            if copy.dtype == np.float64 and copy.ndim == 2 and copy.shape[1] == 3:
+                flat = copy.tobytes()  # C order: row i is bytes 24 i .. 24 i + 24
+                raw = [flat[k:k + 24] for k in range(0, len(flat), 24)]
+            else:
+                raw = [None] * len(copy)
+            self._raw = raw
+        return raw[i]
 
 
 class DirectedPairs:

@@ -41,6 +41,7 @@ from duavnet.formation import (
     rodrigues_floats,
     transport_floats,
 )
+from duavnet.messages import BeaconPositions
 from duavnet.protocols import MISSIONS
 from duavnet.protocols.base import MissionBehaviour
 from duavnet.protocols.steering import CHASE as CHASE_PLAN
@@ -374,7 +375,10 @@ class PaperMission(MissionBehaviour):
             if n < TINY:
                 return HOVER_PLAN
             return (MOVE, m + away * (standoff / n))
-        return (FLOCK, [b.pos for b in nbrs.values()])
+        beacons = nbrs.values()
+        if next(iter(beacons)).raw is not None:  # a large swarm's: they carry their bytes
+            return (FLOCK, BeaconPositions(list(beacons)))  # == [b.pos for b in beacons]
+        return (FLOCK, [b.pos for b in beacons])
 
     # ------------------------------------------------------------------ ROTATION
     def process(self):  # noqa: ANN201 - SimPy generator

@@ -10,7 +10,8 @@ rule:
 - ``(FOLLOW, parent_pos, eps_d)``: a member without a formation target keeps
   ``eps_d`` from its parent (:func:`follow_point`, then :func:`move_to`);
 - ``(FLOCK, positions)``: :func:`move_to` the mean of the neighbours'
-  positions (Algorithm 1, :func:`flock_mean`);
+  positions (Algorithm 1, :func:`flock_mean`), a sequence of 3-vectors (a
+  mission hands over a :class:`BeaconPositions`);
 - ``(CHASE, muav, predicted, w0, w1)``: Algorithm 6 (:func:`chase_force`).
 
 :func:`steer` turns one plan into its force: the plain per-dUAV reference
@@ -36,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from duavnet.formation import TINY
+from duavnet.messages import BeaconPositions
 from duavnet.vec3 import norm3, row_norms3
 
 _sqrt = math.sqrt
@@ -349,6 +351,25 @@ def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
     return _stack3(vectors)
 
 
+
+
+def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
+    """:func:`_stack3_read_only` of every group's positions, end to end, group after group.
+
+    From the beacons' ``raw`` bytes when every group is a :class:`BeaconPositions`
+    and every beacon has them (the same floats: ``raw`` is ``pos.tobytes()``
+    of a float64 3-vector); else from the positions.
+    """
+    if all(type(g) is BeaconPositions for g in groups):
+        # (a list comprehension: reading a slot so costs half of map(attrgetter("raw")))
+        raws = [b.raw for g in groups for b in g.beacons]  # type: ignore[attr-defined]
+        try:
+            return np.frombuffer(b"".join(raws), dtype=float).reshape(-1, 3)
+        except TypeError:  # a beacon without its bytes (None)
+            pass
+    return _stack3_read_only(list(chain.from_iterable(groups)))
+
+
 def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     """:func:`flock_mean` of every group of positions, bit for bit.
 
@@ -368,7 +389,7 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     """
     n_groups = len(groups)
     counts = np.array([len(g) for g in groups])
-    flat = _stack3_read_only(list(chain.from_iterable(groups)))
+    flat = _stack_groups(groups)
     group = np.repeat(np.arange(n_groups), counts)
     place = np.arange(len(flat)) - np.repeat(np.cumsum(counts) - counts, counts)  # k in group
     laid = np.full((int(counts.max()), n_groups, 3), -0.0)

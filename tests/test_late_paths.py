@@ -62,3 +62,120 @@ def test_large_rows_when_every_candidate_receives(data, m):
         else:
             assert len(tabs[i]) == len(got)
             assert all(x is y for x, y in zip(tabs[i], got, strict=True))
+
+
+# --------------------------------------------------------------------------- the flock's bytes
+def _bits(a):
+    return np.asarray(a, dtype=np.float64).tobytes()
+
+
+def _beacons_of(block: np.ndarray, ids: list[int], with_raw: list[bool]):
+    """Beacons of the rows ``ids`` of one step's PositionRows, with or without their bytes."""
+    from duavnet.messages import Beacon
+    from duavnet.pair_geometry import PositionRows
+
+    rows = PositionRows(block)
+    return [Beacon(i, rows.rows[i], 1, "UAV", -1, 0, False, 0.05, None,
+                   rows.raw(i) if keep else None) for i, keep in zip(ids, with_raw, strict=True)]
+
+
+@st.composite
+def _beacon_groups(draw):
+    """Groups of beacons of one step (rows of any floats), some maybe without their bytes."""
+    m = draw(st.integers(1, 40))
+    block = draw(arrays(np.float64, (m, 3), elements=_ANY))
+    sizes = draw(st.lists(st.integers(1, 30), min_size=1, max_size=8))
+    ids = [draw(st.integers(0, m - 1)) for _ in range(sum(sizes))]
+    missing = draw(st.booleans())
+    with_raw = [not (missing and draw(st.booleans())) for _ in ids]
+    beacons = _beacons_of(block, ids, with_raw)
+    cut = np.cumsum([0, *sizes]).tolist()
+    return [beacons[a:b] for a, b in zip(cut[:-1], cut[1:], strict=True)]
+
+
+@settings(max_examples=200, deadline=None)
+@given(_beacon_groups())
+def test_flock_means_from_beacon_bytes_equal_the_position_lists(groups):
+    """A FLOCK plan's BeaconPositions give the means of the lists of positions, bit for bit
+    (stacked from the beacons' bytes, or from the arrays when one has none)."""
+    from duavnet.messages import BeaconPositions
+    from duavnet.protocols.steering import flock_mean, flock_means_rows
+
+    lists = [[b.pos for b in g] for g in groups]
+    with np.errstate(all="ignore"):
+        want = flock_means_rows(lists)
+        got = flock_means_rows([BeaconPositions(list(g)) for g in groups])
+        assert _bits(got) == _bits(want)
+        for i, g in enumerate(lists):
+            assert _bits(got[i]) == _bits(flock_mean(g))
+            assert _bits(flock_mean(BeaconPositions(groups[i]))) == _bits(flock_mean(g))
+
+
+def test_beacon_bytes_are_the_rows_bytes_and_used_when_all_there(monkeypatch):
+    """PositionRows.raw is each row's tobytes(); a float32 block has none; the stacking takes
+    the bytes exactly when every beacon has them."""
+    from duavnet.messages import BeaconPositions
+    from duavnet.pair_geometry import PositionRows
+    from duavnet.protocols import steering
+
+    block = np.arange(12.0).reshape(4, 3) * 0.1
+    rows = PositionRows(block)
+    assert [rows.raw(i) for i in range(4)] == [r.tobytes() for r in rows.rows]
+    assert PositionRows(block.astype(np.float32)).raw(2) is None
+    calls = []
+    monkeypatch.setattr(steering, "_stack3_read_only",
+                        lambda v: calls.append(len(v)) or steering._stack3(v))
+    full = [BeaconPositions(_beacons_of(block, [0, 1, 3], [True] * 3))]
+    part = [BeaconPositions(_beacons_of(block, [0, 1, 3], [True, False, True]))]
+    assert _bits(steering.flock_means_rows(full)) == _bits(steering.flock_means_rows(part))
+    assert calls == [3]  # the group with a beacon without its bytes only
+    b = full[0].beacons[0]
+    assert b._replace(heard_at=2.0).raw == b.raw
+    assert b._replace(pos=np.ones(3)).raw is None  # other floats: their bytes are not these
+
+
+def test_large_swarm_flock_plans_carry_every_position_s_bytes(monkeypatch):
+    """In a large swarm (over DENSE_LIMIT) the BEACONs carry their positions' bytes: the flock
+    step stacks them from the bytes, and they are the positions' own."""
+    from duavnet.config import build_config
+    from duavnet.messages import BeaconPositions
+    from duavnet.protocols import mission as mission_mod
+    from duavnet.simulation import Simulation
+
+    seen = {"groups": 0, "raw": 0, "entries": 0}
+    real = mission_mod.steer_rows
+
+    def counting(ids, plans, pos, vmax, out):
+        for p in plans:
+            if p[0] == "flock":
+                assert type(p[1]) is BeaconPositions
+                seen["groups"] += 1
+                for b in p[1].beacons:
+                    seen["entries"] += 1
+                    if b.raw is not None:
+                        assert b.raw == b.pos.tobytes()
+                        seen["raw"] += 1
+        real(ids, plans, pos, vmax, out)
+
+    monkeypatch.setattr(mission_mod, "steer_rows", counting)
+    cfg = build_config({}, [("swarm.n_duavs", 150), ("zone.size", [980.0, 980.0, 980.0]),
+                            ("sim.max_time", 12.0), ("sim.seed", 0)])
+    sim = Simulation(cfg, keep_events=False)
+    sim.start()
+    sim.env.run(until=12.0)
+    assert seen["groups"] > 100
+    assert seen["raw"] == seen["entries"] > 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(allow_nan=False, width=64) | st.sampled_from([0.0, -0.0]),
+                max_size=40))
+def test_oldest_heard_is_min_of_the_reception_times(times):
+    """The table's loop finds min(heard_at), the same float (-0.0 against 0.0 included)."""
+    from duavnet.messages import Beacon
+    from duavnet.neighbors import oldest_heard
+
+    entries = {i: Beacon(i, np.zeros(3), 0, "UAV", -1, 0, False, t) for i, t in enumerate(times)}
+    want = min((b.heard_at for b in entries.values()), default=float("inf"))
+    got = oldest_heard(entries)
+    assert np.float64(got).tobytes() == np.float64(want).tobytes()

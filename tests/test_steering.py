@@ -197,6 +197,9 @@ RUNS = [
      {HOVER, FOLLOW, FLOCK}),
     (["sim.max_time=300"], 0, "literal", ALL4 | {HOVER}),  # escort from t = 191
     (["swarm.n_duavs=60", "zone.size=[740.0, 740.0, 740.0]", "sim.max_time=50"], 0, None, ALL4),
+    # a large swarm (over DENSE_LIMIT): the flock means stacked from the BEACONs' bytes
+    (["swarm.n_duavs=150", "zone.size=[980.0, 980.0, 980.0]", "sim.max_time=30"], 0, None,
+     {MOVE, FLOCK}),
 ]
 
 
