@@ -79,8 +79,10 @@ class NeighborTable:
             k = len(pending) - 1
             while not pending[k - 1][1].heard_at < now:
                 k -= 1
-            self._entries.update(pending[:k])
-            del pending[:k]
+            rest = pending[k:]  # (set aside: no copy of the due prefix)
+            del pending[k:]
+            self._entries.update(pending)
+            pending[:] = rest  # the same list object: the pending list is never replaced
         if first < self._oldest:  # the earliest, as heard_at ascends
             self._oldest = first
 
@@ -133,9 +135,18 @@ class NeighborTable:
 
 
 def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
-    """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path)."""
-    for tab in tables:
-        tab.heard(beacon)
+    """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path).
+
+    :meth:`NeighborTable.heard` written out in the loop (no method call per table).
+    """
+    at = beacon.heard_at
+    key = beacon.id
+    for tab in tables:  # == tab.heard(beacon)
+        if tab._pending:
+            tab._settle(at)
+        tab._entries[key] = beacon
+        if at < tab._oldest:
+            tab._oldest = at
 
 
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:

@@ -353,21 +353,24 @@ def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
 
 
 
-def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
-    """:func:`_stack3_read_only` of every group's positions, end to end, group after group.
+def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Each group's length, and :func:`_stack3_read_only` of every group's positions end to end.
 
     From the beacons' ``raw`` bytes when every group is a :class:`BeaconPositions`
     and every beacon has them (the same floats: ``raw`` is ``pos.tobytes()``
     of a float64 3-vector); else from the positions.
     """
     if all(type(g) is BeaconPositions for g in groups):
+        lists = [g.beacons for g in groups]  # type: ignore[attr-defined]
+        counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
         # (a list comprehension: reading a slot so costs half of map(attrgetter("raw")))
-        raws = [b.raw for g in groups for b in g.beacons]  # type: ignore[attr-defined]
+        raws = [b.raw for beacons in lists for b in beacons]
         try:
-            return np.frombuffer(b"".join(raws), dtype=float).reshape(-1, 3)
+            return counts, np.frombuffer(b"".join(raws), dtype=float).reshape(-1, 3)
         except TypeError:  # a beacon without its bytes (None)
             pass
-    return _stack3_read_only(list(chain.from_iterable(groups)))
+    counts = np.array([len(g) for g in groups], dtype=np.int64)
+    return counts, _stack3_read_only(list(chain.from_iterable(groups)))
 
 
 def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
@@ -388,8 +391,7 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
         Shape ``(G, 3)``: the mean of each group (u).
     """
     n_groups = len(groups)
-    counts = np.array([len(g) for g in groups])
-    flat = _stack_groups(groups)
+    counts, flat = _stack_groups(groups)
     group = np.repeat(np.arange(n_groups), counts)
     place = np.arange(len(flat)) - np.repeat(np.cumsum(counts) - counts, counts)  # k in group
     laid = np.full((int(counts.max()), n_groups, 3), -0.0)

@@ -179,3 +179,79 @@ def test_oldest_heard_is_min_of_the_reception_times(times):
     want = min((b.heard_at for b in entries.values()), default=float("inf"))
     got = oldest_heard(entries)
     assert np.float64(got).tobytes() == np.float64(want).tobytes()
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 30), st.booleans(), st.integers(0, 3)), max_size=60))
+def test_a_table_s_keys_are_its_beacons_senders(ops):
+    """Balanced._try_join reads a candidate's id as b.id, not the key: every key of a
+    NeighborTable's view is its beacon's sender, whatever was heard, expected or forgotten."""
+    from duavnet.messages import Beacon
+    from duavnet.neighbors import NeighborTable
+
+    tab = NeighborTable(6.0)
+    t = 0.0
+    for sender, ahead, forget in ops:
+        t += 0.3
+        b = Beacon(sender, np.zeros(3), 0, "UAV", -1, 0, True, t)
+        tab.expect(b) if ahead else tab.heard(b)
+        if forget == 0:
+            tab.forget(sender)
+        assert all(k == v.id for k, v in tab.view(t - 0.1).items())
+    assert all(k == v.id for k, v in tab.view(t + 1.0).items())
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 12), st.sets(st.integers(0, 5), max_size=6),
+                          st.booleans()), max_size=40))
+def test_hear_all_is_heard_on_every_table(ops):
+    """hear_all's loop (heard written out) leaves every table as heard() does: the same
+    entries in the same order, the same oldest bound and pending receptions."""
+    from duavnet.messages import Beacon
+    from duavnet.neighbors import NeighborTable, expect_all, hear_all
+
+    fast = [NeighborTable(6.0) for _ in range(6)]
+    slow = [NeighborTable(6.0) for _ in range(6)]
+    t = 0.0
+    for sender, who, ahead in ops:
+        t += 0.25
+        b = Beacon(sender, np.zeros(3), 0, "UAV", -1, 0, True, t)
+        if ahead:
+            expect_all([fast[i] for i in sorted(who)], b)
+            expect_all([slow[i] for i in sorted(who)], b)
+        else:
+            hear_all([fast[i] for i in sorted(who)], b)
+            for i in sorted(who):
+                slow[i].heard(b)
+    for f, s in zip(fast, slow, strict=True):
+        assert list(f._entries.items()) == list(s._entries.items())
+        assert f._oldest == s._oldest and f._pending == s._pending
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 8), st.floats(0.0, 0.4), st.booleans()), max_size=80),
+       st.floats(0.5, 3.0))
+def test_pending_receptions_show_as_heard_in_order(ops, timeout):
+    """Receptions stored ahead (expect) and read at any time in between (the due prefix, all
+    due, none due) leave the table's view as a plain dict fed in order and pruned at reads."""
+    from duavnet.messages import Beacon
+    from duavnet.neighbors import NeighborTable
+
+    tab = NeighborTable(timeout)
+    ref: dict[int, Beacon] = {}
+    todo: list[Beacon] = []
+    t = 0.0
+    for sender, gap, read in ops:
+        t += gap
+        b = Beacon(sender, np.zeros(3), 0, "UAV", -1, 0, True, t + 0.05)
+        tab.expect(b)
+        todo.append(b)
+        if read:
+            now = t + 0.05 * (sender % 3)  # before, at or after the last one's heard_at
+            while todo and todo[0].heard_at < now:
+                due = todo.pop(0)
+                ref[due.id] = due
+            for k in [k for k, v in ref.items() if v.heard_at < now - timeout]:
+                del ref[k]
+            assert list(tab.view(now).items()) == list(ref.items())
+            assert tab.in_flight(now) == len(todo)
