@@ -28,6 +28,29 @@ def oldest_heard(entries: dict[int, Beacon]) -> float:
     return oldest
 
 
+def prune_stale(entries: dict[int, Beacon], limit: float) -> float:
+    """Delete the entries heard before ``limit`` (tick); the oldest reception of the rest.
+
+    Equal to deleting ``[k for k, b in entries.items() if b.heard_at < limit]``
+    and then :func:`oldest_heard` of what is left (the same float: the first
+    smallest of the rest, in their order). One reason: one pass over the
+    entries instead of two; in a late large swarm a table drops a neighbour
+    that left about once a tick, and each pass reads every entry's beacon
+    from memory.
+    """
+    oldest = math.inf
+    stale = []
+    for k, b in entries.items():
+        t = b.heard_at
+        if t < limit:
+            stale.append(k)
+        elif t < oldest:
+            oldest = t
+    for k in stale:
+        del entries[k]
+    return oldest
+
+
 class NeighborTable:
     """Last beacon heard from each neighbour, with expiry.
 
@@ -112,10 +135,7 @@ class NeighborTable:
             entries = self._entries
             oldest = oldest_heard(entries)
             if not oldest >= limit:  # (most often nothing is: the bound was only old)
-                stale = [k for k, b in entries.items() if b.heard_at < limit]
-                for k in stale:
-                    del entries[k]
-                oldest = oldest_heard(entries)
+                oldest = prune_stale(entries, limit)
             self._oldest = oldest
         return self._entries
 

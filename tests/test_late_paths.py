@@ -255,3 +255,23 @@ def test_pending_receptions_show_as_heard_in_order(ops, timeout):
                 del ref[k]
             assert list(tab.view(now).items()) == list(ref.items())
             assert tab.in_flight(now) == len(todo)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-10.0, 10.0) | st.sampled_from([0.0, -0.0, 1.0]), max_size=40),
+       st.floats(-10.0, 10.0) | st.sampled_from([0.0, -0.0, 1.0]))
+def test_prune_stale_is_the_delete_then_the_oldest(times, limit):
+    """One pass (prune_stale) leaves the entries, in order, and finds the oldest float of the
+    two passes it replaces (delete the stale ones, then oldest_heard)."""
+    from duavnet.messages import Beacon
+    from duavnet.neighbors import oldest_heard, prune_stale
+
+    beacons = [Beacon(i, np.zeros(3), 0, "UAV", -1, 0, False, t) for i, t in enumerate(times)]
+    fast = {b.id: b for b in beacons}
+    slow = dict(fast)
+    got = prune_stale(fast, limit)
+    for k in [k for k, b in slow.items() if b.heard_at < limit]:
+        del slow[k]
+    want = oldest_heard(slow)
+    assert [(k, id(b)) for k, b in fast.items()] == [(k, id(b)) for k, b in slow.items()]
+    assert np.float64(got).tobytes() == np.float64(want).tobytes()
