@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from duavnet.channels.base import Channel
     from duavnet.kinematics import Kinematics
     from duavnet.network import NetworkCounters
+    from duavnet.pair_geometry import PositionRows
 
 class AheadDelivery:
     """The network's BEACONs received ahead (a mixin of :class:`~duavnet.network.Network`).
@@ -52,6 +53,9 @@ class AheadDelivery:
     _ahead_dense: AheadRowsDense | None
     #: a large swarm's rows kept across steps (made at the first bulk rows)
     _ahead_large: AheadRowsLarge | None = None
+    #: the kinematics' position rows of this step, and their bytes (a large swarm's only)
+    _raws_of: PositionRows | None = None
+    _raws: list[bytes] | list[None] | None = None
     _attach_count: int
     _reach_a: np.ndarray | None
     broadcast: Callable[[int, str, dict[str, Any]], None]
@@ -84,9 +88,12 @@ class AheadDelivery:
         c.sent["BEACON"] += 1
         c.bytes_sent["BEACON"] += size
         got = self._ahead_receivers(src, now)
-        kin = self.kin  # a large swarm's Beacon carries its position's bytes (Beacon.raw)
-        rows = kin._pos_rows if kin.m > DENSE_LIMIT else None
-        raw = rows.raw(src) if rows is not None and rows.rows[src] is pos else None
+        rows = self.kin._pos_rows  # a large swarm's Beacon carries its position's bytes (raw)
+        if rows is not self._raws_of:  # the first BEACON of a step: its rows' bytes, once
+            self._raws_of = rows
+            self._raws = rows.raws() if rows is not None and self.kin.m > DENSE_LIMIT else None
+        raws = self._raws
+        raw = raws[src] if raws is not None and rows.rows[src] is pos else None  # type: ignore[union-attr]
         if got is None:  # by delivery events, as broadcast() sends it
             lat = self.channel.latency
             if lat.constant and self.channel.loss.never and self._const_lat is lat:

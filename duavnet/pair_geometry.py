@@ -227,14 +227,14 @@ class PositionRows:
         self._copy = copy
         self._raw: list[bytes] | list[None] | None = None
 
-    def raw(self, i: int) -> bytes | None:
-        """``rows[i].tobytes()``: row ``i``'s 24 bytes, all rows cut from one ``tobytes`` per step.
+    def raws(self) -> list[bytes] | list[None]:
+        """Every row's ``tobytes()`` (24 bytes), cut from one ``tobytes`` of the copy (first call).
 
-        None unless the positions are float64 3-vectors (what the bytes stand for).
+        All None unless the positions are float64 3-vectors (what the bytes stand for).
 
         One reason: a large swarm's flock step joins the bytes of some N x
-        degree BEACON positions (:class:`~duavnet.protocols.steering.BeaconPositions`);
-        a 24-byte ``bytes`` joins at about 16 ns, an array row at about 245 ns.
+        degree BEACON positions (:class:`~duavnet.messages.BeaconPositions`);
+        a 24-byte ``bytes`` joins at about 16 ns, an array row at about 45-245 ns.
         """
         raw = self._raw
         if raw is None:
@@ -245,7 +245,7 @@ class PositionRows:
             else:
                 raw = [None] * len(copy)
             self._raw = raw
-        return raw[i]
+        return raw
 
 
 class DirectedPairs:

@@ -76,7 +76,7 @@ def _beacons_of(block: np.ndarray, ids: list[int], with_raw: list[bool]):
 
     rows = PositionRows(block)
     return [Beacon(i, rows.rows[i], 1, "UAV", -1, 0, False, 0.05, None,
-                   rows.raw(i) if keep else None) for i, keep in zip(ids, with_raw, strict=True)]
+                   rows.raws()[i] if keep else None) for i, keep in zip(ids, with_raw, strict=True)]
 
 
 @st.composite
@@ -112,7 +112,7 @@ def test_flock_means_from_beacon_bytes_equal_the_position_lists(groups):
 
 
 def test_beacon_bytes_are_the_rows_bytes_and_used_when_all_there(monkeypatch):
-    """PositionRows.raw is each row's tobytes(); a float32 block has none; the stacking takes
+    """PositionRows.raws are the rows' tobytes(); a float32 block has none; the stacking takes
     the bytes exactly when every beacon has them."""
     from duavnet.messages import BeaconPositions
     from duavnet.pair_geometry import PositionRows
@@ -120,8 +120,8 @@ def test_beacon_bytes_are_the_rows_bytes_and_used_when_all_there(monkeypatch):
 
     block = np.arange(12.0).reshape(4, 3) * 0.1
     rows = PositionRows(block)
-    assert [rows.raw(i) for i in range(4)] == [r.tobytes() for r in rows.rows]
-    assert PositionRows(block.astype(np.float32)).raw(2) is None
+    assert rows.raws() == [r.tobytes() for r in rows.rows]
+    assert PositionRows(block.astype(np.float32)).raws() == [None] * 4
     calls = []
     monkeypatch.setattr(steering, "_stack3_read_only",
                         lambda v: calls.append(len(v)) or steering._stack3(v))
