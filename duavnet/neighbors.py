@@ -8,12 +8,47 @@ is as lossy as every other message.
 from __future__ import annotations
 
 import math
-from operator import attrgetter
 
 from duavnet.messages import Beacon
 
-#: A beacon's reception time, read in C by ``min(map(...))`` (no generator per entry).
-_HEARD_AT = attrgetter("heard_at")
+
+def oldest_heard(entries: dict[int, Beacon]) -> float:
+    """``min(b.heard_at for b in entries.values())``, or ``inf`` if there is none (tick).
+
+    One reason: a table looks for its oldest reception about once a tick in a
+    late large swarm, and a plain loop reading the slot costs a third of
+    ``min(map(attrgetter("heard_at"), ...), default=inf)`` (the same float:
+    the first smallest; reception times are never NaN).
+    """
+    oldest = math.inf
+    for b in entries.values():
+        t = b.heard_at
+        if t < oldest:
+            oldest = t
+    return oldest
+
+
+def prune_stale(entries: dict[int, Beacon], limit: float) -> float:
+    """Delete the entries heard before ``limit`` (tick); the oldest reception of the rest.
+
+    Equal to deleting ``[k for k, b in entries.items() if b.heard_at < limit]``
+    and then :func:`oldest_heard` of what is left (the same float: the first
+    smallest of the rest, in their order). One reason: one pass over the
+    entries instead of two; in a late large swarm a table drops a neighbour
+    that left about once a tick, and each pass reads every entry's beacon
+    from memory.
+    """
+    oldest = math.inf
+    stale = []
+    for k, b in entries.items():
+        t = b.heard_at
+        if t < limit:
+            stale.append(k)
+        elif t < oldest:
+            oldest = t
+    for k in stale:
+        del entries[k]
+    return oldest
 
 
 class NeighborTable:
@@ -67,8 +102,10 @@ class NeighborTable:
             k = len(pending) - 1
             while not pending[k - 1][1].heard_at < now:
                 k -= 1
-            self._entries.update(pending[:k])
-            del pending[:k]
+            rest = pending[k:]  # (set aside: no copy of the due prefix)
+            del pending[k:]
+            self._entries.update(pending)
+            pending[:] = rest  # the same list object: the pending list is never replaced
         if first < self._oldest:  # the earliest, as heard_at ascends
             self._oldest = first
 
@@ -96,12 +133,9 @@ class NeighborTable:
         limit = now - self.timeout
         if not self._oldest >= limit:  # maybe stale: the bound first, the search if need be
             entries = self._entries
-            oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
+            oldest = oldest_heard(entries)
             if not oldest >= limit:  # (most often nothing is: the bound was only old)
-                stale = [k for k, b in entries.items() if b.heard_at < limit]
-                for k in stale:
-                    del entries[k]
-                oldest = min(map(_HEARD_AT, entries.values()), default=math.inf)
+                oldest = prune_stale(entries, limit)
             self._oldest = oldest
         return self._entries
 
@@ -121,9 +155,18 @@ class NeighborTable:
 
 
 def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
-    """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path)."""
-    for tab in tables:
-        tab.heard(beacon)
+    """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path).
+
+    :meth:`NeighborTable.heard` written out in the loop (no method call per table).
+    """
+    at = beacon.heard_at
+    key = beacon.id
+    for tab in tables:  # == tab.heard(beacon)
+        if tab._pending:
+            tab._settle(at)
+        tab._entries[key] = beacon
+        if at < tab._oldest:
+            tab._oldest = at
 
 
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:

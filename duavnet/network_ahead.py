@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from duavnet.channels.base import Channel
     from duavnet.kinematics import Kinematics
     from duavnet.network import NetworkCounters
+    from duavnet.pair_geometry import PositionRows
 
 class AheadDelivery:
     """The network's BEACONs received ahead (a mixin of :class:`~duavnet.network.Network`).
@@ -52,6 +53,9 @@ class AheadDelivery:
     _ahead_dense: AheadRowsDense | None
     #: a large swarm's rows kept across steps (made at the first bulk rows)
     _ahead_large: AheadRowsLarge | None = None
+    #: the kinematics' position rows of this step, and their bytes (a large swarm's only)
+    _raws_of: PositionRows | None = None
+    _raws: list[bytes] | list[None] | None = None
     _attach_count: int
     _reach_a: np.ndarray | None
     broadcast: Callable[[int, str, dict[str, Any]], None]
@@ -70,7 +74,9 @@ class AheadDelivery:
         at once from the fields: no payload dict, no Message. Otherwise the
         dict is made and sent by delivery events, as :meth:`broadcast` sends
         it. Counted, dropped and stored as :meth:`broadcast` would
-        (``tests/test_beacon_fast_paths.py``).
+        (``tests/test_beacon_fast_paths.py``). In a large swarm the Beacon
+        also carries ``pos``'s bytes (``raw``) when ``pos`` is the kinematics'
+        row of this step, for the flock step's stacking.
         """
         if not self.alive[src]:
             return
@@ -82,11 +88,18 @@ class AheadDelivery:
         c.sent["BEACON"] += 1
         c.bytes_sent["BEACON"] += size
         got = self._ahead_receivers(src, now)
+        rows = self.kin._pos_rows  # a large swarm's Beacon carries its position's bytes (raw)
+        if rows is not self._raws_of:  # the first BEACON of a step: its rows' bytes, once
+            self._raws_of = rows
+            self._raws = rows.raws() if rows is not None and self.kin.m > DENSE_LIMIT else None
+        raws = self._raws
+        raw = raws[src] if raws is not None and rows.rows[src] is pos else None  # type: ignore[union-attr]
         if got is None:  # by delivery events, as broadcast() sends it
             lat = self.channel.latency
             if lat.constant and self.channel.loss.never and self._const_lat is lat:
                 self._beacon_events(Beacon(src, pos, w_k, role, cluster, w_b, accept,
-                                           now + self._const_delay, sight), relay, now, size)
+                                           now + self._const_delay, sight, raw), relay, now,
+                                    size)
             else:
                 self._broadcast_events(src, "BEACON", beacon_data(w_k, role, cluster, w_b,
                                                                   accept, pos, sight, relay),
@@ -98,7 +111,7 @@ class AheadDelivery:
         if tabs:
             c.delivered["BEACON"] += len(tabs)
             expect_all(tabs, Beacon(src, pos, w_k, role, cluster, w_b, accept,
-                                    now + self._const_delay, sight))
+                                    now + self._const_delay, sight, raw))
 
     def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
