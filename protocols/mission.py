@@ -538,10 +538,9 @@ class PaperMission(MissionBehaviour):
         phase, ch = self.phase, node.id
         for root, slot in self._branch_slots().items():
             v_i = rodrigues_floats(v, k, 2.0 * math.pi * slot / n_slots)
-            # == node.send(root, "ROTATION", frac=frac, ...), the payload without keywords
             node.send_data(root, "ROTATION", {"frac": frac, "k": k, "v": v_i, "r_f": r_f,
                                               "ch_pos": pole, "phase": phase, "time": now,
-                                              "ch": ch, "centre": centre})
+                                              "ch": ch, "centre": centre})  # == node.send(**it)
 
     def on_message(self, msg: Message) -> None:
         """ROTATION from the parent: compute own target, then forward to the child."""
