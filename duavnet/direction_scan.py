@@ -72,7 +72,8 @@ class ExactRows:
 
 def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,
                   faces: list[np.ndarray], walls: np.ndarray | None,
-                  close_list: list[bool] | None = None) -> tuple[int, bool] | None:
+                  close_list: list[bool] | None = None,
+                  table: np.ndarray | None = None) -> tuple[int, bool] | None:
     """The escape's best open direction, as the full scan chooses it, or None: undecided.
 
     The full scan (:meth:`~duavnet.muav.Resister.escape_full`) scores direction
@@ -89,13 +90,15 @@ def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,
         faces: The rows of dots of the near faces (exact constants, shape ``(D,)``).
         walls: Directions closed by the faces (bool, shape ``(D,)``), or None.
         close_list: ``close.tolist()`` if the caller has it; None: made here.
+        table: ``bear @ DirectionColumns.of(dirs)`` (or within ulps of it), or None.
 
     Returns:
         ``(-1, False)`` when every direction is blocked, ``(best, positive)``
         otherwise (``positive``: its score is above 0), None when the bounds
         cannot decide (run the full scan).
     """
-    table = bear @ DirectionColumns.of(dirs)
+    if table is None:
+        table = bear @ DirectionColumns.of(dirs)
     if close is None:
         closes = None
         key = np.maximum.reduce(table, axis=0)
@@ -230,7 +233,17 @@ def closed_all_round(bear: np.ndarray, dirs: np.ndarray = GAP_DIRECTIONS) -> boo
     bearing) None: compute the gap. Needs ``K >= 2`` bearings, as
     :func:`largest_gap_scan`'s shortcut.
     """
-    cmax = np.maximum.reduce(bear @ DirectionColumns.of(dirs), axis=0)
+    return closed_by_table(bear @ DirectionColumns.of(dirs))
+
+
+def closed_by_table(table: np.ndarray) -> bool | None:
+    """:func:`closed_all_round` from a table of approximate dots, shape ``(K, D)``, ``K >= 2``.
+
+    Any table within a few ulps of the exact dots of the bearings with the
+    grid's directions decides as the exact one would (see the module
+    docstring), e.g. rows of a table made for more bearings.
+    """
+    cmax = np.maximum.reduce(table, axis=0)
     low = cmax.item(int(cmax.argmin()))  # argmin finds a NaN first
     if low > MARGIN:
         return True

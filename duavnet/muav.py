@@ -33,7 +33,12 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from duavnet.direction_scan import escape_choice
-from duavnet.formation import angles_of_cosines, bearing_dots, sphere_directions
+from duavnet.formation import (
+    DirectionColumns,
+    angles_of_cosines,
+    bearing_dots,
+    sphere_directions,
+)
 from duavnet.registry import Registry
 from duavnet.vec3 import norm3
 
@@ -274,6 +279,79 @@ def face_dots(axis: int, high: int) -> np.ndarray:
 _FACE_DOTS: dict[tuple[int, int], np.ndarray] = {}
 
 
+def escape_bearings(x: np.ndarray, others: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The distances, bearings and approximate table of dots of :meth:`Resister.escape`.
+
+    Args:
+        x: The mUAV's position (u).
+        others: Positions of the sensed dUAVs, shape ``(K, 3)`` (u).
+
+    Returns:
+        ``(d, bear, table)``: the distances ``(K,)`` (u), the bearings ``(K,
+        3)`` as :meth:`Resister.escape_full` makes them, and ``bear @
+        DirectionColumns.of(ESCAPE_DIRECTIONS)``, ``(K, D)``; all read-only.
+    """
+    # The bearings of escape_full (``.sum`` is ``np.add.reduce``, without its wrapper)
+    rel = others - x
+    d = np.sqrt(_add_reduce(rel * rel, axis=1))
+    bear = rel / np.maximum(d, 1e-9)[:, None]
+    table = bear @ DirectionColumns.of(ESCAPE_DIRECTIONS)
+    d.flags.writeable = bear.flags.writeable = table.flags.writeable = False
+    return d, bear, table
+
+
+class SharedSensing:
+    """What the resister senses at one set of positions, kept for the next asker.
+
+    One reason: the mission observer's enclosure test after step ``t``
+    (:meth:`~duavnet.protocols.mission_observer.MissionObserver.enclosed`) and
+    the resister's escape before step ``t + 1`` see the same positions (nothing
+    moves between a step's observers and the next step's forces), so what the
+    first one computes serves the second:
+
+    - :meth:`sensed`, the ``kin.within`` query, keyed by the positions'
+      version (``Kinematics.version``, bumped by every step) and the liveness
+      bytes: a step or a kill asks again;
+    - :meth:`get`, :func:`escape_bearings`, keyed by the bytes of the mUAV's
+      position and of the sensed positions: a changed position or set makes a
+      new table.
+
+    A kept result is what a new computation gives (the same floats in, the same
+    operations); the arrays are read-only.
+    """
+
+    def __init__(self) -> None:
+        self._where: tuple | None = None
+        self._found: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._key: bytes | None = None
+        self._held: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def sensed(self, kin: Kinematics, me: int, r: float, limit: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``kin.within(me, r, limit)`` and the positions ``kin.pos[idx]``, kept or made."""
+        where = (kin, kin.version, kin.alive.tobytes(), me, r, limit)
+        found = self._found
+        old = self._where
+        if found is None or old[0] is not kin or old[1:] != where[1:]:
+            idx, dists = kin.within(me, r, limit=limit)
+            others = kin.pos.take(idx, axis=0)  # == pos[idx]
+            idx.flags.writeable = dists.flags.writeable = others.flags.writeable = False
+            found = self._found = (idx, dists, others)
+            self._where = where
+        return found
+
+    def get(self, x: np.ndarray, others: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`escape_bearings` of ``(x, others)``, kept or made."""
+        key = x.tobytes() + others.tobytes()
+        held = self._held
+        if held is None or key != self._key:
+            held = self._held = escape_bearings(x, others)
+            self._key = key
+        return held
+
+
 @BEHAVIOURS.register("resister")
 class Resister(MuavBehaviour):
     """The default intruder: holds its goal, escapes toward open space, steers clear (SPEC 13).
@@ -316,6 +394,19 @@ class Resister(MuavBehaviour):
         #: ``wind``: a face within ``border`` closes its half-space of directions.
         self.faces_close = mu.border_margin == "wind"
         self._zone_l = self.zone.tolist()
+        #: What it senses, shared with the mission observer (:class:`SharedSensing`).
+        self.shared = SharedSensing()
+
+    def sensed(self, kin: Kinematics, me: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The sensed dUAVs of :meth:`force`: ``kin.within`` of the sense range, with positions.
+
+        Kept by :class:`SharedSensing` until the next step or kill.
+
+        Returns:
+            ``(idx, dists, others)``: the ids ascending, their distances from
+            ``kin.within`` (u), and ``kin.pos[idx]`` (u).
+        """
+        return self.shared.sensed(kin, me, self.cfg.muav.sense_range, self.n_duavs)
 
     def escape(self, x: np.ndarray, others: np.ndarray,
                anchor: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -334,10 +425,7 @@ class Resister(MuavBehaviour):
         Returns:
             ``(force, boxed)`` as :meth:`escape_full`.
         """
-        # The bearings of escape_full (``.sum`` is ``np.add.reduce``, without its wrapper)
-        rel = others - x
-        d = np.sqrt(_add_reduce(rel * rel, axis=1))
-        bear = rel / np.maximum(d, 1e-9)[:, None]
+        d, bear, table = self.shared.get(x, others)  # == escape_bearings(x, others)
         a_l = x.tolist() if anchor is None else anchor.tolist()
         faces = [face_dots(axis, high) for axis, high in self._near_faces(a_l)]
         close = d < self.avoid
@@ -349,7 +437,7 @@ class Resister(MuavBehaviour):
             keys = near_face_keys(x.tolist(), a_l, self._zone_l, self.border)
             if keys:
                 walls = closed_by_walls(keys)
-        got = escape_choice(bear, close, ESCAPE_DIRECTIONS, faces, walls, closes)
+        got = escape_choice(bear, close, ESCAPE_DIRECTIONS, faces, walls, closes, table)
         if got is None:
             return self.escape_full(x, others, anchor)
         best, positive = got
@@ -469,7 +557,7 @@ class Resister(MuavBehaviour):
         """Own force (border rule applied) plus the yield when boxed in (u/tick)."""
         x = kin.pos[me]
         anchor = kin.anchor[me]
-        idx, _ = kin.within(me, self.cfg.muav.sense_range, limit=self.n_duavs)
+        idx, _, others = self.sensed(kin, me)
         if len(idx) == 0:
             d = self.goal - anchor
             n = norm3(d)
@@ -477,7 +565,6 @@ class Resister(MuavBehaviour):
                 return np.zeros(3)
             f = d / n * min(self.vmax, n) * self.cfg.muav.goal_weight
             return border_rule(f, x, kin.anchor[me], self.zone, self.border)
-        others = kin.pos.take(idx, axis=0)  # == pos[idx]
         f, boxed = self.escape(x, others, anchor)
         if boxed:
             return self.yield_force(x, others)

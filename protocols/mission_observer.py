@@ -12,8 +12,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.direction_scan import closed_all_round, largest_gap_scan
-from duavnet.formation import largest_gap
+from duavnet.direction_scan import closed_all_round, closed_by_table, largest_gap_scan
+from duavnet.formation import GAP_DIRECTIONS, largest_gap
+from duavnet.kinematics import DENSE_LIMIT
+from duavnet.muav import ESCAPE_DIRECTIONS, Resister
 from duavnet.observers import Observer
 from duavnet.protocols.mission import CHASE, ESCORT, PaperMission
 from duavnet.vec3 import distance3, row_norms3
@@ -200,6 +202,20 @@ def members(nodes: list[Any], main: int) -> list[PaperMission]:
             and isinstance(node.mission, PaperMission)]
 
 
+def shares_sensing(sim: Simulation) -> bool:
+    """Whether :meth:`MissionObserver.enclosed` can take the rows of the resister's table.
+
+    A resister whose sensed set holds the enclosure set: a sense range at
+    least the enclosure radius, the same ids (below ``sim.n``), a dense
+    distance matrix (small swarm), and the same grid of directions.
+    """
+    muav = sim.muav
+    return (isinstance(muav, Resister) and sim.kin.m <= DENSE_LIMIT
+            and muav.n_duavs == sim.n
+            and sim.cfg.muav.sense_range >= sim.cfg.mission.enclosure_radius
+            and np.array_equal(ESCAPE_DIRECTIONS, GAP_DIRECTIONS))
+
+
 class MissionObserver(Observer):
     """Mission fields of the run record (stable keys, NaN when undefined).
 
@@ -249,6 +265,8 @@ class MissionObserver(Observer):
         self.captured = False
         self._enc_r = sim.cfg.mission.enclosure_radius
         self._main_cache = MainClusterTally(sim)
+        #: :meth:`enclosed` may use the resister's table (:meth:`_closed_shared`).
+        self.share = shares_sensing(sim)
 
     def enclosure_gap(self) -> float:
         """Largest angular gap (rad) of the live dUAVs within the enclosure radius of the mUAV.
@@ -262,6 +280,41 @@ class MissionObserver(Observer):
 
     def enclosed(self) -> bool:
         """``enclosure_gap() < pi``: no half-space around the mUAV free of dUAVs.
+
+        :meth:`enclosed_plain` (the plain reference path), first tried on the
+        rows of the resister's table of dots (:meth:`_closed_shared`).
+        """
+        if self.share:
+            got = self._closed_shared()
+            if got is not None:
+                return got
+        return self.enclosed_plain()
+
+    def _closed_shared(self) -> bool | None:
+        """:meth:`enclosed` from the resister's (:class:`~duavnet.muav.SharedSensing`), or None.
+
+        The dUAVs within the enclosure radius are those of the resister's
+        sensed set (a larger radius, the same dense distance row) with a
+        distance up to that radius: ``kin.within`` of a small swarm takes
+        ``d <= r`` of one row of the dense matrix. Their bearings equal the
+        observer's to an ulp or two (the distance's sum of squares may round
+        differently), and the rows of the resister's approximate table decide as
+        :func:`~duavnet.direction_scan.closed_all_round` does (its margins are
+        a million times that). None: the bounds cannot decide.
+        """
+        sim = self.sim
+        muav = sim.muav
+        n = sim.n
+        idx, dists, others = muav.sensed(sim.kin, n)
+        inner = dists <= self._enc_r
+        k = int(np.count_nonzero(inner))
+        if k < 2:
+            return False  # the gap is 2 pi
+        table = muav.shared.get(sim.kin.pos[n], others)[2]
+        return closed_by_table(table if k == len(idx) else table[inner])
+
+    def enclosed_plain(self) -> bool:
+        """:meth:`enclosed` from the observer's own bearings.
 
         Decided by :func:`~duavnet.direction_scan.closed_all_round` where its
         bounds can, else by the gap itself (the same truth value).
