@@ -70,6 +70,33 @@ class ExactRows:
         return rows
 
 
+class WallRows:
+    """``np.where(walls, inf, 0.0)`` of a read-only mask of wall directions, made once per mask.
+
+    One reason: the escape shuts the wall directions of its close maxima
+    ``cmc`` (``np.where(walls, inf, cmc)``), and the masks are a few kept
+    constants (:func:`~duavnet.muav.closed_by_walls`): adding a kept row of 0
+    and inf costs less. The same decisions: ``cmc`` of finite close bearings
+    is finite, so ``cmc + inf`` is inf and ``cmc + 0.0`` is ``cmc`` (a -0.0
+    becomes +0.0, equal in every comparison after it); a NaN stays NaN, which
+    the escape hands to the full scan in either form.
+    """
+
+    _kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    @classmethod
+    def of(cls, walls: np.ndarray) -> np.ndarray:
+        """The row of ``walls`` (kept for a read-only ``walls``)."""
+        ent = cls._kept.get(id(walls))
+        if ent is not None and ent[0] is walls:
+            return ent[1]
+        row = np.where(walls, np.inf, 0.0)
+        if type(walls) is np.ndarray and not walls.flags.writeable and walls.base is None:
+            row.flags.writeable = False
+            cls._kept[id(walls)] = (walls, row)  # holds walls: its id is not reused
+        return row
+
+
 def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,
                   faces: list[np.ndarray], walls: np.ndarray | None,
                   close_list: list[bool] | None = None,
@@ -108,7 +135,7 @@ def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,
         closes = close.tolist() if close_list is None else close_list
         every = all(closes)
         cmc = np.maximum.reduce(table if every else table[close], axis=0)
-        shut = cmc if walls is None else np.where(walls, np.inf, cmc)
+        shut = cmc if walls is None else cmc + WallRows.of(walls)  # ~ np.where(walls, inf, cmc)
         j = int(shut.argmin())
         low = shut.item(j)
         if not low <= MARGIN:

@@ -295,3 +295,19 @@ def test_whole_runs_equal_the_full_scans(monkeypatch):
             fast = _records(overrides, seed, False, monkeypatch)
         assert repr(fast) == repr(_records(overrides, seed, True, monkeypatch))
     assert calls["escape"] > 300 and calls["undecided"] < calls["escape"] / 100
+
+
+@settings(max_examples=100, deadline=None)
+@given(faces=st.lists(st.tuples(st.integers(0, 2), st.integers(0, 1)), min_size=1, max_size=3,
+                      unique=True),
+       cmc=st.lists(st.sampled_from([-0.0, 0.0, 1e-9, -1e-9, 1.0, -1.0]) | st.floats(-1.5, 1.5),
+                    min_size=N_DIRS, max_size=N_DIRS))
+def test_wall_rows_shut_the_walls_as_where(faces, cmc):
+    """``cmc + WallRows.of(walls)`` decides as ``np.where(walls, inf, cmc)`` (finite ``cmc``)."""
+    walls = closed_by_walls(tuple(sorted(faces)))
+    cmc = np.array(cmc)
+    got = cmc + direction_scan.WallRows.of(walls)
+    ref = np.where(walls, np.inf, cmc)
+    assert direction_scan.WallRows.of(walls) is direction_scan.WallRows.of(walls)
+    assert (got == ref).all() and int(got.argmin()) == int(ref.argmin())
+    assert ((got <= direction_scan.MARGIN) == (ref <= direction_scan.MARGIN)).all()
