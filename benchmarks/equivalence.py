@@ -66,7 +66,7 @@ def scenario_network(n: int, seed: int, loss_p: float, kill: bool, move: bool) -
             desired = prng.normal(0, 1, (n, 3))
             kin.step(env.now, 1.0, desired)
             if kill:
-                kin.alive[int(prng.integers(0, n))] = False
+                kin.set_alive(int(prng.integers(0, n)), False)
             for q in range(0, n, max(1, n // 17)):
                 idx, d = kin.within(q, 100.0, limit=n - 3)
                 within_log.append((idx.tolist(), d.tolist()))

@@ -52,12 +52,15 @@ class AheadRowsDense:
         self.code_bytes = b""
         self.out: Rows = ([None] * n, [0] * n)
         self.cands: list[list[int]] = [[] for _ in range(n)]
-        #: ``(liveness bytes, mask)``: the candidate mask but for the range,
+        #: ``(liveness version, mask)``: the candidate mask but for the range,
         #: ``j != s`` and ``j`` alive, of the liveness it was made for
-        self.others: tuple[bytes, np.ndarray] | None = None
+        self.others: tuple[int, np.ndarray] | None = None
 
-    def live_others(self, others: np.ndarray, alive: np.ndarray, alive_key: bytes) -> np.ndarray:
-        """``others & alive[None, :]`` (``others``: the ``j != s`` mask), made once per liveness."""
+    def live_others(self, others: np.ndarray, alive: np.ndarray, alive_key: int) -> np.ndarray:
+        """``others & alive[None, :]`` (``others``: the ``j != s`` mask), made once per liveness.
+
+        ``alive_key`` is the kinematics' ``alive_version`` of ``alive``.
+        """
         got = self.others
         if got is None or got[0] != alive_key:
             got = self.others = (alive_key, others & alive[None, :])
@@ -102,14 +105,17 @@ class AheadRowsCache:
     One reason: every BEACON of a step asks for the rows (one per BEACON, N
     per tick), and they are built once for all of them. The positions are
     told by the identity of the kinematics' distance matrix or bulk ball
-    rows (both are dropped at every step), the liveness by its bytes.
+    rows (both are dropped at every step), the liveness by the kinematics'
+    ``alive_version`` (not its bytes, a copy of N bytes per BEACON). That is
+    exact: ``alive`` is read-only but in
+    :meth:`~duavnet.kinematics.Kinematics.set_alive`, which bumps the version.
     """
 
     __slots__ = ("key", "alive", "model", "attach", "rows", "version", "radius")
 
     def __init__(self) -> None:
         self.key: Any = None
-        self.alive = b""
+        self.alive = -1  #: the liveness version the rows were made for
         self.model: Any = None
         self.attach = -1
         self.rows: Rows | None = None
@@ -117,21 +123,21 @@ class AheadRowsCache:
         self.version = -1
         self.radius = math.nan
 
-    def get(self, key: Any, alive: bytes, model: Any, attach: int) -> Rows | None | bool:
+    def get(self, key: Any, alive: int, model: Any, attach: int) -> Rows | None | bool:
         """The rows stored for these arguments, or False if they are not the stored ones."""
         if key is self.key and alive == self.alive and model is self.model \
                 and attach == self.attach:
             return self.rows
         return False
 
-    def put(self, key: Any, alive: bytes, model: Any, attach: int, rows: Rows | None,
+    def put(self, key: Any, alive: int, model: Any, attach: int, rows: Rows | None,
             version: int = -1) -> None:
         """Store ``rows`` for these arguments (``version``: the positions' version of ``key``)."""
         self.key, self.alive, self.model, self.attach, self.rows = key, alive, model, attach, rows
         self.version = version
         self.radius = model.max_range
 
-    def now(self, version: int, alive: bytes, model: Any, attach: int) -> Rows | None | bool:
+    def now(self, version: int, alive: int, model: Any, attach: int) -> Rows | None | bool:
         """:meth:`get` without the key: the rows stored for the positions of ``version``.
 
         The key (the kinematics' distance matrix or bulk ball rows, which it

@@ -134,7 +134,7 @@ class Intruders:
         for j in self.active():
             if self._outside(j):
                 self.escort_time[j] = now
-                sim.kin.alive[self.first + j] = False
+                sim.kin.set_alive(self.first + j, False)
                 self.monitors[j].gone = True
                 sim.record_event("escorted", {"intruder": j})
         return not self.active()

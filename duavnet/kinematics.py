@@ -65,6 +65,8 @@ class Kinematics:
         rng: The run's wobble stream.
     """
 
+    alive_version = 0  #: the liveness's version, bumped by set_alive() (caches compare it)
+
     def __init__(
         self,
         positions: np.ndarray,
@@ -89,6 +91,7 @@ class Kinematics:
         self.body_radius = float(body_radius)
         self.c = float(separation_c)
         self.alive = np.ones(m, dtype=bool)
+        self.alive.flags.writeable = False  # written by set_alive only
         self.noise = PerlinField(3 * m, np.repeat(wobble_frequency, 3), horizon + 1.0, rng)
         self._ahead = NoiseAhead(self.noise, np.repeat(self.radius, 3))
         self.t = 0.0
@@ -119,9 +122,8 @@ class Kinematics:
         self._ball_last: set[tuple[float, int | None]] = set()  # made in bulk the step before
         self._dense_cache: dict[tuple[float, int | None], tuple[list[int], np.ndarray,
                                                                 np.ndarray, np.ndarray]] = {}
-        # (radius, limit) -> (dense matrix, alive bytes, id list of every row)
-        self._id_rows: dict[tuple[float, int | None], tuple[np.ndarray, bytes,
-                                                            list[list[int]]]] = {}
+        # (radius, limit) -> (dense matrix, alive_version, id list of every row)
+        self._id_rows: dict[tuple[float, int | None], tuple[np.ndarray, int, list[list[int]]]] = {}
         self._pos_rows: PositionRows | None = None
         self._pos_lists: list[list[float]] | None = None
         self.version = 0  #: the positions' version, bumped by moved() (caches compare it)
@@ -299,6 +301,19 @@ class Kinematics:
                 ok = self.alive[i] & self.alive[j]
                 return i[ok], j[ok]
         return self.pairs_within(r, strict=True)[:2]
+
+    def set_alive(self, i: int, value: bool) -> None:
+        """Set UAV ``i``'s liveness and bump :attr:`alive_version` (the one writer of ``alive``).
+
+        ``alive`` is read-only at any other time (numpy refuses a direct write, even
+        through a view): one version is one liveness, an exact cache key.
+        """
+        self.alive.flags.writeable = True
+        try:
+            self.alive[i] = value
+        finally:
+            self.alive.flags.writeable = False
+        self.alive_version += 1
 
     # ------------------------------------------------------------------ queries
     def moved(self) -> None:
@@ -530,7 +545,7 @@ class Kinematics:
         if self.m > DENSE_LIMIT or not 0 <= i < self.m:
             return self.within(i, r, limit)[0].tolist()
         dm = self._dense_d()
-        alive_key = self.alive.tobytes()
+        alive_key = self.alive_version
         key = (r, limit)
         ent = self._id_rows.get(key)
         if ent is None or ent[0] is not dm or ent[1] != alive_key:

@@ -157,7 +157,7 @@ class AheadDelivery:
                 and now + self._const_delay < self.lazy_before and self._unblocked
                 and getattr(rng_model, "deterministic", False)):
             return None
-        rows = self._ahead.now(self.kin.version, self.alive.tobytes(), rng_model,
+        rows = self._ahead.now(self.kin.version, self.kin.alive_version, rng_model,
                                self._attach_count)  # the rows of this step, once made
         if rows is False:
             rows = self._ahead_rows()
@@ -211,7 +211,7 @@ class AheadDelivery:
             key = kin._dense
             if key is None:
                 key = kin._dense_d()
-        alive_key = self.alive.tobytes()
+        alive_key = kin.alive_version
         out = cache.get(key, alive_key, rng_model, self._attach_count)
         if out is False:
             if large:
@@ -225,10 +225,10 @@ class AheadDelivery:
             cache.put(key, alive_key, rng_model, self._attach_count, out, kin.version)
         return out
 
-    def _ahead_rows_dense(self, dm: np.ndarray, alive_key: bytes) -> Rows | None:
+    def _ahead_rows_dense(self, dm: np.ndarray, alive_key: int) -> Rows | None:
         """:meth:`_ahead_rows` of a small swarm, from the dense distance matrix ``dm``.
 
-        ``alive_key`` is the liveness's bytes.
+        ``alive_key`` is the kinematics' ``alive_version``.
 
         Each sender's row is rebuilt only if its receivers or out-of-range
         candidates differ from those of the rows before (:class:`AheadRowsDense`).
@@ -260,7 +260,7 @@ class AheadDelivery:
         key = self.kin._dense
         if dense is None or key is None:
             return None
-        rows = self._ahead.get(key, self.alive.tobytes(), self.channel.range, self._attach_count)
+        rows = self._ahead.get(key, self.kin.alive_version, self.channel.range, self._attach_count)
         if rows is not dense.out:  # not made now, or not by the dense rows (None, large swarm)
             return None
         return dense.candidates(src)

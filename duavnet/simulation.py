@@ -417,7 +417,7 @@ class Simulation:
         node = self.nodes[node_id]
         if node.alive:
             node.kill()
-            self.kin.alive[node_id] = False
+            self.kin.set_alive(node_id, False)
             self.record_event("killed", {"node": node_id})
 
     def record_event(self, kind: str, detail: dict[str, Any]) -> None:

@@ -97,7 +97,7 @@ def test_beacon_events_equal_the_payload_dicts_delivery(pos, tables_of, actions,
                 kin.pos[act[1], 0] += act[2]
                 kin.moved()
             elif act[0] == "kill":
-                kin.alive[act[1]] = False
+                kin.set_alive(act[1], False)
             else:
                 net.blocker = _CutOdd()
             env.run(until=env.now + gap + 1e-3)

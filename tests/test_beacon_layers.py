@@ -110,7 +110,7 @@ def test_rows_of_this_step_are_those_the_key_gives(monkeypatch):
     real = AheadDelivery._ahead_receivers
 
     def checking(self, src, now):
-        got = self._ahead.now(self.kin.version, self.alive.tobytes(), self.channel.range,
+        got = self._ahead.now(self.kin.version, self.kin.alive_version, self.channel.range,
                               self._attach_count)
         if got is not False:
             checked["n"] += 1

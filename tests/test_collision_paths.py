@@ -44,7 +44,8 @@ def test_collision_counts_equal_the_plain_count(n, seed, body, dead):
     fast, plain = _kinematics(pos, body), _kinematics(pos.copy(), body)
     for i in dead:
         if i < n:
-            fast.alive[i] = plain.alive[i] = False
+            fast.set_alive(i, False)
+            plain.set_alive(i, False)
     for t in range(1, 12):
         force = rng.uniform(-20.0, 20.0, (n, 3))
         fast.step(float(t), 1.0, force.copy())

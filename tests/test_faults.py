@@ -142,7 +142,7 @@ class World:
 
     def _kill(self, node: int) -> None:
         self.killed.append((self.env.now, node))
-        self.kin.alive[node] = False
+        self.kin.set_alive(node, False)
 
     def _event(self, kind: str, detail: dict) -> None:
         self.events.append((self.env.now, kind, detail))

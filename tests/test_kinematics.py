@@ -90,7 +90,7 @@ def test_collision_onsets_counted_once():
 
 def test_dead_uav_does_not_move_or_separate():
     k = make([[0, 0, 0], [10, 0, 0]], vmax=100.0)
-    k.alive[1] = False
+    k.set_alive(1, False)
     k.step(1.0, 1.0, np.array([[0, 0, 0], [5.0, 0, 0]]))
     np.testing.assert_allclose(k.pos[1], [10, 0, 0])
     np.testing.assert_allclose(k.pos[0], [0, 0, 0])

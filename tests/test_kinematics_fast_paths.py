@@ -61,7 +61,7 @@ def test_steer_clear_equals_the_reference(n, k, seed, spread, dead, edge, eps_ki
     kin = _kinematics(pos, eps, seed)
     for i in dead:
         if i < m:
-            kin.alive[i] = False
+            kin.set_alive(i, False)
     kin.steer_from = (n, list(range(n, m)))
     v = rng.uniform(-1.0, 1.0, (m, 3))
     v[rng.random(m) < 0.2] = -0.0
@@ -133,6 +133,6 @@ def test_dense_separation_equals_the_reference(m, seed, spread, dead, copies, ed
     kin.moved()
     for i in dead:
         if i < m:
-            kin.alive[i] = False
+            kin.set_alive(i, False)
     with np.errstate(invalid="ignore"):
         assert _bits(kin._separation_dense()) == _bits(kin.separation_reference())

@@ -212,7 +212,7 @@ def test_dense_separation_equals_the_pair_reference(m, seed, spread, dead, copie
                      horizon=10.0, rng=rng)
     for i in dead:
         if i < m:
-            kin.alive[i] = False
+            kin.set_alive(i, False)
     assert _bits(kin.separation()) == _bits(kin.separation_reference())
 
 
@@ -260,7 +260,7 @@ def test_lone_dense_within_equals_the_filtered_row(m, seed, r, limit, dead):
                      horizon=10.0, rng=rng)
     for i in dead:
         if i < m:
-            kin.alive[i] = False
+            kin.set_alive(i, False)
     for i in range(m):
         kin.moved()  # a lone query each time (no bulk rows)
         idx, d = kin.within(i, r, limit)

@@ -56,7 +56,7 @@ def test_range_checked_at_delivery_time():
 def test_dead_receiver_counted():
     env, kin, net, got = world([[0, 0, 0], [10, 0, 0]])
     net.unicast(0, 1, "CM", {})
-    kin.alive[1] = False
+    kin.set_alive(1, False)
     env.run(until=1.0)
     assert got == []
     assert net.counters.dropped[("CM", "dead")] == 1
@@ -64,7 +64,7 @@ def test_dead_receiver_counted():
 
 def test_dead_sender_sends_nothing():
     env, kin, net, got = world([[0, 0, 0], [10, 0, 0]])
-    kin.alive[0] = False
+    kin.set_alive(0, False)
     net.broadcast(0, "BEACON", {})
     env.run(until=1.0)
     assert got == [] and net.counters.sent["BEACON"] == 0
