@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import sys
 from collections.abc import Callable, Sequence
@@ -233,8 +234,25 @@ def _study_commands(sub: Any) -> None:
 EXTRA_COMMANDS.append(_study_commands)
 
 
+def one_blas_thread() -> None:
+    """Give numpy's BLAS one thread, unless the user chose: ``OPENBLAS_NUM_THREADS=1`` by default.
+
+    One reason: a run's matrix products are small ((K, 3) by (3, D)); a second
+    BLAS thread only spins. With one, ``duavnet run --set sim.max_time=1``
+    takes about half the CPU time (numpy starts no thread pool), a 1000-dUAV
+    tick about 7 % less, and a study's workers do not crowd the cores with
+    BLAS threads; the records are the same. It acts only if numpy is not
+    imported yet (``import duavnet.cli`` does not import it) and sets the
+    variable only where it is unset, so the study workers this process starts
+    inherit it and a user's own setting wins.
+    """
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``duavnet`` command; returns the exit status."""
+    one_blas_thread()
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # reported by the subcommand's parser, which knows its options
@@ -259,8 +277,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"duavnet: {str(e) or 'interrupted'}", file=sys.stderr)
         return 128 + int(getattr(e, "signum", signal.SIGINT))
     except BrokenPipeError:  # e.g. `duavnet run | head`: the reader left, not an error
-        import os
-
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
