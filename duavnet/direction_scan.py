@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from duavnet.formation import GAP_DIRECTIONS, DirectionColumns, largest_gap
+from duavnet.formation import GAP_DIRECTIONS, DirectionColumns, KeptPerArray, largest_gap
 
 #: Bound on the difference between an approximate and an exact dot (far above
 #: the few-ulp error of a 3-term dot of unit vectors).
@@ -49,28 +49,22 @@ TIE = 1e-12
 MAX_CANDIDATES = 24
 
 
-class ExactRows:
+class ExactRows(KeptPerArray):
     """The rows of a read-only direction grid as tuples of floats, made once per grid.
 
     One reason: the exact dots of a few candidates are computed in plain
     floats from their coordinates, and the grids are module constants.
+    ``of(dirs)`` is ``dirs`` as a list of ``(x, y, z)``.
     """
 
     _kept: dict[int, tuple[np.ndarray, list[tuple[float, float, float]]]] = {}
 
     @classmethod
-    def of(cls, dirs: np.ndarray) -> list[tuple[float, float, float]]:
-        """``dirs`` as a list of ``(x, y, z)`` (kept for a read-only ``dirs``)."""
-        ent = cls._kept.get(id(dirs))
-        if ent is not None and ent[0] is dirs:
-            return ent[1]
-        rows = [tuple(r) for r in np.asarray(dirs, dtype=float).tolist()]
-        if type(dirs) is np.ndarray and not dirs.flags.writeable and dirs.base is None:
-            cls._kept[id(dirs)] = (dirs, rows)
-        return rows
+    def _make(cls, arr: np.ndarray) -> list[tuple[float, float, float]]:
+        return [tuple(r) for r in np.asarray(arr, dtype=float).tolist()]
 
 
-class WallRows:
+class WallRows(KeptPerArray):
     """``np.where(walls, inf, 0.0)`` of a read-only mask of wall directions, made once per mask.
 
     One reason: the escape shuts the wall directions of its close maxima
@@ -83,18 +77,11 @@ class WallRows:
     """
 
     _kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    freeze = True
 
     @classmethod
-    def of(cls, walls: np.ndarray) -> np.ndarray:
-        """The row of ``walls`` (kept for a read-only ``walls``)."""
-        ent = cls._kept.get(id(walls))
-        if ent is not None and ent[0] is walls:
-            return ent[1]
-        row = np.where(walls, np.inf, 0.0)
-        if type(walls) is np.ndarray and not walls.flags.writeable and walls.base is None:
-            row.flags.writeable = False
-            cls._kept[id(walls)] = (walls, row)  # holds walls: its id is not reused
-        return row
+    def _make(cls, arr: np.ndarray) -> np.ndarray:
+        return np.where(arr, np.inf, 0.0)
 
 
 def escape_choice(bear: np.ndarray, close: np.ndarray | None, dirs: np.ndarray,

@@ -23,6 +23,7 @@ All lengths are in the abstract unit u; angles in radians.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -369,28 +370,51 @@ def sphere_directions(n: int) -> np.ndarray:
     return out
 
 
-class DirectionColumns:
+class KeptPerArray:
+    """A value made from a read-only array once per array (:meth:`of` keeps :meth:`_make`'s).
+
+    Only an array that owns its data and cannot be written to is kept (a
+    module constant, such as the grids of :func:`sphere_directions`); for any
+    other the value is made per call. Each subclass has its own ``_kept``;
+    with ``freeze`` a kept array value is made read-only.
+    """
+
+    _kept: dict[int, tuple[np.ndarray, Any]]
+    freeze = False
+
+    @classmethod
+    def of(cls, arr: np.ndarray) -> Any:
+        """:meth:`_make` of ``arr``, kept for a read-only ``arr``."""
+        ent = cls._kept.get(id(arr))
+        if ent is not None and ent[0] is arr:
+            return ent[1]
+        value = cls._make(arr)
+        if type(arr) is _ndarray and not arr.flags.writeable and arr.base is None:
+            if cls.freeze:
+                value.flags.writeable = False
+            cls._kept[id(arr)] = (arr, value)  # holds arr: its id is not reused
+        return value
+
+    @classmethod
+    def _make(cls, arr: np.ndarray) -> Any:
+        raise NotImplementedError
+
+
+class DirectionColumns(KeptPerArray):
     """The x, y and z coordinates of a read-only set of candidate directions, each contiguous.
 
     One reason: :func:`free_angles` multiplies every bearing with every
     candidate's coordinates, and a contiguous row per coordinate makes that
     an inner loop over the candidates; the grids (:func:`sphere_directions`)
-    are module constants, so their rows are made once per array. Arrays that
-    can still be written to are never kept (their rows are made per call).
+    are module constants, so their rows are made once per array.
+    ``of(dirs)`` is ``dirs.T`` as a C-contiguous ``(3, D)`` array.
     """
 
     _kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @classmethod
-    def of(cls, dirs: np.ndarray) -> np.ndarray:
-        """``dirs.T`` as a C-contiguous ``(3, D)`` array (kept for a read-only ``dirs``)."""
-        ent = cls._kept.get(id(dirs))
-        if ent is not None and ent[0] is dirs:
-            return ent[1]
-        cols = np.ascontiguousarray(np.asarray(dirs, dtype=float).T)
-        if type(dirs) is _ndarray and not dirs.flags.writeable and dirs.base is None:
-            cls._kept[id(dirs)] = (dirs, cols)  # holds dirs: its id is not reused
-        return cols
+    def _make(cls, arr: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(arr, dtype=float).T)
 
 
 def bearing_dots(bearings: np.ndarray, dirs: np.ndarray) -> np.ndarray:

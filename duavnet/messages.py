@@ -166,9 +166,10 @@ class BeaconPositions(Sequence):
     BEACONs).
 
     One reason: a late flock step of a large swarm stacks some N x degree
-    neighbour positions, and joining 24-byte ``bytes`` costs about 16 ns each,
-    against about 245 ns from the arrays (a dtype check and a buffer export
-    per array); no list of positions is made per node either.
+    neighbour positions, and joining 24-byte ``bytes`` costs about 15 ns each,
+    against 45-245 ns from the arrays (a dtype check and a buffer export per
+    array; 44 ns measured inside a run); no list of positions is made per node
+    either.
 
     Args:
         beacons: The beacons (objects with ``pos`` and ``raw``); not copied.

@@ -312,7 +312,8 @@ class SharedSensing:
 
     - :meth:`sensed`, the ``kin.within`` query, keyed by the positions'
       version (``Kinematics.version``, bumped by every step) and the liveness
-      bytes: a step or a kill asks again;
+      version (``Kinematics.alive_version``, bumped by every kill): a step or a
+      kill asks again;
     - :meth:`get`, :func:`escape_bearings`, keyed by the bytes of the mUAV's
       position and of the sensed positions: a changed position or set makes a
       new table.
@@ -330,7 +331,7 @@ class SharedSensing:
     def sensed(self, kin: Kinematics, me: int, r: float, limit: int
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``kin.within(me, r, limit)`` and the positions ``kin.pos[idx]``, kept or made."""
-        where = (kin, kin.version, kin.alive.tobytes(), me, r, limit)
+        where = (kin, kin.version, kin.alive_version, me, r, limit)
         found = self._found
         old = self._where
         if found is None or old[0] is not kin or old[1:] != where[1:]:

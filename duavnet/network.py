@@ -365,7 +365,8 @@ class Network(AheadDelivery):
         """``msg`` comes up at ``dst`` (-1: ``msg.dst``, a unicast the loss draw kept).
 
         Counted and handed to ``dst``'s handler, or counted as dropped
-        (:meth:`_cause`); ``lost``: the loss draw lost it.
+        (:meth:`_cause`); ``lost``: the loss draw lost it. The plain reference
+        path asks :meth:`_cause` for every unicast (``tests/test_delivery_paths.py``).
         """
         if dst < 0:
             dst = msg.dst
@@ -373,29 +374,14 @@ class Network(AheadDelivery):
         # unicast to a live dUAV well inside a deterministic threshold of the cached
         # delivery-time distances (the first branch that _cause's dense case takes)
         dm = self.kin._dense
-        if (not lost and self._unblocked and dm is not None and dm is self._dist_key
+        if (not lost and self._unblocked and dm is not None
+                and dm is self._dist_key
                 and self._dist_range is self._thr_model is self.channel.range
                 and self._thr is not None and self.alive[dst]
                 and self._dist.item(msg.src, dst) <= self._thr_lo):
-            self.counters.delivered[msg.kind] += 1
-            handler = self.handlers[dst]
-            if handler is not None:
-                handler(msg)
-            return
-        cause = self._cause(msg, dst, lost)
-        if cause is not None:
-            self.counters.dropped[(msg.kind, cause)] += 1
-            return
-        self.counters.delivered[msg.kind] += 1
-        handler = self.handlers[dst]
-        if handler is not None:
-            handler(msg)
-
-    def _deliver_plain(self, msg: Message, dst: int = -1, lost: bool = False) -> None:
-        """:meth:`_deliver` always through :meth:`_cause` (the plain reference path)."""
-        if dst < 0:
-            dst = msg.dst
-        cause = self._cause(msg, dst, lost)
+            cause = None
+        else:
+            cause = self._cause(msg, dst, lost)
         if cause is not None:
             self.counters.dropped[(msg.kind, cause)] += 1
             return

@@ -351,8 +351,6 @@ def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
     return _stack3(vectors)
 
 
-
-
 def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
     """Each group's length, and :func:`_stack3_read_only` of every group's positions end to end.
 

@@ -1,7 +1,7 @@
 """Fast paths of the message path against their plain references, bit for bit.
 
 - ``Network._deliver`` decides a sure reception without ``_cause``
-  (``Network._deliver_plain`` always asks it);
+  (the plain reference, :func:`_deliver_plain` below, always asks it);
 - a node's beacon loop schedules its wake-ups with
   ``CountingEnvironment.call_in_second_lane`` (the entry ``call_later`` makes);
 - the CH sends its ROTATION payload as a dict (``Node.send_data``).
@@ -22,6 +22,20 @@ from duavnet.node import Node
 from duavnet.simulation import CountingEnvironment, Simulation
 
 
+def _deliver_plain(self, msg, dst=-1, lost=False):
+    """``Network._deliver`` without its fast path: every unicast asks ``_cause``."""
+    if dst < 0:
+        dst = msg.dst
+    cause = self._cause(msg, dst, lost)
+    if cause is not None:
+        self.counters.dropped[(msg.kind, cause)] += 1
+        return
+    self.counters.delivered[msg.kind] += 1
+    handler = self.handlers[dst]
+    if handler is not None:
+        handler(msg)
+
+
 def _run(seed: int, extra: list | None = None):
     sim = Simulation(build_config({}, [("sim.seed", seed), ("sim.max_time", 120.0)]
                                   + (extra or [])), keep_events=True)
@@ -33,7 +47,7 @@ def _run(seed: int, extra: list | None = None):
                                    [("channel.loss", "bernoulli"), ("channel.loss_p", 0.2)]])
 def test_deliver_equals_the_plain_delivery(monkeypatch, extra):
     fast, rec_fast = _run(3, extra)
-    monkeypatch.setattr(Network, "_deliver", Network._deliver_plain)
+    monkeypatch.setattr(Network, "_deliver", _deliver_plain)
     plain, rec_plain = _run(3, extra)
     assert differing_keys(rec_fast, rec_plain) == ["wall_time_s"]
     assert fast.events == plain.events
