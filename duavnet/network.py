@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import simpy
+from simpy.core import NORMAL
 
 from duavnet.ahead import AheadRowsCache, AheadRowsDense
 from duavnet.counters import DROP_CAUSES, NetworkCounters, Tally
@@ -148,6 +149,7 @@ class Network(AheadDelivery):
                 use_lane(self._const_delay)
                 if self.env.lane_delay == self._const_delay:
                     self._lane_delay = self._const_delay
+                    self._lane_w = self.env.lane_writer()
         return self._const_delay
 
     def unicast(self, src: int, dst: int, kind: str, data: dict[str, Any]) -> None:
@@ -169,8 +171,9 @@ class Network(AheadDelivery):
         else:
             d = np.array([self.kin.distance(src, dst)])
             delay = self._constant_delay(d) if lat.constant else float(lat.delay(d)[0])
-        if delay == self._lane_delay:  # == self._later(delay, ...), without its checks
-            self.env.call_in_lane(self._arrive_lost if lost else self._deliver, msg)
+        if delay == self._lane_delay:  # == env.call_in_lane(fn, msg), its entry made here
+            put, ids = self._lane_w
+            put((now + delay, NORMAL, next(ids), self._arrive_lost if lost else self._deliver, msg))
         else:
             self._later(delay, self._arrive_lost if lost else self._deliver, msg)
 

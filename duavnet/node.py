@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from simpy.core import NORMAL
 
 from duavnet.messages import Beacon, Message, Sighting
 from duavnet.neighbors import NeighborTable
@@ -52,6 +53,7 @@ class Node:
         self._known: Sighting | None = None  # see sighting()
         self._relay = sim.monitor.sensed  # BEACONs carry the sighting
         self._mission_kinds = self.mission.kinds
+        self._lane2_w: Any = None  # the second lane's writer (_beacon_start)
         # BEACONs go straight to the table while alive (kill() detaches it)
         sim.network.attach(node_id, self.receive, table=self.table)
 
@@ -214,6 +216,8 @@ class Node:
         self._interval = interval
         #: The environment's lane of this delay takes the next wake-ups (call_in_second_lane).
         self._beacon_in_lane = getattr(self.env, "second_lane_delay", None) == interval
+        if self._beacon_in_lane:  # its append and ids: call_in_second_lane's entry made here
+            self._lane2_w = self.env.second_lane_writer()
         self.env.call_later(float(self.rng.uniform(0.0, interval)), self._beacon_tick)
 
     def _beacon_once(self) -> bool:
@@ -256,8 +260,9 @@ class Node:
     def _beacon_tick(self, _event: object) -> None:
         """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
         if self.alive and self._beacon_once():
-            if self._beacon_in_lane:  # == call_later(self._interval, ...), without its checks
-                self.env.call_in_second_lane(self._beacon_tick, None)
+            if self._beacon_in_lane:  # == env.call_in_second_lane(self._beacon_tick, None)
+                put, ids = self._lane2_w
+                put((self.env._now + self._interval, NORMAL, next(ids), self._beacon_tick, None))
             else:
                 self.env.call_later(self._interval, self._beacon_tick)
 

@@ -146,6 +146,16 @@ class CountingEnvironment(simpy.Environment):
         """
         self._lane.append((self._now + self._lane_delay, NORMAL, next(self._eid), fn, arg))
 
+    def lane_writer(self) -> tuple[Callable[[tuple[Any, ...]], None], Any]:
+        """The lane's ``append`` and the id counter: :meth:`call_in_lane` without the call.
+
+        One reason: the network queues every unicast in the lane; it makes
+        the entry :meth:`call_in_lane` makes, ``(now + lane_delay, NORMAL,
+        next(ids), fn, arg)``, and appends it itself (a method call less per
+        message).
+        """
+        return self._lane.append, self._eid
+
     @property
     def second_lane_delay(self) -> float:
         """The delay of the second FIFO lane (:meth:`use_second_lane`), NaN while there is none."""
@@ -160,6 +170,10 @@ class CountingEnvironment(simpy.Environment):
         would make (the lanes never share a delay: :meth:`use_lane`).
         """
         self._lane2.append((self._now + self._lane2_delay, NORMAL, next(self._eid), fn, arg))
+
+    def second_lane_writer(self) -> tuple[Callable[[tuple[Any, ...]], None], Any]:
+        """:meth:`lane_writer` of the second lane (every node's beacon wake-ups)."""
+        return self._lane2.append, self._eid
 
     def _next_lane(self) -> deque[tuple[Any, ...]] | None:
         """The lane whose first entry is the smaller of the two lanes' first entries, or None."""
