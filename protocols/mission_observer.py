@@ -18,7 +18,7 @@ from duavnet.kinematics import DENSE_LIMIT
 from duavnet.muav import ESCAPE_DIRECTIONS, Resister
 from duavnet.observers import Observer
 from duavnet.protocols.mission import CHASE, ESCORT, PaperMission
-from duavnet.vec3 import distance3, row_norms3
+from duavnet.vec3 import row_norms3
 
 if TYPE_CHECKING:
     from duavnet.simulation import Simulation
@@ -134,6 +134,8 @@ class MainClusterTally:
             self.value = (best, size, self.value[2])
 
 
+_sqrt = math.sqrt
+
 #: Up to this many members with a target, :func:`formation_errors` takes plain floats.
 ERRORS_FLOATS = 32
 
@@ -151,8 +153,25 @@ def formation_errors(kin: Any, missions: list[PaperMission], now: float) -> list
         return _errors_rows(kin, held)
     if not held:
         return []
-    rows = kin.position_lists()
-    return [distance3(rows[mi.node.id], mi._tgt) for mi in held]  # _tgt: the target's floats
+    return _errors_floats(kin.position_lists(), held)
+
+
+def _errors_floats(rows: list[list[float]], held: list[PaperMission]) -> list[float]:
+    """``[distance3(rows[mi.node.id], mi._tgt) for mi in held]`` (u), the same floats.
+
+    One reason: a call of :func:`~duavnet.vec3.distance3` per member costs
+    more than its three subtractions and a square root; ``_tgt`` is the
+    target's floats.
+    """
+    out = []
+    for mi in held:
+        a0, a1, a2 = rows[mi.node.id]
+        b0, b1, b2 = mi._tgt
+        d0 = a0 - b0
+        d1 = a1 - b1
+        d2 = a2 - b2
+        out.append(_sqrt((d0 * d0 + d1 * d1) + d2 * d2))  # == distance3(a, b)
+    return out
 
 
 def formation_errors_rows(kin: Any, missions: list[PaperMission], now: float) -> list[float]:
