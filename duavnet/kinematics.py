@@ -65,6 +65,9 @@ class Kinematics:
         rng: The run's wobble stream.
     """
 
+    __slots__ = ("m", "pos", "alive", "_dense", "_geom", "_pos_rows", "_pos_lists", "version",
+                 "_triu_d", "_directed", "_ball_calls", "_dense_cache", "_id_rows", "__dict__")
+    # the most read in slots: the rest (<= 29) keep CPython's shared keys
     alive_version = 0  #: the liveness's version, bumped by set_alive() (caches compare it)
 
     def __init__(
@@ -270,9 +273,8 @@ class Kinematics:
         unit = (self.pos[ii] - self.pos[jj]) / dd_safe[:, None]
         mag = self.eps[ii] - dd + self.c
         contrib = unit * mag[:, None]
-        # == np.add.at(f, ii, contrib): bincount also sums each row's terms in
-        # order, and bin 3 i + c of the flattened rows holds exactly the terms
-        # of f[i, c], in the same order
+        # == np.add.at(f, ii, contrib): bincount also sums each row's terms in order, and
+        # bin 3 i + c of the flattened rows holds exactly the terms of f[i, c], in the same order
         m = self.m
         flat_i = (ii * 3)[:, None] + _XYZ
         return np.bincount(flat_i.ravel(), weights=contrib.ravel(),
@@ -582,9 +584,7 @@ class Kinematics:
 
     def distance(self, i: int, j: int) -> float:
         """Current distance between UAVs ``i`` and ``j`` (u)."""
-        d = self.pos[i] - self.pos[j]
-        # norm3: the plain-order sum, not BLAS (see duavnet.vec3)
-        return norm3(d)
+        return norm3(self.pos[i] - self.pos[j])  # the plain-order sum, not BLAS (duavnet.vec3)
 
     def distances_from(self, i: int, idx: np.ndarray | list[int]) -> np.ndarray:
         """Current distances from UAV ``i`` to UAVs ``idx`` (u).

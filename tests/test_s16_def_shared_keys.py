@@ -1,0 +1,39 @@
+"""The hot objects of a run keep CPython's shared instance keys (at most 29 dict attributes).
+
+CPython 3.11 shares one keys table among the instances of a class up to 30
+keys (``SHARED_KEYS_MAX_SIZE``); past that, or when ``__dict__`` is asked for,
+an instance's attributes move into a dict of its own, and every attribute
+read of it takes the slower path. Measured on the default mission, seed 1:
+Kinematics with 37 dict attributes cost 15M instructions (0.6 %) more than
+with its most read ones in slots; a 30th attribute of Network cost 22M.
+"""
+
+from __future__ import annotations
+
+from duavnet.config import build_config
+from duavnet.kinematics import Kinematics
+from duavnet.simulation import Simulation
+
+#: Dict attributes an instance may have and still share its class's keys.
+SHARED_LIMIT = 29
+
+
+def test_kinematics_and_network_share_their_keys() -> None:
+    """After a run (every lazily made attribute made), the dicts stay under the limit."""
+    sim = Simulation(build_config({}, [("sim.seed", 1), ("sim.max_time", 40.0)]))
+    sim.run()
+    for obj in (sim.kin, sim.network, sim.nodes[0], sim.nodes[0].mission):
+        assert len(vars(obj)) <= SHARED_LIMIT, type(obj).__name__
+
+
+def test_kinematics_slots_hold_the_hot_attributes() -> None:
+    """The slotted attributes are not in the instance dict, the others are."""
+    sim = Simulation(build_config({}, [("sim.seed", 1), ("sim.max_time", 3.0)]))
+    sim.run()
+    kin = sim.kin
+    d = vars(kin)
+    for name in Kinematics.__slots__:
+        if name != "__dict__":
+            assert name not in d
+            getattr(kin, name)  # set in __init__
+    assert "anchor" in d and "eps" in d
