@@ -290,4 +290,22 @@ def _plain_fields(protocol: ClusteringProtocol) -> bool:
     (:meth:`~duavnet.network.Network.broadcast_beacon`) instead of as a dict.
     """
     return (getattr(protocol, "plain_beacon_fields", False)
-            and "beacon_fields" not in getattr(protocol, "__dict__", {}))
+            and not _instance_attribute(protocol, "beacon_fields"))
+
+
+def _instance_attribute(obj: object, name: str) -> bool:
+    """Whether ``obj`` has its own attribute ``name`` (in its instance dict).
+
+    Without asking for ``obj.__dict__``: that makes CPython 3.11 give the
+    instance a dict of its own, the slower path of its every attribute read.
+    """
+    cls_attr = getattr(type(obj), name, _MISSING)
+    got = getattr(obj, name, _MISSING)
+    if cls_attr is _MISSING:
+        return got is not _MISSING
+    bound = getattr(cls_attr, "__get__", None)
+    own = cls_attr if bound is None else bound(obj, type(obj))
+    return not (got is own or got == own)
+
+
+_MISSING = object()

@@ -37,3 +37,20 @@ def test_kinematics_slots_hold_the_hot_attributes() -> None:
             assert name not in d
             getattr(kin, name)  # set in __init__
     assert "anchor" in d and "eps" in d
+
+
+def test_plain_fields_check_leaves_the_protocol_keys_shared() -> None:
+    """Node._plain_fields asks no ``__dict__`` (which would give the protocol a dict of its own)."""
+    from duavnet.node import _instance_attribute
+
+    class P:
+        def beacon_fields(self) -> dict:
+            return {}
+
+    plain, own = P(), P()
+    own.beacon_fields = lambda: {"x": 1}  # type: ignore[method-assign]
+    assert not _instance_attribute(plain, "beacon_fields")
+    assert _instance_attribute(own, "beacon_fields")
+    assert not _instance_attribute(plain, "missing")
+    plain.extra = 1  # type: ignore[attr-defined]
+    assert _instance_attribute(plain, "extra")
