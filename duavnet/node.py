@@ -53,6 +53,9 @@ class Node:
         self._known: Sighting | None = None  # see sighting()
         self._relay = sim.monitor.sensed  # BEACONs carry the sighting
         self._mission_kinds = self.mission.kinds
+        # set by _beacon_start; made here, with the node, so that its instance keys stay shared
+        self._interval: float = pc.beacon_interval
+        self._beacon_in_lane = False
         self._lane2_w: Any = None  # the second lane's writer (_beacon_start)
         # BEACONs go straight to the table while alive (kill() detaches it)
         sim.network.attach(node_id, self.receive, table=self.table)

@@ -54,3 +54,17 @@ def test_plain_fields_check_leaves_the_protocol_keys_shared() -> None:
     assert not _instance_attribute(plain, "missing")
     plain.extra = 1  # type: ignore[attr-defined]
     assert _instance_attribute(plain, "extra")
+
+
+def test_node_and_network_make_their_attributes_in_init() -> None:
+    """No attribute of a node or of the network is first set during the run.
+
+    A key added to the shared keys after the instances were made (a node's
+    beacon interval, set at its first wake-up) gave them dicts of their own:
+    23M instructions on the default mission.
+    """
+    sim = Simulation(build_config({}, [("sim.seed", 1), ("sim.max_time", 30.0)]))
+    before = [set(vars(o)) for o in (sim.network, sim.nodes[0])]
+    sim.run()
+    after = [set(vars(o)) for o in (sim.network, sim.nodes[0])]
+    assert after == before
