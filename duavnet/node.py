@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from simpy.core import NORMAL
 
 from duavnet.messages import Beacon, Message, Sighting
 from duavnet.neighbors import NeighborTable
@@ -52,6 +53,10 @@ class Node:
         self._known: Sighting | None = None  # see sighting()
         self._relay = sim.monitor.sensed  # BEACONs carry the sighting
         self._mission_kinds = self.mission.kinds
+        # set by _beacon_start; made here, with the node, so that its instance keys stay shared
+        self._interval: float = pc.beacon_interval
+        self._beacon_in_lane = False
+        self._lane2_w: Any = None  # the second lane's writer (_beacon_start)
         # BEACONs go straight to the table while alive (kill() detaches it)
         sim.network.attach(node_id, self.receive, table=self.table)
 
@@ -214,6 +219,8 @@ class Node:
         self._interval = interval
         #: The environment's lane of this delay takes the next wake-ups (call_in_second_lane).
         self._beacon_in_lane = getattr(self.env, "second_lane_delay", None) == interval
+        if self._beacon_in_lane:  # its append and ids: call_in_second_lane's entry made here
+            self._lane2_w = self.env.second_lane_writer()
         self.env.call_later(float(self.rng.uniform(0.0, interval)), self._beacon_tick)
 
     def _beacon_once(self) -> bool:
@@ -256,8 +263,9 @@ class Node:
     def _beacon_tick(self, _event: object) -> None:
         """One wake-up of the beacon loop (see :meth:`beacon_process`)."""
         if self.alive and self._beacon_once():
-            if self._beacon_in_lane:  # == call_later(self._interval, ...), without its checks
-                self.env.call_in_second_lane(self._beacon_tick, None)
+            if self._beacon_in_lane:  # == env.call_in_second_lane(self._beacon_tick, None)
+                put, ids = self._lane2_w
+                put((self.env._now + self._interval, NORMAL, next(ids), self._beacon_tick, None))
             else:
                 self.env.call_later(self._interval, self._beacon_tick)
 
@@ -285,4 +293,22 @@ def _plain_fields(protocol: ClusteringProtocol) -> bool:
     (:meth:`~duavnet.network.Network.broadcast_beacon`) instead of as a dict.
     """
     return (getattr(protocol, "plain_beacon_fields", False)
-            and "beacon_fields" not in getattr(protocol, "__dict__", {}))
+            and not _instance_attribute(protocol, "beacon_fields"))
+
+
+def _instance_attribute(obj: object, name: str) -> bool:
+    """Whether ``obj`` has its own attribute ``name`` (in its instance dict).
+
+    Without asking for ``obj.__dict__``: that makes CPython 3.11 give the
+    instance a dict of its own, the slower path of its every attribute read.
+    """
+    cls_attr = getattr(type(obj), name, _MISSING)
+    got = getattr(obj, name, _MISSING)
+    if cls_attr is _MISSING:
+        return got is not _MISSING
+    bound = getattr(cls_attr, "__get__", None)
+    own = cls_attr if bound is None else bound(obj, type(obj))
+    return not (got is own or got == own)
+
+
+_MISSING = object()
