@@ -8,6 +8,7 @@ is as lossy as every other message.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from duavnet.messages import Beacon
 
@@ -66,7 +67,7 @@ class NeighborTable:
         timeout: Age (tick) after which an entry no longer counts.
     """
 
-    __slots__ = ("timeout", "_entries", "_oldest", "_pending")
+    __slots__ = ("timeout", "_entries", "_oldest", "_pending", "_accept_at", "_log")
 
     def __init__(self, timeout: float) -> None:
         self.timeout = timeout
@@ -76,18 +77,47 @@ class NeighborTable:
         #: receptions stored ahead of their time, in delivery order (heard_at ascending),
         #: as ``(beacon.id, beacon)``
         self._pending: list[tuple[int, Beacon]] = []
+        #: an upper bound of the heard_at of every beacon with ``accept`` stored or
+        #: pending (-inf: none ever was), for :meth:`none_accepts`
+        self._accept_at = -math.inf
+        #: the network's receptions stored ahead for many tables at once, or None
+        #: (:class:`PendingLog`; a table fed by one is not fed by :meth:`expect`)
+        self._log: PendingLog | None = None
 
     def heard(self, beacon: Beacon) -> None:
         """Store a received beacon (replaces the sender's previous one)."""
+        log = self._log
+        if log is not None and log.next_at < beacon.heard_at:
+            log.settle(beacon.heard_at)
         if self._pending:
             self._settle(beacon.heard_at)
         self._entries[beacon.id] = beacon
         if beacon.heard_at < self._oldest:
             self._oldest = beacon.heard_at
+        if beacon.accept and beacon.heard_at > self._accept_at:
+            self._accept_at = beacon.heard_at
 
     def expect(self, beacon: Beacon) -> None:
         """Store a reception due at ``beacon.heard_at`` (later than every pending one)."""
         self._pending.append((beacon.id, beacon))
+        if beacon.accept and beacon.heard_at > self._accept_at:
+            self._accept_at = beacon.heard_at
+
+    def none_accepts(self, view: object, now: float) -> bool:
+        """True if ``view`` is this table's :meth:`view` at ``now`` and no entry in it accepts.
+
+        Equal to ``view is self.view(now) and not any(b.accept for b in view.values())``
+        when it is True (False says nothing). One reason: in a late large swarm
+        almost every neighbour is a UAV that accepts no child, and a UAV's join
+        step (``Balanced._try_join``) would walk its ~35 entries each tick to
+        find none; the table knows it from the latest accepting reception, kept
+        at every store (an entry older than the timeout is not in the view).
+
+        Args:
+            view: A mapping read by the caller (the table's own dict, or any other).
+            now: The time of that read (tick).
+        """
+        return view is self._entries and self._accept_at < now - self.timeout
 
     def _settle(self, now: float) -> None:
         """Store, in order, the pending receptions due strictly before ``now``."""
@@ -111,10 +141,11 @@ class NeighborTable:
 
     def cancel_pending(self, now: float) -> int:
         """Settle what is due before ``now``, drop the rest (the node died); how many dropped."""
+        n = 0 if self._log is None else self._log.cancel(self, now)
         if not self._pending:
-            return 0
+            return n
         self._settle(now)
-        n = len(self._pending)
+        n += len(self._pending)
         self._pending.clear()
         return n
 
@@ -128,6 +159,9 @@ class NeighborTable:
         It is the table's state at ``now``: the next reception, read at a later
         time or :meth:`forget` changes it, so read it at once and never write to it.
         """
+        log = self._log
+        if log is not None and log.next_at < now:
+            log.settle(now)
         if self._pending:
             self._settle(now)
         limit = now - self.timeout
@@ -144,7 +178,8 @@ class NeighborTable:
 
         A read only: nothing is settled or dropped.
         """
-        return sum(not b.heard_at < now for _, b in self._pending)
+        n = sum(not b.heard_at < now for _, b in self._pending)
+        return n if self._log is None else n + self._log.in_flight(self, now)
 
     def forget(self, node_id: int) -> None:
         """Drop a neighbour at once (e.g. a link known to be broken); pending receptions stay."""
@@ -162,11 +197,16 @@ def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     at = beacon.heard_at
     key = beacon.id
     for tab in tables:  # == tab.heard(beacon)
+        log = tab._log
+        if log is not None and log.next_at < at:
+            log.settle(at)
         if tab._pending:
             tab._settle(at)
         tab._entries[key] = beacon
         if at < tab._oldest:
             tab._oldest = at
+    if beacon.accept:
+        _accepting(tables, at)
 
 
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
@@ -174,3 +214,85 @@ def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     item = (beacon.id, beacon)  # one pair, shared by every table
     for tab in tables:
         tab._pending.append(item)  # == tab.expect(beacon)
+    if beacon.accept:
+        _accepting(tables, beacon.heard_at)
+
+
+def _accepting(tables: list[NeighborTable], at: float) -> None:
+    """Raise every table's latest accepting reception to ``at`` (tick), as ``expect`` does."""
+    for tab in tables:
+        if at > tab._accept_at:
+            tab._accept_at = at
+
+
+
+class PendingLog:
+    """Receptions stored ahead for many tables at once: one item per BEACON, not per receiver.
+
+    Equal, for every table it feeds, to :func:`expect_all` of each BEACON
+    (``tests/test_s16_late_log.py`` compares the two): a table shows a BEACON
+    from its ``heard_at`` on, strictly after, in the order of the BEACONs.
+    Any read or reception of a table fed by the log (:meth:`NeighborTable.view`,
+    :meth:`~NeighborTable.heard`, :func:`hear_all`) first settles the log up
+    to its time, for all its tables: every item due strictly before then is
+    stored in every table it reaches, in order, exactly as each table's own
+    settle would have stored it at that read (a table's state between its
+    reads is never seen, and simulation time only grows).
+
+    One reason: in a late large swarm a BEACON reaches some 35 tables; kept
+    per table, each reception is a list append and later a pair taken apart
+    by ``dict.update``, and each read of each table a settle call. Here a
+    BEACON is one item, stored in its tables by one loop when it is due.
+    """
+
+    __slots__ = ("_items", "next_at")
+
+    def __init__(self) -> None:
+        #: ``(heard_at, sender id, beacon, tables)``, heard_at ascending
+        self._items: deque[tuple[float, int, Beacon, list[NeighborTable]]] = deque()
+        #: the heard_at of the first item (tick), inf when there is none
+        self.next_at = math.inf
+
+    def add(self, tables: list[NeighborTable], beacon: Beacon) -> None:
+        """``expect_all(tables, beacon)`` through the log (due later than every item in it).
+
+        The tables must be fed by this log (their ``_log``); ``tables`` is kept, not copied.
+        """
+        at = beacon.heard_at
+        if not self._items:
+            self.next_at = at
+        self._items.append((at, beacon.id, beacon, tables))
+        if beacon.accept:
+            _accepting(tables, at)
+
+    def settle(self, now: float) -> None:
+        """Store every item due strictly before ``now`` (tick) in its tables, in order."""
+        items = self._items
+        while items:
+            at = items[0][0]
+            if not at < now:
+                self.next_at = at
+                return
+            _, key, beacon, tables = items.popleft()
+            for tab in tables:  # == tab._settle(...) of each table's pending pair
+                tab._entries[key] = beacon
+                if at < tab._oldest:
+                    tab._oldest = at
+        self.next_at = math.inf
+
+    def cancel(self, table: NeighborTable, now: float) -> int:
+        """Settle what is due before ``now``, take ``table`` out of the rest; how many it was in."""
+        if self.next_at < now:
+            self.settle(now)
+        n = 0
+        items = self._items
+        for k, (at, key, beacon, tables) in enumerate(items):
+            if any(t is table for t in tables):
+                n += 1
+                items[k] = (at, key, beacon, [t for t in tables if t is not table])
+        return n
+
+    def in_flight(self, table: NeighborTable, now: float) -> int:
+        """How many items not yet due at ``now`` (``heard_at >= now``, tick) reach ``table``."""
+        return sum(1 for at, _, _, tables in self._items
+                   if not at < now and any(t is table for t in tables))

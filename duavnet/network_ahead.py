@@ -6,8 +6,10 @@ before the next mobility step, reaches exactly the receivers its
 delivery-time check would find with the positions and liveness of its send
 time: nothing that decides the delivery changes before it is due. Such a
 BEACON is classified and counted at send time and stored in its receivers'
-neighbour tables as pending (:meth:`~duavnet.neighbors.NeighborTable.expect`),
-shown from its ``heard_at`` on. :class:`AheadDelivery` is that part of the
+neighbour tables as pending (one item of the network's
+:class:`~duavnet.neighbors.PendingLog`, the same as
+:meth:`~duavnet.neighbors.NeighborTable.expect` in each), shown from its
+``heard_at`` on. :class:`AheadDelivery` is that part of the
 network (a mixin of :class:`~duavnet.network.Network`); the rows it reads
 live in :mod:`duavnet.ahead`.
 """
@@ -22,7 +24,7 @@ import numpy as np
 from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, Rows
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon, beacon_data
-from duavnet.neighbors import NeighborTable, expect_all
+from duavnet.neighbors import NeighborTable, PendingLog
 
 if TYPE_CHECKING:
     import simpy
@@ -56,6 +58,9 @@ class AheadDelivery:
     #: the kinematics' position rows of this step, and their bytes (a large swarm's only)
     _raws_of: PositionRows | None = None
     _raws: list[bytes] | list[None] | None = None
+    #: the receptions stored ahead (made at the first), and the attach count its tables are of
+    _log: PendingLog | None = None
+    _log_attach: int = -1
     _attach_count: int
     _reach_a: np.ndarray | None
     broadcast: Callable[[int, str, dict[str, Any]], None]
@@ -110,8 +115,9 @@ class AheadDelivery:
             c.dropped[("BEACON", "out_of_range")] += oor
         if tabs:
             c.delivered["BEACON"] += len(tabs)
-            expect_all(tabs, Beacon(src, pos, w_k, role, cluster, w_b, accept,
-                                    now + self._const_delay, sight, raw))
+            log = self._log if self._log_attach == self._attach_count else self._linked_log()
+            log.add(tabs, Beacon(src, pos, w_k, role, cluster, w_b, accept,
+                                 now + self._const_delay, sight, raw))
 
     def _receive_ahead(self, src: int, data: dict[str, Any], sent_at: float) -> bool:
         """Deliver a BEACON now as of its delivery time, with no event; False if it can't be.
@@ -134,9 +140,26 @@ class AheadDelivery:
         if tabs:
             c.delivered["BEACON"] += len(tabs)
             d = data  # == Beacon.received(msg, heard_at), without the Message
-            expect_all(tabs, Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"], d["w_b"],
-                                    d["accept"], sent_at + self._const_delay, d.get("sight")))
+            self._linked_log().add(tabs, Beacon(src, d["pos"], d["w_k"], d["role"], d["cluster"],
+                                                d["w_b"], d["accept"],
+                                                sent_at + self._const_delay, d.get("sight")))
         return True
+
+    def _linked_log(self) -> PendingLog:
+        """The network's :class:`~duavnet.neighbors.PendingLog`, every attached table fed by it.
+
+        Made at the first reception stored ahead; the tables are linked again
+        after each attach (a table attached later, or replaced).
+        """
+        log = self._log
+        if log is None:
+            log = self._log = PendingLog()
+        if self._log_attach != self._attach_count:
+            for tab in self._tables:
+                if tab is not None:
+                    tab._log = log
+            self._log_attach = self._attach_count
+        return log
 
     def _ahead_receivers(self, src: int, now: float) -> tuple[list[NeighborTable], int] | None:
         """The tables a BEACON of ``src`` sent at ``now`` reaches ahead, and its out-of-range count.

@@ -370,6 +370,8 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
                 return
             self._refused[target] = now
             self._pending = None
+        if self._no_candidate(now, neighbors):
+            return
         left = self._left
         best: tuple[float, int] | None = None
         x = None  # the own position, read at the first candidate (none: not read at all)
@@ -396,6 +398,15 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         j = best[1]
         self._pending = (j, self._token, now + self.join_timeout)
         self.node.send(j, "JOIN_REQ", token=self._token, t=now)
+
+    def _no_candidate(self, now: float, neighbors: Mapping[int, Beacon]) -> bool:
+        """True if no beacon of ``neighbors`` accepts (so :meth:`_try_join` finds none).
+
+        The node's table knows it without a walk when ``neighbors`` is its view
+        (:meth:`~duavnet.neighbors.NeighborTable.none_accepts`); False otherwise.
+        """
+        table = getattr(self.node, "table", None)
+        return table is not None and table.none_accepts(neighbors, now)
 
     # ================================================================ messages
     def _handle(self, msg: Message) -> None:

@@ -1,0 +1,43 @@
+"""A UAV's join step skips its walk when its table knows no neighbour accepts (session 16).
+
+``Balanced._try_join`` asks ``Balanced._no_candidate`` first; the plain path
+(always walk) must give the same runs, bit for bit, in a large swarm whose
+late phase has many UAVs and few accepting members.
+"""
+
+from __future__ import annotations
+
+import pytest
+from run_helpers import differing_keys
+
+import duavnet.simulation as simulation
+from duavnet.config import load_config
+from duavnet.protocols.balanced import Balanced
+
+
+def _run(overrides: list[str], seed: int) -> dict:
+    rec = simulation.Simulation(load_config(overrides=overrides, seed=seed)).run()
+    rec.pop("wall_time_s")
+    return rec
+
+
+@pytest.mark.parametrize(("overrides", "seed"), [
+    (["swarm.n_duavs=150", "zone.size=[900.0, 900.0, 900.0]", "sim.max_time=120"], 3),
+    (["sim.max_time=300"], 5),
+])
+def test_skipping_the_join_walk_changes_no_run(overrides, seed, monkeypatch):
+    calls = {"skipped": 0}
+    real = Balanced._no_candidate
+
+    def counting(self, now, neighbors):
+        got = real(self, now, neighbors)
+        calls["skipped"] += got
+        return got
+
+    monkeypatch.setattr(Balanced, "_no_candidate", counting)
+    fast = _run(overrides, seed)
+    assert calls["skipped"] > 100  # the skip was taken
+    monkeypatch.setattr(Balanced, "_no_candidate", lambda self, now, neighbors: False)
+    slow = _run(overrides, seed)
+    differ = differing_keys(fast, slow)
+    assert differ == [], {k: (fast[k], slow[k]) for k in differ}

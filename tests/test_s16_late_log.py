@@ -1,0 +1,122 @@
+"""The late-phase layers of session 16 on the neighbour tables, each against its plain path.
+
+- ``PendingLog`` (one item per BEACON stored ahead) against ``expect_all`` (a
+  pending pair per table), on random interleavings of receptions stored
+  ahead, receptions heard at once, reads and deaths;
+- ``NeighborTable.none_accepts`` against a walk over the view.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from duavnet.messages import Beacon
+from duavnet.neighbors import NeighborTable, PendingLog, expect_all, hear_all
+
+N_TABLES = 4
+
+_step = st.tuples(
+    st.sampled_from(["ahead", "ahead", "ahead", "hear", "read", "kill"]),
+    st.integers(0, 5),  # sender
+    st.sets(st.integers(0, N_TABLES - 1), max_size=N_TABLES),  # receivers
+    st.sampled_from([0.0, 0.01, 0.05, 0.3, 1.7]),  # time to the next step
+    st.booleans(),  # accept
+)
+
+
+def _beacon(src: int, at: float, accept: bool) -> Beacon:
+    return Beacon(src, np.zeros(3), src, "UAV", -1, 0, accept, at)
+
+
+def _state(tab: NeighborTable) -> tuple:
+    return list(tab._entries.items()), tab._oldest
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(_step, max_size=60), st.sampled_from([0.0, 0.05, 0.2]))
+def test_log_is_expect_all(steps, latency):
+    """Tables fed by one PendingLog show, at every read, the entries (in order), the
+    expiry bound, the receptions in flight and the dead counts of tables fed by
+    expect_all; a read of one table may settle the others (never seen in between)."""
+    log = PendingLog()
+    fast = [NeighborTable(1.0) for _ in range(N_TABLES)]
+    slow = [NeighborTable(1.0) for _ in range(N_TABLES)]
+    for tab in fast:
+        tab._log = log
+    dead: set[int] = set()
+    t = 0.0
+    for kind, src, who, gap, accept in steps:
+        live = sorted(who - dead)
+        if kind == "ahead" and live:
+            b = _beacon(src, t + latency, accept)
+            log.add([fast[i] for i in live], b)
+            expect_all([slow[i] for i in live], b)
+        elif kind == "hear" and live:
+            b = _beacon(src, t, accept)
+            hear_all([fast[i] for i in live], b)
+            hear_all([slow[i] for i in live], b)
+        elif kind == "read":
+            for i in live:
+                assert fast[i].in_flight(t) == slow[i].in_flight(t)
+                got, want = fast[i].view(t), slow[i].view(t)
+                assert list(got.items()) == list(want.items())
+                assert _state(fast[i]) == _state(slow[i])
+        elif kind == "kill" and live:
+            i = live[0]
+            assert fast[i].cancel_pending(t) == slow[i].cancel_pending(t)
+            assert _state(fast[i]) == _state(slow[i])
+            dead.add(i)
+        t += gap
+    end = t + 0.5
+    for f, s in zip(fast, slow, strict=True):
+        assert list(f.view(end).items()) == list(s.view(end).items())
+        assert _state(f) == _state(s)
+
+
+def test_log_keeps_an_item_until_strictly_after_its_time():
+    log = PendingLog()
+    tab = NeighborTable(5.0)
+    tab._log = log
+    log.add([tab], _beacon(1, 1.0, False))
+    assert log.next_at == 1.0
+    assert tab.view(1.0) == {} and tab.in_flight(1.0) == 1
+    assert list(tab.view(1.5)) == [1] and log.next_at == float("inf")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(_step, max_size=40), st.sampled_from([0.0, 0.05, 0.2]))
+def test_none_accepts_only_when_no_entry_accepts(steps, latency):
+    """Whenever none_accepts says True, no beacon of the view accepts; it says False for
+    any mapping that is not the table's own dict."""
+    log = PendingLog()
+    tabs = [NeighborTable(1.0) for _ in range(N_TABLES)]
+    for tab in tabs:
+        tab._log = log
+    t = 0.0
+    said_true = 0
+    for kind, src, who, gap, accept in steps:
+        receivers = [tabs[i] for i in sorted(who)]
+        if kind in ("ahead", "kill") and receivers:
+            log.add(receivers, _beacon(src, t + latency, accept))
+        elif kind == "hear" and receivers:
+            hear_all(receivers, _beacon(src, t, accept))
+        else:
+            for tab in tabs:
+                view = tab.view(t)
+                if tab.none_accepts(view, t):
+                    said_true += 1
+                    assert not any(b.accept for b in view.values())
+                assert not tab.none_accepts(dict(view), t)
+        t += gap
+    assert said_true >= 0
+
+
+def test_none_accepts_after_the_timeout():
+    tab = NeighborTable(1.0)
+    tab.heard(_beacon(1, 0.0, True))
+    assert not tab.none_accepts(tab.view(0.5), 0.5)  # an accepting entry is there
+    tab.heard(_beacon(2, 0.6, False))
+    assert tab.none_accepts(tab.view(1.2), 1.2)  # it expired; the other does not accept
+    assert list(tab.view(1.2)) == [2]
