@@ -81,7 +81,7 @@ class NeighborTable:
         #: pending (-inf: none ever was), for :meth:`none_accepts`
         self._accept_at = -math.inf
         #: the network's receptions stored ahead for many tables at once, or None
-        #: (:class:`PendingLog`; a table fed by one is not fed by :meth:`expect`)
+        #: (:class:`PendingLog`, :meth:`PendingLog.feed`; then not :meth:`expect`)
         self._log: PendingLog | None = None
 
     def heard(self, beacon: Beacon) -> None:
@@ -170,7 +170,8 @@ class NeighborTable:
             oldest = oldest_heard(entries)
             if not oldest >= limit:  # (most often nothing is: the bound was only old)
                 oldest = prune_stale(entries, limit)
-            self._oldest = oldest
+            # (an empty table fed by a PendingLog keeps -inf: the log does not lower it)
+            self._oldest = oldest if oldest < math.inf or self._log is None else -math.inf
         return self._entries
 
     def in_flight(self, now: float) -> int:
@@ -242,7 +243,14 @@ class PendingLog:
     One reason: in a late large swarm a BEACON reaches some 35 tables; kept
     per table, each reception is a list append and later a pair taken apart
     by ``dict.update``, and each read of each table a settle call. Here a
-    BEACON is one item, stored in its tables by one loop when it is due.
+    BEACON is one item, stored in its tables by one loop when it is due, and
+    that loop does not lower the tables' expiry bound ``_oldest``: a table
+    fed by a log keeps ``-inf`` there while it is empty (:meth:`feed`,
+    :meth:`NeighborTable.view`), and a table with entries has a bound at
+    most its oldest entry's time, which is at most the time of any item
+    still in the log (the read that computed the bound settled everything
+    before it). So the bound stays a lower bound of the entries' ``heard_at``
+    and the expiry is the same; only the bound's value differs.
     """
 
     __slots__ = ("_items", "next_at")
@@ -253,10 +261,16 @@ class PendingLog:
         #: the heard_at of the first item (tick), inf when there is none
         self.next_at = math.inf
 
+    def feed(self, table: NeighborTable) -> None:
+        """Feed ``table`` by this log (its stores ahead go through :meth:`add` from now on)."""
+        table._log = self
+        if not table._oldest < math.inf:  # empty: see the class docstring
+            table._oldest = -math.inf
+
     def add(self, tables: list[NeighborTable], beacon: Beacon) -> None:
         """``expect_all(tables, beacon)`` through the log (due later than every item in it).
 
-        The tables must be fed by this log (their ``_log``); ``tables`` is kept, not copied.
+        The tables must be fed by this log (:meth:`feed`); ``tables`` is kept, not copied.
         """
         at = beacon.heard_at
         if not self._items:
@@ -275,9 +289,7 @@ class PendingLog:
                 return
             _, key, beacon, tables = items.popleft()
             for tab in tables:  # == tab._settle(...) of each table's pending pair
-                tab._entries[key] = beacon
-                if at < tab._oldest:
-                    tab._oldest = at
+                tab._entries[key] = beacon  # (the bound: see the class docstring)
         self.next_at = math.inf
 
     def cancel(self, table: NeighborTable, now: float) -> int:

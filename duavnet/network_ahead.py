@@ -156,8 +156,8 @@ class AheadDelivery:
             log = self._log = PendingLog()
         if self._log_attach != self._attach_count:
             for tab in self._tables:
-                if tab is not None:
-                    tab._log = log
+                if tab is not None and tab._log is not log:
+                    log.feed(tab)
             self._log_attach = self._attach_count
         return log
 

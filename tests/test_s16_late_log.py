@@ -30,8 +30,11 @@ def _beacon(src: int, at: float, accept: bool) -> Beacon:
     return Beacon(src, np.zeros(3), src, "UAV", -1, 0, accept, at)
 
 
-def _state(tab: NeighborTable) -> tuple:
-    return list(tab._entries.items()), tab._oldest
+def _same(fast: NeighborTable, slow: NeighborTable) -> None:
+    """The same entries in the same order; the log-fed table's expiry bound a lower bound."""
+    assert list(fast._entries.items()) == list(slow._entries.items())
+    if fast._entries:
+        assert fast._oldest <= min(b.heard_at for b in fast._entries.values())
 
 
 @settings(max_examples=300, deadline=None)
@@ -44,7 +47,7 @@ def test_log_is_expect_all(steps, latency):
     fast = [NeighborTable(1.0) for _ in range(N_TABLES)]
     slow = [NeighborTable(1.0) for _ in range(N_TABLES)]
     for tab in fast:
-        tab._log = log
+        log.feed(tab)
     dead: set[int] = set()
     t = 0.0
     for kind, src, who, gap, accept in steps:
@@ -62,23 +65,23 @@ def test_log_is_expect_all(steps, latency):
                 assert fast[i].in_flight(t) == slow[i].in_flight(t)
                 got, want = fast[i].view(t), slow[i].view(t)
                 assert list(got.items()) == list(want.items())
-                assert _state(fast[i]) == _state(slow[i])
+                _same(fast[i], slow[i])
         elif kind == "kill" and live:
             i = live[0]
             assert fast[i].cancel_pending(t) == slow[i].cancel_pending(t)
-            assert _state(fast[i]) == _state(slow[i])
+            _same(fast[i], slow[i])
             dead.add(i)
         t += gap
     end = t + 0.5
     for f, s in zip(fast, slow, strict=True):
         assert list(f.view(end).items()) == list(s.view(end).items())
-        assert _state(f) == _state(s)
+        _same(f, s)
 
 
 def test_log_keeps_an_item_until_strictly_after_its_time():
     log = PendingLog()
     tab = NeighborTable(5.0)
-    tab._log = log
+    log.feed(tab)
     log.add([tab], _beacon(1, 1.0, False))
     assert log.next_at == 1.0
     assert tab.view(1.0) == {} and tab.in_flight(1.0) == 1
@@ -93,7 +96,7 @@ def test_none_accepts_only_when_no_entry_accepts(steps, latency):
     log = PendingLog()
     tabs = [NeighborTable(1.0) for _ in range(N_TABLES)]
     for tab in tabs:
-        tab._log = log
+        log.feed(tab)
     t = 0.0
     said_true = 0
     for kind, src, who, gap, accept in steps:
