@@ -23,9 +23,8 @@ def oldest_heard(entries: dict[int, Beacon]) -> float:
     """
     oldest = math.inf
     for b in entries.values():
-        t = b.heard_at
-        if t < oldest:
-            oldest = t
+        if b.heard_at < oldest:  # (no local: two bytecodes fewer an entry)
+            oldest = b.heard_at
     return oldest
 
 
@@ -194,18 +193,30 @@ def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path).
 
     :meth:`NeighborTable.heard` written out in the loop (no method call per table).
+    The tables of a network are fed by its :class:`PendingLog`: that log is
+    settled once, before the loop, and a table it feeds with nothing pending of
+    its own only stores the beacon (its expiry bound needs no lowering: see
+    :class:`PendingLog`); any other table takes :meth:`~NeighborTable.heard`.
     """
     at = beacon.heard_at
     key = beacon.id
-    for tab in tables:  # == tab.heard(beacon)
-        log = tab._log
-        if log is not None and log.next_at < at:
+    log = tables[0]._log if tables else None
+    if log is None:
+        for tab in tables:  # == tab.heard(beacon)
+            if tab._log is not None or tab._pending:
+                tab.heard(beacon)
+                continue
+            tab._entries[key] = beacon
+            if at < tab._oldest:
+                tab._oldest = at
+    else:
+        if log.next_at < at:
             log.settle(at)
-        if tab._pending:
-            tab._settle(at)
-        tab._entries[key] = beacon
-        if at < tab._oldest:
-            tab._oldest = at
+        for tab in tables:  # == tab.heard(beacon)
+            if tab._log is log and not tab._pending:
+                tab._entries[key] = beacon
+            else:
+                tab.heard(beacon)
     if beacon.accept:
         _accepting(tables, at)
 

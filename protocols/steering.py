@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from itertools import chain
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 from typing import Any
 
 import numpy as np
@@ -44,6 +44,7 @@ _sqrt = math.sqrt
 _ndarray = np.ndarray
 _F64 = np.dtype(np.float64)
 _DTYPE = attrgetter("dtype")
+_SECOND = itemgetter(1)
 
 HOVER = "hover"
 MOVE = "move"
@@ -358,7 +359,7 @@ def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> tuple[np.ndarray, n
     and every beacon has them (the same floats: ``raw`` is ``pos.tobytes()``
     of a float64 3-vector); else from the positions.
     """
-    if all(type(g) is BeaconPositions for g in groups):
+    if set(map(type, groups)) <= {BeaconPositions}:  # == all(type(g) is BeaconPositions ...)
         lists = [g.beacons for g in groups]  # type: ignore[attr-defined]
         counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
         # (a list comprehension: reading a slot so costs half of map(attrgetter("raw")))
@@ -419,16 +420,18 @@ def _by_rule(ids: Sequence[int], plans: Sequence[Plan], vmax: Sequence[float]) -
     m_vmax: list[float] = []
     hover: list[int] = []
     by_rule: dict[str, list[tuple[int, Plan, float]]] = {FOLLOW: [], FLOCK: [], CHASE: []}
+    rule = by_rule.get
     for i, plan, vm in zip(ids, plans, vmax, strict=True):
         kind = plan[0]
-        if kind == MOVE:
+        group = rule(kind)  # (first: a late swarm's plans are nearly all FLOCK)
+        if group is not None:
+            group.append((i, plan, vm))
+        elif kind == MOVE:
             m_ids.append(i)
             m_targets.append(plan[1])
             m_vmax.append(vm)
         elif kind == HOVER:
             hover.append(i)
-        elif kind in by_rule:
-            by_rule[kind].append((i, plan, vm))
         else:
             raise ValueError(f"unknown steering plan {kind!r}")
     return m_ids, m_targets, m_vmax, hover, by_rule
@@ -550,10 +553,12 @@ def steer_rows(ids: Sequence[int], plans: Sequence[Plan], pos: np.ndarray,
                 m_vmax.append(vm)
     flock = by_rule[FLOCK]
     if flock:
-        m_ids.extend(i for i, _, _ in flock)
+        # (the columns by zip and map, not three generators over the plans)
+        flock_ids, flock_plans, flock_vmax = zip(*flock, strict=True)
+        m_ids.extend(flock_ids)
         # the means as one block of 3 K floats: _stack3 lays vectors end to end
-        m_targets.append(flock_means_rows([p[1] for _, p, _ in flock]).reshape(-1))
-        m_vmax.extend(vm for _, _, vm in flock)
+        m_targets.append(flock_means_rows(list(map(_SECOND, flock_plans))).reshape(-1))
+        m_vmax.extend(flock_vmax)
     if m_ids:
         out[m_ids] = move_to_rows(pos[m_ids], _stack3(m_targets), np.array(m_vmax, dtype=float))
     chase = by_rule[CHASE]

@@ -123,3 +123,34 @@ def test_none_accepts_after_the_timeout():
     tab.heard(_beacon(2, 0.6, False))
     assert tab.none_accepts(tab.view(1.2), 1.2)  # it expired; the other does not accept
     assert list(tab.view(1.2)) == [2]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.integers(0, 3), st.sets(st.integers(0, 3)),
+                          st.sampled_from([0.0, 0.05, 0.4])), max_size=30),
+       st.lists(st.booleans(), min_size=4, max_size=4))
+def test_hear_all_on_mixed_tables_is_heard(steps, fed):
+    """hear_all over tables of which some are fed by a log (any order) stores what
+    heard() on each one stores, after the log's items due before it."""
+    log = PendingLog()
+    fast = [NeighborTable(1.0) for _ in range(4)]
+    slow = [NeighborTable(1.0) for _ in range(4)]
+    for tab, f in zip(fast, fed, strict=True):
+        if f:
+            log.feed(tab)
+    t = 0.0
+    for ahead, src, who, gap in steps:
+        order = sorted(who, reverse=src % 2 == 1)
+        b = _beacon(src, t + (0.05 if ahead else 0.0), src == 2)
+        if ahead:
+            fed_ones = [i for i in order if fed[i]]
+            log.add([fast[i] for i in fed_ones], b)
+            expect_all([slow[i] for i in fed_ones], b)
+        else:
+            hear_all([fast[i] for i in order], b)
+            for i in order:
+                slow[i].heard(b)
+        t += gap
+    for f, s in zip(fast, slow, strict=True):
+        assert list(f.view(t + 0.1).items()) == list(s.view(t + 0.1).items())
+        _same(f, s)
