@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import compress
+from operator import ne
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -328,8 +330,8 @@ class StateCache:
         elif versions == self.versions:
             return states
         else:
-            look = [i for i, (a, b) in enumerate(zip(versions, self.versions, strict=True))
-                    if a != b]
+            # (compress over map(ne): the indices whose version moved, with no bytecode each)
+            look = list(compress(range(len(versions)), map(ne, versions, self.versions)))
         self.versions, self.n_alive = versions, n_alive
         keys, nodes = self.keys, self.nodes
         for i in look:

@@ -109,10 +109,13 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         self._former: dict[int, tuple[float, float]] = {}
         #: How long a dropped child is watched for still beaconing as ours.
         self._former_window = 4.0 * self.arq.budget
+        #: the node's neighbour table, if it has one (its view is what _try_join reads)
+        self._table = getattr(node, "table", None)
 
     # ================================================================ update
     def _update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
-        self._check_links(now, neighbors)
+        if self.role != "UAV":  # (a UAV has no tree link to check: _check_links does nothing)
+            self._check_links(now, neighbors)
         w = self.khopca(neighbors)
         if self.role == "DUAV" and w >= self.max_w:
             w = self.max_w - 1  # a member never reaches MAX (SPEC 6 hazard)
@@ -370,7 +373,8 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
                 return
             self._refused[target] = now
             self._pending = None
-        if self._no_candidate(now, neighbors):
+        table = self._table  # N is its view: it may know that no entry accepts, without a walk
+        if table is not None and table.none_accepts(neighbors, now):
             return
         left = self._left
         best: tuple[float, int] | None = None
@@ -398,15 +402,6 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         j = best[1]
         self._pending = (j, self._token, now + self.join_timeout)
         self.node.send(j, "JOIN_REQ", token=self._token, t=now)
-
-    def _no_candidate(self, now: float, neighbors: Mapping[int, Beacon]) -> bool:
-        """True if no beacon of ``neighbors`` accepts (so :meth:`_try_join` finds none).
-
-        The node's table knows it without a walk when ``neighbors`` is its view
-        (:meth:`~duavnet.neighbors.NeighborTable.none_accepts`); False otherwise.
-        """
-        table = getattr(self.node, "table", None)
-        return table is not None and table.none_accepts(neighbors, now)
 
     # ================================================================ messages
     def _handle(self, msg: Message) -> None:
