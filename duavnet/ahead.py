@@ -152,34 +152,6 @@ class AheadRowsCache:
         return False
 
 
-class AheadStep:
-    """The rows ``AheadDelivery._ahead_receivers`` found in a step, with what they hold for.
-
-    One reason: every BEACON of a step asks for its receivers, and all but
-    the first of a step find the same channel models (by identity: their
-    flags ``constant``, ``never`` and ``deterministic`` are set when they are
-    made), positions, liveness, tables and range as the one before. Checking
-    that is about half the model checks and the cache lookup it replaces
-    (``tests/test_s16_late_join.py`` runs whole missions with and without it).
-
-    Args:
-        latency: The channel's latency model the rows were checked under.
-        loss: Its loss model.
-        rng: Its range model (deterministic); ``radius`` is its ``max_range`` then.
-        version: The kinematics' positions version.
-        alive: The kinematics' liveness version.
-        attach: The network's attach count.
-        rows: The rows.
-    """
-
-    __slots__ = ("latency", "loss", "rng", "radius", "version", "alive", "attach", "rows")
-
-    def __init__(self, latency: Any, loss: Any, rng: Any, version: int, alive: int,
-                 attach: int, rows: Rows) -> None:
-        self.latency, self.loss, self.rng, self.radius = latency, loss, rng, rng.max_range
-        self.version, self.alive, self.attach, self.rows = version, alive, attach, rows
-
-
 def large_rows(ball: tuple[list[int], np.ndarray, np.ndarray], alive: np.ndarray,
                received: np.ndarray, tables: list[NeighborTable | None], n: int) -> Rows:
     """The rows of a large swarm, from the kinematics' bulk ball rows.

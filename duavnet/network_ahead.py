@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, AheadStep, Rows
+from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, Rows
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon, beacon_data
 from duavnet.neighbors import NeighborTable, PendingLog
@@ -61,8 +61,6 @@ class AheadDelivery:
     #: the receptions stored ahead (made at the first), and the attach count its tables are of
     _log: PendingLog | None = None
     _log_attach: int = -1
-    #: the rows the last full check of _ahead_receivers found, and what they hold for
-    _step: AheadStep | None = None
     _attach_count: int
     _reach_a: np.ndarray | None
     broadcast: Callable[[int, str, dict[str, Any]], None]
@@ -173,34 +171,21 @@ class AheadDelivery:
         deterministic range model (a random one draws at delivery time) and
         a table for every receiver. The receivers are row ``src`` of
         :meth:`_ahead_rows`, or in a large swarm before bulk rows
-        :meth:`_ahead_receivers_one`. The rows found are kept with what they
-        hold for (:class:`~duavnet.ahead.AheadStep`): the next BEACONs of the
-        step check only that, and the time.
+        :meth:`_ahead_receivers_one`.
         """
         channel = self.channel
-        kin = self.kin
-        step = self._step
-        if (step is not None and now + self._const_delay < self.lazy_before and self._unblocked
-                and step.version == kin.version and step.alive == kin.alive_version
-                and step.attach == self._attach_count and channel.latency is step.latency
-                and channel.loss is step.loss and channel.range is step.rng
-                and step.rng.max_range == step.radius):
-            rows = step.rows
-        else:
-            lat = channel.latency
-            rng_model = channel.range
-            if not (lat.constant and channel.loss.never and self._const_lat is lat
-                    and now + self._const_delay < self.lazy_before and self._unblocked
-                    and getattr(rng_model, "deterministic", False)):
-                return None
-            rows = self._ahead.now(kin.version, kin.alive_version, rng_model,
-                                   self._attach_count)  # the rows of this step, once made
-            if rows is False:
-                rows = self._ahead_rows()
-            if rows is None:
-                return self._ahead_receivers_one(src)
-            self._step = AheadStep(lat, channel.loss, rng_model, kin.version,
-                                   kin.alive_version, self._attach_count, rows)
+        lat = channel.latency
+        rng_model = channel.range
+        if not (lat.constant and channel.loss.never and self._const_lat is lat
+                and now + self._const_delay < self.lazy_before and self._unblocked
+                and getattr(rng_model, "deterministic", False)):
+            return None
+        rows = self._ahead.now(self.kin.version, self.kin.alive_version, rng_model,
+                               self._attach_count)  # the rows of this step, once made
+        if rows is False:
+            rows = self._ahead_rows()
+        if rows is None:
+            return self._ahead_receivers_one(src)
         tabs = rows[0][src]
         if tabs is None:
             return None

@@ -1,11 +1,8 @@
-"""Whole runs with the late-phase shortcuts of session 16 and without them, bit for bit.
+"""A UAV's join step skips its walk when its table knows no neighbour accepts (session 16).
 
-- A UAV's join step skips its walk when its table knows no neighbour accepts:
-  ``Balanced._try_join`` asks the table's ``none_accepts`` first; the plain
-  path always walks.
-- A BEACON's receivers ahead come from the rows the step's first BEACON found
-  (``AheadStep``) after a check of what they hold for; the plain path makes
-  the full check and the cache lookup for every BEACON.
+``Balanced._try_join`` asks the table's ``none_accepts`` first; the plain path
+(always walk) must give the same runs, bit for bit, in a large swarm whose
+late phase has many UAVs and few accepting members.
 """
 
 from __future__ import annotations
@@ -13,7 +10,6 @@ from __future__ import annotations
 import pytest
 from run_helpers import differing_keys
 
-import duavnet.network_ahead as network_ahead
 import duavnet.simulation as simulation
 from duavnet.config import load_config
 from duavnet.neighbors import NeighborTable
@@ -46,32 +42,3 @@ def test_skipping_the_join_walk_changes_no_run(overrides, seed, monkeypatch):
     differ = differing_keys(fast, slow)
     assert differ == [], {k: (fast[k], slow[k]) for k in differ}
 
-
-@pytest.mark.parametrize(("overrides", "seed", "kills"), [
-    (["swarm.n_duavs=150", "zone.size=[900.0, 900.0, 900.0]", "sim.max_time=80"], 8,
-     ((20.0, 5), (20.02, 77), (25.5, 140))),
-    (["sim.max_time=300"], 5, ((40.0, 3), (40.37, 7))),
-])
-def test_the_steps_rows_change_no_run(overrides, seed, kills, monkeypatch):
-    def run() -> dict:
-        sim = simulation.Simulation(load_config(overrides=overrides, seed=seed))
-        for t, node in kills:
-            sim.env.call_later(t, lambda _e, node=node: sim.kill(node))
-        rec = sim.run()
-        rec.pop("wall_time_s")
-        return rec
-
-    made = []
-    real = network_ahead.AheadStep
-
-    def counting(*args):
-        made.append(1)
-        return real(*args)
-
-    monkeypatch.setattr(network_ahead, "AheadStep", counting)
-    fast = run()
-    assert len(made) > 10
-    monkeypatch.setattr(network_ahead, "AheadStep", lambda *args: None)  # never kept
-    slow = run()
-    differ = differing_keys(fast, slow)
-    assert differ == [], {k: (fast[k], slow[k]) for k in differ}
