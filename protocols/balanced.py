@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 from duavnet.messages import Beacon, Message
 from duavnet.protocols import PROTOCOLS
 from duavnet.protocols.balanced_state import BalancedStateHooks
-from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol
+from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol, khopca_weight
 from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
@@ -111,18 +111,25 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         self._former_window = 4.0 * self.arq.budget
         #: the node's neighbour table, if it has one (its view is what _try_join reads)
         self._table = getattr(node, "table", None)
+        self._plain_khopca = type(self).khopca is KhopcaProtocol.khopca
 
     # ================================================================ update
     def _update(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
-        if self.role != "UAV":  # (a UAV has no tree link to check: _check_links does nothing)
+        # (the role read once per stretch in which it cannot change)
+        role = self.role
+        if role != "UAV":  # (a UAV has no tree link to check: _check_links does nothing)
             self._check_links(now, neighbors)
-        w = self.khopca(neighbors)
-        if self.role == "DUAV" and w >= self.max_w:
-            w = self.max_w - 1  # a member never reaches MAX (SPEC 6 hazard)
+            role = self.role
+        max_w = self.max_w
+        # == self.khopca(neighbors), without its frame unless a subclass overrides it
+        w = (khopca_weight(self.w_k, neighbors, self.node.id, max_w) if self._plain_khopca
+             else self.khopca(neighbors))
+        if role == "DUAV" and w >= max_w:
+            w = max_w - 1  # a member never reaches MAX (SPEC 6 hazard)
         self.w_k = w
-        if self.role == "CH" and w < self.max_w:
+        if role == "CH" and w < max_w:
             self._resign(now, neighbors)
-        elif self.role == "UAV" and w == self.max_w:
+        elif role == "UAV" and w == max_w:
             self._become_ch(now)
         if self.role == "CH":
             cut = self.do_rebalance and self._rebalance(now)

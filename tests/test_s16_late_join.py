@@ -42,3 +42,23 @@ def test_skipping_the_join_walk_changes_no_run(overrides, seed, monkeypatch):
     differ = differing_keys(fast, slow)
     assert differ == [], {k: (fast[k], slow[k]) for k in differ}
 
+
+
+def test_an_overridden_khopca_is_still_called(monkeypatch):
+    """Balanced._update calls khopca_weight directly only while khopca() is the base one."""
+    from duavnet.protocols.balanced import Balanced
+    from duavnet.protocols.khopca import KhopcaProtocol
+
+    calls = []
+
+    def counted(self, neighbors):
+        calls.append(1)
+        return KhopcaProtocol.khopca(self, neighbors)
+
+    overrides = ["sim.max_time=60"]
+    plain = _run(overrides, 2)
+    assert not calls
+    monkeypatch.setattr(Balanced, "khopca", counted)
+    over = _run(overrides, 2)
+    assert len(calls) > 100
+    assert differing_keys(plain, over) == []
