@@ -219,8 +219,9 @@ class AheadRowsLarge:
             st = ok_starts[:n + 1].tolist()
             ok_ids = ids[ok_mask]
         flat = self.objects[ok_ids].tolist()
-        tabs: list[list[NeighborTable] | None] = [
-            flat[a:b] for a, b in zip(st[:-1], st[1:], strict=True)]
+        # == [flat[a:b] for a, b in zip(st[:-1], st[1:])], without a bytecode per sender
+        tabs: list[list[NeighborTable] | None] = list(
+            map(flat.__getitem__, map(slice, st[:-1], st[1:])))
         missing = self.missing
         if missing is not None:  # a row with a receiver that has no table is None
             row_ok = _row_of(starts) if row_of is None else row_of[ok_mask]

@@ -8,6 +8,7 @@ is as lossy as every other message.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from duavnet.messages import Beacon
 
@@ -22,9 +23,8 @@ def oldest_heard(entries: dict[int, Beacon]) -> float:
     """
     oldest = math.inf
     for b in entries.values():
-        t = b.heard_at
-        if t < oldest:
-            oldest = t
+        if b.heard_at < oldest:  # (no local: two bytecodes fewer an entry)
+            oldest = b.heard_at
     return oldest
 
 
@@ -66,7 +66,7 @@ class NeighborTable:
         timeout: Age (tick) after which an entry no longer counts.
     """
 
-    __slots__ = ("timeout", "_entries", "_oldest", "_pending")
+    __slots__ = ("timeout", "_entries", "_oldest", "_pending", "_accept_at", "_log")
 
     def __init__(self, timeout: float) -> None:
         self.timeout = timeout
@@ -76,18 +76,47 @@ class NeighborTable:
         #: receptions stored ahead of their time, in delivery order (heard_at ascending),
         #: as ``(beacon.id, beacon)``
         self._pending: list[tuple[int, Beacon]] = []
+        #: an upper bound of the heard_at of every beacon with ``accept`` stored or
+        #: pending (-inf: none ever was), for :meth:`none_accepts`
+        self._accept_at = -math.inf
+        #: the network's receptions stored ahead for many tables at once, or None
+        #: (:class:`PendingLog`, :meth:`PendingLog.feed`; then not :meth:`expect`)
+        self._log: PendingLog | None = None
 
     def heard(self, beacon: Beacon) -> None:
         """Store a received beacon (replaces the sender's previous one)."""
+        log = self._log
+        if log is not None and log.next_at < beacon.heard_at:
+            log.settle(beacon.heard_at)
         if self._pending:
             self._settle(beacon.heard_at)
         self._entries[beacon.id] = beacon
         if beacon.heard_at < self._oldest:
             self._oldest = beacon.heard_at
+        if beacon.accept and beacon.heard_at > self._accept_at:
+            self._accept_at = beacon.heard_at
 
     def expect(self, beacon: Beacon) -> None:
         """Store a reception due at ``beacon.heard_at`` (later than every pending one)."""
         self._pending.append((beacon.id, beacon))
+        if beacon.accept and beacon.heard_at > self._accept_at:
+            self._accept_at = beacon.heard_at
+
+    def none_accepts(self, view: object, now: float) -> bool:
+        """True if ``view`` is this table's :meth:`view` at ``now`` and no entry in it accepts.
+
+        Equal to ``view is self.view(now) and not any(b.accept for b in view.values())``
+        when it is True (False says nothing). One reason: in a late large swarm
+        almost every neighbour is a UAV that accepts no child, and a UAV's join
+        step (``Balanced._try_join``) would walk its ~35 entries each tick to
+        find none; the table knows it from the latest accepting reception, kept
+        at every store (an entry older than the timeout is not in the view).
+
+        Args:
+            view: A mapping read by the caller (the table's own dict, or any other).
+            now: The time of that read (tick).
+        """
+        return view is self._entries and self._accept_at < now - self.timeout
 
     def _settle(self, now: float) -> None:
         """Store, in order, the pending receptions due strictly before ``now``."""
@@ -111,10 +140,11 @@ class NeighborTable:
 
     def cancel_pending(self, now: float) -> int:
         """Settle what is due before ``now``, drop the rest (the node died); how many dropped."""
+        n = 0 if self._log is None else self._log.cancel(self, now)
         if not self._pending:
-            return 0
+            return n
         self._settle(now)
-        n = len(self._pending)
+        n += len(self._pending)
         self._pending.clear()
         return n
 
@@ -128,6 +158,9 @@ class NeighborTable:
         It is the table's state at ``now``: the next reception, read at a later
         time or :meth:`forget` changes it, so read it at once and never write to it.
         """
+        log = self._log
+        if log is not None and log.next_at < now:
+            log.settle(now)
         if self._pending:
             self._settle(now)
         limit = now - self.timeout
@@ -136,7 +169,8 @@ class NeighborTable:
             oldest = oldest_heard(entries)
             if not oldest >= limit:  # (most often nothing is: the bound was only old)
                 oldest = prune_stale(entries, limit)
-            self._oldest = oldest
+            # (an empty table fed by a PendingLog keeps -inf: the log does not lower it)
+            self._oldest = oldest if oldest < math.inf or self._log is None else -math.inf
         return self._entries
 
     def in_flight(self, now: float) -> int:
@@ -144,7 +178,8 @@ class NeighborTable:
 
         A read only: nothing is settled or dropped.
         """
-        return sum(not b.heard_at < now for _, b in self._pending)
+        n = sum(not b.heard_at < now for _, b in self._pending)
+        return n if self._log is None else n + self._log.in_flight(self, now)
 
     def forget(self, node_id: int) -> None:
         """Drop a neighbour at once (e.g. a link known to be broken); pending receptions stay."""
@@ -158,15 +193,32 @@ def hear_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     """``table.heard(beacon)`` for every table, in one call (the network's BEACON fast path).
 
     :meth:`NeighborTable.heard` written out in the loop (no method call per table).
+    The tables of a network are fed by its :class:`PendingLog`: that log is
+    settled once, before the loop, and a table it feeds with nothing pending of
+    its own only stores the beacon (its expiry bound needs no lowering: see
+    :class:`PendingLog`); any other table takes :meth:`~NeighborTable.heard`.
     """
     at = beacon.heard_at
     key = beacon.id
-    for tab in tables:  # == tab.heard(beacon)
-        if tab._pending:
-            tab._settle(at)
-        tab._entries[key] = beacon
-        if at < tab._oldest:
-            tab._oldest = at
+    log = tables[0]._log if tables else None
+    if log is None:
+        for tab in tables:  # == tab.heard(beacon)
+            if tab._log is not None or tab._pending:
+                tab.heard(beacon)
+                continue
+            tab._entries[key] = beacon
+            if at < tab._oldest:
+                tab._oldest = at
+    else:
+        if log.next_at < at:
+            log.settle(at)
+        for tab in tables:  # == tab.heard(beacon)
+            if tab._log is log and not tab._pending:
+                tab._entries[key] = beacon
+            else:
+                tab.heard(beacon)
+    if beacon.accept:
+        _accepting(tables, at)
 
 
 def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
@@ -174,3 +226,96 @@ def expect_all(tables: list[NeighborTable], beacon: Beacon) -> None:
     item = (beacon.id, beacon)  # one pair, shared by every table
     for tab in tables:
         tab._pending.append(item)  # == tab.expect(beacon)
+    if beacon.accept:
+        _accepting(tables, beacon.heard_at)
+
+
+def _accepting(tables: list[NeighborTable], at: float) -> None:
+    """Raise every table's latest accepting reception to ``at`` (tick), as ``expect`` does."""
+    for tab in tables:
+        if at > tab._accept_at:
+            tab._accept_at = at
+
+
+
+class PendingLog:
+    """Receptions stored ahead for many tables at once: one item per BEACON, not per receiver.
+
+    Equal, for every table it feeds, to :func:`expect_all` of each BEACON
+    (``tests/test_s16_late_log.py`` compares the two): a table shows a BEACON
+    from its ``heard_at`` on, strictly after, in the order of the BEACONs.
+    Any read or reception of a table fed by the log (:meth:`NeighborTable.view`,
+    :meth:`~NeighborTable.heard`, :func:`hear_all`) first settles the log up
+    to its time, for all its tables: every item due strictly before then is
+    stored in every table it reaches, in order, exactly as each table's own
+    settle would have stored it at that read (a table's state between its
+    reads is never seen, and simulation time only grows).
+
+    One reason: in a late large swarm a BEACON reaches some 35 tables; kept
+    per table, each reception is a list append and later a pair taken apart
+    by ``dict.update``, and each read of each table a settle call. Here a
+    BEACON is one item, stored in its tables by one loop when it is due, and
+    that loop does not lower the tables' expiry bound ``_oldest``: a table
+    fed by a log keeps ``-inf`` there while it is empty (:meth:`feed`,
+    :meth:`NeighborTable.view`), and a table with entries has a bound at
+    most its oldest entry's time, which is at most the time of any item
+    still in the log (the read that computed the bound settled everything
+    before it). So the bound stays a lower bound of the entries' ``heard_at``
+    and the expiry is the same; only the bound's value differs.
+    """
+
+    __slots__ = ("_items", "next_at")
+
+    def __init__(self) -> None:
+        #: ``(heard_at, sender id, beacon, tables)``, heard_at ascending
+        self._items: deque[tuple[float, int, Beacon, list[NeighborTable]]] = deque()
+        #: the heard_at of the first item (tick), inf when there is none
+        self.next_at = math.inf
+
+    def feed(self, table: NeighborTable) -> None:
+        """Feed ``table`` by this log (its stores ahead go through :meth:`add` from now on)."""
+        table._log = self
+        if not table._oldest < math.inf:  # empty: see the class docstring
+            table._oldest = -math.inf
+
+    def add(self, tables: list[NeighborTable], beacon: Beacon) -> None:
+        """``expect_all(tables, beacon)`` through the log (due later than every item in it).
+
+        The tables must be fed by this log (:meth:`feed`); ``tables`` is kept, not copied.
+        """
+        at = beacon.heard_at
+        if not self._items:
+            self.next_at = at
+        self._items.append((at, beacon.id, beacon, tables))
+        if beacon.accept:
+            _accepting(tables, at)
+
+    def settle(self, now: float) -> None:
+        """Store every item due strictly before ``now`` (tick) in its tables, in order."""
+        items = self._items
+        while items:
+            at = items[0][0]
+            if not at < now:
+                self.next_at = at
+                return
+            _, key, beacon, tables = items.popleft()
+            for tab in tables:  # == tab._settle(...) of each table's pending pair
+                tab._entries[key] = beacon  # (the bound: see the class docstring)
+        self.next_at = math.inf
+
+    def cancel(self, table: NeighborTable, now: float) -> int:
+        """Settle what is due before ``now``, take ``table`` out of the rest; how many it was in."""
+        if self.next_at < now:
+            self.settle(now)
+        n = 0
+        items = self._items
+        for k, (at, key, beacon, tables) in enumerate(items):
+            if any(t is table for t in tables):
+                n += 1
+                items[k] = (at, key, beacon, [t for t in tables if t is not table])
+        return n
+
+    def in_flight(self, table: NeighborTable, now: float) -> int:
+        """How many items not yet due at ``now`` (``heard_at >= now``, tick) reach ``table``."""
+        return sum(1 for at, _, _, tables in self._items
+                   if not at < now and any(t is table for t in tables))
