@@ -67,6 +67,11 @@ class Network(AheadDelivery):
         blocker: Fault schedule hook (link cuts, jamming).
     """
 
+    # the most read in slots: the rest (<= 29; the __dict__ is the mixin's) keep
+    # CPython's shared keys
+    __slots__ = ("env", "kin", "alive", "handlers", "_tables", "counters", "_later",
+                 "_attach_count", "_log", "_log_attach", "_ahead", "lazy_before", "_lane_w")
+
     def __init__(
         self,
         env: simpy.Environment,
@@ -113,6 +118,8 @@ class Network(AheadDelivery):
         # the instance keys are complete before the first message
         self._raws_of = self._raws = None
         self._lane_w: Any = None  # the lane's writer, once the lane is the latency's
+        self._ahead_large = None
+        self._log, self._log_attach = None, -1
 
     @property
     def blocker(self) -> Blocker:

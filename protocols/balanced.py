@@ -66,6 +66,14 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
 
     name = "balanced"
     kinds = CONTROL_KINDS | {ARQ_ACK}
+    #: The most-read attributes as slots. One reason: with all of them in its
+    #: dict an instance has over 30 attributes, past what CPython 3.11 keeps in
+    #: a class's shared keys, so every attribute read took the slower path of a
+    #: dict of its own (the instance keeps a ``__dict__`` for the rest, from
+    #: its bases). Default mission, seed 1: about 1 % fewer instructions.
+    __slots__ = ("role", "parent", "child", "branches", "w_k", "w_b", "accept", "cluster",
+                 "max_w", "state_version", "changed_at", "_pending", "node", "_table",
+                 "_plain_khopca")
     reliable = frozenset({"JOIN_ACK", "CM", "BM_A", "BM_D", "LEAVE"})
 
     def __init__(self, node: NodeAPI) -> None:

@@ -110,9 +110,9 @@ class PaperMission(MissionBehaviour):
         self.zone = np.asarray(cfg.zone.size, dtype=float)
         self.detour_radius = self.eps_m + self.eps_d
         #: Where a ``guard`` CH without a sighting goes (u); None: it hovers.
-        self.guard: np.ndarray | None = (
-            np.asarray(cfg.zone.point_or_centre(self.mc.guard_point), dtype=float)
-            if self.mc.search == "guard" else None)
+        self.guard: np.ndarray | None = None if self.mc.search != "guard" else np.asarray(
+            cfg.zone.point_or_centre(self.mc.guard_point), dtype=float)
+        self._interval = self.mc.formation_interval  # the ROTATION loop's (tick), made here
         # CH state
         self.escort_dir: np.ndarray | None = None
         self.chase_to_escort = 0
@@ -406,7 +406,7 @@ class PaperMission(MissionBehaviour):
         :class:`~duavnet.simulation.CountingEnvironment`.
         """
         env = self.node.env
-        self._interval = interval = self.mc.formation_interval
+        interval = self._interval
         if self.assign is not None:
             self.assign.start()
         if self._can_share_clock():

@@ -22,8 +22,24 @@ def test_kinematics_and_network_share_their_keys() -> None:
     """After a run (every lazily made attribute made), the dicts stay under the limit."""
     sim = Simulation(build_config({}, [("sim.seed", 1), ("sim.max_time", 40.0)]))
     sim.run()
-    for obj in (sim.kin, sim.network, sim.nodes[0], sim.nodes[0].mission):
+    for obj in (sim.kin, sim.network, sim.nodes[0], sim.nodes[0].mission, sim.nodes[0].protocol):
         assert len(vars(obj)) <= SHARED_LIMIT, type(obj).__name__
+
+
+def test_balanced_attributes_made_in_init_and_shared() -> None:
+    """Balanced's dict stays under the limit and gains no key in a run (slots hold the rest)."""
+    from duavnet.protocols.balanced import Balanced
+
+    sim = Simulation(build_config({}, [("sim.seed", 1), ("sim.max_time", 200.0)]))
+    protos = [node.protocol for node in sim.nodes]
+    assert all(type(p) is Balanced for p in protos)
+    before = set(vars(protos[0]))
+    sim.run()
+    for p in protos:
+        assert set(vars(p)) <= before
+        assert len(vars(p)) <= SHARED_LIMIT
+    for name in Balanced.__slots__:
+        assert name not in before
 
 
 def test_kinematics_slots_hold_the_hot_attributes() -> None:
@@ -57,14 +73,15 @@ def test_plain_fields_check_leaves_the_protocol_keys_shared() -> None:
 
 
 def test_node_and_network_make_their_attributes_in_init() -> None:
-    """No attribute of a node or of the network is first set during the run.
+    """No attribute of a node, its mission and protocol, or the network is first set in a run.
 
     A key added to the shared keys after the instances were made (a node's
     beacon interval, set at its first wake-up) gave them dicts of their own:
     23M instructions on the default mission.
     """
     sim = Simulation(build_config({}, [("sim.seed", 1), ("sim.max_time", 30.0)]))
-    before = [set(vars(o)) for o in (sim.network, sim.nodes[0])]
+    objs = (sim.network, sim.nodes[0], sim.nodes[0].mission, sim.nodes[0].protocol)
+    before = [set(vars(o)) for o in objs]
     sim.run()
-    after = [set(vars(o)) for o in (sim.network, sim.nodes[0])]
+    after = [set(vars(o)) for o in objs]
     assert after == before
