@@ -237,7 +237,6 @@ def _accepting(tables: list[NeighborTable], at: float) -> None:
             tab._accept_at = at
 
 
-
 class PendingLog:
     """Receptions stored ahead for many tables at once: one item per BEACON, not per receiver.
 
