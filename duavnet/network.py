@@ -70,7 +70,8 @@ class Network(AheadDelivery):
     # the most read in slots: the rest (<= 29; the __dict__ is the mixin's) keep
     # CPython's shared keys
     __slots__ = ("env", "kin", "alive", "handlers", "_tables", "counters", "_later",
-                 "_attach_count", "_log", "_log_attach", "_ahead", "lazy_before", "_lane_w")
+                 "_attach_count", "_log", "_log_attach", "_ahead", "lazy_before", "_lane_w",
+                 "_crossing", "_cross_distinct")
 
     def __init__(
         self,
@@ -120,6 +121,10 @@ class Network(AheadDelivery):
         self._lane_w: Any = None  # the lane's writer, once the lane is the latency's
         self._ahead_large = None
         self._log, self._log_attach = None, -1
+        #: a large swarm's BEACON delivery events that cross the next mobility step
+        #: (AheadDelivery.receive_crossing), and the attach count whose tables are distinct
+        self._crossing: list[list[Any]] = []
+        self._cross_distinct = -1
 
     @property
     def blocker(self) -> Blocker:
@@ -250,17 +255,25 @@ class Network(AheadDelivery):
         """
         ids = self._candidates(beacon.id)
         if ids:
-            self._later(self._const_delay, self._deliver_beacon, (beacon, ids, relay, now, size))
+            arg = [beacon, ids, relay, now, size]
+            if (now + self._const_delay >= self.lazy_before and self.kin.m > DENSE_LIMIT
+                    and self.cross_ahead):  # it may be received ahead after the step
+                self._crossing.append(arg)
+            self._later(self._const_delay, self._deliver_beacon, arg)
 
-    def _deliver_beacon(self, arg: tuple[Beacon, list[int], bool, float, int]) -> None:
+    def _deliver_beacon(self, arg: list[Any]) -> None:
         """:meth:`_deliver_many` of the BEACON of :meth:`_beacon_events` to its candidates.
 
         The receivers are classified and counted as :meth:`_deliver_many`
         does (:meth:`_receivers`); when each has a table they all store the
         one Beacon, else (and under a fault schedule) the Message is made and
-        delivered as :meth:`_deliver_many` delivers it.
+        delivered as :meth:`_deliver_many` delivers it. ``arg`` is ``[beacon,
+        ids, relay, sent_at, size]``; ``ids`` is None if the BEACON was received
+        ahead after a mobility step (:meth:`receive_crossing`): then nothing.
         """
         beacon, ids, relay, sent_at, size = arg
+        if ids is None:
+            return
         if self._unblocked:
             ok = self._receivers("BEACON", beacon.id, None, ids, None)
             if not ok:

@@ -25,6 +25,7 @@ from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, Rows
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon, beacon_data
 from duavnet.neighbors import NeighborTable, PendingLog
+from duavnet.vec3 import distance3
 
 if TYPE_CHECKING:
     import simpy
@@ -63,6 +64,11 @@ class AheadDelivery:
     _log_attach: int = -1
     _attach_count: int
     _reach_a: np.ndarray | None
+    #: receive ahead, right after a mobility step, the BEACONs whose delivery event
+    #: crosses it (:meth:`receive_crossing`); False: every one by its event (reference)
+    cross_ahead: bool = True
+    _crossing: list[list[Any]]
+    _cross_distinct: int
     broadcast: Callable[[int, str, dict[str, Any]], None]
     _broadcast_events: Callable[[int, str, dict[str, Any], float, int], None]
     _beacon_events: Callable[[Beacon, bool, float, int], None]
@@ -288,6 +294,96 @@ class AheadDelivery:
             return None
         return dense.candidates(src)
 
+    def receive_crossing(self) -> None:
+        """Receive ahead the BEACONs sent before this mobility step and due before the next.
+
+        Called by the simulation right after a step (and after its end test).
+        Each is a large swarm's BEACON whose delivery event
+        (:meth:`_deliver_beacon`, kept in :attr:`_crossing` by
+        :meth:`_beacon_events`) falls strictly after now and strictly before
+        :attr:`lazy_before`: the positions it meets are those of now, and a
+        receiver dying meanwhile is a ``dead`` drop (:meth:`cancel_receptions`).
+        Under the conditions of :meth:`_ahead_receivers`, its candidates are
+        classified now as the event's :meth:`_receivers` would (``dead``, else
+        ``out_of_range`` at ``distance3`` against the range threshold), counted,
+        and stored in the log; the event then does nothing. The step's rows
+        (:meth:`_ahead_rows`) tell who is alive and in range; a candidate not in
+        them is checked as :meth:`_in_range` does.
+
+        One reason: in a late large swarm about one BEACON in sixteen crosses a
+        step, and its event costs some 4.7k bytecodes (a ``distance3`` per
+        candidate) against some 600 received ahead.
+        """
+        todo = self._crossing
+        if not todo:
+            return
+        self._crossing = []
+        got_rows = self._crossing_rows()
+        if got_rows is None:
+            return
+        reach, thr = got_rows
+        now = self.env._now
+        before = self.lazy_before
+        tables = self._tables
+        alive_b = self.alive.tobytes()
+        pos = self.kin.position_lists()
+        c = self.counters
+        log = None
+        for arg in todo:
+            beacon, ids = arg[0], arg[1]
+            if not now < beacon.heard_at < before:
+                continue
+            tabs = [tables[j] for j in ids]
+            row = reach[beacon.id]
+            if row is None or None in tabs:
+                continue
+            if row == tabs:  # (the usual case) the same receivers, all alive and in range
+                got, dead = tabs, 0
+            else:
+                got, dead = _crossing_receivers(ids, tabs, set(row), alive_b, pos,
+                                                pos[beacon.id], thr)
+            if dead:
+                c.dropped[("BEACON", "dead")] += dead
+            oor = len(ids) - dead - len(got)
+            if oor:
+                c.dropped[("BEACON", "out_of_range")] += oor
+            if got:
+                c.delivered["BEACON"] += len(got)
+                if log is None:
+                    log = self._linked_log()
+                log.add(got, beacon)
+            arg[1] = None  # its event does nothing
+
+    def _crossing_rows(self) -> tuple[list[list[NeighborTable] | None], float] | None:
+        """The step's reach rows and the range threshold, if BEACONs may be received ahead now.
+
+        Under :meth:`_ahead_receivers`' conditions but the delivery time (no
+        loss, the constant latency, no fault schedule, a deterministic range
+        model with a threshold), the rows made (:meth:`_ahead_rows`), and no
+        table shared by two dUAVs; else None.
+        """
+        channel = self.channel
+        rng_model = channel.range
+        if not (self._unblocked and channel.loss.never and channel.latency is self._const_lat
+                and getattr(rng_model, "deterministic", False)):
+            return None
+        thr = rng_model.threshold
+        if thr is None:
+            return None
+        rows = self._ahead_rows()
+        if rows is None or not self._tables_distinct():
+            return None
+        return rows[0], thr
+
+    def _tables_distinct(self) -> bool:
+        """Whether no two dUAVs share a table (once per attach count), so a table tells its id."""
+        if self._cross_distinct != self._attach_count:
+            tabs = [id(t) for t in self._tables if t is not None]
+            if len(set(tabs)) != len(tabs):
+                return False
+            self._cross_distinct = self._attach_count
+        return True
+
     def cancel_receptions(self, node_id: int) -> None:
         """A node died: its receptions stored ahead and not yet due count as dropped ``dead``."""
         table = self._tables[node_id]
@@ -296,3 +392,25 @@ class AheadDelivery:
             if n:
                 self.counters.delivered["BEACON"] -= n
                 self.counters.dropped[("BEACON", "dead")] += n
+
+
+def _crossing_receivers(ids: list[int], tabs: list[NeighborTable], reach: set[NeighborTable],
+                        alive_b: bytes, pos: list[list[float]], p: list[float],
+                        thr: float) -> tuple[list[NeighborTable], int]:
+    """The tables of the candidates ``ids`` (``tabs``) that get a BEACON now, and the dead count.
+
+    ``reach``: the tables of the step's row of the sender (alive and in range
+    now); any other candidate is ``dead`` if ``alive_b`` says so, else received
+    if ``distance3(pos[j], p) <= thr`` (the check of ``Network._in_range``).
+    The others are out of range.
+    """
+    got = []
+    dead = 0
+    for j, tab in zip(ids, tabs, strict=True):
+        if tab in reach:
+            got.append(tab)
+        elif not alive_b[j]:
+            dead += 1
+        elif distance3(pos[j], p) <= thr:
+            got.append(tab)
+    return got, dead
