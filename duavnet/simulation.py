@@ -485,7 +485,8 @@ class Simulation:
                 self.mission_time = now
                 self._done.succeed()
                 return
-            network.receive_crossing()  # BEACONs due before the next step: ahead, at once
+            if network._crossing:  # BEACONs due before the next step: ahead, at once
+                network.receive_crossing()
 
     def start(self) -> None:
         """Schedule the run's processes at time 0 without running the event loop.
