@@ -25,7 +25,6 @@ from duavnet.ahead import AheadRowsCache, AheadRowsDense, AheadRowsLarge, Rows
 from duavnet.kinematics import DENSE_LIMIT
 from duavnet.messages import DEFAULT_SIZE, MESSAGE_SIZES, SIGHTING_BYTES, Beacon, beacon_data
 from duavnet.neighbors import NeighborTable, PendingLog
-from duavnet.vec3 import distance3
 
 if TYPE_CHECKING:
     import simpy
@@ -73,6 +72,7 @@ class AheadDelivery:
     _broadcast_events: Callable[[int, str, dict[str, Any], float, int], None]
     _beacon_events: Callable[[Beacon, bool, float, int], None]
     _distance_rows: Callable[[], Any]
+    _receivers: Callable[[str, int, np.ndarray | None, list[int], np.ndarray | None], list[int]]
 
     def broadcast_beacon(self, src: int, pos: np.ndarray, w_k: int, role: str, cluster: int,
                          w_b: int, accept: bool, sight: Any, relay: bool) -> None:
@@ -307,8 +307,8 @@ class AheadDelivery:
         classified now as the event's :meth:`_receivers` would (``dead``, else
         ``out_of_range`` at ``distance3`` against the range threshold), counted,
         and stored in the log; the event then does nothing. The step's rows
-        (:meth:`_ahead_rows`) tell who is alive and in range; a candidate not in
-        them is checked as :meth:`_in_range` does.
+        (:meth:`_ahead_rows`) tell who is alive and in range; when a sender's row
+        is not its candidates, :meth:`_receivers` decides them, as the event would.
 
         One reason: in a late large swarm about one BEACON in sixteen crosses a
         step, and its event costs some 4.7k bytecodes (a ``distance3`` per
@@ -318,15 +318,12 @@ class AheadDelivery:
         if not todo:
             return
         self._crossing = []
-        got_rows = self._crossing_rows()
-        if got_rows is None:
+        reach = self._crossing_rows()
+        if reach is None:
             return
-        reach, thr = got_rows
         now = self.env._now
         before = self.lazy_before
         tables = self._tables
-        alive_b = self.alive.tobytes()
-        pos = self.kin.position_lists()
         c = self.counters
         log = None
         for arg in todo:
@@ -338,15 +335,9 @@ class AheadDelivery:
             if row is None or None in tabs:
                 continue
             if row == tabs:  # (the usual case) the same receivers, all alive and in range
-                got, dead = tabs, 0
-            else:
-                got, dead = _crossing_receivers(ids, tabs, set(row), alive_b, pos,
-                                                pos[beacon.id], thr)
-            if dead:
-                c.dropped[("BEACON", "dead")] += dead
-            oor = len(ids) - dead - len(got)
-            if oor:
-                c.dropped[("BEACON", "out_of_range")] += oor
+                got = tabs
+            else:  # decided and its drops counted as the event's _receivers does, now
+                got = [tables[j] for j in self._receivers("BEACON", beacon.id, None, ids, None)]
             if got:
                 c.delivered["BEACON"] += len(got)
                 if log is None:
@@ -354,8 +345,8 @@ class AheadDelivery:
                 log.add(got, beacon)
             arg[1] = None  # its event does nothing
 
-    def _crossing_rows(self) -> tuple[list[list[NeighborTable] | None], float] | None:
-        """The step's reach rows and the range threshold, if BEACONs may be received ahead now.
+    def _crossing_rows(self) -> list[list[NeighborTable] | None] | None:
+        """The step's reach rows, if BEACONs may be received ahead now.
 
         Under :meth:`_ahead_receivers`' conditions but the delivery time (no
         loss, the constant latency, no fault schedule, a deterministic range
@@ -367,13 +358,12 @@ class AheadDelivery:
         if not (self._unblocked and channel.loss.never and channel.latency is self._const_lat
                 and getattr(rng_model, "deterministic", False)):
             return None
-        thr = rng_model.threshold
-        if thr is None:
+        if rng_model.threshold is None:
             return None
         rows = self._ahead_rows()
         if rows is None or not self._tables_distinct():
             return None
-        return rows[0], thr
+        return rows[0]
 
     def _tables_distinct(self) -> bool:
         """Whether no two dUAVs share a table (once per attach count), so a table tells its id."""
@@ -393,24 +383,3 @@ class AheadDelivery:
                 self.counters.delivered["BEACON"] -= n
                 self.counters.dropped[("BEACON", "dead")] += n
 
-
-def _crossing_receivers(ids: list[int], tabs: list[NeighborTable], reach: set[NeighborTable],
-                        alive_b: bytes, pos: list[list[float]], p: list[float],
-                        thr: float) -> tuple[list[NeighborTable], int]:
-    """The tables of the candidates ``ids`` (``tabs``) that get a BEACON now, and the dead count.
-
-    ``reach``: the tables of the step's row of the sender (alive and in range
-    now); any other candidate is ``dead`` if ``alive_b`` says so, else received
-    if ``distance3(pos[j], p) <= thr`` (the check of ``Network._in_range``).
-    The others are out of range.
-    """
-    got = []
-    dead = 0
-    for j, tab in zip(ids, tabs, strict=True):
-        if tab in reach:
-            got.append(tab)
-        elif not alive_b[j]:
-            dead += 1
-        elif distance3(pos[j], p) <= thr:
-            got.append(tab)
-    return got, dead

@@ -16,24 +16,62 @@ import math
 
 import pytest
 
-from duavnet import network_ahead, simulation
+from duavnet import simulation
 from duavnet.config import load_config
 from duavnet.network import Network
 
 LARGE = ["swarm.n_duavs=150", "zone.size=[900.0, 900.0, 900.0]"]
 
 
+def _crossing_receivers_as(monkeypatch: pytest.MonkeyPatch, make) -> None:  # noqa: ANN001
+    """Run ``Network.receive_crossing`` with ``make(net)`` as its ``_receivers``.
+
+    Only the crossing path's decision changes: the delivery events keep the
+    network's own ``_receivers``.
+    """
+    plain = Network.receive_crossing
+
+    def wrapped(self):  # noqa: ANN001, ANN202
+        self._receivers = make(self)
+        try:
+            plain(self)
+        finally:
+            del self._receivers
+
+    monkeypatch.setattr(Network, "receive_crossing", wrapped)
+
+
+def _no_dead(net):  # noqa: ANN001, ANN202
+    """``_receivers`` with the liveness check left out (every candidate alive)."""
+    def receivers(kind, src, idx, ids, lost):  # noqa: ANN001, ANN202
+        return net._classify(kind, ids, [True] * len(ids), net._in_range(src, idx, ids, None),
+                             None, False)
+    return receivers
+
+
+def _no_range(net):  # noqa: ANN001, ANN202
+    """``_receivers`` with the range check left out (every candidate in range)."""
+    def receivers(kind, src, idx, ids, lost):  # noqa: ANN001, ANN202
+        alive_b = net.alive.tobytes()
+        return net._classify(kind, ids, [alive_b[j] for j in ids], [True] * len(ids),
+                             None, False)
+    return receivers
+
+
 def _run(cross: bool, overrides: list[str], seed: int,
          kills: tuple[tuple[float, int], ...],
          monkeypatch: pytest.MonkeyPatch) -> tuple[dict, list[int]]:
     calls = [0, 0]  # the general receivers' calls, the events made idle
-    plain = network_ahead._crossing_receivers
 
-    def counted(*args):  # noqa: ANN002, ANN202
-        calls[0] += 1
-        return plain(*args)
+    def counted(net):  # noqa: ANN001, ANN202
+        plain = Network._receivers.__get__(net)
 
-    monkeypatch.setattr(network_ahead, "_crossing_receivers", counted)
+        def receivers(*args):  # noqa: ANN002, ANN202
+            calls[0] += 1
+            return plain(*args)
+        return receivers
+
+    _crossing_receivers_as(monkeypatch, counted)
     deliver = Network._deliver_beacon
 
     def deliver_counted(self, arg):  # noqa: ANN001, ANN202
@@ -47,8 +85,7 @@ def _run(cross: bool, overrides: list[str], seed: int,
         sim.env.call_later(t, lambda _e, node=node: sim.kill(node))
     rec = sim.run()
     rec.pop("wall_time_s")
-    monkeypatch.setattr(network_ahead, "_crossing_receivers", plain)
-    monkeypatch.setattr(Network, "_deliver_beacon", deliver)
+    monkeypatch.undo()
     return rec, calls
 
 
@@ -99,18 +136,10 @@ def _silent_run(overrides: list[str], seed: int, deaths: tuple[tuple[float, int]
     sim = simulation.Simulation(load_config(overrides=overrides, seed=seed))
     for t, node in deaths:
         sim.env.call_later(t, lambda _e, node=node: sim.kin.set_alive(node, False))
-    if breaks:
-        plain = network_ahead._crossing_receivers
-
-        def no_dead(ids, tabs, reach, alive_b, pos, p, thr):  # noqa: ANN001, ANN202
-            return plain(ids, tabs, reach, b"\x01" * len(alive_b), pos, p, thr)
-
-        network_ahead._crossing_receivers = no_dead
-    try:
-        rec = sim.run()
-    finally:
+    with pytest.MonkeyPatch.context() as mp:
         if breaks:
-            network_ahead._crossing_receivers = plain
+            _crossing_receivers_as(mp, _no_dead)
+        rec = sim.run()
     rec.pop("wall_time_s")
     return rec
 
@@ -138,16 +167,10 @@ def test_a_skipped_range_check_is_seen(monkeypatch):
     """With the range check left out for the candidates not in the step's rows, records differ."""
     overrides = [*LARGE, "sim.max_time=30"]
     slow, _ = _run(False, overrides, 8, KILLS[:12], monkeypatch)
-    plain = network_ahead._crossing_receivers
-
-    def no_range(ids, tabs, reach, alive_b, pos, p, thr):  # noqa: ANN001, ANN202
-        return plain(ids, tabs, reach, alive_b, pos, p, math.inf)
-
-    monkeypatch.setattr(network_ahead, "_crossing_receivers", no_range)
+    _crossing_receivers_as(monkeypatch, _no_range)
     sim = simulation.Simulation(load_config(overrides=overrides, seed=8))
     for t, node in KILLS[:12]:
         sim.env.call_later(t, lambda _e, node=node: sim.kill(node))
     rec = sim.run()
     rec.pop("wall_time_s")
     assert _differ(rec, slow)
-    monkeypatch.setattr(network_ahead, "_crossing_receivers", plain)
