@@ -36,6 +36,8 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
+from benchmarks.table_floor import add_budget_arguments, print_budget
+
 #: (dUAVs, mean degree), as in ``benchmarks.table_floor``.
 CASES = ((1000, 6), (1000, 32), (10000, 8), (10000, 30))
 
@@ -128,14 +130,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="dUAVs and mean degree (repeatable; default: four cases)")
     ap.add_argument("--rounds", type=int, default=5, help="measured rounds per case")
     ap.add_argument("--loss", type=float, default=0.0, help="loss probability per directed link")
-    ap.add_argument("--minutes", type=float, default=30.0, help="the mission's CPU budget")
-    ap.add_argument("--ticks-per-mission", type=float, default=6000.0,
-                    help="simulated ticks (rounds) of the mission")
+    add_budget_arguments(ap)
     args = ap.parse_args(argv)
     cases = [tuple(float(x) for x in c.split(",")) for c in args.case] if args.case else CASES
-    budget = 60.0 * args.minutes / args.ticks_per_mission
-    print(f"budget per tick: {1000 * budget:.0f} ms ({args.minutes:g} min / "
-          f"{args.ticks_per_mission:g} ticks)")
+    budget = print_budget(args)
     print(f"{'dUAVs':>6} {'degree':>6} {'arrays ms':>10} {'ns/entry':>9} {'node pass ms':>13} "
           f"{'of budget':>10}")
     for n, d in cases:

@@ -66,20 +66,31 @@ def floor_per_tick(n: int, degree: int, ticks: int, seed: int = 0) -> float:
     return (time.process_time() - c0) / ticks
 
 
+def add_budget_arguments(ap: argparse.ArgumentParser) -> None:
+    """The mission's CPU budget options (``--minutes``, ``--ticks-per-mission``) of a floor."""
+    ap.add_argument("--minutes", type=float, default=30.0, help="the mission's CPU budget")
+    ap.add_argument("--ticks-per-mission", type=float, default=6000.0,
+                    help="simulated ticks of the mission (a 1000-dUAV mission lasts about 6000)")
+
+
+def print_budget(args: argparse.Namespace) -> float:
+    """Print the budget line of :func:`add_budget_arguments`' options; the budget per tick (s)."""
+    budget = 60.0 * args.minutes / args.ticks_per_mission
+    print(f"budget per tick: {1000 * budget:.0f} ms ({args.minutes:g} min / "
+          f"{args.ticks_per_mission:g} ticks)")
+    return budget
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print one row per case."""
     ap = argparse.ArgumentParser(prog="benchmarks.table_floor", description=__doc__.split("\n")[0])
     ap.add_argument("--case", action="append", metavar="N,D",
                     help="dUAVs and receivers per BEACON (repeatable; default: four cases)")
     ap.add_argument("--ticks", type=int, default=5, help="measured ticks per case")
-    ap.add_argument("--minutes", type=float, default=30.0, help="the mission's CPU budget")
-    ap.add_argument("--ticks-per-mission", type=float, default=6000.0,
-                    help="simulated ticks of the mission (a 1000-dUAV mission lasts about 6000)")
+    add_budget_arguments(ap)
     args = ap.parse_args(argv)
     cases = [tuple(int(x) for x in c.split(",")) for c in args.case] if args.case else CASES
-    budget = 60.0 * args.minutes / args.ticks_per_mission
-    print(f"budget per tick: {1000 * budget:.0f} ms ({args.minutes:g} min / "
-          f"{args.ticks_per_mission:g} ticks)")
+    budget = print_budget(args)
     print(f"{'dUAVs':>6} {'degree':>6} {'ms/tick':>8} {'ns/entry':>9} {'of budget':>10}")
     for n, d in cases:
         c = floor_per_tick(n, d, args.ticks)
