@@ -115,8 +115,8 @@ class Network(AheadDelivery):
         self._thr: float | None = None
         self._thr_model: Any = None  # the range model _thr belongs to
         self._thr_lo = self._thr_hi = math.nan  # _thr less and plus THRESHOLD_MARGIN
-        # AheadDelivery's rows and their bytes (its class defaults), made here so that
-        # the instance keys are complete before the first message
+        # AheadDelivery's rows, their bytes and its log (None until the first use), made
+        # here so that the instance keys are complete before the first message
         self._raws_of = self._raws = None
         self._lane_w: Any = None  # the lane's writer, once the lane is the latency's
         self._ahead_large = None

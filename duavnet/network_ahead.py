@@ -53,14 +53,14 @@ class AheadDelivery:
     _unblocked: bool
     _ahead: AheadRowsCache
     _ahead_dense: AheadRowsDense | None
-    #: a large swarm's rows kept across steps (made at the first bulk rows)
-    _ahead_large: AheadRowsLarge | None = None
+    #: a large swarm's rows kept across steps (None until the first bulk rows)
+    _ahead_large: AheadRowsLarge | None
     #: the kinematics' position rows of this step, and their bytes (a large swarm's only)
-    _raws_of: PositionRows | None = None
-    _raws: list[bytes] | list[None] | None = None
-    #: the receptions stored ahead (made at the first), and the attach count its tables are of
-    _log: PendingLog | None = None
-    _log_attach: int = -1
+    _raws_of: PositionRows | None
+    _raws: list[bytes] | list[None] | None
+    #: the receptions stored ahead (None until the first), and the attach count its tables are of
+    _log: PendingLog | None
+    _log_attach: int
     _attach_count: int
     _reach_a: np.ndarray | None
     #: receive ahead, right after a mobility step, the BEACONs whose delivery event
