@@ -21,6 +21,7 @@ import simpy
 from simpy.core import NORMAL, URGENT, EmptySchedule, StopSimulation
 from simpy.events import EventPriority
 
+from duavnet.collector import fewer_collections
 from duavnet.config import Config
 from duavnet.deployment import deploy
 from duavnet.kinematics import Kinematics
@@ -57,33 +58,6 @@ def _wrap(fn: Callable[[Any], None]) -> Any:
     return fn if t is _FUNC or t is _METH else _Call(fn)
 
 
-#: The youngest generation's collection threshold while :meth:`CountingEnvironment.run` runs.
-RUN_GC_THRESHOLD = 50_000
-
-
-def _fewer_collections() -> tuple[int, ...]:
-    """Raise the youngest generation's collection threshold; return the thresholds to restore.
-
-    Until the caller restores them, the collector runs every
-    ``RUN_GC_THRESHOLD`` net allocations of containers instead of CPython's 700.
-
-    Reason: a large swarm keeps tens of thousands of young containers alive
-    for a step or so (position lists, tables, messages in flight); with the
-    default threshold the collector traverses them about a hundred times per
-    tick and promotes them into collections of the whole world: about a third
-    of the CPU of a 10 000-dUAV tick, and they find no garbage (a started run
-    makes no reference cycles). The collector decides nothing a run computes
-    (no ``__del__`` or weak reference takes part), so the results are the
-    same; memory grows by at most the threshold's worth of young garbage. A
-    higher threshold in place (or 0, no automatic collection) stays;
-    ``RUN_GC_THRESHOLD = 0`` keeps CPython's (the reference path of the tests).
-    """
-    saved = gc.get_threshold()
-    if 0 < saved[0] < RUN_GC_THRESHOLD:
-        gc.set_threshold(RUN_GC_THRESHOLD, *saved[1:])
-    return saved
-
-
 class CountingEnvironment(simpy.Environment):
     """A SimPy environment that counts processed events.
 
@@ -104,6 +78,8 @@ class CountingEnvironment(simpy.Environment):
         self._lane_delay = math.nan  # no lane until use_lane()
         self._lane2: deque[tuple[Any, ...]] = deque()
         self._lane2_delay = math.nan  # no second lane until use_second_lane()
+        #: The UAVs of the run it serves (the collector's threshold in :meth:`run`; 0: none known).
+        self.swarm_size = 0
 
     def use_lane(self, delay: float) -> None:
         """Queue the callbacks of :meth:`call_later` with exactly ``delay`` in a FIFO lane.
@@ -273,7 +249,7 @@ class CountingEnvironment(simpy.Environment):
         queue, lane, lane2 = self._queue, self._lane, self._lane2
         pop, fire = heappop, self._fire
         count = 0
-        gc_saved = _fewer_collections()
+        gc_saved = fewer_collections(self.swarm_size)
         try:
             while True:
                 # the smallest first entry of heap and lanes: the order of one heap
@@ -358,6 +334,7 @@ class Simulation:
         self._zone_l = self.zone.tolist()
         sw, mu = cfg.swarm, cfg.muav
         k = mu.count  # intruders: kinematics indices n .. n + k - 1 (duavnet.intruders)
+        self.env.swarm_size = n + k  # the collector's threshold while the loop runs
         self.kin = self._build_kinematics(n, k)
         self.events: list[tuple[float, str, int, dict[str, Any]]] | None = []
         self.event_tally = EventTally()

@@ -24,8 +24,8 @@ from hypothesis import strategies as st
 from run_helpers import differing_keys, traced_run
 from vec_strategies import VEC, unit
 
+import duavnet.collector as collector_mod
 import duavnet.protocols.mission as mission_mod
-import duavnet.simulation as simulation_mod
 from duavnet.counters import Tally
 from duavnet.formation import (
     cap_centre,
@@ -136,7 +136,7 @@ def test_run_collects_less_often_and_restores_the_thresholds():
     seen = []
     env.call_later(1.0, lambda _a: seen.append(gc.get_threshold()))
     env.run()
-    assert seen == [(simulation_mod.RUN_GC_THRESHOLD, *saved[1:])]
+    assert seen == [(collector_mod.RUN_GC_THRESHOLD, *saved[1:])]
     assert gc.get_threshold() == saved
 
     def fail(_a):
@@ -146,7 +146,7 @@ def test_run_collects_less_often_and_restores_the_thresholds():
     with pytest.raises(KeyError):
         env.run()
     assert gc.get_threshold() == saved
-    higher = (simulation_mod.RUN_GC_THRESHOLD * 2, *saved[1:])
+    higher = (collector_mod.RUN_GC_THRESHOLD * 2, *saved[1:])
     try:  # a higher threshold in place stays
         gc.set_threshold(*higher)
         env.call_later(1.0, lambda _a: seen.append(gc.get_threshold()))
@@ -255,7 +255,7 @@ def test_runs_on_the_reference_paths_equal_the_fast_paths(monkeypatch, tmp_path,
     assert (calls["lane"] > 0) == latency_constant and calls["lane2"] == 1
     # the reference paths: the CH's frame in arrays, member_target, every event in the heap,
     # CPython's collection thresholds
-    monkeypatch.setattr(simulation_mod, "RUN_GC_THRESHOLD", 0)
+    monkeypatch.setattr(collector_mod, "RUN_GC_THRESHOLD", 0)
     monkeypatch.setattr(PaperMission, "send_rotation", _reference_send_rotation)
     monkeypatch.setattr(CountingEnvironment, "use_lane", lambda self, delay: None)
     monkeypatch.setattr(CountingEnvironment, "use_second_lane", lambda self, delay: None)
