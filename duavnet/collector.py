@@ -26,12 +26,13 @@ def run_gc_threshold(uavs: int) -> int:
     ``RUN_GC_THRESHOLD`` is 0 (the reference path of the tests).
 
     Reason: each mobility step of a large swarm makes its young containers in
-    one burst (every dUAV's plan, its flock group and their rows: about 6
-    per dUAV, some 60 000 at 10 000 dUAVs), alive until the step's forces are
-    done. A threshold below the burst makes the collector run inside every
-    step, where it finds nothing and promotes all of it: about 45 ms a tick at
-    10 000 dUAVs late in a mission, 15 % of the tick. 50 per UAV keeps the
-    threshold about eight bursts above one.
+    one burst, alive until the step's forces are done: every dUAV's plan, a
+    flocking dUAV's group and list, the rule lists (at 10 000 dUAVs late in
+    a mission, 8 200 of them flocking, some 45 000, about 4.5 per UAV),
+    beside the step's 10 000 rows. A threshold below the burst makes the
+    collector run inside every step, where it finds nothing and traverses all
+    of it: about 45 ms a tick there, 15 % of the tick. 50 per UAV keeps the
+    threshold several bursts above one at any size.
     """
     if RUN_GC_THRESHOLD <= 0:
         return 0
