@@ -38,6 +38,7 @@ import numpy as np
 
 from duavnet.formation import TINY
 from duavnet.messages import BeaconPositions
+from duavnet.protocols.flock_layers import layered_means
 from duavnet.vec3 import norm3, row_norms3
 
 _sqrt = math.sqrt
@@ -372,8 +373,8 @@ def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> tuple[np.ndarray, n
     return counts, _stack3_read_only(list(chain.from_iterable(groups)))
 
 
-def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
-    """:func:`flock_mean` of every group of positions, bit for bit.
+def _laid_means(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
+    """:func:`flock_means_rows` laid out at once: few rows, or positions without their bytes.
 
     The groups are laid out as ``(K_max, G, 3)``: row ``k`` of group ``g`` at
     ``[k, g]``, ``-0.0`` after each group's rows (adding ``-0.0`` leaves every
@@ -382,12 +383,6 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     each group's sum is its rows' sum row after row, as :func:`flock_mean`'s.
     Group first, ``(G, K_max, 3)``, gives the same floats but numpy then loops
     over 3 floats at a time (about 20x slower at 900 groups of ~30).
-
-    Args:
-        groups: ``G`` non-empty sequences of positions (u).
-
-    Returns:
-        Shape ``(G, 3)``: the mean of each group (u).
     """
     n_groups = len(groups)
     counts, flat = _stack_groups(groups)
@@ -398,6 +393,34 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     mean = np.add.reduce(laid, axis=0)
     mean /= counts.astype(float)[:, None]
     return mean
+
+
+#: Up to this many laid-out rows (``K_max x G``, 24 B each: 768 KB) the flock means are laid
+#: out at once; above, summed by layer (a layer costs ten small-array calls; the block, cache).
+LAID_ROWS = 32768
+
+
+def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
+    """:func:`flock_mean` of every group of positions, bit for bit.
+
+    Beacons with their bytes, over :data:`LAID_ROWS` laid-out rows:
+    :func:`~duavnet.protocols.flock_layers.layered_means`; else :func:`_laid_means`.
+
+    Args:
+        groups: ``G`` non-empty sequences of positions (u).
+
+    Returns:
+        Shape ``(G, 3)``: the mean of each group (u).
+    """
+    if set(map(type, groups)) <= {BeaconPositions}:  # == all(type(g) is BeaconPositions ...)
+        lists = [g.beacons for g in groups]  # type: ignore[attr-defined]
+        counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
+        if int(counts.max()) * len(lists) > LAID_ROWS:
+            try:
+                return layered_means(lists, counts)
+            except TypeError:  # a beacon without its bytes (None): laid out from the positions
+                pass
+    return _laid_means(groups)
 
 
 #: Below this many plans of one rule a step computes them in plain floats, one dUAV at a
