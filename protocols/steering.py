@@ -353,16 +353,16 @@ def _stack3_read_only(vectors: Sequence[np.ndarray]) -> np.ndarray:
     return _stack3(vectors)
 
 
-def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+def _stack_groups(groups: Sequence[Sequence[np.ndarray]], lists: list[list[Any]] | None,
+                  counts: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Each group's length, and :func:`_stack3_read_only` of every group's positions end to end.
 
-    From the beacons' ``raw`` bytes when every group is a :class:`BeaconPositions`
-    and every beacon has them (the same floats: ``raw`` is ``pos.tobytes()``
-    of a float64 3-vector); else from the positions.
+    From the beacons' ``raw`` bytes when ``lists`` (the groups' beacon lists,
+    ``counts`` their lengths: :func:`flock_means_rows` tells) is given and
+    every beacon has them (the same floats: ``raw`` is ``pos.tobytes()`` of a
+    float64 3-vector); else from the positions.
     """
-    if set(map(type, groups)) <= {BeaconPositions}:  # == all(type(g) is BeaconPositions ...)
-        lists = [g.beacons for g in groups]  # type: ignore[attr-defined]
-        counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
+    if lists is not None:
         # (a list comprehension: reading a slot so costs half of map(attrgetter("raw")))
         raws = [b.raw for beacons in lists for b in beacons]
         try:
@@ -373,8 +373,11 @@ def _stack_groups(groups: Sequence[Sequence[np.ndarray]]) -> tuple[np.ndarray, n
     return counts, _stack3_read_only(list(chain.from_iterable(groups)))
 
 
-def _laid_means(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
+def _laid_means(groups: Sequence[Sequence[np.ndarray]], lists: list[list[Any]] | None,
+                counts: np.ndarray | None) -> np.ndarray:
     """:func:`flock_means_rows` laid out at once: few rows, or positions without their bytes.
+
+    ``lists`` and ``counts``: as :func:`_stack_groups` takes them.
 
     The groups are laid out as ``(K_max, G, 3)``: row ``k`` of group ``g`` at
     ``[k, g]``, ``-0.0`` after each group's rows (adding ``-0.0`` leaves every
@@ -385,7 +388,7 @@ def _laid_means(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     over 3 floats at a time (about 20x slower at 900 groups of ~30).
     """
     n_groups = len(groups)
-    counts, flat = _stack_groups(groups)
+    counts, flat = _stack_groups(groups, lists, counts)
     group = np.repeat(np.arange(n_groups), counts)
     place = np.arange(len(flat)) - np.repeat(np.cumsum(counts) - counts, counts)  # k in group
     laid = np.full((int(counts.max()), n_groups, 3), -0.0)
@@ -412,6 +415,7 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     Returns:
         Shape ``(G, 3)``: the mean of each group (u).
     """
+    lists = counts = None  # the groups' beacon lists and lengths, when every group has them
     if set(map(type, groups)) <= {BeaconPositions}:  # == all(type(g) is BeaconPositions ...)
         lists = [g.beacons for g in groups]  # type: ignore[attr-defined]
         counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
@@ -419,8 +423,8 @@ def flock_means_rows(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
             try:
                 return layered_means(lists, counts)
             except TypeError:  # a beacon without its bytes (None): laid out from the positions
-                pass
-    return _laid_means(groups)
+                lists = counts = None
+    return _laid_means(groups, lists, counts)
 
 
 #: Below this many plans of one rule a step computes them in plain floats, one dUAV at a
