@@ -8,6 +8,7 @@ is as lossy as every other message.
 from __future__ import annotations
 
 import math
+import sys
 from collections import deque
 
 from duavnet.messages import Beacon
@@ -49,6 +50,52 @@ def prune_stale(entries: dict[int, Beacon], limit: float) -> float:
     for k in stale:
         del entries[k]
     return oldest
+
+
+class CompactSizes:
+    """The bytes of a dict of ``n`` entries copied into a new one (``sys.getsizeof``), by ``n``.
+
+    One reason: CPython never shrinks a dict's block of keys. A table whose
+    neighbours come and go leaves holes in it, and an insertion into a full
+    block resizes it to three times the entries it holds: late in a
+    10 000-dUAV mission a table of some 29 neighbours had a block for 85
+    (2.3 KB) or 170 (4.7 KB), 21.5 MB in all where 11.7 MB hold the same
+    entries, and every store and read of a table walks the larger block
+    (:meth:`NeighborTable.view` copies such a dict into a fresh one). The
+    sizes are measured on the running interpreter, once per ``n``, so they
+    hold for any CPython version.
+    """
+
+    __slots__ = ("_bytes",)
+
+    def __init__(self) -> None:
+        self._bytes: dict[int, int] = {}
+
+    def of(self, n: int) -> int:
+        """``sys.getsizeof`` of a new dict updated from one of ``n`` entries (bytes)."""
+        size = self._bytes.get(n)
+        if size is None:
+            fresh: dict[int, None] = {}
+            fresh.update(dict.fromkeys(range(n)))
+            size = self._bytes[n] = sys.getsizeof(fresh)
+        return size
+
+
+_COMPACT = CompactSizes()
+
+
+def compacted(entries: dict[int, Beacon]) -> dict[int, Beacon]:
+    """``entries`` itself, or a copy of its items in their order into a compact new dict.
+
+    A copy only when ``entries`` is not empty and its block is larger than a
+    fresh copy's (:class:`CompactSizes`); the items and their order are the
+    same either way.
+    """
+    if entries and sys.getsizeof(entries) > _COMPACT.of(len(entries)):
+        fresh: dict[int, Beacon] = {}
+        fresh.update(entries)  # (one resize to the size of its entries, then the items in order)
+        return fresh
+    return entries
 
 
 class NeighborTable:
@@ -157,6 +204,8 @@ class NeighborTable:
 
         It is the table's state at ``now``: the next reception, read at a later
         time or :meth:`forget` changes it, so read it at once and never write to it.
+        A read that drops stale entries may also replace the dict by a compact
+        copy of the same items in the same order (:func:`compacted`).
         """
         log = self._log
         if log is not None and log.next_at < now:
@@ -169,6 +218,8 @@ class NeighborTable:
             oldest = oldest_heard(entries)
             if not oldest >= limit:  # (most often nothing is: the bound was only old)
                 oldest = prune_stale(entries, limit)
+                # (after a drop, a block that grew past its entries is replaced: CompactSizes)
+                self._entries = compacted(entries)
             # (an empty table fed by a PendingLog keeps -inf: the log does not lower it)
             self._oldest = oldest if oldest < math.inf or self._log is None else -math.inf
         return self._entries
