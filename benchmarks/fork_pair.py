@@ -1,7 +1,7 @@
 """A patch against the code it patches, timed from one shared state on both cores (issue 17).
 
 A late window of a large mission costs hundreds of milliseconds a tick, and on
-a shared host the CPU of the same window moves by 10-15 % from one run to the
+a shared host the CPU of the same window moves by up to 1.6x from one run to the
 next: a change worth 3 % cannot be seen by timing two runs one after the
 other. This benchmark runs the mission untimed to ``--at`` once, then, for
 each pair, forks two copies of that one state (the same objects at the same
