@@ -7,6 +7,7 @@ is as lossy as every other message.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 from collections import deque
@@ -52,8 +53,9 @@ def prune_stale(entries: dict[int, Beacon], limit: float) -> float:
     return oldest
 
 
-class CompactSizes:
-    """The bytes of a dict of ``n`` entries copied into a new one (``sys.getsizeof``), by ``n``.
+@functools.cache
+def fresh_size(n: int) -> int:
+    """``sys.getsizeof`` of a new dict updated from one of ``n`` entries (bytes).
 
     One reason: CPython never shrinks a dict's block of keys. A table whose
     neighbours come and go leaves holes in it, and an insertion into a full
@@ -61,37 +63,23 @@ class CompactSizes:
     10 000-dUAV mission a table of some 29 neighbours had a block for 85
     (2.3 KB) or 170 (4.7 KB), 21.5 MB in all where 11.7 MB hold the same
     entries, and every store and read of a table walks the larger block
-    (:meth:`NeighborTable.view` copies such a dict into a fresh one). The
-    sizes are measured on the running interpreter, once per ``n``, so they
-    hold for any CPython version.
+    (:meth:`NeighborTable.view` copies such a dict into a fresh one,
+    :func:`compacted`). The size is measured on the running interpreter, once
+    per ``n``, so it holds for any CPython version.
     """
-
-    __slots__ = ("_bytes",)
-
-    def __init__(self) -> None:
-        self._bytes: dict[int, int] = {}
-
-    def of(self, n: int) -> int:
-        """``sys.getsizeof`` of a new dict updated from one of ``n`` entries (bytes)."""
-        size = self._bytes.get(n)
-        if size is None:
-            fresh: dict[int, None] = {}
-            fresh.update(dict.fromkeys(range(n)))
-            size = self._bytes[n] = sys.getsizeof(fresh)
-        return size
-
-
-_COMPACT = CompactSizes()
+    fresh: dict[int, None] = {}
+    fresh.update(dict.fromkeys(range(n)))
+    return sys.getsizeof(fresh)
 
 
 def compacted(entries: dict[int, Beacon]) -> dict[int, Beacon]:
     """``entries`` itself, or a copy of its items in their order into a compact new dict.
 
     A copy only when ``entries`` is not empty and its block is larger than a
-    fresh copy's (:class:`CompactSizes`); the items and their order are the
+    fresh copy's (:func:`fresh_size`); the items and their order are the
     same either way.
     """
-    if entries and sys.getsizeof(entries) > _COMPACT.of(len(entries)):
+    if entries and sys.getsizeof(entries) > fresh_size(len(entries)):
         fresh: dict[int, Beacon] = {}
         fresh.update(entries)  # (one resize to the size of its entries, then the items in order)
         return fresh
@@ -218,7 +206,7 @@ class NeighborTable:
             oldest = oldest_heard(entries)
             if not oldest >= limit:  # (most often nothing is: the bound was only old)
                 oldest = prune_stale(entries, limit)
-                # (after a drop, a block that grew past its entries is replaced: CompactSizes)
+                # (after a drop, a block that grew past its entries is replaced: fresh_size)
                 self._entries = compacted(entries)
             # (an empty table fed by a PendingLog keeps -inf: the log does not lower it)
             self._oldest = oldest if oldest < math.inf or self._log is None else -math.inf

@@ -1,6 +1,6 @@
 """A neighbour table's dict is replaced by a compact copy once its block grew past its entries.
 
-:func:`duavnet.neighbors.compacted` and :class:`~duavnet.neighbors.CompactSizes`:
+:func:`duavnet.neighbors.compacted` and :func:`~duavnet.neighbors.fresh_size`:
 the items and their order are those of a table that never compacts (a
 plain dict with the same receptions and expiries), and a table whose
 neighbours come and go keeps a block no larger than a fresh copy's.
@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from duavnet.messages import Beacon
-from duavnet.neighbors import CompactSizes, NeighborTable, compacted
+from duavnet.neighbors import NeighborTable, compacted, fresh_size
 
 TIMEOUT = 3.0
 
@@ -98,4 +98,4 @@ def test_compacted_copies_only_a_grown_dict():
     assert compacted(out) is out
     empty: dict[int, None] = {}
     assert compacted(empty) is empty
-    assert CompactSizes().of(20) == _fresh_size(20)
+    assert fresh_size(20) == _fresh_size(20)
