@@ -34,19 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-
-def build(n: int, seed: int, at: float) -> Any:
-    """Run ``n`` dUAVs (zone ``500 (n/20)^(1/3)`` u, seed ``seed``) untimed to ``at``."""
-    from duavnet.config import build_config
-    from duavnet.simulation import Simulation
-
-    z = round(500 * (n / 20) ** (1 / 3), 3)
-    cfg = build_config({}, [("swarm.n_duavs", n), ("zone.size", [z, z, z]),
-                            ("sim.max_time", 20000.0), ("sim.seed", seed)])
-    sim = Simulation(cfg, keep_events=False)
-    sim.start()
-    sim.env.run(until=at)
-    return sim
+from benchmarks.late import build
 
 
 def _timed(sim: Any, warm: float, window: float) -> dict[str, Any]:

@@ -23,10 +23,11 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 
-def window(n: int, seed: int, start: float, end: float) -> dict:
-    """Run ``n`` dUAVs (zone ``500 (n/20)^(1/3)`` u) to ``start`` untimed; time ``start .. end``."""
+def build(n: int, seed: int, at: float) -> Any:
+    """Run ``n`` dUAVs (zone ``500 (n/20)^(1/3)`` u, seed ``seed``) untimed to ``at``; the run."""
     from duavnet.config import build_config
     from duavnet.simulation import Simulation
 
@@ -38,7 +39,13 @@ def window(n: int, seed: int, start: float, end: float) -> dict:
     except TypeError:  # a version from before the event tally
         sim = Simulation(cfg)
     sim.start()
-    sim.env.run(until=start)
+    sim.env.run(until=at)
+    return sim
+
+
+def window(n: int, seed: int, start: float, end: float) -> dict:
+    """Run ``n`` dUAVs untimed to ``start`` (:func:`build`); time ``start .. end``."""
+    sim = build(n, seed, start)
     c0 = time.process_time()
     sim.env.run(until=end)
     cpu = time.process_time() - c0
