@@ -46,9 +46,9 @@ from typing import TYPE_CHECKING, Any
 
 from duavnet.messages import Beacon, Message
 from duavnet.protocols import PROTOCOLS
+from duavnet.protocols.balanced_join import REFUSED_CAP, BalancedJoin
 from duavnet.protocols.balanced_state import BalancedStateHooks
 from duavnet.protocols.khopca import ARQ_ACK, MIN_WEIGHT, KhopcaProtocol, khopca_weight
-from duavnet.vec3 import norm3
 
 if TYPE_CHECKING:
     from duavnet.protocols.base import NodeAPI
@@ -57,7 +57,7 @@ CONTROL_KINDS = frozenset({"JOIN_REQ", "JOIN_ACK", "JOIN_NACK", "CM", "BM_A", "B
 
 
 @PROTOCOLS.register("balanced")
-class Balanced(BalancedStateHooks, KhopcaProtocol):
+class Balanced(BalancedJoin, BalancedStateHooks, KhopcaProtocol):
     """The paper's balanced clustering (see the module docstring).
 
     The bookkeeping that its public fields do not show is read and placed through
@@ -98,6 +98,7 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         self._token = 0
         self._pending: tuple[int, int, float] | None = None  # target, token, deadline
         self._refused: dict[int, float] = {}
+        self._refused_cap = REFUSED_CAP  # its size at the next _forget_refusals
         self._link_t = -math.inf  # when the parent accepted us (its clock)
         self._linked_at = -math.inf  # when we received that acceptance
         self._child_t: dict[int, float] = {}  # child/root id -> when we accepted it
@@ -379,45 +380,6 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         self.arq.send(best.id, "BM_D", depth=best.w_b, reroot=True, t=now)
         self.node.event("repair", member=best.id, w_b=best.w_b, branches=dict(self.branches))
 
-    # ================================================================ UAV
-    def _try_join(self, now: float, neighbors: Mapping[int, Beacon]) -> None:
-        """Algorithm 2: ask the nearest accepting neighbour to be our parent."""
-        if self._pending is not None:
-            target, _, deadline = self._pending
-            if now < deadline:
-                return
-            self._refused[target] = now
-            self._pending = None
-        table = self._table  # N is its view: it may know that no entry accepts, without a walk
-        if table is not None and table.none_accepts(neighbors, now):
-            return
-        left = self._left
-        best: tuple[float, int] | None = None
-        x = None  # the own position, read at the first candidate (none: not read at all)
-        # over the beacons, not the items: N's keys are the senders' ids (b.id), and a
-        # loop over values() costs about 40 % of one over items() (no pair per entry)
-        for b in neighbors.values():
-            if not b.accept or b.role == "UAV" or b.cluster < 0:
-                continue
-            j = b.id
-            r = self._refused.get(j)
-            if r is not None and b.heard_at <= r:
-                continue
-            if (left is not None and b.cluster == left[0] and b.w_b > left[1]
-                    and b.heard_at <= left[2] + self._exclude_window):
-                continue
-            if x is None:
-                x = self.node.position
-            d = norm3(b.pos - x)
-            if best is None or (d, j) < best:
-                best = (d, j)
-        if best is None:
-            return
-        self._token += 1
-        j = best[1]
-        self._pending = (j, self._token, now + self.join_timeout)
-        self.node.send(j, "JOIN_REQ", token=self._token, t=now)
-
     # ================================================================ messages
     def _handle(self, msg: Message) -> None:
         kind = msg.kind
@@ -426,10 +388,7 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
         elif kind == "JOIN_ACK":
             self._on_join_ack(msg)
         elif kind == "JOIN_NACK":
-            p = self._pending
-            if p is not None and p[0] == msg.src and p[1] == msg.data["token"]:
-                self._refused[msg.src] = self.node.now
-                self._pending = None
+            self._on_join_nack(msg)
         elif kind == "CM":
             self._on_cm(msg)
         elif kind == "BM_D" and msg.data.get("reroot"):
@@ -488,35 +447,6 @@ class Balanced(BalancedStateHooks, KhopcaProtocol):
                 self._steer_accepts(now, skip=c)
         else:
             self.node.send(c, "JOIN_NACK", token=token)
-
-    def _on_join_ack(self, msg: Message) -> None:
-        p, now, d = msg.src, self.node.now, msg.data
-        if self.role == "DUAV" and self.parent == p:
-            self._link_t = max(self._link_t, float(d["t"]))
-            return
-        left = self._left
-        stale = (left is not None and d["cluster"] == left[0] and d["w_b"] > left[1] + 1
-                 and now <= left[2] + self._exclude_window)
-        if self.role != "UAV" or stale:
-            self.arq.send(p, "LEAVE", t=now)  # the slot is not wanted (any more)
-            return
-        if self._pending is not None and self._pending[0] != p:
-            # An older request was answered after we asked someone else; take
-            # this slot; the other answer will be declined with a LEAVE.
-            pass
-        self._pending = None
-        self.role = "DUAV"
-        self.parent = p
-        self.w_b = int(d["w_b"])
-        self.cluster = int(d["cluster"])
-        self.accept = bool(d["accept"])
-        self._link_t = self._bma_t = float(d["t"])
-        self._linked_at = now
-        self.node.event("join", parent=p, w_b=self.w_b, ch=self.cluster)
-        early, self._early = self._early, []
-        for m in sorted((m for m in early if m.src == p), key=lambda m: float(m.data["t"])):
-            if self._from_parent(m):
-                self._on_bm(m)
 
     def _on_cm(self, msg: Message) -> None:
         s, d, now = msg.src, msg.data, self.node.now
