@@ -51,9 +51,13 @@ class Mutant:
         name: Short name.
         what: What the mutant breaks.
         file: Source file patched (relative to the repository).
-        old: Exact text replaced (must occur exactly once).
+        old: Exact text replaced (must occur exactly ``times`` times; every one is replaced).
         new: Replacement.
         tests: pytest node ids that must kill it (at least one must fail).
+        times: How often ``old`` occurs: a rule written twice (a fast path and its
+            plain reference) is mutated in both.
+        also: Further ``(old, new)`` replacements in ``file``, each occurring exactly once
+            (the same rule written differently in another path).
     """
 
     name: str
@@ -62,9 +66,12 @@ class Mutant:
     old: str
     new: str
     tests: tuple[str, ...]
+    times: int = 1
+    also: tuple[tuple[str, str], ...] = ()
 
 
 B = "protocols/balanced.py"
+BJ = "protocols/balanced_join.py"
 K = "protocols/khopca.py"
 
 MUTANTS: tuple[Mutant, ...] = (
@@ -75,14 +82,15 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant("rule4_flipped", "rule 4: the higher id keeps MAX", K,
            "j < own_id for j, v in neighbors.items() if v == max_w",
            "j > own_id for j, v in neighbors.items() if v == max_w",
-           (_K + "test_rule4_lower_id_keeps_max", ORACLE)),
+           (_K + "test_rule4_lower_id_keeps_max", ORACLE),
+           also=(("if b.w_k == max_w and j < own_id:", "if b.w_k == max_w and j > own_id:"),)),
     Mutant("rule3_strict", "rule 3 decays only below a strictly lower maximum", K,
            "if top <= w and w != max_w:", "if top < w and w != max_w:",
-           (_K + "test_rules_in_order_equal_first_match_exhaustively", ORACLE)),
+           (_K + "test_rules_in_order_equal_first_match_exhaustively", ORACLE), times=2),
     Mutant("rule2_off", "rule 2 never elects (an isolated node decays and stays at MIN)", K,
            "if top == min_w and w == min_w:\n        w = max_w",
            "if False:\n        w = max_w",
-           (_K + "test_rule2_isolated_node_elects_itself", ORACLE)),
+           (_K + "test_rule2_isolated_node_elects_itself", ORACLE), times=2),
     Mutant("rebalance_bound_plus1", "re-balancing cuts only branches longer than min + 2", B,
            "if length > m + 1:", "if length > m + 2:",
            (_C + "test_killing_mid_branch_breaks_balance_and_rebalancing_restores_it",
@@ -102,16 +110,16 @@ MUTANTS: tuple[Mutant, ...] = (
            "        self.node.event(\"child_lost\", reason=reason, child=old, w_b=self.w_b)",
            (HEAVY, STORM)),
     Mutant("wrong_ch_choice", "a UAV one below MAX already takes the CH role", B,
-           "elif self.role == \"UAV\" and w == self.max_w:",
-           "elif self.role == \"UAV\" and w >= self.max_w - 1:",
+           "elif role == \"UAV\" and w == max_w:",
+           "elif role == \"UAV\" and w >= max_w - 1:",
            (ORACLE, STORM)),
     Mutant("baseline_ch_choice", "baseline: a node one below MAX is a CH", K,
            "        if self.w_k == self.max_w:\n            if self.role != \"CH\":",
            "        if self.w_k >= self.max_w - 1:\n            if self.role != \"CH\":",
            (_K + "test_khopca_fixed_point_is_max_minus_hop_distance", ORACLE)),
     Mutant("member_reaches_max", "a member's weight is not held below MAX (SPEC 6 hazard)", B,
-           "if self.role == \"DUAV\" and w >= self.max_w:",
-           "if False and self.role == \"DUAV\" and w >= self.max_w:",
+           "if role == \"DUAV\" and w >= max_w:",
+           "if False and role == \"DUAV\" and w >= max_w:",
            (_K + "test_member_never_reaches_max_nor_takes_the_ch_role",)),
     Mutant("bm_d_keeps_weight", "a node removed by BM_D keeps its weight", B,
            "            self._reset()\n            self.w_k = MIN_WEIGHT\n",
@@ -130,7 +138,9 @@ MUTANTS: tuple[Mutant, ...] = (
            "            self.arq.send(self.child, \"BM_D\", depth=self.w_b + 1, t=now)\n"
            "        if old is not None:",
            "        if old is not None:",
-           (STORM, HEAVY)),
+           ("tests/test_s19_parent_loss.py::"
+            "test_a_member_whose_parent_left_n_sends_bm_d_down_its_chain_and_leave_up",
+            STORM, HEAVY)),
     Mutant("ch_over_n_b", "a CH accepts one root more than n_B", B,
            "            elif len(self.branches) < self.n_b:\n                ok = True",
            "            elif len(self.branches) <= self.n_b:\n                ok = True",
@@ -155,6 +165,10 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant("baseline_tie_higher_id", "baseline: ties between parents go to the higher id", K,
            "(b.w_k, -b.id) > (best.w_k, -best.id)", "(b.w_k, b.id) > (best.w_k, best.id)",
            (_K + "test_khopca_fixed_point_is_max_minus_hop_distance",)),
+    Mutant("refusal_forgotten_at_limit", "a UAV forgets a refusal at the timeout's limit itself",
+           BJ, "if not r < limit}", "if r > limit}",
+           ("tests/test_s19_refusals.py::"
+            "test_forgetting_old_refusals_never_changes_the_join_target",)),
 )
 
 _FINDER = r'''
@@ -191,11 +205,13 @@ def apply(m: Mutant, tree: Path) -> None:
     """Apply ``m``'s patch to the copy at ``tree`` (raises if its text is not there once)."""
     f = tree / m.file
     src = f.read_text()
-    n = src.count(m.old)
-    if n != 1:
-        raise SystemExit(f"mutant {m.name}: the patched text occurs {n} times in {m.file} "
-                         f"(expected exactly once); update benchmarks/mutants.py")
-    f.write_text(src.replace(m.old, m.new))
+    for old, new, times in ((m.old, m.new, m.times), *((o, n, 1) for o, n in m.also)):
+        n = src.count(old)
+        if n != times:
+            raise SystemExit(f"mutant {m.name}: the patched text {old!r} occurs {n} times in "
+                             f"{m.file} (expected {times}); update benchmarks/mutants.py")
+        src = src.replace(old, new)
+    f.write_text(src)
 
 
 def run_tests(tests: tuple[str, ...], tree: Path | None, timeout: float) -> dict[str, str]:
