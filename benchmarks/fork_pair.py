@@ -18,6 +18,16 @@ functions or methods, for example by loading a module's edited source::
 
     .venv/bin/python -m benchmarks.fork_pair --n 10000 --at 3000 --patch my_patch.py
 
+``--control FILE`` is run the same way in the plain copy, before its warm-up:
+the part of a patch's side effects that is not the change under test. One
+reason: the two copies share the parent's pages until they write to them,
+and a patch that writes much memory at once (rebuilds tables, moves memory
+into huge pages) has taken its copy-on-write faults before the window, while
+the plain copy takes them inside it. A patch that moved 207 MB of a
+10 000-dUAV state into huge pages read 0.81 of the plain copy's CPU in one
+pair that way, and 0.93-1.04 (four pairs) against a control that wrote every
+page of the same mappings once (benchmarks/RESULTS_17.md, session 19).
+
 POSIX only (``os.fork``). The run-up to t = 3000 at 10 000 dUAVs takes about
 14 minutes of CPU; each pair takes ``2 (warm + window)`` ticks of CPU.
 """
@@ -60,11 +70,15 @@ def _child(sim: Any, patch: str | None, warm: float, window: float, fd: int) -> 
     os._exit(0)
 
 
-def pair(sim: Any, patch: str, warm: float, window: float) -> tuple[dict, dict]:
-    """Time a plain and a patched copy of ``sim``'s state at the same time: (plain, patched)."""
+def pair(sim: Any, patch: str, warm: float, window: float,
+         control: str | None = None) -> tuple[dict, dict]:
+    """Time a plain and a patched copy of ``sim``'s state at the same time: (plain, patched).
+
+    ``control`` (a file, or None) is run in the plain copy as ``patch`` is in the other.
+    """
     fds = {}
     pids = []
-    for name, p in (("plain", None), ("patched", patch)):
+    for name, p in (("plain", control), ("patched", patch)):
         r, w = os.pipe()
         pid = os.fork()
         if pid == 0:
@@ -121,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     """Build the state once, time ``--pairs`` pairs from it, print the table."""
     ap = argparse.ArgumentParser(prog="benchmarks.fork_pair", description=__doc__.split("\n")[0])
     ap.add_argument("--patch", required=True, help="a Python file run in the patched copy")
+    ap.add_argument("--control", help="a Python file run in the plain copy (default: none)")
     ap.add_argument("--n", type=int, default=10000, help="dUAVs")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--at", type=float, default=3000.0, help="untimed run-up (tick)")
@@ -131,9 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(os, "fork"):
         print("benchmarks.fork_pair needs os.fork (POSIX)", file=sys.stderr)
         return 2
-    if not Path(args.patch).is_file():
-        print(f"--patch {args.patch!r}: no such file", file=sys.stderr)
-        return 2
+    for opt, path in (("--patch", args.patch), ("--control", args.control)):
+        if path is not None and not Path(path).is_file():
+            print(f"{opt} {path!r}: no such file", file=sys.stderr)
+            return 2
     if args.pairs < 1 or not (args.warm >= 0 and args.window > 0 and args.at > 0):
         print("--pairs must be >= 1, --warm >= 0, --window > 0 and --at > 0", file=sys.stderr)
         return 2
@@ -145,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     print(HEADER, flush=True)
     for _ in range(args.pairs):
-        results.append(pair(sim, args.patch, args.warm, args.window))
+        results.append(pair(sim, args.patch, args.warm, args.window, args.control))
         print(_line(rows(results)[-1]), flush=True)
     print(render(rows(results)))
     return 0

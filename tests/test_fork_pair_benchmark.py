@@ -57,3 +57,21 @@ def test_bad_arguments_name_the_option(tmp_path, capsys):
     patch.write_text("")
     assert fork_pair.main([*SMALL, "--pairs", "0", "--patch", str(patch)]) == 2
     assert "--pairs" in capsys.readouterr().err
+
+
+def test_a_control_runs_in_the_plain_copy(tmp_path, capsys):
+    """The same change as patch and as control: the events agree again."""
+    kill = tmp_path / "kill.py"
+    kill.write_text("for i in range(10):\n    sim.kill(i)\n")
+    assert fork_pair.main([*SMALL, "--pairs", "1", "--patch", str(kill),
+                           "--control", str(kill)]) == 0
+    rows = _table(capsys.readouterr().out)
+    assert rows and all(r[4] == "same" for r in rows)
+    bad = tmp_path / "bad.py"
+    bad.write_text("raise RuntimeError('control broke')\n")
+    assert fork_pair.main([*SMALL, "--pairs", "1", "--patch", str(kill),
+                           "--control", str(bad)]) == 0
+    assert "error: RuntimeError: control broke" in capsys.readouterr().out
+    assert fork_pair.main([*SMALL, "--patch", str(kill),
+                           "--control", str(tmp_path / "none.py")]) == 2
+    assert "--control" in capsys.readouterr().err
