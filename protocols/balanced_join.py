@@ -20,8 +20,11 @@ from duavnet.vec3 import norm3
 if TYPE_CHECKING:
     from duavnet.neighbors import NeighborTable
 
-#: The fewest refusals a UAV keeps before it drops those that can no longer matter.
-REFUSED_CAP = 32
+#: The fewest refusals a UAV keeps before it drops those that can no longer matter. A UAV
+#: asks at most once per join timeout, so only a few refusals are ever within the neighbour
+#: timeout; at 10 000 dUAVs, t = 3040, a floor of 8 left 19 187 refusals (1.9 MB), one of
+#: 32 left 138 259 (9.3 MB), none 257 832 or more (16.5 MB).
+REFUSED_CAP = 8
 
 
 class BalancedJoin:
