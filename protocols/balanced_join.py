@@ -22,8 +22,8 @@ if TYPE_CHECKING:
 
 #: The fewest refusals a UAV keeps before it drops those that can no longer matter. A UAV
 #: asks at most once per join timeout, so only a few refusals are ever within the neighbour
-#: timeout; at 10 000 dUAVs, t = 3040, a floor of 8 left 19 187 refusals (1.9 MB), one of
-#: 32 left 138 259 (9.3 MB), none 257 832 or more (16.5 MB).
+#: timeout. At 10 000 dUAVs, 40 ticks after t = 3000, a floor of 8 left 19 187 refusals
+#: (1.9 MB), one of 32 left 138 259 (9.3 MB); never forgetting, t = 3000 held 257 832 (16.5 MB).
 REFUSED_CAP = 8
 
 
