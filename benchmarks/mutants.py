@@ -202,7 +202,7 @@ def _copy_tree(dst: Path) -> None:
 
 
 def apply(m: Mutant, tree: Path) -> None:
-    """Apply ``m``'s patch to the copy at ``tree`` (raises if its text is not there once)."""
+    """Apply ``m``'s patch to the copy at ``tree`` (raises if a text occurs other than as given)."""
     f = tree / m.file
     src = f.read_text()
     for old, new, times in ((m.old, m.new, m.times), *((o, n, 1) for o, n in m.also)):

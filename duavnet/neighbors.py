@@ -153,6 +153,20 @@ class NeighborTable:
         """
         return view is self._entries and self._accept_at < now - self.timeout
 
+    def view_floor(self, view: object, now: float) -> float | None:
+        """``now - timeout`` if ``view`` is this table's :meth:`view` at ``now``, else None.
+
+        Every entry of that view, and of every later one, was heard at that
+        time or later (the premise :meth:`none_accepts` also takes), so a
+        caller may forget what only concerned older receptions
+        (``BalancedJoin._forget_refusals``).
+
+        Args:
+            view: A mapping read by the caller (the table's own dict, or any other).
+            now: The time of that read (tick).
+        """
+        return now - self.timeout if view is self._entries else None
+
     def _settle(self, now: float) -> None:
         """Store, in order, the pending receptions due strictly before ``now``."""
         pending = self._pending

@@ -103,10 +103,11 @@ class BalancedJoin:
         """Drop the refusals older than the table's timeout, if N is its view (docs/developer.md).
 
         Every beacon of the view at ``now`` and later was heard at ``now -
-        timeout`` or later, so an older refusal skips nothing again.
+        timeout`` or later (``NeighborTable.view_floor``), so an older refusal
+        skips nothing again.
         """
-        if neighbors is table._entries:  # (the premise of NeighborTable.none_accepts)
-            limit = now - table.timeout
+        limit = table.view_floor(neighbors, now)
+        if limit is not None:
             self._refused = kept = {j: r for j, r in self._refused.items() if not r < limit}
             self._refused_cap = max(REFUSED_CAP, 2 * len(kept))
 

@@ -25,7 +25,9 @@ def test_the_mutant_applies_and_changes_its_file(mutant: Mutant, tmp_path: Path)
     apply(mutant, tmp_path)
     patched = copy.read_text()
     assert patched != src.read_text()
-    assert mutant.new in patched and patched.count(mutant.old) == 0 or mutant.old in mutant.new
+    for old, new in ((mutant.old, mutant.new), *mutant.also):  # every replacement was made
+        assert new in patched
+        assert old in new or old not in patched
 
 
 def test_a_stale_text_is_reported_not_applied(tmp_path: Path) -> None:

@@ -121,3 +121,10 @@ def test_forgetting_refusals_changes_no_run(monkeypatch):
     slow = _run(overrides, 3)
     differ = differing_keys(fast, slow)
     assert differ == [], {k: (fast[k], slow[k]) for k in differ}
+
+
+def test_the_view_floor_is_given_for_the_tables_own_view_only():
+    table = NeighborTable(TIMEOUT)
+    table.heard(beacon(9, heard_at=8.0))
+    assert table.view_floor(table.view(NOW), NOW) == NOW - TIMEOUT
+    assert table.view_floor(dict(table.view(NOW)), NOW) is None
